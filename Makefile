@@ -1,0 +1,48 @@
+# onorbit-cosim: the README's two commands are `make demo` and `make test`.
+# Everything is installed into .venv by this file; nothing is needed beyond Python 3.11 + pip.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+FMUDIR := build/fmus
+DEMO_SCENARIO ?= coupled-oscillators
+DEMO_OUT ?= results/demo
+
+.PHONY: all setup fmus demo test test-fast lint book bench clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+# Orbit, perturbation and test FMUs (pythonfmu and C sources compiled with fmpy's helpers).
+fmus: $(STAMP)
+	$(BIN)/python fmus/build.py --out $(FMUDIR)
+
+demo: fmus
+	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: fmus lint
+	$(BIN)/python -m pytest -q
+
+# While iterating: skip the cases marked slow (CI and `make test` run everything).
+test-fast: fmus
+	$(BIN)/python -m pytest -q -m "not slow"
+
+book: fmus
+	$(BIN)/onorbit-cosim book
+
+bench: fmus
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf build results book/_build .pytest_cache

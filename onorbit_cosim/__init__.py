@@ -1,0 +1,24 @@
+"""onorbit-cosim: co-simulation of on-orbit servicing robots.
+
+One obvious way in::
+
+    import onorbit_cosim
+    result = onorbit_cosim.run("ets7-gravity-gradient", until=100.0)
+    t, roll = result.signal("robot.base_rpy")
+"""
+
+__version__ = "0.1.0"
+
+
+def run(scenario, **kwargs):
+    """Run a scenario (bundled name, path, dict or Scenario); see :func:`onorbit_cosim.api.run`."""
+    from .api import run as _run
+
+    return _run(scenario, **kwargs)
+
+
+def open_result(path):
+    """Reopen a results folder written by a run."""
+    from .cosim.results import Result
+
+    return Result.open(path)

@@ -1,0 +1,596 @@
+"""Master algorithms: fixed-step Jacobi and Gauss-Seidel, multi-rate, extrapolation,
+rollback and step-doubling adaptive stepping.
+
+Time is kept as integer *ticks* of a base step (a :class:`fractions.Fraction` of a second),
+so communication points, the stop time and multi-rate schedules are exact and no drift
+accumulates: ``t = tick * base_step`` is evaluated once per point, correctly rounded.
+
+Semantics of a communication interval ``[t, t + h]`` of slave ``s`` (FMI co-simulation):
+the master sets ``s``'s inputs, calls ``do_step(t, h)``, and the outputs then hold the
+values at ``t + h``. The value given to an input comes from the history of the source
+output (its samples at the source's communication points):
+
+- **Jacobi**: only samples at times <= t are used (every slave sees the past).
+- **Gauss-Seidel**: slaves step in dependency order; samples up to ``t + h`` are used, so
+  a slave sees what the slaves before it have just computed.
+- **Extrapolation order 0**: the latest usable sample, held over the step.
+- **Extrapolation order 1**: a line through the two latest samples (inter- or
+  extrapolating). Slaves that can interpolate inputs (FMI ``canInterpolateInputs``) get
+  the line's value at ``t`` and its slope in ``du``; the others get its value at the
+  midpoint ``t + h/2``, which makes the held input second-order accurate.
+
+Direct feedthrough (outputs that depend on inputs without a step, declared per output)
+is refreshed at each communication point in dependency order; a cycle of such
+dependencies is an algebraic loop: an error naming the cycle, or iterated to a fixed
+point when ``algebraic_loops='iterate'``.
+
+Rollback (``rollback=True``): before each communication interval the states of all
+slaves are saved; if a slave rejects its step (``do_step`` returns False, FMI Discard),
+all slaves are restored and the interval is redone as two half intervals (down to one
+tick). Adaptive mode (``adaptive=True``): step doubling on every communication
+interval, one step of H against two of H/2 from the same saved state; the relative
+difference of all connected outputs is the error estimate; the step is accepted (the
+two half steps are kept) if it is below 1, and H is halved or doubled in powers of two
+of the base step between ``min_step`` and ``max_step``. Rollback and adaptive stepping
+need every slave to save its state and all slaves on one rate.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from .graph import Connection, ConnectionGraph, GraphError
+from .slave import Slave, SlaveError
+
+
+class MasterError(Exception):
+    """Bad master settings or wiring found before the run (user input)."""
+
+
+class RunError(Exception):
+    """A failure during the run (a slave raised or failed); records so far are kept."""
+
+    def __init__(self, message: str, time: float | None = None, slave: str | None = None):
+        super().__init__(message)
+        self.time = time
+        self.slave = slave
+
+
+def as_fraction(x: float | str | Fraction) -> Fraction:
+    """Exact decimal reading of a step size: 0.001 -> 1/1000 (not the binary float)."""
+    if isinstance(x, Fraction):
+        return x
+    if isinstance(x, str):
+        return Fraction(x.strip())
+    return Fraction(repr(float(x)))
+
+
+@dataclass
+class MasterOptions:
+    algorithm: str = "gauss-seidel"  # 'jacobi' | 'gauss-seidel'
+    step: float | Fraction = 1e-3  # default communication step [s]
+    start_time: float = 0.0
+    stop_time: float = 1.0
+    base_step: float | Fraction | None = None  # tick; default gcd of all steps
+    slave_steps: dict[str, float | Fraction] = field(default_factory=dict)
+    extrapolation: int = 0  # 0 or 1
+    algebraic_loops: str = "error"  # 'error' | 'iterate'
+    loop_tolerance: float = 1e-10
+    loop_max_iterations: int = 100
+    order: list[str] | None = None  # Gauss-Seidel tie-break order (scenario order)
+    rollback: bool = False
+    adaptive: bool = False
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    min_step: float | Fraction | None = None
+    max_step: float | Fraction | None = None
+    tolerance: float | None = None  # passed to each slave's setup_experiment
+
+
+@dataclass
+class RunStats:
+    steps: dict[str, int] = field(default_factory=dict)
+    rejected: int = 0
+    loop_iterations: int = 0
+    wall_time: float = 0.0
+    simulated_time: float = 0.0
+    status: str = "ok"
+    message: str = ""
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class _Link:
+    """One connection, compiled: source buffer slice -> destination buffer slice."""
+
+    __slots__ = ("conn", "src", "dst", "sy", "s0", "s1", "du", "dd", "d0", "d1", "hist")
+
+    def __init__(self, conn: Connection, slaves: Mapping[str, Slave], hist: _History):
+        self.conn = conn
+        self.src = conn.src
+        self.dst = conn.dst
+        src, dst = slaves[conn.src], slaves[conn.dst]
+        sp, dp = src.port(conn.src_port), dst.port(conn.dst_port)
+        self.s0, self.s1 = conn.src_slice or (0, sp.size)
+        self.d0, self.d1 = conn.dst_slice or (0, dp.size)
+        self.sy = src.y[conn.src_port]
+        self.du = dst.u[conn.dst_port]
+        self.dd = dst.du[conn.dst_port]
+        self.hist = hist
+
+
+class _History:
+    """The last samples (time, value) of one output, for inter-/extrapolation."""
+
+    __slots__ = ("buf", "times", "n", "arr")
+
+    def __init__(self, arr: np.ndarray, depth: int = 3):
+        self.arr = arr
+        self.buf = np.zeros((depth, arr.size))
+        self.times = np.full(depth, -np.inf)
+        self.n = 0
+
+    def push(self, t: float) -> None:
+        if self.n and self.times[0] == t:  # same time again (rollback / re-initialisation)
+            self.buf[0] = self.arr
+            return
+        self.buf[1:] = self.buf[:-1]
+        self.times[1:] = self.times[:-1]
+        self.buf[0] = self.arr
+        self.times[0] = t
+        self.n = min(self.n + 1, len(self.times))
+
+    def discard_after(self, t: float) -> None:
+        while self.n and self.times[0] > t:
+            self.buf[:-1] = self.buf[1:]
+            self.times[:-1] = self.times[1:]
+            self.times[-1] = -np.inf
+            self.n -= 1
+
+    def line(self, t_limit: float, order: int):
+        """(t_a, value, slope) of the model usable up to ``t_limit``."""
+        k = 0
+        while k < self.n - 1 and self.times[k] > t_limit + 1e-15 * max(1.0, abs(t_limit)):
+            k += 1
+        if order == 0 or k + 1 >= self.n:
+            return self.times[k], self.buf[k], None
+        t1, t0 = self.times[k], self.times[k + 1]
+        slope = (self.buf[k] - self.buf[k + 1]) / (t1 - t0)
+        return t1, self.buf[k], slope
+
+
+class Master:
+    """Steps a set of slaves with FMI co-simulation semantics (see the module docstring).
+
+    ``slaves`` maps names to slaves whose parameters are final (not yet initialised);
+    ``start_values`` maps slave name -> {input name: value}. ``recorder`` (optional) has
+    ``sample(slave_name, tick, t)`` and is called at the start and after every step of a
+    slave; ``progress(t, stats)`` is called about every ``progress_interval`` s of wall time.
+    """
+
+    def __init__(
+        self,
+        slaves: Mapping[str, Slave],
+        connections: Sequence[Connection],
+        options: MasterOptions | None = None,
+        start_values: Mapping[str, Mapping[str, object]] | None = None,
+    ):
+        self.slaves = dict(slaves)
+        self.options = opt = options or MasterOptions()
+        self.start_values = {k: dict(v) for k, v in (start_values or {}).items()}
+        if opt.algorithm not in ("jacobi", "gauss-seidel"):
+            raise MasterError(
+                f"master.algorithm: {opt.algorithm!r} is not one of 'jacobi', 'gauss-seidel'"
+            )
+        if opt.extrapolation not in (0, 1):
+            raise MasterError(f"master.extrapolation: must be 0 or 1, got {opt.extrapolation!r}")
+        if opt.algebraic_loops not in ("error", "iterate"):
+            raise MasterError(
+                f"master.algebraic_loops: {opt.algebraic_loops!r} is not 'error' or 'iterate'"
+            )
+        try:
+            self.graph = ConnectionGraph(self.slaves, connections)
+        except GraphError as e:
+            raise MasterError(str(e)) from None
+        self._setup_time()
+        self.stats = RunStats(steps={n: 0 for n in self.slaves})
+
+    # --------------------------------------------------------------------- setup
+    def _setup_time(self) -> None:
+        opt = self.options
+        default = as_fraction(opt.step)
+        if default <= 0:
+            raise MasterError(f"master.step must be > 0, got {opt.step}")
+        steps = {}
+        for n in self.slaves:
+            h = as_fraction(opt.slave_steps.get(n, default))
+            if h <= 0:
+                raise MasterError(f"slaves.{n}.step must be > 0, got {float(h)}")
+            steps[n] = h
+        for n in opt.slave_steps:
+            if n not in self.slaves:
+                raise MasterError(f"step given for unknown slave {n!r}")
+        if opt.base_step is not None:
+            tick = as_fraction(opt.base_step)
+        else:
+            tick = default
+            for h in steps.values():
+                tick = Fraction(math.gcd(tick.numerator, h.numerator),
+                                math.lcm(tick.denominator, h.denominator))
+        self.tick = tick
+        self.period = {}
+        for n, h in steps.items():
+            q = h / tick
+            if q.denominator != 1:
+                raise MasterError(
+                    f"the step of slave {n!r} ({float(h)} s) is not a multiple of the base "
+                    f"step {float(tick)} s"
+                )
+            self.period[n] = int(q)
+        span = as_fraction(opt.stop_time) - as_fraction(opt.start_time)
+        if span <= 0:
+            raise MasterError(
+                f"master.stop_time ({opt.stop_time}) must be after start_time ({opt.start_time})"
+            )
+        n_stop = span / tick
+        if n_stop.denominator != 1:
+            raise MasterError(
+                f"master.stop_time - start_time = {float(span)} s is not a multiple of the "
+                f"base step {float(tick)} s"
+            )
+        self.n_stop = int(n_stop)
+        self.t0 = as_fraction(opt.start_time)
+        single_rate = len(set(self.period.values())) == 1
+        if (opt.rollback or opt.adaptive) and not single_rate:
+            raise MasterError(
+                "master.rollback / master.adaptive need all slaves on one communication step; "
+                f"steps are {{{', '.join(f'{k}: {float(v)}' for k, v in steps.items())}}}"
+            )
+        if opt.rollback or opt.adaptive:
+            cannot = [n for n, s in self.slaves.items() if not s.can_get_set_state]
+            if cannot:
+                raise MasterError(
+                    "master.rollback / master.adaptive need slaves that can save their state; "
+                    f"these cannot: {cannot}"
+                )
+        self.single_rate = single_rate
+
+    def time(self, tick: int) -> float:
+        return float(self.t0 + tick * self.tick)
+
+    # --------------------------------------------------------------- initialise
+    def initialize(self) -> None:
+        opt = self.options
+        t0 = float(self.t0)
+        t1 = self.time(self.n_stop)
+        for name, s in self.slaves.items():
+            try:
+                s.setup_experiment(t0, t1, opt.tolerance)
+                s.enter_initialization_mode()
+                if name in self.start_values:
+                    s.set_start_values(self.start_values[name])
+            except SlaveError:
+                raise
+            except Exception as e:  # a broken slave: name it
+                raise SlaveError(f"slave {name!r} failed to initialise: {e}") from e
+
+        loops = self.graph.algebraic_loops()
+        if loops and opt.algebraic_loops == "error":
+            raise MasterError(
+                "algebraic loop (a cycle of direct-feedthrough dependencies): "
+                + "; ".join(ConnectionGraph.describe_loop(c) for c in loops)
+                + ". Break it with a slave that has no direct feedthrough, or set "
+                "master.algebraic_loops: iterate"
+            )
+        self.loop_slaves = {s for c in loops for s, _ in c}
+
+        self.history = {}
+        for c in self.graph.connections:
+            key = (c.src, c.src_port)
+            if key not in self.history:
+                self.history[key] = _History(self.slaves[c.src].y[c.src_port])
+        self.links = [
+            _Link(c, self.slaves, self.history[(c.src, c.src_port)])
+            for c in self.graph.connections
+        ]
+        self.links_into: dict[str, list[_Link]] = {n: [] for n in self.slaves}
+        for lk in self.links:
+            self.links_into[lk.dst].append(lk)
+        self.hist_of: dict[str, list[_History]] = {n: [] for n in self.slaves}
+        for (sname, _), h in self.history.items():
+            self.hist_of[sname].append(h)
+
+        order = self.graph.slave_order(opt.order or list(self.slaves))
+        self.order = order if opt.algorithm == "gauss-seidel" else list(self.slaves)
+        self.ft_order = self.graph.feedthrough_order()
+
+        # Initial inputs from the sources' start outputs; slaves leave initialisation in
+        # dependency order, so each sees the initial outputs of the slaves before it.
+        init_order = self.graph.slave_order(opt.order or list(self.slaves))
+        for name in init_order:
+            s = self.slaves[name]
+            self._gather_exact(name)
+            try:
+                s.exit_initialization_mode()
+            except SlaveError:
+                raise
+            except Exception as e:
+                raise SlaveError(f"slave {name!r} failed to initialise: {e}") from e
+        self._refresh_feedthrough(list(self.slaves), t0)
+        for h in self.history.values():
+            h.push(t0)
+        for name in self.slaves:
+            self._gather_exact(name)
+
+    def _gather_exact(self, name: str) -> None:
+        for lk in self.links_into[name]:
+            lk.du[lk.d0:lk.d1] = lk.sy[lk.s0:lk.s1]
+            lk.dd[lk.d0:lk.d1] = 0.0
+
+    def _refresh_feedthrough(self, due: Sequence[str], t: float) -> None:
+        """Recompute direct-feedthrough outputs of ``due`` slaves at time t."""
+        due_set = set(due)
+        ft = [n for n in self.ft_order if n in due_set]
+        if not ft:
+            return
+        loop = [n for n in ft if n in self.loop_slaves]
+        for n in ft:
+            if n in self.loop_slaves:
+                continue
+            self._gather_exact(n)
+            self.slaves[n].update_outputs(t)
+        if loop:
+            opt = self.options
+            for _ in range(opt.loop_max_iterations):
+                change = 0.0
+                for n in loop:
+                    self._gather_exact(n)
+                    s = self.slaves[n]
+                    before = [y.copy() for y in s.y.values()]
+                    s.update_outputs(t)
+                    for b, y in zip(before, s.y.values(), strict=True):
+                        if y.size:
+                            d = np.max(np.abs(y - b) / (1.0 + np.abs(y)))
+                            change = max(change, float(d))
+                self.stats.loop_iterations += 1
+                if change <= opt.loop_tolerance:
+                    break
+            else:
+                raise RunError(
+                    f"algebraic loop through {sorted(loop)} did not converge in "
+                    f"{opt.loop_max_iterations} iterations at t = {t} (last change {change:.3g})",
+                    time=t,
+                )
+            for n in ft:
+                self._gather_exact(n)
+        for n in ft:  # the samples at t of refreshed outputs are replaced
+            for hist in self.hist_of[n]:
+                hist.push(t)
+
+    # ---------------------------------------------------------------- stepping
+    def _gather(self, name: str, t: float, h: float) -> None:
+        """Inputs of ``name`` for its interval [t, t+h] from the sources' histories."""
+        opt = self.options
+        limit = t if opt.algorithm == "jacobi" else t + h
+        order = opt.extrapolation
+        interp = self.slaves[name].can_interpolate_inputs
+        for lk in self.links_into[name]:
+            ta, va, slope = lk.hist.line(limit, order)
+            seg = slice(lk.s0, lk.s1)
+            dst = slice(lk.d0, lk.d1)
+            if slope is None:
+                lk.du[dst] = va[seg]
+                lk.dd[dst] = 0.0
+            elif interp:
+                lk.du[dst] = va[seg] + (t - ta) * slope[seg]
+                lk.dd[dst] = slope[seg]
+            else:
+                lk.du[dst] = va[seg] + (t + 0.5 * h - ta) * slope[seg]
+                lk.dd[dst] = 0.0
+
+    def _step_slave(self, name: str, t: float, h: float) -> bool:
+        s = self.slaves[name]
+        try:
+            ok = s.do_step(t, h)
+        except SlaveError as e:
+            raise RunError(f"slave {name!r} failed at t = {t:g} s: {e}", time=t, slave=name) from e
+        except Exception as e:
+            raise RunError(
+                f"slave {name!r} failed at t = {t:g} s: {type(e).__name__}: {e}",
+                time=t, slave=name,
+            ) from e
+        return ok
+
+    def _interval(self, names: Sequence[str], tick: int, nt: dict[str, int]) -> bool:
+        """One communication interval of the ``names`` slaves from ``tick``; returns
+        False if a slave rejected its step (nothing is undone here)."""
+        t = self.time(tick)
+        jacobi = self.options.algorithm == "jacobi"
+        if jacobi:
+            for n in names:
+                self._gather(n, t, self.time(tick + nt[n]) - t)
+        ok = True
+        for n in names:
+            h = self.time(tick + nt[n]) - t
+            if not jacobi:
+                self._gather(n, t, h)
+            if not self._step_slave(n, t, h):
+                ok = False
+                if jacobi:
+                    continue
+                return False
+            if not jacobi:
+                for hist in self.hist_of[n]:
+                    hist.push(t + h)
+        if jacobi and ok:
+            for n in names:
+                for hist in self.hist_of[n]:
+                    hist.push(self.time(tick + nt[n]))
+        return ok
+
+    def _save(self):
+        return {n: s.get_state() for n, s in self.slaves.items()}
+
+    def _restore(self, saved, t: float) -> None:
+        for n, st in saved.items():
+            self.slaves[n].set_state(st)
+        for h in self.history.values():
+            h.discard_after(t)
+
+    def _monitored(self) -> np.ndarray:
+        parts = [h.arr for h in self.history.values()]
+        parts += [y for s in self.slaves.values() for y in s.y.values()] if not parts else []
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def run(
+        self,
+        recorder=None,
+        progress: Callable[[float, RunStats], None] | None = None,
+        progress_interval: float = 0.25,
+        until: float | None = None,
+    ) -> RunStats:
+        """Initialise (if needed) and run to the stop time. Raises RunError on failure."""
+        opt = self.options
+        stats = self.stats
+        wall0 = _time.perf_counter()
+        if not hasattr(self, "links"):
+            self.initialize()
+        n_stop = self.n_stop
+        if until is not None:
+            n_until = (as_fraction(until) - self.t0) / self.tick
+            n_stop = min(n_stop, math.floor(n_until))
+        if recorder is not None:
+            for n in self.slaves:
+                recorder.sample(n, 0, self.time(0))
+        next_due = {n: 0 for n in self.slaves}
+        tick = 0
+        last_report = wall0
+        rank = {n: i for i, n in enumerate(self.order)}
+        h_adapt = self.period[next(iter(self.slaves))] if self.slaves else 1
+        h_min = max(1, int(as_fraction(opt.min_step) / self.tick)) if opt.min_step else 1
+        h_max = int(as_fraction(opt.max_step) / self.tick) if opt.max_step else 1 << 62
+        try:
+            while tick < n_stop:
+                due = [n for n in self.order if next_due[n] == tick]
+                if not self.single_rate:
+                    due.sort(key=rank.__getitem__)
+                if opt.adaptive:
+                    nticks = self._adaptive_interval(tick, min(h_adapt, n_stop - tick), h_min)
+                    h_adapt = nticks[1]
+                    step_ticks = nticks[0]
+                    nt = {n: step_ticks for n in due}
+                    h_adapt = max(h_min, min(h_max, h_adapt))
+                else:
+                    nt = {n: min(self.period[n], n_stop - tick) for n in due}
+                    if opt.rollback:
+                        self._interval_with_rollback(due, tick, nt)
+                    else:
+                        self._refresh_feedthrough(due, self.time(tick)) if self.ft_order else None
+                        if not self._interval(due, tick, nt):
+                            bad = [n for n in due]
+                            raise RunError(
+                                f"a slave rejected the step at t = {self.time(tick):g} s "
+                                f"(one of {bad}); enable master.rollback to retry with "
+                                "smaller steps",
+                                time=self.time(tick),
+                            )
+                for n in due:
+                    next_due[n] = tick + nt[n]
+                    stats.steps[n] += 1
+                    if recorder is not None:
+                        recorder.sample(n, next_due[n], self.time(next_due[n]))
+                tick = min(next_due.values())
+                if progress is not None:
+                    now = _time.perf_counter()
+                    if now - last_report >= progress_interval:
+                        last_report = now
+                        stats.simulated_time = self.time(tick) - float(self.t0)
+                        stats.wall_time = now - wall0
+                        progress(self.time(tick), stats)
+        except RunError as e:
+            stats.status = "failed"
+            stats.message = str(e)
+            raise
+        finally:
+            stats.wall_time = _time.perf_counter() - wall0
+            stats.simulated_time = self.time(tick) - float(self.t0)
+        if progress is not None:
+            progress(self.time(tick), stats)
+        return stats
+
+    def _interval_with_rollback(self, due, tick, nt) -> None:
+        saved = self._save()
+        t = self.time(tick)
+        self._refresh_feedthrough(due, t)
+        if self._interval(due, tick, nt):
+            return
+        self.stats.rejected += 1
+        self._restore(saved, t)
+        n = max(nt.values())
+        if n <= 1:
+            raise RunError(
+                f"step rejected at t = {t:g} s with the smallest step (one base step of "
+                f"{float(self.tick)} s); cannot reduce further", time=t,
+            )
+        first = n // 2
+        self._interval_with_rollback(due, tick, {k: first for k in due})
+        self._interval_with_rollback(due, tick + first, {k: n - first for k in due})
+
+    def _adaptive_interval(self, tick: int, n: int, n_min: int) -> tuple[int, int]:
+        """Step doubling from ``tick`` with a trial of ``n`` ticks. Returns (ticks taken,
+        suggested next trial)."""
+        due = list(self.order)
+        while True:
+            t = self.time(tick)
+            saved = self._save()
+            if n < 2:
+                # One base step cannot be halved: take it without an estimate.
+                self._refresh_feedthrough(due, t)
+                if not self._interval(due, tick, {k: n for k in due}):
+                    raise RunError(f"step rejected at the smallest step at t = {t:g} s", time=t)
+                return n, max(n_min, 2)
+            self._refresh_feedthrough(due, t)
+            ok_full = self._interval(due, tick, {k: n for k in due})
+            y_full = self._monitored().copy() if ok_full else None
+            self._restore(saved, t)
+            half = n // 2
+            self._refresh_feedthrough(due, t)
+            ok = self._interval(due, tick, {k: half for k in due})
+            if ok:
+                self._refresh_feedthrough(due, self.time(tick + half))
+                ok = self._interval(due, tick + half, {k: n - half for k in due})
+            if ok and ok_full:
+                y_half = self._monitored()
+                scale = self.options.atol + self.options.rtol * np.abs(y_half)
+                err = float(np.max(np.abs(y_half - y_full) / scale)) if y_half.size else 0.0
+                if err <= 1.0 or half < n_min:
+                    nxt = n * 2 if err < 1.0 / 32 else n
+                    return n, nxt
+            self.stats.rejected += 1
+            self._restore(saved, t)
+            if half < n_min:
+                raise RunError(
+                    f"adaptive step reached the minimum step at t = {t:g} s without meeting the "
+                    "tolerance", time=t,
+                )
+            n = half
+
+    def terminate(self) -> None:
+        for s in self.slaves.values():
+            try:
+                s.terminate()
+            except Exception:  # noqa: BLE001 - terminating after a failure must not mask it
+                pass
+        for s in self.slaves.values():
+            try:
+                s.free()
+            except Exception:  # noqa: BLE001
+                pass

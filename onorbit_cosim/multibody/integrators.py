@@ -1,0 +1,167 @@
+"""Time integration of free-floating skeletons on DART's forward dynamics.
+
+State of one skeleton (dart_model.py conventions): the base rotation ``R_b`` (SO(3)), the
+base origin ``p`` and the joints ``q``; velocities ``v = [omega; pdot; qdot]`` in world
+axes. The equations of motion are
+
+    Rdot_b = [omega]x R_b,   pdot = pdot,   qdot = qdot,
+    M(x) vdot + c(x, v) = tau,                        (paper eq. 7, no gravity)
+
+with ``tau`` the generalised force (joint torques plus ``sum_k J_k^T w_k`` of the link
+wrenches, held over a step).
+
+Two integrators:
+
+- :class:`RK4Lie` (default): classical 4th-order Runge-Kutta in the Munthe-Kaas form
+  (RKMK4). Over one step the base rotation is written ``R_b = exp([theta]x) R_b(t)``
+  with local coordinates ``theta`` (``theta(t) = 0``), which obey
+  ``thetadot = dexp_theta^-1 omega`` (left trivialisation,
+  ``dexp^-1 w = w - 1/2 theta x w + (1 - (t/2) cot(t/2)) / t^2 theta x (theta x w)``,
+  ``t = |theta|``). RK4 is applied to ``(theta, p, q, v)``, which lie in a vector space,
+  and the result is mapped back through the exponential; so the rotation stays on SO(3)
+  to machine precision and the method is 4th order. The exponential and logarithm are
+  taken on quaternions (``_retract``); DART evaluates each stage's accelerations
+  (``computeForwardDynamics``, articulated-body algorithm).
+- :class:`DartEuler`: DART's built-in ``World.step`` (semi-implicit Euler:
+  ``v+ = v + h vdot(x, v)``, then ``x+ = x (+) h v+``), first order; it is what DART offers
+  and what contacts need.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``dexp_theta^-1 w`` on so(3) (left trivialisation), for ``thetadot`` of
+    ``R = exp([theta]x) R0`` given the world-axes angular velocity ``w``."""
+    # scalar arithmetic: np.cross costs ~10 us per call on 3-vectors
+    a0, a1, a2 = float(theta[0]), float(theta[1]), float(theta[2])
+    w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
+    t2 = a0 * a0 + a1 * a1 + a2 * a2
+    if t2 < 1e-8:
+        # series of (1 - (t/2) cot(t/2)) / t^2 = 1/12 + t^2/720 + ...
+        c = 1.0 / 12.0 + t2 / 720.0
+    else:
+        t = math.sqrt(t2)
+        c = (1.0 - 0.5 * t / math.tan(0.5 * t)) / t2
+    b0, b1, b2 = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0  # theta x w
+    d0, d1, d2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0  # theta x (theta x w)
+    return np.array([w0 - 0.5 * b0 + c * d0, w1 - 0.5 * b1 + c * d1, w2 - 0.5 * b2 + c * d2])
+
+
+def quat_from_rotvec(th) -> tuple[float, float, float, float]:
+    """exp of a rotation vector as a unit quaternion ``(x, y, z, w)`` (first 3 entries of
+    ``th`` are used)."""
+    a0, a1, a2 = float(th[0]), float(th[1]), float(th[2])
+    t = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    k = 0.5 - t * t / 48.0 if t < 1e-6 else math.sin(0.5 * t) / t
+    return (k * a0, k * a1, k * a2, math.cos(0.5 * t))
+
+
+def quat_mul(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product ``a b`` of ``(x, y, z, w)`` quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def rotvec_from_quat(q) -> np.ndarray:
+    """log of a unit quaternion ``(x, y, z, w)`` as the rotation vector with angle in
+    [0, pi] (atan2 form: accurate at every angle)."""
+    x, y, z, w = q
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-300:
+        return np.zeros(3)
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
+
+
+class RK4Lie:
+    """RKMK4 on DART's forward dynamics for one skeleton (see the module docstring).
+
+    ``step(skel, h, tau)`` advances the skeleton's positions and velocities by ``h`` with
+    the generalised force ``tau`` (DART coordinates, length 6 + n) held constant.
+    """
+
+    name = "rk4"
+    order = 4
+
+    def __init__(self):
+        self._d = None
+
+    @staticmethod
+    def _retract(x0, quat0, delta):
+        """``x0 (+) delta``: ``R = exp([theta]x) R0``, ``p0 + dp``, ``q0 + dq``.
+
+        Computed with quaternions and an atan2-based logarithm rather than DART's
+        ``integratePositions``, whose rotation-matrix logarithm (an arccos of the trace)
+        loses about 8 digits near |theta| = pi; that round-off, not truncation, dominated
+        the momentum drift of long runs at small steps."""
+        x = x0 + delta
+        x[0:3] = rotvec_from_quat(quat_mul(quat_from_rotvec(delta), quat0))
+        return x
+
+    def _stage(self, skel, x0, quat0, delta, v):
+        skel.setPositions(self._retract(x0, quat0, delta))
+        skel.setVelocities(v)
+        skel.computeForwardDynamics()
+        return skel.getAccelerations()
+
+    @staticmethod
+    def _rate(delta, v):
+        d = v.copy()
+        d[0:3] = dexp_inv_so3(delta, v)
+        return d
+
+    def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
+        x0 = skel.getPositions()
+        v0 = skel.getVelocities()
+        if tau is not None:
+            skel.setForces(tau)
+        quat0 = quat_from_rotvec(x0)
+        skel.setVelocities(v0)
+        skel.computeForwardDynamics()
+        a1 = skel.getAccelerations()
+        d1 = v0
+        v2 = v0 + 0.5 * h * a1
+        e2 = 0.5 * h * d1
+        a2 = self._stage(skel, x0, quat0, e2, v2)
+        d2 = self._rate(e2, v2)
+        v3 = v0 + 0.5 * h * a2
+        e3 = 0.5 * h * d2
+        a3 = self._stage(skel, x0, quat0, e3, v3)
+        d3 = self._rate(e3, v3)
+        v4 = v0 + h * a3
+        e4 = h * d3
+        a4 = self._stage(skel, x0, quat0, e4, v4)
+        d4 = self._rate(e4, v4)
+        delta = (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        v_new = v0 + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        skel.setPositions(self._retract(x0, quat0, delta))
+        skel.setVelocities(v_new)
+
+
+class DartEuler:
+    """DART's built-in semi-implicit Euler (``World.step``), first order."""
+
+    name = "dart"
+    order = 1
+
+    def step_world(self, world, skeletons, h: float, taus) -> None:
+        if world.getTimeStep() != h:
+            world.setTimeStep(h)
+        for skel, tau in zip(skeletons, taus, strict=True):
+            if tau is not None:
+                skel.setForces(tau)
+        world.step()
+
+
+INTEGRATORS = {"rk4": RK4Lie, "dart": DartEuler}

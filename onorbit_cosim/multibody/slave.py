@@ -1,0 +1,573 @@
+"""Multibody slaves: the free-floating DART robot (``dart_multibody``) and a joint-space
+trajectory table (``joint_trajectory``).
+
+Frames (architecture.md): the world frame F_g has its origin on the reference orbit point
+and axes parallel to ECI; it does not rotate, so the only apparent force in it is the
+differential gravity, which arrives as link wrenches from the perturbation slave. World
+gravity is zero. Quaternions are Hamilton ``[x, y, z, w]``, body -> F_g.
+"""
+
+from __future__ import annotations
+
+import math
+
+import dartpy as dart
+import numpy as np
+
+from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.multibody.dart_model import DartWorld
+from onorbit_cosim.multibody.integrators import DartEuler, RK4Lie, quat_from_rotvec, quat_mul
+from onorbit_cosim.multibody.urdf import ModelError, load_urdf, resolve_model_path
+
+# ----------------------------------------------------------------- small rotation helpers
+# (scalar arithmetic: scipy.spatial.transform costs tens of microseconds per call)
+
+
+def quat_from_matrix(R) -> tuple[float, float, float, float]:
+    """Rotation matrix -> unit quaternion ``(x, y, z, w)``, ``w >= 0`` (Shepperd)."""
+    m00, m01, m02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
+    m10, m11, m12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
+    m20, m21, m22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    if q[3] < 0.0:
+        q = (-q[0], -q[1], -q[2], -q[3])
+    return q
+
+
+def quat_rotate(q, v) -> tuple[float, float, float]:
+    """``R(q) v`` for a unit quaternion ``(x, y, z, w)``."""
+    x, y, z, w = q
+    vx, vy, vz = v
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
+            vz + w * tz + x * ty - y * tx)
+
+
+def rotvec_from_quat(q) -> np.ndarray:
+    """Rotation vector of a (not necessarily unit) quaternion [x, y, z, w] given by a user."""
+    x, y, z, w = (float(v) for v in q)
+    nrm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / nrm, y / nrm, z / nrm, w / nrm
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    ang = 2.0 * math.atan2(s, w)
+    return np.array([x, y, z]) * (ang / s)
+
+
+# --------------------------------------------------------------------------- DART slave
+
+_INITIAL_PARAMS = (
+    ("base_position0", 3, "m", "initial base link frame origin, F_g"),
+    ("base_quaternion0", 4, "1", "initial base attitude [x, y, z, w], base -> F_g"),
+    ("base_velocity0", 3, "m/s", "initial velocity of the base link frame origin, F_g"),
+    ("base_omega0", 3, "rad/s", "initial base angular velocity, F_g axes"),
+)
+
+
+class _Body:
+    """One skeleton of the world with its port-name prefix ('' or 'target_')."""
+
+    def __init__(self, tree, skel, bodies, prefix):
+        self.tree, self.skel, self.bodies, self.prefix = tree, skel, bodies, prefix
+        self.n = tree.n_dof
+        self.L = tree.n_links
+        self.ndof = 6 + self.n
+        self.local_com = [np.asarray(lk.inertial.com, dtype=float) for lk in tree.links]
+        self.frame_names = sorted(tree.frames)
+        self.force = np.zeros(self.ndof)
+        self.wrench = np.zeros((self.L, 6))  # [torque; force] per link, F_g
+        # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
+        # whether they belong to the skeleton's current configuration
+        self.J = np.zeros((6 * self.L, self.ndof))
+        self.J_valid = False
+        # link attitudes by a quaternion chain (cheaper from Python than one
+        # getWorldTransform per link): q_k = q_parent (x) q_origin (x) q_joint(q)
+        self.parent = [lk.parent for lk in tree.links]
+        self.q_origin = [quat_from_matrix(lk.joint.origin) if lk.joint else None
+                         for lk in tree.links]
+        self.rot_axis = [tuple(float(a) for a in lk.joint.axis)
+                         if lk.joint is not None and lk.joint.type in ("revolute", "continuous")
+                         else None for lk in tree.links]
+        self.q_col = [6 + lk.joint.q_index if lk.joint is not None and lk.joint.is_moving
+                      else -1 for lk in tree.links]
+        # named frames: link index, quaternion of the frame in the link, and the frame
+        # origin relative to the link CoM (link axes)
+        self.frame_data = [
+            (name, fr.link, quat_from_matrix(fr.transform),
+             tuple(float(c) for c in fr.transform[:3, 3] - self.local_com[fr.link]))
+            for name, fr in sorted(tree.frames.items())]
+
+    def link_quaternions(self, x) -> list:
+        """Unit quaternions ``(x, y, z, w)`` link -> F_g of every link, in link order."""
+        xl = x.tolist()
+        out = [quat_from_rotvec(xl[0:3])]
+        for k in range(1, self.L):
+            qk = quat_mul(out[self.parent[k]], self.q_origin[k])
+            a = self.rot_axis[k]
+            if a is not None:
+                h = 0.5 * xl[self.q_col[k]]
+                sh = math.sin(h)
+                qk = quat_mul(qk, (a[0] * sh, a[1] * sh, a[2] * sh, math.cos(h)))
+            out.append(qk)
+        return out
+
+    def update_jacobians(self):
+        skel, J = self.skel, self.J
+        for k, body in enumerate(self.bodies):
+            J[6 * k:6 * k + 6] = skel.getWorldJacobian(body, self.local_com[k])
+        self.J_valid = True
+
+
+class DartSlave(Slave):
+    """Free-floating multibody robot(s) on DART: URDF model, free base, no gravity.
+
+    One robot (``model``) and optionally a second free body (``target_model``, e.g. the
+    ISS with its handrail) in the same DART world; contacts are off unless ``contacts`` is
+    true (then only the ``dart`` integrator is allowed). Per-link ports are in the model's
+    link order (``KinematicTree.links``: parent before child, root first; L links, n joint
+    coordinates). The target's ports carry the prefix ``target_`` (same meaning, its own
+    L and n; ports of size 0 are omitted).
+
+    Equations: ``M(x) vdot + c(x, v) = [F_b; tau] + sum_k J_k^T w_k`` (paper eq. 7 without
+    gravity; F_g is non-rotating so there are no frame terms, errata (4)-(6)). The link
+    wrenches ``w_k = [torque about the CoM; force at the CoM]`` (F_g) and the base wrench
+    become one generalised-force vector per internal sub-step, with the CoM Jacobians
+    ``J_k`` of the sub-step's start configuration, held over the sub-step (zero-order hold
+    of ``J^T w``: the free-joint translation rows of ``J_k`` are the identity, so the
+    linear momentum still gains exactly ``h sum_k f_k``).
+    Integrator ``rk4`` (default): RKMK4 on SE(3) x R^n (integrators.py), 4th order;
+    ``dart``: DART's ``World.step`` (semi-implicit Euler, first order). A communication
+    step ``h`` is split into ``ceil(h / internal_step)`` equal sub-steps; the inputs are
+    sampled at each sub-step's midpoint, ``u + tau du`` when the master supplies the input
+    derivatives ``du`` (FMI canInterpolateInputs), else held at ``u``.
+
+    Joint actuation ``torque`` (default): input ``joint_torque``. ``acceleration``: the
+    joints follow the input ``joint_acceleration`` exactly (DART hybrid dynamics,
+    actuator type ACCELERATION); ``joint_torque`` is then ignored and the base moves by
+    the reaction, ``vdot_b = -M_bb^-1 (M_bm qddot + c_b - F_b)``.
+
+    ==========================  =========  ====  ========  =========================================
+    port                        direction  size  unit      meaning (frame)
+    ==========================  =========  ====  ========  =========================================
+    link_force                  input      3L    N         force at each link CoM (F_g)
+    link_torque                 input      3L    N m       torque about each link CoM (F_g)
+    joint_torque                input      n     N m       joint torques (N for prismatic joints)
+    joint_acceleration          input      n     rad/s^2   prescribed qddot (``acceleration`` mode)
+    base_force                  input      3     N         thruster force at the base CoM (F_g)
+    base_torque                 input      3     N m       thruster torque on the base (F_g)
+    link_com_position           output     3L    m         CoM of each link (F_g)
+    link_quaternion             output     4L    1         attitude [x,y,z,w] link -> F_g
+    link_com_velocity           output     3L    m/s       CoM velocity of each link (F_g)
+    link_omega                  output     3L    rad/s     angular velocity of each link (F_g)
+    base_position               output     3     m         base link frame origin (F_g)
+    base_quaternion             output     4     1         base attitude [x,y,z,w] base -> F_g
+    base_velocity               output     3     m/s       velocity of the base frame origin (F_g)
+    base_omega                  output     3     rad/s     base angular velocity (F_g)
+    q                           output     n     rad       joint coordinates (q_index order)
+    qd                          output     n     rad/s     joint velocities
+    linear_momentum             output     3     kg m/s    system linear momentum (F_g)
+    angular_momentum            output     3     kg m^2/s  about the system CoM (F_g)
+    com_position                output     3     m         system centre of mass (F_g)
+    kinetic_energy              output     1     J         system kinetic energy
+    frame_pose_<name>           output     7     m, 1      named frame: position (F_g) then
+                                                           quaternion [x,y,z,w] frame -> F_g
+    ==========================  =========  ====  ========  =========================================
+
+    Named frames are the model's massless fixed leaf links (urdf.py): e.g. ETS-VII
+    ``end_effector``; humanoid ``left_grasp``, ``right_grasp``, ``head_camera`` (OpenCV
+    optical frame: z forward, x right, y down); ISS ``marker``, ``grasp``.
+    """
+
+    type_name = "dart_multibody"
+    can_get_set_state = True
+    can_interpolate_inputs = True  # uses du (first-order input extrapolation) if given
+    parameters = (
+        Param("model", "", "", "URDF file; a relative path is also looked up in models/ "
+              "('ets7' -> models/ets7/ets7.urdf)", kind="string"),
+        Param("integrator", "rk4", "", "rk4 (RKMK4 on SE(3), default) | dart (World.step)",
+              kind="string", choices=("rk4", "dart")),
+        Param("internal_step", 1e-3, "s", "maximum internal step; communication steps are "
+              "sub-stepped", kind="real"),
+        Param("joint_actuation", "torque", "", "torque | acceleration (joints follow "
+              "joint_acceleration)", kind="string", choices=("torque", "acceleration")),
+        *(Param(nm, [0.0, 0.0, 0.0, 1.0] if size == 4 else [0.0, 0.0, 0.0], unit, desc,
+                kind="array", size=size) for nm, size, unit, desc in _INITIAL_PARAMS),
+        Param("q0", [], "rad", "initial joint coordinates (n numbers; empty = zeros)",
+              kind="array"),
+        Param("qd0", [], "rad/s", "initial joint velocities (n numbers; empty = zeros)",
+              kind="array"),
+        Param("zero_momentum", False, "", "choose the base twist so that the system's linear "
+              "and angular momentum are zero (overrides base_velocity0, base_omega0)",
+              kind="boolean"),
+        Param("target_model", "", "", "optional second free body (URDF), ports prefixed "
+              "target_", kind="string"),
+        *(Param("target_" + nm, [0.0, 0.0, 0.0, 1.0] if size == 4 else [0.0, 0.0, 0.0],
+                unit, "target: " + desc, kind="array", size=size)
+          for nm, size, unit, desc in _INITIAL_PARAMS),
+        Param("target_q0", [], "rad", "target joint coordinates (empty = zeros)",
+              kind="array"),
+        Param("contacts", False, "", "contacts between the bodies, collision shapes = the "
+              "URDF visual primitives (dart integrator only)", kind="boolean"),
+    )
+
+    # ------------------------------------------------------------------ model loading
+    def _trees(self):
+        if getattr(self, "_tree_cache", None) is not None:
+            return self._tree_cache
+        if not self.p["model"]:
+            raise SlaveError(f"slave {self.name!r}: parameter 'model' (URDF file) is required")
+        trees = []
+        for key in ("model", "target_model"):
+            if not self.p[key]:
+                continue
+            try:
+                trees.append(load_urdf(resolve_model_path(self.p[key])))
+            except ModelError as e:
+                raise SlaveError(f"slave {self.name!r}, parameter {key!r}: {e}") from None
+        self._tree_cache = trees
+        return trees
+
+    def set_parameters(self, values):
+        super().set_parameters(values)
+        self._tree_cache = None
+
+    def ports(self) -> list[Port]:
+        out: list[Port] = []
+        for i, tree in enumerate(self._trees()):
+            pre = "" if i == 0 else "target_"
+            L, n = tree.n_links, tree.n_dof
+            who = "" if i == 0 else "target "
+
+            def P(name, causality, size, unit, desc, frame="F_g", _pre=pre, _who=who):
+                if size > 0:
+                    out.append(Port(_pre + name, causality, size, unit, _who + desc,
+                                    frame=frame))
+
+            P("link_force", "input", 3 * L, "N", "force at each link CoM, link order, "
+              "3 per link")
+            P("link_torque", "input", 3 * L, "N m", "torque about each link CoM, link order")
+            P("joint_torque", "input", n, "N m", "joint torques (q order)", frame="joint")
+            if i == 0 and self.p["joint_actuation"] == "acceleration":
+                P("joint_acceleration", "input", n, "rad/s^2",
+                  "prescribed joint accelerations (q order)", frame="joint")
+            P("base_force", "input", 3, "N", "force at the base CoM (thrusters)")
+            P("base_torque", "input", 3, "N m", "torque on the base (thrusters)")
+            P("link_com_position", "output", 3 * L, "m", "CoM of each link, link order")
+            P("link_quaternion", "output", 4 * L, "1", "attitude [x,y,z,w] link -> F_g, "
+              "link order")
+            P("link_com_velocity", "output", 3 * L, "m/s", "CoM velocity of each link")
+            P("link_omega", "output", 3 * L, "rad/s", "angular velocity of each link")
+            P("base_position", "output", 3, "m", "base link frame origin")
+            P("base_quaternion", "output", 4, "1", "base attitude [x,y,z,w] base -> F_g")
+            P("base_velocity", "output", 3, "m/s", "velocity of the base link frame origin")
+            P("base_omega", "output", 3, "rad/s", "base angular velocity")
+            P("q", "output", n, "rad", "joint coordinates (q order)", frame="joint")
+            P("qd", "output", n, "rad/s", "joint velocities (q order)", frame="joint")
+            P("linear_momentum", "output", 3, "kg m/s", "system linear momentum")
+            P("angular_momentum", "output", 3, "kg m^2/s", "system angular momentum about "
+              "the system CoM")
+            P("com_position", "output", 3, "m", "system centre of mass")
+            P("kinetic_energy", "output", 1, "J", "system kinetic energy", frame="")
+            for fname in sorted(tree.frames):
+                P(f"frame_pose_{fname}", "output", 7, "m, 1",
+                  f"pose of frame {fname!r}: position, then quaternion [x,y,z,w] frame -> F_g")
+        return out
+
+    # ------------------------------------------------------------------- life-cycle
+    def initialize(self, t0: float) -> None:
+        p = self.p
+        if not p["internal_step"] > 0.0:
+            raise SlaveError(f"slave {self.name!r}: parameter 'internal_step' must be > 0 s, "
+                             f"got {p['internal_step']}")
+        if p["contacts"] and p["integrator"] != "dart":
+            raise SlaveError(f"slave {self.name!r}: contacts=true needs integrator 'dart' "
+                             f"(the rk4 integrator has no contact solver)")
+        trees = self._trees()
+        self._dw = DartWorld(trees, contacts=p["contacts"], time_step=p["internal_step"])
+        self._bodies = [
+            _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
+            for i, tree in enumerate(trees)]
+        for i, b in enumerate(self._bodies):
+            pre = "" if i == 0 else "target_"
+            qkey = "q0" if i == 0 else "target_q0"
+            q0 = self._vector(qkey, b.n)
+            qd0 = self._vector("qd0", b.n) if i == 0 else np.zeros(b.n)
+            quat = np.asarray(p[pre + "base_quaternion0"], dtype=float)
+            if not np.linalg.norm(quat) > 0.0:
+                raise SlaveError(f"slave {self.name!r}: parameter {pre + 'base_quaternion0'!r}"
+                                 " must be a non-zero quaternion [x, y, z, w]")
+            x = np.concatenate([rotvec_from_quat(quat), p[pre + "base_position0"], q0])
+            v = np.concatenate([p[pre + "base_omega0"], p[pre + "base_velocity0"], qd0])
+            b.skel.setPositions(x)
+            b.skel.setVelocities(v)
+            if i == 0 and p["zero_momentum"]:
+                M = b.skel.getMassMatrix()
+                v[:6] = -np.linalg.solve(M[:6, :6], M[:6, 6:] @ qd0) if b.n else 0.0
+                b.skel.setVelocities(v)
+        self._accel_mode = p["joint_actuation"] == "acceleration"
+        if self._accel_mode:
+            b = self._bodies[0]
+            for j in b.skel.getJoints()[1:]:
+                if j.getNumDofs() > 0:
+                    j.setActuatorType(dart.dynamics.ActuatorType.ACCELERATION)
+        self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
+        self._write_outputs()
+
+    def _vector(self, key: str, n: int) -> np.ndarray:
+        a = np.asarray(self.p[key], dtype=float).reshape(-1)
+        if a.size == 0:
+            return np.zeros(n)
+        if a.size != n:
+            raise SlaveError(f"slave {self.name!r}: parameter {key!r} needs {n} numbers (one "
+                             f"per joint of the model), got {a.size}")
+        return a
+
+    # ----------------------------------------------------------------------- stepping
+    def _inputs_at(self, tau: float) -> dict:
+        """Inputs at ``tau`` seconds after the communication point: ``u + tau du`` when the
+        master supplies input derivatives (FMI canInterpolateInputs), else ``u``."""
+        if not self._interp:
+            return self.u
+        return {k: v + tau * self.du[k] for k, v in self.u.items()}
+
+    def _generalised_force(self, b: _Body, u: dict) -> np.ndarray:
+        """``[F_b; tau] + sum_k J_k^T [n_k; f_k]`` in DART coordinates (6 + n), with the
+        stacked CoM Jacobians of the current configuration (one matrix product)."""
+        pre = b.prefix
+        F = b.force
+        w = b.wrench
+        w[:, 0:3] = u[pre + "link_torque"].reshape(b.L, 3)
+        w[:, 3:6] = u[pre + "link_force"].reshape(b.L, 3)
+        w[0, 0:3] += u[pre + "base_torque"]
+        w[0, 3:6] += u[pre + "base_force"]
+        if w.any():
+            if not b.J_valid:
+                b.update_jacobians()
+            np.dot(w.reshape(-1), b.J, out=F)
+        else:
+            F[:] = 0.0
+        if b.n and not (self._accel_mode and pre == ""):
+            F[6:] += u[pre + "joint_torque"]
+        return F
+
+    def step(self, t: float, h: float):
+        if h <= 0.0:
+            return True
+        nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
+        dt = h / nsub
+        self._interp = any(d.any() for d in self.du.values())
+        rk4 = isinstance(self._integrator, RK4Lie)
+        for i in range(nsub):
+            # inputs sampled at the sub-step midpoint (u itself unless du is given)
+            u = self._inputs_at((i + 0.5) * dt)
+            if self._accel_mode:
+                self._set_joint_accelerations(self._bodies[0].skel, u["joint_acceleration"])
+            if rk4:
+                for b in self._bodies:
+                    self._integrator.step(b.skel, dt, self._generalised_force(b, u))
+                    b.J_valid = False
+            else:
+                taus = [self._generalised_force(b, u).copy() for b in self._bodies]
+                self._integrator.step_world(self._dw.world, [b.skel for b in self._bodies],
+                                            dt, taus)
+                for b in self._bodies:
+                    b.J_valid = False
+        for b in self._bodies:
+            if not np.all(np.isfinite(b.skel.getVelocities())):
+                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                 f"non-finite at t = {t + h} s (inputs too large for "
+                                 f"internal_step = {self.p['internal_step']} s?)")
+        self._write_outputs()
+        return True
+
+    @staticmethod
+    def _set_joint_accelerations(skel, qdd):
+        # per dof: setCommands on the whole skeleton would also overwrite the free joint's
+        # force (its actuator type is FORCE, a command is a force there)
+        for i, a in enumerate(qdd):
+            skel.setCommand(6 + i, float(a))
+
+    # ------------------------------------------------------------------------ outputs
+    def _write_outputs(self) -> None:
+        for b in self._bodies:
+            pre = b.prefix
+            y = self.y
+            skel = b.skel
+            x = skel.getPositions()
+            v = skel.getVelocities()
+            cp = y[pre + "link_com_position"].reshape(b.L, 3)
+            lq = y[pre + "link_quaternion"].reshape(b.L, 4)
+            # link velocities from the stacked CoM Jacobians, which the next step reuses
+            # for the generalised force of the link wrenches (same configuration)
+            if not b.J_valid:
+                b.update_jacobians()
+            tw = (b.J @ v).reshape(b.L, 6)
+            y[pre + "link_omega"].reshape(b.L, 3)[:] = tw[:, 0:3]
+            y[pre + "link_com_velocity"].reshape(b.L, 3)[:] = tw[:, 3:6]
+            for k, body in enumerate(b.bodies):
+                cp[k] = body.getCOM()
+            quats = b.link_quaternions(x)
+            lq[:] = quats
+            lq *= np.where(lq[:, 3:4] < 0.0, -1.0, 1.0)  # w >= 0
+            y[pre + "base_position"][:] = x[3:6]
+            bq = quat_from_rotvec(x[0:3])
+            y[pre + "base_quaternion"][:] = bq if bq[3] >= 0.0 else [-c for c in bq]
+            y[pre + "base_velocity"][:] = v[3:6]
+            y[pre + "base_omega"][:] = v[0:3]
+            if b.n:
+                y[pre + "q"][:] = x[6:]
+                y[pre + "qd"][:] = v[6:]
+            # generalised momentum M v = [L about the base origin; P] (dart_model.py)
+            mom = skel.getMassMatrix() @ v
+            P = mom[3:6]
+            com = skel.getCOM()
+            r = com - x[3:6]
+            y[pre + "linear_momentum"][:] = P
+            y[pre + "angular_momentum"][:] = mom[0:3] - np.array(
+                [r[1] * P[2] - r[2] * P[1], r[2] * P[0] - r[0] * P[2], r[0] * P[1] - r[1] * P[0]])
+            y[pre + "com_position"][:] = com
+            y[pre + "kinetic_energy"][0] = 0.5 * float(v @ mom)
+            for fname, k, qf, r in b.frame_data:
+                out = y[pre + f"frame_pose_{fname}"]
+                qk = quats[k]
+                out[:3] = cp[k] + quat_rotate(qk, r)
+                qq = quat_mul(qk, qf)
+                out[3:] = qq if qq[3] >= 0.0 else [-c for c in qq]
+
+    # -------------------------------------------------------------------------- state
+    def get_state(self):
+        return [(b.skel.getPositions(), b.skel.getVelocities()) for b in self._bodies], \
+            {k: v.copy() for k, v in self.y.items()}
+
+    def set_state(self, state):
+        xs, y = state
+        for b, (x, v) in zip(self._bodies, xs, strict=True):
+            b.skel.setPositions(x)
+            b.skel.setVelocities(v)
+            b.J_valid = False
+        for k, v in y.items():
+            self.y[k][:] = v
+
+    # -------------------------------------------------------------------- conveniences
+    @property
+    def trees(self):
+        """The kinematic trees (robot first, then the target) of this slave."""
+        return self._trees()
+
+    @property
+    def skeletons(self):
+        """The dartpy skeletons (after initialisation), for tests and diagnostics."""
+        return [b.skel for b in self._bodies]
+
+
+# ------------------------------------------------------------------- joint trajectory
+
+class JointTrajectorySlave(Slave):
+    """Desired joint trajectory from a table (e.g. the ETS-VII manoeuvre of models.md).
+
+    Parameters: ``times`` (N strictly increasing, s), ``positions`` (N x n table, one row
+    per time, rad; a flat list of N*n numbers is read row by row), ``interpolation``:
+
+    - ``linear``: piecewise-linear q(t); qd is the slope of the current segment (right
+      derivative at a knot), qdd = 0 (the velocity jumps at the knots are not represented);
+    - ``quintic`` (default): each segment is a rest-to-rest quintic blend,
+      ``q = q_i + (q_{i+1} - q_i) s(tau)``, ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``,
+      ``tau = (t - t_i) / (t_{i+1} - t_i)``: the same knots, continuous q, qd and qdd, zero
+      velocity and acceleration at every knot.
+
+    Before the first and after the last time the trajectory holds its end value.
+
+    ======  =========  ====  ========  ==============================
+    port    direction  size  unit      meaning
+    ======  =========  ====  ========  ==============================
+    q_d     output     n     rad       desired joint coordinates
+    qd_d    output     n     rad/s     desired joint velocities
+    qdd_d   output     n     rad/s^2   desired joint accelerations
+    ======  =========  ====  ========  ==============================
+    """
+
+    type_name = "joint_trajectory"
+    can_get_set_state = True
+    parameters = (
+        Param("times", [0.0], "s", "knot times, strictly increasing", kind="array"),
+        Param("positions", [[0.0]], "rad", "N x n table of joint positions, one row per time",
+              kind="array"),
+        Param("interpolation", "quintic", "", "linear | quintic", kind="string",
+              choices=("linear", "quintic")),
+    )
+
+    def _table(self):
+        t = np.asarray(self.p["times"], dtype=float).reshape(-1)
+        Q = np.asarray(self.p["positions"], dtype=float)
+        N = t.size
+        if N < 1:
+            raise SlaveError(f"slave {self.name!r}: parameter 'times' is empty")
+        if Q.ndim == 1:
+            if Q.size % N:
+                raise SlaveError(f"slave {self.name!r}: parameter 'positions' has {Q.size} "
+                                 f"numbers, not a multiple of the {N} times")
+            Q = Q.reshape(N, -1)
+        if Q.ndim != 2 or Q.shape[0] != N:
+            raise SlaveError(f"slave {self.name!r}: parameter 'positions' must have one row "
+                             f"per time ({N} rows), got shape {Q.shape}")
+        if N > 1 and not np.all(np.diff(t) > 0.0):
+            raise SlaveError(f"slave {self.name!r}: parameter 'times' must be strictly "
+                             "increasing")
+        return t, Q
+
+    def ports(self) -> list[Port]:
+        n = self._table()[1].shape[1]
+        return [
+            Port("q_d", "output", n, "rad", "desired joint coordinates", frame="joint"),
+            Port("qd_d", "output", n, "rad/s", "desired joint velocities", frame="joint"),
+            Port("qdd_d", "output", n, "rad/s^2", "desired joint accelerations",
+                 frame="joint"),
+        ]
+
+    def initialize(self, t0: float) -> None:
+        self._t, self._Q = self._table()
+        self._write(t0)
+
+    def evaluate(self, t: float):
+        """``(q, qd, qdd)`` at time ``t``."""
+        tk, Q = self._t, self._Q
+        n = Q.shape[1]
+        if tk.size == 1 or t <= tk[0]:
+            return Q[0].copy(), np.zeros(n), np.zeros(n)
+        if t >= tk[-1]:
+            return Q[-1].copy(), np.zeros(n), np.zeros(n)
+        i = int(np.searchsorted(tk, t, side="right")) - 1
+        T = tk[i + 1] - tk[i]
+        dq = Q[i + 1] - Q[i]
+        tau = (t - tk[i]) / T
+        if self.p["interpolation"] == "linear":
+            return Q[i] + dq * tau, dq / T, np.zeros(n)
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+        sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T**2
+        return Q[i] + dq * s, dq * sd, dq * sdd
+
+    def _write(self, t):
+        q, qd, qdd = self.evaluate(t)
+        self.y["q_d"][:] = q
+        self.y["qd_d"][:] = qd
+        self.y["qdd_d"][:] = qdd
+
+    def step(self, t: float, h: float):
+        self._write(t + h)
+        return True

@@ -1,0 +1,23 @@
+"""Physical constants: the one place they are defined (SI units).
+
+Sources:
+- MU_EARTH, R_EARTH, J2: EGM-96 / WGS-84 values as tabulated in D. A. Vallado,
+  *Fundamentals of Astrodynamics and Applications*, 4th ed. (2013), Table D-1 and
+  Sect. 9.6 (mu = 398600.4418 km^3/s^2, R_e = 6378.137 km, J2 = 0.0010826267).
+  The paper's Appendix A prints J2 = 0.0010826269e-3, a factor 1000 too small
+  (errata.md); we use 1.0826267e-3 (the paper's digits without the spurious 1e-3 differ
+  in the 8th significant figure only).
+- OMEGA_EARTH: IERS conventional rotation rate 7.292115e-5 rad/s (Vallado Table D-1);
+  the paper prints 2 pi * 3600 * 24 rad/s (errata.md). errata.md quotes 2 pi / 86164.0905 s
+  = 7.2921159e-5 rad/s; the two differ by 1.2e-7 relative (the IERS value is the
+  conventional one used with EGM-96), which no result here can resolve.
+- SGP4 uses its own WGS-72 constants inside the `sgp4` package; they are not repeated here.
+"""
+
+MU_EARTH = 3.986004418e14  # m^3 / s^2, Earth's gravitational parameter
+R_EARTH = 6378137.0  # m, Earth's equatorial radius
+J2 = 1.0826267e-3  # Earth's second zonal harmonic (dimensionless)
+OMEGA_EARTH = 7.2921150e-5  # rad / s, Earth's sidereal rotation rate
+SIDEREAL_DAY = 86164.0905  # s
+# Solar radiation pressure at 1 AU (solar flux 1367 W/m^2 / c), Vallado Sect. 8.6.4.
+SOLAR_RADIATION_PRESSURE_1AU = 4.56e-6  # N / m^2

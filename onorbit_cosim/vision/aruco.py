@@ -1,0 +1,241 @@
+"""ArUco detection, marker pose and the marker -> grasp chain (paper Section 4.4).
+
+The paper obtains the marker pose in the robot frame ``r_T_m`` from the head camera with
+ArUco (its reference [48]) and composes it with the fixed, known marker -> grasp
+transform ``m_T_p`` to get the grasp pose the hand must reach::
+
+    r_T_p = r_T_c  c_T_m  m_T_p                                         (Section 4.4)
+
+``r_T_c`` (camera optical frame -> robot base frame) comes from the robot's kinematics;
+``c_T_m`` from the image: ``cv2.aruco.ArucoDetector`` finds the marker and its four corners
+(sub-pixel refined), ``cv2.solvePnP(..., flags=cv2.SOLVEPNP_IPPE_SQUARE)`` (infinitesimal
+plane-based pose estimation for a square, Collins and Bartoli 2014) returns the pose.
+
+Frames: camera optical frame ``c`` (OpenCV: z forward, x right, y down); marker frame
+``m`` (ArUco: origin at the centre of the black square, z out of the printed face, x to
+the right, y up; see camera.py); grasp frame ``p``; robot base frame ``r``.
+
+Defaults from models.md (the original framework's values): marker id 238, side 0.10 m,
+``m_T_p`` = xyz (-0.161, -0.50, 0.30) m, rpy (0, 0.05, -1.5) rad (URDF rpy). These are
+stand-ins until they are read from the ISS-handrail model file (``models/iss_handrail/``).
+
+A frame that cannot be used (no marker, empty, wrong dtype or shape, non-finite pixels)
+gives a :class:`MarkerDetection` with ``detected = False`` and a ``reason``; never an
+exception.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import MarkerSpec, PinholeIntrinsics, aruco_dictionary
+from .transforms import make_transform, pose_to_matrix, xyz_rpy_to_matrix
+
+MARKER_TO_GRASP_XYZ = (-0.161, -0.50, 0.30)  # m, models.md (original framework)
+MARKER_TO_GRASP_RPY = (0.0, 0.05, -1.5)  # rad, URDF rpy, models.md
+
+CORNER_REFINEMENT = {
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+}
+
+
+def marker_to_grasp(xyz=MARKER_TO_GRASP_XYZ, rpy=MARKER_TO_GRASP_RPY) -> np.ndarray:
+    """``m_T_p``: the grasp frame in the marker frame (4x4) from a URDF-style xyz / rpy."""
+    return xyz_rpy_to_matrix(xyz, rpy)
+
+
+def grasp_in_robot(r_T_c, c_T_m, m_T_p=None) -> np.ndarray:
+    """``r_T_p = r_T_c c_T_m m_T_p`` (Section 4.4); arguments 4x4 or 7-vector poses."""
+    m_T_p = marker_to_grasp() if m_T_p is None else pose_to_matrix(m_T_p)
+    return pose_to_matrix(r_T_c) @ pose_to_matrix(c_T_m) @ m_T_p
+
+
+@dataclass(frozen=True)
+class MarkerDetection:
+    """Result of :meth:`MarkerDetector.detect`.
+
+    ``c_T_m``: marker pose in the camera optical frame (4x4, m), None if not detected;
+    ``reprojection_error``: RMS distance (px) between the detected corners and the
+    projections of the model corners through the estimated pose (NaN if not detected);
+    ``corners``: detected corners ``(4, 2)`` px in ArUco order; ``rvec``, ``tvec``: the
+    OpenCV pose vectors (for ``cv2.drawFrameAxes``); ``reason``: why not detected.
+    """
+
+    detected: bool
+    c_T_m: np.ndarray | None = None
+    reprojection_error: float = float("nan")
+    corners: np.ndarray | None = None
+    rvec: np.ndarray | None = None
+    tvec: np.ndarray | None = None
+    reason: str = ""
+
+
+def _no(reason: str) -> MarkerDetection:
+    return MarkerDetection(False, reason=reason)
+
+
+class MarkerDetector:
+    """Finds one ArUco marker (dictionary, id, side from a :class:`MarkerSpec`) and
+    estimates its pose in the camera frame from ``intrinsics``.
+
+    ``corner_refinement``: one of ``'none' | 'subpix' | 'contour' | 'apriltag'``
+    (``cv2.aruco.CORNER_REFINE_*``). Sub-pixel refinement uses a window of up to 5 px,
+    at most one code cell (OpenCV's default, 0.3 cell, leaves a far marker unrefined:
+    0.6 px corner error at 2 m against 0.4 px with one cell, measured on this camera) and
+    iterates to 0.01 px; ``detector_parameters`` overrides any
+    ``cv2.aruco.DetectorParameters`` attribute by name. If several markers with the wanted
+    id are in view, the largest (in the image) is used; other ids are ignored. Lens
+    distortion is zero (the synthetic camera has none).
+    """
+
+    def __init__(self, intrinsics: PinholeIntrinsics | None = None,
+                 marker: MarkerSpec | None = None, corner_refinement: str = "subpix",
+                 detector_parameters: dict | None = None):
+        self.intrinsics = intrinsics or PinholeIntrinsics()
+        self.marker = marker or MarkerSpec()
+        if corner_refinement not in CORNER_REFINEMENT:
+            raise ValueError(f"corner_refinement must be one of {list(CORNER_REFINEMENT)}, "
+                             f"got {corner_refinement!r}")
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = CORNER_REFINEMENT[corner_refinement]
+        params.cornerRefinementWinSize = 5
+        params.relativeCornerRefinmentWinSize = 1.0
+        params.cornerRefinementMinAccuracy = 0.01
+        params.cornerRefinementMaxIterations = 100
+        for key, value in (detector_parameters or {}).items():
+            if not hasattr(params, key):
+                raise ValueError(f"cv2.aruco.DetectorParameters has no attribute {key!r}")
+            setattr(params, key, value)
+        self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(self.marker.dictionary),
+                                                 params)
+        self._object = self.marker.object_corners().astype(np.float64)
+        self._K = self.intrinsics.K
+        self._dist = np.zeros(5)
+
+    def _as_grey(self, image) -> tuple[np.ndarray | None, str]:
+        if not isinstance(image, np.ndarray):
+            return None, f"image is not a numpy array ({type(image).__name__})"
+        if image.size == 0:
+            return None, "image is empty"
+        if image.ndim == 3 and image.shape[2] in (1, 3, 4):
+            pass
+        elif image.ndim != 2:
+            return None, f"image shape {image.shape} is not (H, W) or (H, W, 1|3|4)"
+        if image.shape[:2] != self.intrinsics.shape:
+            return None, (f"image size {image.shape[1]}x{image.shape[0]} does not match the "
+                          f"camera's {self.intrinsics.width}x{self.intrinsics.height}")
+        if image.dtype == np.uint8:
+            img = image
+        elif image.dtype == np.uint16:
+            img = (image >> 8).astype(np.uint8)
+        elif np.issubdtype(image.dtype, np.floating):
+            if not np.all(np.isfinite(image)):
+                return None, "image has non-finite pixels"
+            lo, hi = float(image.min()), float(image.max())
+            if hi <= lo:
+                return None, "image is uniform"
+            # floats: contrast-stretched to 0..255 (thresholding is contrast-invariant)
+            img = np.rint((image - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+        else:
+            return None, f"image dtype {image.dtype} is not uint8, uint16 or float"
+        if img.ndim == 3:
+            if img.shape[2] == 1:
+                img = img[:, :, 0]
+            else:
+                img = cv2.cvtColor(np.ascontiguousarray(img),
+                                   cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+        return np.ascontiguousarray(img), ""
+
+    def _find(self, grey: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """Corners ``(4, 2)`` of the wanted marker in ``grey`` (the largest), or a reason."""
+        try:
+            corners, ids, _ = self._detector.detectMarkers(grey)
+        except cv2.error as exc:  # pragma: no cover - defensive: OpenCV rejects the frame
+            return None, f"OpenCV detection failed: {exc}"
+        if ids is None or len(ids) == 0:
+            return None, "no marker in the image"
+        best, best_area = None, -1.0
+        for c, i in zip(corners, ids.reshape(-1), strict=True):
+            if int(i) != self.marker.marker_id:
+                continue
+            area = abs(cv2.contourArea(c.reshape(4, 2).astype(np.float32)))
+            if area > best_area:
+                best, best_area = c.reshape(4, 2).astype(np.float64), area
+        if best is None:
+            return None, (f"marker id {self.marker.marker_id} not among the detected ids "
+                          f"{sorted(int(i) for i in ids.reshape(-1))}")
+        return best, ""
+
+    def detect(self, image, search_box=None) -> MarkerDetection:
+        """Detect the marker and estimate ``c_T_m``; never raises for a bad frame.
+
+        ``search_box`` ``(u0, v0, u1, v1)`` px (inclusive), e.g. around the previous
+        detection: the detector first runs on that crop (cost proportional to its area)
+        and on the whole frame only if the marker is not found there. ArUco's thresholds
+        and refinement are local (windows of at most 23 px), so a crop with a margin
+        finds the same corners.
+        """
+        grey, why = self._as_grey(image)
+        if grey is None:
+            return _no(why)
+        best = None
+        if search_box is not None:
+            h_img, w_img = grey.shape
+            u0, v0 = max(int(search_box[0]), 0), max(int(search_box[1]), 0)
+            u1, v1 = min(int(search_box[2]), w_img - 1), min(int(search_box[3]), h_img - 1)
+            if u1 - u0 >= 16 and v1 - v0 >= 16:
+                best, _ = self._find(np.ascontiguousarray(grey[v0:v1 + 1, u0:u1 + 1]))
+                if best is not None:
+                    best = best + [u0, v0]
+        if best is None:
+            best, why = self._find(grey)
+            if best is None:
+                return _no(why)
+        ok, rvec, tvec = cv2.solvePnP(self._object, best, self._K, self._dist,
+                                      flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+            return _no("solvePnP (IPPE_SQUARE) failed")
+        proj, _ = cv2.projectPoints(self._object, rvec, tvec, self._K, self._dist)
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - best) ** 2, axis=1))))
+        R, _ = cv2.Rodrigues(rvec)
+        return MarkerDetection(True, make_transform(R, tvec.reshape(3)), err, best,
+                               rvec.reshape(3), tvec.reshape(3))
+
+    def draw(self, image: np.ndarray, detection: MarkerDetection,
+             axis_length: float | None = None) -> np.ndarray:
+        """A BGR copy of ``image`` with the detected corners and marker axes drawn
+        (``cv2.drawFrameAxes``: x red, y green, z blue)."""
+        img = image
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        else:
+            img = img.copy()
+        if detection.detected:
+            cv2.aruco.drawDetectedMarkers(
+                img, [detection.corners.reshape(1, 4, 2).astype(np.float32)],
+                np.array([[self.marker.marker_id]], dtype=np.int32))
+            cv2.drawFrameAxes(img, self._K, self._dist, detection.rvec, detection.tvec,
+                              axis_length or 0.75 * self.marker.length, 2)
+        return img
+
+
+def detection_in_robot(r_T_c, detection: MarkerDetection, m_T_p=None
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(r_T_m, r_T_p)`` for a detection, or None if nothing was detected."""
+    if not detection.detected:
+        return None
+    r_T_c = pose_to_matrix(r_T_c)
+    r_T_m = r_T_c @ detection.c_T_m
+    return r_T_m, grasp_in_robot(r_T_c, detection.c_T_m, m_T_p)
+
+
+__all__ = [
+    "MARKER_TO_GRASP_RPY", "MARKER_TO_GRASP_XYZ", "MarkerDetection", "MarkerDetector",
+    "detection_in_robot", "grasp_in_robot", "marker_to_grasp",
+]

@@ -1,0 +1,377 @@
+"""A synthetic pinhole camera that renders an ArUco marker (paper Sections 4.4 and 5.3).
+
+The paper's head camera observes an ArUco marker fixed near an ISS handrail; the marker
+pose in the robot frame, ``r_T_m``, is then estimated with ArUco (its reference [48]).
+Here the camera image is synthesised from the camera and marker poses that the
+multibody slave publishes, so the whole vision pipeline (detection, corner refinement,
+PnP) runs on real pixels.
+
+Frames
+------
+- Camera optical frame ``c`` (OpenCV convention): origin at the projection centre, z along
+  the optical axis (forward), x to the right of the image, y down.
+- Marker frame ``m`` (OpenCV ArUco convention, the one ``SOLVEPNP_IPPE_SQUARE`` uses):
+  origin at the centre of the black square, z out of the printed face (towards a camera
+  that can read it), x to the right of the printed pattern, y towards its top. The black
+  square's corners are ``(-L/2, L/2, 0)`` (top left), ``(L/2, L/2, 0)``, ``(L/2, -L/2, 0)``,
+  ``(-L/2, -L/2, 0)`` with ``L`` the side length (m).
+- Poses are 4x4 ``a_T_b`` or 7-vectors ``[x, y, z, qx, qy, qz, qw]`` (transforms.py).
+
+Image formation (what is modelled)
+----------------------------------
+- Ideal pinhole projection ``u = fx x/z + cx``, ``v = fy y/z + cy`` (pixel centres at
+  integer coordinates, OpenCV's convention), no lens distortion.
+- The marker is a flat, opaque, uniformly lit square plate: the ArUco pattern
+  (``cv2.aruco.generateImageMarker``, one-bit black border) surrounded by a white quiet
+  zone of width ``quiet_zone * L``. Only its printed face is visible; seen from behind
+  (or edge on), the frame is blank.
+- Geometry is exact: the plate is mapped into the image by the plane-induced homography
+  ``H = K [r1 r2 t]`` (``cv2.warpPerspective``; the same matrix as the homography from the
+  texture corners to the projected 3-D plate corners, but written in closed form so that
+  it stays valid when some corners are behind the camera). Pixels integrate the light over their
+  area: the region of interest is rendered ``supersampling`` times finer and box-averaged
+  (``cv2.INTER_AREA``), with a bilinearly sampled texture whose texel matches the fine
+  sample, so edges are anti-aliased and their sub-pixel position is preserved (a marker
+  filling much of the view is sampled less finely, at most 2.5e5 fine samples).
+- Parts of the plate closer than ``z_near`` to the camera plane are clipped; a marker
+  behind the camera or outside the field of view gives a blank frame (never an error).
+- Radiometry: reflectance ``black_level`` / ``white_level`` on the marker and a uniform
+  ``background``; optical blur as an isotropic Gaussian point-spread function
+  (``blur_sigma`` px); a linear response ``255 (gain * radiance) + offset`` grey levels;
+  additive white Gaussian pixel noise ``noise_std`` (grey levels; independent between the
+  pixels of a frame, read from a pre-drawn pool, see ``_noise_field``); 8-bit
+  quantisation and clipping. Noise comes from a seeded ``numpy.random.Generator``: the
+  same seed and the same sequence of poses give the same images.
+- Frame rate and exposure latency are attributes only; the camera slave (slave.py) uses
+  them to decide when a frame is taken and when its result is published.
+
+What is not modelled
+--------------------
+Lens distortion, vignetting, motion blur during the exposure, rolling shutter, shading
+with the angle of incidence, specular highlights, sun glare or eclipse, auto-exposure,
+the rest of the scene (ISS, robot, occlusions), and the depth channel of the paper's
+range camera.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .transforms import invert_transform, pose_to_matrix
+
+_NOISE_POOL_FRAMES = 8
+_FINE_SAMPLE_BUDGET = 250_000  # fine samples per render (see _radiance)
+ARUCO_DICTIONARIES = tuple(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
+
+
+@dataclass(frozen=True)
+class PinholeIntrinsics:
+    """Pinhole intrinsics (px) and image size. ``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 554.2562584220408  # 640 px over a 60 deg horizontal field of view
+    fy: float = 554.2562584220408
+    cx: float = 319.5
+    cy: float = 239.5
+
+    def __post_init__(self):
+        if int(self.width) != self.width or int(self.height) != self.height or \
+                self.width < 8 or self.height < 8:
+            raise ValueError(f"image size must be integers >= 8 px, got {self.width}x{self.height}")
+        for name in ("fx", "fy", "cx", "cy"):
+            v = getattr(self, name)
+            if not np.isfinite(v):
+                raise ValueError(f"intrinsic {name} must be finite, got {v}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"focal lengths must be > 0 px, got fx={self.fx}, fy={self.fy}")
+
+    @classmethod
+    def from_hfov(cls, width: int = 640, height: int = 480, hfov_deg: float = 60.0,
+                  cx: float | None = None, cy: float | None = None) -> PinholeIntrinsics:
+        """Square pixels, ``fx = fy = (width / 2) / tan(hfov / 2)``, centred principal point."""
+        if not 0.0 < hfov_deg < 180.0:
+            raise ValueError(f"hfov_deg must be in (0, 180) deg, got {hfov_deg}")
+        f = 0.5 * width / np.tan(0.5 * np.radians(hfov_deg))
+        return cls(int(width), int(height), f, f,
+                   (width - 1) / 2.0 if cx is None else float(cx),
+                   (height - 1) / 2.0 if cy is None else float(cy))
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)``, numpy's image shape."""
+        return (int(self.height), int(self.width))
+
+    def project(self, points_c) -> np.ndarray:
+        """Pixel coordinates ``(N, 2)`` of points ``(N, 3)`` in the camera frame (z > 0)."""
+        p = np.atleast_2d(np.asarray(points_c, dtype=float))
+        return np.column_stack([self.fx * p[:, 0] / p[:, 2] + self.cx,
+                                self.fy * p[:, 1] / p[:, 2] + self.cy])
+
+
+def aruco_dictionary(name: str):
+    """``cv2.aruco`` predefined dictionary by name (e.g. ``'DICT_4X4_250'``)."""
+    if name not in ARUCO_DICTIONARIES:
+        raise ValueError(f"unknown ArUco dictionary {name!r}; expected one of "
+                         f"{list(ARUCO_DICTIONARIES)}")
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    """An ArUco marker: dictionary, id, side length ``length`` (m, the black square's outer
+    edge, ArUco's ``markerLength``) and white quiet-zone width as a fraction of ``length``.
+
+    Defaults from models.md: id 238, side 0.10 m; ``DICT_4X4_250`` is a 4x4-bit dictionary
+    that contains id 238.
+    """
+
+    dictionary: str = "DICT_4X4_250"
+    marker_id: int = 238
+    length: float = 0.10
+    quiet_zone: float = 0.25
+
+    def __post_init__(self):
+        d = aruco_dictionary(self.dictionary)
+        n = d.bytesList.shape[0]
+        if int(self.marker_id) != self.marker_id or not 0 <= self.marker_id < n:
+            raise ValueError(f"marker_id {self.marker_id} is not in {self.dictionary} "
+                             f"(ids 0..{n - 1})")
+        if not (np.isfinite(self.length) and self.length > 0):
+            raise ValueError(f"marker length must be > 0 m, got {self.length}")
+        if not (np.isfinite(self.quiet_zone) and 0.0 <= self.quiet_zone <= 2.0):
+            raise ValueError(f"quiet_zone must be in [0, 2] marker lengths, got {self.quiet_zone}")
+
+    @property
+    def bits(self) -> int:
+        """Bits per side of the code (4 for DICT_4X4_*)."""
+        return int(aruco_dictionary(self.dictionary).markerSize)
+
+    def object_corners(self) -> np.ndarray:
+        """Corners ``(4, 3)`` of the black square in the marker frame, in ArUco order
+        (top left, top right, bottom right, bottom left), the order of SOLVEPNP_IPPE_SQUARE."""
+        h = 0.5 * self.length
+        return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class RenderInfo:
+    """What a render saw: ``visible`` (some of the printed face is in the image) and the
+    ideal projections of the black square's corners ``(4, 2)`` px (None if any corner is
+    behind the camera)."""
+
+    visible: bool
+    corners_px: np.ndarray | None
+    c_T_m: np.ndarray
+
+
+class SyntheticCamera:
+    """Renders grey-level images (``uint8``, ``(height, width)``) of one ArUco marker.
+
+    See the module docstring for what is and is not modelled. Parameters: ``intrinsics``
+    (:class:`PinholeIntrinsics`, default 640x480 px with a 60 deg horizontal field of
+    view), ``marker`` (:class:`MarkerSpec`), ``frame_rate`` (Hz), ``latency`` (s, from
+    exposure to result), ``noise_std`` (grey levels, 0..255 scale), ``blur_sigma`` (px),
+    ``gain`` (-), ``offset`` (grey levels), ``background``, ``white_level``,
+    ``black_level`` (reflectances in [0, 1]), ``supersampling`` (fine samples per pixel
+    side, >= 1), ``z_near`` (m), ``seed`` (noise generator seed, None: nondeterministic).
+    """
+
+    def __init__(self, intrinsics: PinholeIntrinsics | None = None,
+                 marker: MarkerSpec | None = None, *, frame_rate: float = 30.0,
+                 latency: float = 0.0, noise_std: float = 0.0, blur_sigma: float = 0.0,
+                 gain: float = 1.0, offset: float = 0.0, background: float = 0.35,
+                 white_level: float = 0.9, black_level: float = 0.05,
+                 supersampling: int = 2, z_near: float = 0.01, seed: int | None = 0):
+        self.intrinsics = intrinsics or PinholeIntrinsics()
+        self.marker = marker or MarkerSpec()
+        checks = {
+            "frame_rate": (frame_rate, frame_rate > 0), "latency": (latency, latency >= 0),
+            "noise_std": (noise_std, noise_std >= 0), "blur_sigma": (blur_sigma, blur_sigma >= 0),
+            "gain": (gain, gain >= 0), "z_near": (z_near, z_near > 0),
+            "background": (background, 0 <= background <= 1),
+            "white_level": (white_level, 0 <= white_level <= 1),
+            "black_level": (black_level, 0 <= black_level <= 1),
+            "supersampling": (supersampling, int(supersampling) == supersampling
+                              and 1 <= supersampling <= 16),
+        }
+        for name, (value, ok) in checks.items():
+            if not (np.isfinite(value) and ok):
+                raise ValueError(f"camera parameter {name!r} has an invalid value {value!r}")
+        if not np.isfinite(offset):
+            raise ValueError(f"camera parameter 'offset' must be finite, got {offset!r}")
+        self.frame_rate = float(frame_rate)
+        self.latency = float(latency)
+        self.noise_std = float(noise_std)
+        self.blur_sigma = float(blur_sigma)
+        self.gain = float(gain)
+        self.offset = float(offset)
+        self.background = float(background)
+        self.white_level = float(white_level)
+        self.black_level = float(black_level)
+        self.supersampling = int(supersampling)
+        self.z_near = float(z_near)
+        self.rng = np.random.default_rng(seed)
+        self._dictionary = aruco_dictionary(self.marker.dictionary)
+        self._cells = self.marker.bits + 2  # code bits plus the one-bit black border
+        self._textures: dict[int, tuple[np.ndarray, float]] = {}
+        self._noise_pool: np.ndarray | None = None
+        if self.noise_std > 0:  # drawn now, so that the generator's state alone fixes a frame
+            self._noise_field(self.intrinsics.shape)
+
+    # ------------------------------------------------------------------ textures
+    def _texture(self, texels_per_cell: int) -> tuple[np.ndarray, float]:
+        """Marker + quiet zone as a float32 reflectance image and its half width (m)."""
+        if texels_per_cell not in self._textures:
+            side = self._cells * texels_per_cell
+            code = cv2.aruco.generateImageMarker(self._dictionary, int(self.marker.marker_id),
+                                                 side, borderBits=1)
+            qz = int(round(self.marker.quiet_zone * side))
+            img = cv2.copyMakeBorder(code, qz, qz, qz, qz, cv2.BORDER_CONSTANT, value=255)
+            refl = np.where(img > 127, self.white_level, self.black_level).astype(np.float32)
+            # half width of the plate actually textured (the quiet zone is rounded to texels)
+            half_width = 0.5 * self.marker.length * (side + 2 * qz) / side
+            self._textures[texels_per_cell] = (refl, half_width)
+        return self._textures[texels_per_cell]
+
+    # ------------------------------------------------------------------- render
+    def render(self, camera_pose, marker_pose) -> np.ndarray:
+        """Image of the marker; poses in any common frame (4x4 or 7-vectors, see module)."""
+        return self.render_with_info(camera_pose, marker_pose)[0]
+
+    def render_with_info(self, camera_pose, marker_pose) -> tuple[np.ndarray, RenderInfo]:
+        g_T_c = pose_to_matrix(camera_pose)
+        g_T_m = pose_to_matrix(marker_pose)
+        return self.render_relative(invert_transform(g_T_c) @ g_T_m)
+
+    def render_relative(self, c_T_m) -> tuple[np.ndarray, RenderInfo]:
+        """Image and :class:`RenderInfo` for the marker pose in the camera frame ``c_T_m``."""
+        c_T_m = pose_to_matrix(c_T_m)
+        radiance, roi = self._radiance(c_T_m)
+        img = self._sensor(radiance, roi)
+        visible = roi is not None
+        corners = None
+        pc = self.marker.object_corners() @ c_T_m[:3, :3].T + c_T_m[:3, 3]
+        if np.all(pc[:, 2] > self.z_near):
+            corners = self.intrinsics.project(pc)
+        return img, RenderInfo(visible, corners, c_T_m)
+
+    def _radiance(self, c_T_m: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
+        """Radiance image (float32, reflectance units) and the marker's pixel box
+        ``(u0, v0, u1, v1)`` (inclusive; None when nothing of the printed face is in view)."""
+        h_img, w_img = self.intrinsics.shape
+        out = np.full((h_img, w_img), self.background, dtype=np.float32)
+        R, t = c_T_m[:3, :3], c_T_m[:3, 3]
+        # printed face visible only if the camera centre is on the +z side of the marker
+        if float(R[:, 2] @ t) >= 0.0:
+            return out, None
+        _, half = self._texture(1)
+        plate = np.array([[-half, half, 0.0], [half, half, 0.0],
+                          [half, -half, 0.0], [-half, -half, 0.0]]) @ R.T + t
+        poly = _clip_near(plate, self.z_near)
+        if len(poly) < 3:
+            return out, None
+        poly_px = self.intrinsics.project(poly)
+        u0 = int(np.floor(max(poly_px[:, 0].min(), -0.5) + 0.5))
+        v0 = int(np.floor(max(poly_px[:, 1].min(), -0.5) + 0.5))
+        u1 = int(np.ceil(min(poly_px[:, 0].max(), w_img - 0.5) - 0.5))
+        v1 = int(np.ceil(min(poly_px[:, 1].max(), h_img - 0.5) - 0.5))
+        if u1 < u0 or v1 < v0:
+            return out, None
+        roi_w, roi_h = u1 - u0 + 1, v1 - v0 + 1
+        # fine samples capped at _FINE_SAMPLE_BUDGET: a marker that fills the view has
+        # cells of tens of pixels, whose edges need no supersampling to be placed right
+        s = max(1, min(self.supersampling,
+                       int(np.sqrt(_FINE_SAMPLE_BUDGET / (roi_w * roi_h)))))
+        # texel size ~ one fine sample where the plate is closest (powers of two, cached)
+        cell_px = s * max(self.intrinsics.fx, self.intrinsics.fy) * \
+            (self.marker.length / self._cells) / max(poly[:, 2].min(), self.z_near)
+        tpc = int(np.clip(2 ** np.round(np.log2(max(cell_px, 1.0))), 1, 64))
+        tex, half = self._texture(tpc)
+        n_tex = tex.shape[0]
+        texel = 2.0 * half / n_tex
+        # texel (i, j) centre -> marker plane (X, Y); then H = K [r1 r2 t] (plane homography)
+        A = np.array([[texel, 0.0, -half + 0.5 * texel],
+                      [0.0, -texel, half - 0.5 * texel],
+                      [0.0, 0.0, 1.0]])
+        H = self.intrinsics.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+        # final pixel u -> fine sample U = s (u - u0 + 1/2) - 1/2 (pixel centres at integers)
+        S = np.array([[s, 0.0, s * (0.5 - u0) - 0.5],
+                      [0.0, s, s * (0.5 - v0) - 0.5],
+                      [0.0, 0.0, 1.0]])
+        fine = cv2.warpPerspective(tex, S @ H, (roi_w * s, roi_h * s), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
+        if len(poly) != 4 or np.any(plate[:, 2] <= self.z_near):
+            # the plate crosses the near plane: keep only the image of its front part
+            mask = np.zeros(fine.shape, np.uint8)
+            fine_px = (poly_px - [u0, v0] + 0.5) * s - 0.5
+            cv2.fillPoly(mask, [np.round(fine_px * 16).astype(np.int32)], 1,
+                         lineType=cv2.LINE_8, shift=4)
+            fine = np.where(mask > 0, fine, np.float32(self.background))
+        roi = fine if s == 1 else cv2.resize(fine, (roi_w, roi_h), interpolation=cv2.INTER_AREA)
+        out[v0:v1 + 1, u0:u1 + 1] = roi
+        return out, (u0, v0, u1, v1)
+
+    def _sensor(self, radiance: np.ndarray, roi=None) -> np.ndarray:
+        img = radiance
+        if self.blur_sigma > 0 and roi is not None:
+            # the background is uniform: blurring the marker's box plus 4 sigma is exact
+            m = int(np.ceil(4.0 * self.blur_sigma)) + 1
+            h_img, w_img = img.shape
+            u0, v0 = max(roi[0] - m, 0), max(roi[1] - m, 0)
+            u1, v1 = min(roi[2] + m, w_img - 1), min(roi[3] + m, h_img - 1)
+            win = img[v0:v1 + 1, u0:u1 + 1]
+            img[v0:v1 + 1, u0:u1 + 1] = cv2.GaussianBlur(win, (0, 0), self.blur_sigma,
+                                                         borderType=cv2.BORDER_REPLICATE)
+        # one saturating, rounding OpenCV call: 255 gain L + offset + noise_std n -> uint8
+        if self.noise_std > 0:
+            field, sign = self._noise_field(img.shape)
+            other, beta = field, sign * self.noise_std
+        else:
+            other, beta = img, 0.0
+        return cv2.addWeighted(img, 255.0 * self.gain, other, beta, self.offset,
+                               dtype=cv2.CV_8U)
+
+    def _noise_field(self, shape: tuple[int, int]) -> tuple[np.ndarray, float]:
+        """Standard-normal pixel noise ``shape`` and a sign: a window of pre-drawn samples.
+
+        Drawing 3e5 normals per frame costs about 4 ms, more than the rest of the render;
+        so ``_NOISE_POOL_FRAMES`` frames' worth are drawn once from the seeded generator
+        and every frame reads a contiguous window at a random offset with a random sign.
+        Within a frame the samples are independent N(0, 1); across frames they are
+        shifted copies of one another (irrelevant to single-frame detection).
+        """
+        n = shape[0] * shape[1]
+        if self._noise_pool is None or self._noise_pool.size < _NOISE_POOL_FRAMES * n:
+            self._noise_pool = self.rng.standard_normal(_NOISE_POOL_FRAMES * n,
+                                                        dtype=np.float32)
+        start = int(self.rng.integers(0, self._noise_pool.size - n + 1))
+        field = self._noise_pool[start:start + n].reshape(shape)
+        return field, (-1.0 if self.rng.random() < 0.5 else 1.0)
+
+    def blank(self) -> np.ndarray:
+        """A frame with no marker in it (background, blur, noise), e.g. for tests."""
+        h_img, w_img = self.intrinsics.shape
+        return self._sensor(np.full((h_img, w_img), self.background, dtype=np.float32))
+
+
+def _clip_near(poly: np.ndarray, z_near: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a convex polygon ``(N, 3)`` to the half space z >= z_near."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        a_in, b_in = a[2] >= z_near, b[2] >= z_near
+        if a_in:
+            out.append(a)
+        if a_in != b_in:
+            lam = (z_near - a[2]) / (b[2] - a[2])
+            out.append(a + lam * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))

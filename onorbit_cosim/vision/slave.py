@@ -1,0 +1,263 @@
+"""The camera slave: head camera, ArUco detection and the grasp pose (paper Sections 4.4, 5.3).
+
+At every frame time the slave renders what the head camera sees of the marker
+(camera.py), detects the marker and estimates its pose (aruco.py) and expresses it, and
+the grasp pose, in the robot base frame (Section 4.4)::
+
+    r_T_m = r_T_c  c_T_m,        r_T_p = r_T_c  c_T_m  m_T_p
+
+with ``r_T_c = (g_T_r)^-1 g_T_c`` from the camera and robot poses (the robot's own
+kinematics; optionally corrupted by an extrinsic calibration error ``c_T_c'`` from the
+``camera_offset_*`` parameters: the robot believes ``r_T_c' = r_T_c c_T_c'``).
+
+Timing
+------
+Frames are taken at ``t0 + k / frame_rate``: a frame is exposed at the first
+communication point at or after its frame time, with the inputs of that point (so the
+slave works when stepped faster than its frame rate, e.g. at 1 kHz, and renders only at
+the frame rate; stepped slower, it takes one frame per step). The result of a frame
+taken at ``t_k`` is published at the first output time ``t + h >= t_k + latency``; since
+outputs at ``t + h`` are computed from inputs at ``t`` (no direct feedthrough), the delay
+is at least one communication step. When the marker is lost the last detection is held
+and ``detected`` is 0. With ``track_roi`` the detector searches a box around the previous
+detection first (the whole frame if the marker is not found there): same corners, about
+half the cost for a marker at 0.6 m (the detector has a fixed cost per call).
+
+Ports (poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]``: position in m, unit quaternion
+of the rotation from the named frame to the reference frame, Hamilton, scalar last)
+
+=======================  =========  ====  =====  ==============================================
+name                     direction  size  unit   meaning
+=======================  =========  ====  =====  ==============================================
+camera_pose              input      7     m, -   camera optical frame (OpenCV: z forward, x right,
+                                                 y down) -> world F_g
+marker_pose              input      7     m, -   marker frame (ArUco: centre of the black square,
+                                                 z out of the printed face, x right, y up) -> F_g
+robot_pose               input      7     m, -   robot base frame -> F_g (the frame the detected
+                                                 poses are expressed in)
+marker_pose_detected     output     7     m, -   estimated marker frame -> robot base frame
+                                                 (r_T_m), last detection held
+grasp_pose_detected      output     7     m, -   estimated grasp frame -> robot base frame
+                                                 (r_T_p = r_T_m m_T_p), last detection held
+detected                 output     1     1      1.0 if the latest frame detected the marker,
+                                                 else 0.0
+reprojection_error       output     1     px     RMS corner reprojection error of the last
+                                                 detection
+frame_time               output     1     s      capture time of the frame of the outputs
+                                                 (-1 before the first published frame)
+=======================  =========  ====  =====  ==============================================
+
+Before the first detection the pose outputs are the identity ``[0, 0, 0, 0, 0, 0, 1]``.
+Parameters are listed in ``CameraSlave.parameters`` (``onorbit-cosim describe camera``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+
+from .aruco import (
+    CORNER_REFINEMENT,
+    MARKER_TO_GRASP_RPY,
+    MARKER_TO_GRASP_XYZ,
+    MarkerDetection,
+    MarkerDetector,
+)
+from .camera import ARUCO_DICTIONARIES, MarkerSpec, PinholeIntrinsics, SyntheticCamera
+from .transforms import invert_transform, matrix_to_pose, pose_to_matrix, xyz_rpy_to_matrix
+
+IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+_POSE_INPUTS = ("camera_pose", "marker_pose", "robot_pose")
+_TIME_EPS = 1e-9  # s, tolerance when comparing a communication point with a frame time
+
+
+class CameraSlave(Slave):
+    """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame."""
+
+    type_name = "camera"
+    can_get_set_state = True
+    parameters = (
+        Param("frame_rate", 30.0, "Hz", "frames per second"),
+        Param("latency", 0.0, "s", "exposure-to-output latency (at least one step in effect)"),
+        Param("width", 640, "px", "image width"),
+        Param("height", 480, "px", "image height"),
+        Param("hfov_deg", 60.0, "deg", "horizontal field of view (used if intrinsics is empty)"),
+        Param("intrinsics", (), "px", "[fx, fy, cx, cy]; empty: square pixels from hfov_deg, "
+              "centred principal point", kind="array"),
+        Param("noise_std", 0.0, "grey levels", "Gaussian pixel noise (0..255 scale)"),
+        Param("blur_sigma", 0.0, "px", "Gaussian point-spread function sigma"),
+        Param("gain", 1.0, "1", "lighting gain on the scene radiance"),
+        Param("offset", 0.0, "grey levels", "lighting offset"),
+        Param("background", 0.35, "1", "background reflectance in [0, 1]"),
+        Param("supersampling", 2, "1", "fine samples per pixel side (area integration)"),
+        Param("seed", 0, "1", "seed of the pixel-noise generator"),
+        Param("dictionary", "DICT_4X4_250", "1", "ArUco dictionary", choices=ARUCO_DICTIONARIES),
+        Param("marker_id", 238, "1", "ArUco marker id (models.md)"),
+        Param("marker_length", 0.10, "m", "side of the black square (models.md)"),
+        Param("quiet_zone", 0.25, "1", "white margin around the marker, in marker lengths"),
+        Param("corner_refinement", "subpix", "1", "ArUco corner refinement",
+              choices=tuple(CORNER_REFINEMENT)),
+        Param("marker_to_grasp_xyz", MARKER_TO_GRASP_XYZ, "m",
+              "m_T_p translation (models.md; to be read from models/iss_handrail/)", size=3),
+        Param("marker_to_grasp_rpy", MARKER_TO_GRASP_RPY, "rad",
+              "m_T_p URDF rpy (models.md; to be read from models/iss_handrail/)", size=3),
+        Param("camera_offset_xyz", (0.0, 0.0, 0.0), "m",
+              "extrinsic calibration error c_T_c' translation (camera frame)", size=3),
+        Param("camera_offset_rpy", (0.0, 0.0, 0.0), "rad",
+              "extrinsic calibration error c_T_c' URDF rpy", size=3),
+        Param("track_roi", True, "1", "search first around the last detection (faster; "
+              "whole frame if not found there)"),
+        Param("save_dir", None, "1", "folder for rendered PNG frames (None: do not save)"),
+        Param("save_every", 0, "frames", "save every N-th frame to save_dir (0: never)"),
+    )
+
+    def ports(self) -> list[Port]:
+        pose_unit = "m, 1"
+        return [
+            Port("camera_pose", "input", 7, pose_unit, "camera optical frame (z forward, x right,"
+                 " y down) -> F_g, [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
+            Port("marker_pose", "input", 7, pose_unit, "marker frame (z out of the printed face)"
+                 " -> F_g, [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
+            Port("robot_pose", "input", 7, pose_unit, "robot base frame -> F_g,"
+                 " [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
+            Port("marker_pose_detected", "output", 7, pose_unit, "estimated marker frame -> "
+                 "robot base frame (r_T_m), last detection held", start=IDENTITY_POSE,
+                 frame="robot base"),
+            Port("grasp_pose_detected", "output", 7, pose_unit, "estimated grasp frame -> robot"
+                 " base frame (r_T_p), last detection held", start=IDENTITY_POSE,
+                 frame="robot base"),
+            Port("detected", "output", 1, "1", "1.0 if the latest frame detected the marker"),
+            Port("reprojection_error", "output", 1, "px",
+                 "RMS corner reprojection error of the last detection"),
+            Port("frame_time", "output", 1, "s",
+                 "capture time of the frame of the outputs (-1 before the first)", start=-1.0),
+        ]
+
+    # ------------------------------------------------------------------ set-up
+    def _fail(self, what: str, msg: str) -> SlaveError:
+        return SlaveError(f"camera slave {self.name!r}: {what}: {msg}")
+
+    def initialize(self, t0: float) -> None:
+        p = self.p
+        for key, ok, expected in (
+            ("frame_rate", p["frame_rate"] > 0, "> 0 Hz"),
+            ("latency", p["latency"] >= 0, ">= 0 s"),
+            ("save_every", p["save_every"] >= 0, ">= 0 frames"),
+        ):
+            if not ok:
+                raise self._fail(f"parameter {key!r}", f"expected {expected}, got {p[key]!r}")
+        intr = np.asarray(p["intrinsics"], dtype=float).reshape(-1)
+        try:
+            if intr.size == 0:
+                intrinsics = PinholeIntrinsics.from_hfov(p["width"], p["height"], p["hfov_deg"])
+            elif intr.size == 4:
+                intrinsics = PinholeIntrinsics(p["width"], p["height"], *map(float, intr))
+            else:
+                raise ValueError(f"intrinsics must be [] or [fx, fy, cx, cy], got {intr.size}"
+                                 " numbers")
+            marker = MarkerSpec(p["dictionary"], p["marker_id"], p["marker_length"],
+                                p["quiet_zone"])
+            self._camera = SyntheticCamera(
+                intrinsics, marker, frame_rate=p["frame_rate"], latency=p["latency"],
+                noise_std=p["noise_std"], blur_sigma=p["blur_sigma"], gain=p["gain"],
+                offset=p["offset"], background=p["background"],
+                supersampling=p["supersampling"], seed=p["seed"])
+            self._detector = MarkerDetector(intrinsics, marker, p["corner_refinement"])
+        except ValueError as exc:
+            raise self._fail("parameters", str(exc)) from None
+        self._m_T_p = xyz_rpy_to_matrix(p["marker_to_grasp_xyz"], p["marker_to_grasp_rpy"])
+        self._c_T_cbelief = xyz_rpy_to_matrix(p["camera_offset_xyz"], p["camera_offset_rpy"])
+        self._save_dir = None
+        if p["save_dir"] and p["save_every"] > 0:
+            self._save_dir = Path(p["save_dir"])
+            try:
+                self._save_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise self._fail("parameter 'save_dir'", f"cannot create {str(self._save_dir)!r}"
+                                 f" ({exc})") from None
+        self._t0 = float(t0)
+        self._next_frame = 0  # index k of the next frame to take, at t0 + k / frame_rate
+        self._frames_taken = 0
+        self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
+        self.last_image: np.ndarray | None = None
+        self.last_detection: MarkerDetection | None = None
+
+    # -------------------------------------------------------------------- step
+    def _input_pose(self, name: str) -> np.ndarray:
+        try:
+            return pose_to_matrix(self.u[name])
+        except ValueError as exc:
+            raise self._fail(f"input {name!r}", f"{exc} (expected [x, y, z, qx, qy, qz, qw] "
+                             "with a non-zero quaternion)") from None
+
+    def _take_frame(self, t: float) -> None:
+        g_T_c, g_T_m, g_T_r = (self._input_pose(n) for n in _POSE_INPUTS)
+        image, _ = self._camera.render_relative(invert_transform(g_T_c) @ g_T_m)
+        box = None
+        last = self.last_detection
+        if self.p["track_roi"] and last is not None and last.detected:
+            lo, hi = last.corners.min(axis=0), last.corners.max(axis=0)
+            m = 0.5 * float(np.max(hi - lo)) + 16.0  # quiet zone and motion between frames
+            box = (lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
+        detection = self._detector.detect(image, box)
+        r_T_c = invert_transform(g_T_r) @ g_T_c @ self._c_T_cbelief
+        self._pending.append((t + self._camera.latency, t, detection,
+                              r_T_c if detection.detected else None))
+        self.last_image, self.last_detection = image, detection
+        if self._save_dir is not None and self._frames_taken % self.p["save_every"] == 0:
+            path = self._save_dir / f"{self.name}_{self._frames_taken:06d}.png"
+            if not cv2.imwrite(str(path), self._detector.draw(image, detection)):
+                raise self._fail("parameter 'save_dir'", f"cannot write {str(path)!r}")
+        self._frames_taken += 1
+
+    def _publish(self, t_out: float) -> None:
+        ready = [f for f in self._pending if f[0] <= t_out + _TIME_EPS]
+        if not ready:
+            return
+        self._pending = [f for f in self._pending if f[0] > t_out + _TIME_EPS]
+        _, t_capture, detection, r_T_c = ready[-1]
+        self.y["frame_time"][0] = t_capture
+        self.y["detected"][0] = 1.0 if detection.detected else 0.0
+        if detection.detected:
+            r_T_m = r_T_c @ detection.c_T_m
+            self.y["marker_pose_detected"][:] = matrix_to_pose(r_T_m)
+            self.y["grasp_pose_detected"][:] = matrix_to_pose(r_T_m @ self._m_T_p)
+            self.y["reprojection_error"][0] = detection.reprojection_error
+
+    def step(self, t: float, h: float) -> bool:
+        period = 1.0 / self._camera.frame_rate
+        if t >= self._t0 + self._next_frame * period - _TIME_EPS:
+            self._take_frame(t)
+            self._next_frame = math.floor((t - self._t0) / period + 1e-6) + 1
+        self._publish(t + h)
+        return True
+
+    # ------------------------------------------------------------------- state
+    @property
+    def frames_taken(self) -> int:
+        """Number of frames rendered and detected so far."""
+        return self._frames_taken
+
+    def get_state(self) -> Any:
+        data = {
+            "next_frame": self._next_frame, "frames_taken": self._frames_taken,
+            "pending": list(self._pending), "rng": self._camera.rng.bit_generator.state,
+            "last_detection": self.last_detection,
+        }
+        return (data, {k: v.copy() for k, v in self.y.items()})
+
+    def set_state(self, state: Any) -> None:
+        data, y = state
+        self._next_frame = data["next_frame"]
+        self._frames_taken = data["frames_taken"]
+        self._pending = list(data["pending"])
+        self._camera.rng.bit_generator.state = data["rng"]
+        self.last_detection = data["last_detection"]
+        for k, v in y.items():
+            self.y[k][:] = v

@@ -1,0 +1,141 @@
+"""Rigid transforms for the vision package: 4x4 matrices, 7-vector poses, RPY.
+
+Conventions (architecture.md):
+
+- A pose ``a_T_b`` is the 4x4 homogeneous transform that maps coordinates in frame ``b``
+  to coordinates in frame ``a`` (``p_a = a_T_b @ p_b``); equivalently the pose of frame
+  ``b`` expressed in frame ``a``.
+- A 7-vector pose is ``[x, y, z, qx, qy, qz, qw]``: the position of the origin of ``b`` in
+  ``a`` (m) and the Hamilton unit quaternion, scalar last (scipy's convention), of the
+  rotation ``b -> a``.
+- RPY (URDF / ROS ``rpy``): fixed-axis roll about x, then pitch about y, then yaw about z,
+  ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+
+The formulas are written out here (closed forms) so that the tests can check them
+against an independent library (scipy ``Rotation``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_QUAT_NORM_MIN = 1e-9
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of the quaternion ``[x, y, z, w]`` (normalised first).
+
+    Raises ValueError for a non-finite or zero quaternion.
+    """
+    q = np.asarray(q, dtype=float).reshape(-1)
+    if q.size != 4 or not np.all(np.isfinite(q)):
+        raise ValueError(f"quaternion must be 4 finite numbers [x, y, z, w], got {q}")
+    n = np.linalg.norm(q)
+    if n < _QUAT_NORM_MIN:
+        raise ValueError(f"quaternion has zero norm: {q}")
+    x, y, z, w = q / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(R) -> np.ndarray:
+    """Unit quaternion ``[x, y, z, w]`` (with ``w >= 0``) of a rotation matrix.
+
+    Shepperd's method: pick the largest of ``w, x, y, z`` to divide by, for accuracy.
+    """
+    R = np.asarray(R, dtype=float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    diag = (tr, R[0, 0], R[1, 1], R[2, 2])
+    k = int(np.argmax(diag))
+    if k == 0:
+        s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s,
+                      (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+    elif k == 1:
+        s = 2.0 * np.sqrt(max(1.0 + R[0, 0] - R[1, 1] - R[2, 2], 0.0))
+        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s,
+                      (R[2, 1] - R[1, 2]) / s])
+    elif k == 2:
+        s = 2.0 * np.sqrt(max(1.0 - R[0, 0] + R[1, 1] - R[2, 2], 0.0))
+        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s,
+                      (R[0, 2] - R[2, 0]) / s])
+    else:
+        s = 2.0 * np.sqrt(max(1.0 - R[0, 0] - R[1, 1] + R[2, 2], 0.0))
+        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s,
+                      (R[1, 0] - R[0, 1]) / s])
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+def rpy_to_matrix(rpy) -> np.ndarray:
+    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` for ``rpy = (roll, pitch, yaw)`` in rad (URDF)."""
+    r, p, y = (float(v) for v in np.asarray(rpy, dtype=float).reshape(3))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def make_transform(R=None, t=None) -> np.ndarray:
+    """4x4 transform from a rotation matrix and a translation (identity by default)."""
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    if t is not None:
+        T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
+    return T
+
+
+def xyz_rpy_to_matrix(xyz, rpy) -> np.ndarray:
+    """4x4 transform of a URDF-style ``<origin xyz=... rpy=...>``."""
+    return make_transform(rpy_to_matrix(rpy), xyz)
+
+
+def pose_to_matrix(pose) -> np.ndarray:
+    """A 4x4 transform from either a 4x4 array or a 7-vector ``[x, y, z, qx, qy, qz, qw]``.
+
+    Raises ValueError for anything else (wrong size, non-finite numbers, zero quaternion,
+    a 4x4 whose last row is not ``[0, 0, 0, 1]`` or whose rotation block is not orthonormal).
+    """
+    a = np.asarray(pose, dtype=float)
+    if a.shape == (4, 4):
+        if not np.all(np.isfinite(a)):
+            raise ValueError("4x4 pose has non-finite entries")
+        if not np.allclose(a[3], [0, 0, 0, 1], atol=1e-9):
+            raise ValueError(f"4x4 pose: last row must be [0, 0, 0, 1], got {a[3]}")
+        R = a[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError("4x4 pose: the rotation block is not a proper rotation")
+        return a.copy()
+    a = a.reshape(-1)
+    if a.size != 7:
+        raise ValueError(
+            f"pose must be a 4x4 matrix or 7 numbers [x, y, z, qx, qy, qz, qw], got shape "
+            f"{np.shape(pose)}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"pose has non-finite entries: {a}")
+    return make_transform(quat_to_matrix(a[3:]), a[:3])
+
+
+def matrix_to_pose(T) -> np.ndarray:
+    """The 7-vector ``[x, y, z, qx, qy, qz, qw]`` of a 4x4 transform (``qw >= 0``)."""
+    T = np.asarray(T, dtype=float)
+    return np.concatenate([T[:3, 3], matrix_to_quat(T[:3, :3])])
+
+
+def invert_transform(T) -> np.ndarray:
+    """Inverse of a rigid transform: ``[R^T, -R^T t; 0, 1]``."""
+    T = np.asarray(T, dtype=float)
+    R, t = T[:3, :3], T[:3, 3]
+    return make_transform(R.T, -R.T @ t)
+
+
+def rotation_angle(R) -> float:
+    """Angle (rad, in [0, pi]) of a rotation matrix: ``acos((tr R - 1) / 2)``."""
+    c = 0.5 * (np.trace(np.asarray(R, dtype=float)) - 1.0)
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))

@@ -1,0 +1,127 @@
+"""Conservation and order of the integrators (issue 5, "Show" item 2).
+
+Truths: momentum measured by Pinocchio's centroidal momentum of the simulated state
+(independent of DART), the straight-line motion of the CoM (c0 + P t / m), the closed-form
+torque-free motion of an axisymmetric rigid body, and the convergence order."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from onorbit_cosim.multibody.slave import DartSlave
+
+from .conftest import DATA, MODELS, PinBridge
+
+
+def _slave(model, **p):
+    s = DartSlave("robot", model=str(model), **p)
+    s.setup_experiment(0.0, None)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    return s
+
+
+def _pin_momentum(pb, skel):
+    x, v = skel.getPositions(), skel.getVelocities()
+    qP, vP = pb.config(x), pb.T(x) @ v
+    h = pb.pin.computeCentroidalMomentum(pb.model, pb.data, qP, vP)
+    return h.linear.copy(), h.angular.copy(), pb.data.com[0].copy()
+
+
+def _run(s, T, dt):
+    for k in range(int(round(T / dt))):
+        s.do_step(k * dt, dt)
+
+
+def test_rk4_conserves_momentum_ets7_10s():
+    """10 s at dt = 1 ms, joints and base moving, no external wrench: P and L (about the
+    CoM) constant to < 1e-8 relative, the CoM on its straight line to < 1e-9 m."""
+    pb = PinBridge(MODELS["ets7"])
+    s = _slave(MODELS["ets7"], qd0=[0.2, -0.3, 0.4, 0.5, -0.5, 0.6],
+               base_velocity0=[0.01, -0.02, 0.005], base_omega0=[0.01, 0.02, -0.01])
+    skel = s.skeletons[0]
+    P0, L0, c0 = _pin_momentum(pb, skel)
+    m = pb.pin.computeTotalMass(pb.model)
+    _run(s, 10.0, 1e-3)
+    P, L, c = _pin_momentum(pb, skel)
+    assert np.linalg.norm(P - P0) / np.linalg.norm(P0) < 1e-8
+    assert np.linalg.norm(L - L0) / np.linalg.norm(L0) < 1e-8
+    assert np.linalg.norm(c - (c0 + P0 / m * 10.0)) < 1e-9
+    # the slave's own momentum outputs agree with Pinocchio's
+    np.testing.assert_allclose(s.y["linear_momentum"], P, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(s.y["angular_momentum"], L, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(s.y["com_position"], c, rtol=0, atol=1e-10)
+
+
+def _drift(integrator, dt, T=2.0):
+    path = DATA / "two_link_arm.urdf"
+    pb = PinBridge(path)
+    s = _slave(path, integrator=integrator, internal_step=dt, qd0=[1.5, -2.0],
+               base_omega0=[0.1, -0.2, 0.3], base_velocity0=[0.05, 0.0, 0.0])
+    P0, L0, _ = _pin_momentum(pb, s.skeletons[0])
+    _run(s, T, dt)
+    P, L, _ = _pin_momentum(pb, s.skeletons[0])
+    return np.linalg.norm(P - P0), np.linalg.norm(L - L0)
+
+
+def test_builtin_step_drifts_first_order_rk4_does_not():
+    dP1, dL1 = _drift("dart", 1e-3)
+    dP2, dL2 = _drift("dart", 5e-4)
+    # first order: halving dt halves the drift (ratio 2 within 20 %)
+    assert 1.6 < dP1 / dP2 < 2.4 and 1.6 < dL1 / dL2 < 2.4
+    assert dP1 > 1e-4  # a visible drift (issue 5 measured ~4e-3 kg m/s on its arm)
+    rP, rL = _drift("rk4", 1e-3)
+    assert rP < 1e-5 * dP1 and rL < 1e-5 * dL1
+
+
+def test_rk4_is_fourth_order():
+    path = DATA / "two_link_arm.urdf"
+
+    def final(dt):
+        s = _slave(path, internal_step=dt, qd0=[1.5, -2.0], base_omega0=[0.5, -0.8, 1.0])
+        s.do_step(0.0, 0.4)  # sub-stepped internally at dt
+        return np.concatenate([s.y["frame_pose_tip"][:3], s.y["link_quaternion"],
+                               s.y["qd"]])
+
+    ref = final(0.4 / 512)
+    e1 = np.abs(final(0.4 / 16) - ref).max()
+    e2 = np.abs(final(0.4 / 32) - ref).max()
+    assert 12.0 < e1 / e2 < 20.0, (e1, e2)
+
+
+def test_rk4_torque_free_symmetric_body_closed_form(tmp_path):
+    """Axisymmetric body (I1 = I2): R(t) = exp([L]x t / I1) R0 exp([e3]x (1/I3 - 1/I1) L3 t),
+    with L the (constant) world angular momentum and L3 its body-z component."""
+    I1, I3, m = 2.0, 5.0, 3.0
+    urdf = tmp_path / "top.urdf"
+    urdf.write_text(f"""<robot name="top"><link name="body"><inertial><mass value="{m}"/>
+        <inertia ixx="{I1}" ixy="0" ixz="0" iyy="{I1}" iyz="0" izz="{I3}"/></inertial></link>
+        </robot>""")
+    w0 = np.array([0.7, -0.4, 1.3])  # world = body axes at t = 0 (R0 = I)
+    s = _slave(urdf, base_omega0=list(w0), base_velocity0=[0.1, 0.2, 0.3])
+    T = 5.0
+    _run(s, T, 1e-3)
+    Ivec = np.array([I1, I1, I3])
+    L = Ivec * w0
+    hat = lambda a: np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    R_exact = expm(hat(L) * T / I1) @ expm(hat([0, 0, 1.0]) * (1 / I3 - 1 / I1) * L[2] * T)
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_quat(s.y["base_quaternion"]).as_matrix()
+    assert np.abs(R - R_exact).max() < 1e-10
+    np.testing.assert_allclose(s.y["base_position"], np.array([0.1, 0.2, 0.3]) * T, atol=1e-12)
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "dart"])
+def test_constant_base_force_closed_form(integrator):
+    """A constant force at the base CoM of the (joint-less) ISS: c(t) = F t^2 / (2 m)."""
+    s = _slave(MODELS["iss_handrail"], integrator=integrator)
+    m = 193234.0
+    F = np.array([100.0, -50.0, 20.0])
+    s.u["base_force"][:] = F
+    T = 2.0
+    _run(s, T, 1e-2)
+    # semi-implicit Euler gives c = F/m dt^2 (N (N + 1) / 2) for N steps: exact up to O(dt)
+    tol = 1e-12 if integrator == "rk4" else 0.02 * np.linalg.norm(F) / m * T**2
+    np.testing.assert_allclose(s.y["com_position"], F / m * T**2 / 2, atol=tol)
+    np.testing.assert_allclose(s.y["linear_momentum"], F * T, rtol=1e-10)

@@ -1,0 +1,81 @@
+"""Python slaves used only by the tests of the co-simulation core."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+
+
+class FailAt(Slave):
+    """Integrates y' = 1 and raises at t >= t_fail (a slave that fails mid-run)."""
+
+    type_name = "test_fail_at"
+    parameters = (Param("t_fail", 0.5, unit="s"),)
+
+    def ports(self):
+        return [Port("y", "output", 1, "s", "time")]
+
+    def initialize(self, t0):
+        self.y["y"][0] = t0
+
+    def step(self, t, h):
+        if t + h > self.p["t_fail"] + 1e-12:
+            raise SlaveError(f"slave {self.name!r}: simulated fault at t = {t + h:g} s")
+        self.y["y"][0] = t + h
+
+
+class Rejecting(Slave):
+    """x' = -x (exact update); rejects any step longer than h_max (like fmi2Discard)."""
+
+    type_name = "test_rejecting"
+    can_get_set_state = True
+    parameters = (Param("h_max", 0.01, unit="s"), Param("x0", 1.0))
+
+    def ports(self):
+        return [Port("x", "output", 1, "1", "state")]
+
+    def initialize(self, t0):
+        self.x = self.p["x0"]
+        self.y["x"][0] = self.x
+        self.rejections = 0
+
+    def step(self, t, h):
+        if h > self.p["h_max"] * (1 + 1e-12):
+            self.rejections += 1
+            return False
+        self.x *= np.exp(-h)
+        self.y["x"][0] = self.x
+        return True
+
+
+class Counter(Slave):
+    """Counts its steps and outputs its own time (multi-rate checks)."""
+
+    type_name = "test_counter"
+    can_get_set_state = True
+
+    def ports(self):
+        return [Port("t", "output", 1, "s", "slave time"), Port("n", "output", 1, "1", "steps"),
+                Port("u", "input", 1, "1", "any input", start=0.0),
+                Port("u_seen", "output", 1, "1", "input seen at the last step")]
+
+    def initialize(self, t0):
+        self.y["t"][0] = t0
+
+    def step(self, t, h):
+        self.y["u_seen"][0] = self.u["u"][0]
+        self.y["t"][0] = t + h
+        self.y["n"][0] += 1
+
+
+class NoStart(Slave):
+    """An input without a start value (must be connected)."""
+
+    type_name = "test_no_start"
+
+    def ports(self):
+        return [Port("u", "input", 1, "1", "must be connected"), Port("y", "output", 1)]
+
+    def step(self, t, h):
+        self.y["y"][:] = self.u["u"]

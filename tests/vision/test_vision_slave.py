@@ -1,0 +1,210 @@
+"""Camera slave: life-cycle, frame timing, latency, hold on loss, image saving, state.
+
+Truths: frame times from the frame-rate arithmetic; the true poses from the inputs,
+composed with scipy ``Rotation``; accuracy bounds from test_vision_aruco.py's error model.
+"""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from onorbit_cosim.cosim.slave import SlaveError
+from onorbit_cosim.registry import load_slave_class
+from onorbit_cosim.vision.aruco import MARKER_TO_GRASP_RPY, MARKER_TO_GRASP_XYZ
+from onorbit_cosim.vision.slave import CameraSlave
+
+# robot base somewhere in F_g, rotated; camera 0.4 m above it looking along the base's x;
+# marker 0.6 m in front of the camera, facing it
+ROBOT = (Rotation.from_rotvec([0.1, -0.3, 0.8]), np.array([1.0, -2.0, 0.5]))
+CAM_IN_ROBOT = (Rotation.from_euler("xyz", [-np.pi / 2, 0, -np.pi / 2]),  # z_c along x_r
+                np.array([0.0, 0.0, 0.4]))
+MARKER_IN_CAM = (Rotation.from_euler("x", 180, degrees=True) * Rotation.from_rotvec(
+    [0.1, 0.15, 0.2]), np.array([0.03, -0.02, 0.6]))
+
+
+def compose(a, b):
+    return a[0] * b[0], a[1] + a[0].apply(b[1])
+
+
+def pose7(rt):
+    return np.concatenate([rt[1], rt[0].as_quat()])
+
+
+def world_poses(marker_in_cam=MARKER_IN_CAM):
+    cam = compose(ROBOT, CAM_IN_ROBOT)
+    return {"robot_pose": pose7(ROBOT), "camera_pose": pose7(cam),
+            "marker_pose": pose7(compose(cam, marker_in_cam))}
+
+
+def make(name="cam", t0=0.0, **params):
+    s = CameraSlave(name, **params)
+    s.setup_experiment(t0, 10.0)
+    s.enter_initialization_mode()
+    s.set_start_values(world_poses())
+    s.exit_initialization_mode()
+    return s
+
+
+def run(s, t0, t1, h, inputs=None):
+    """Step from t0 to t1; returns [(t_out, copy of outputs)]."""
+    out, n = [], int(round((t1 - t0) / h))
+    for i in range(n):
+        t = t0 + i * h
+        if inputs is not None:
+            for k, v in inputs(t).items():
+                s.u[k][:] = v
+        assert s.do_step(t, h)
+        out.append((t + h, {k: v.copy() for k, v in s.y.items()}))
+    return out
+
+
+def test_registered_and_documented():
+    assert load_slave_class("camera") is CameraSlave
+    names = {p.name: p for p in CameraSlave("c").port_list()}
+    for port in ("camera_pose", "marker_pose", "robot_pose"):
+        assert names[port].causality == "input" and names[port].size == 7
+    for port, size in (("marker_pose_detected", 7), ("grasp_pose_detected", 7),
+                       ("detected", 1), ("reprojection_error", 1)):
+        assert names[port].causality == "output" and names[port].size == size
+        assert names[port].depends_on == ()
+
+
+def test_detected_poses_in_robot_frame_match_truth():
+    s = make(noise_std=2.0, blur_sigma=0.5)
+    hist = run(s, 0.0, 0.2, 0.001)
+    # frames at k / 30 s for k = 0 .. 5 (6.0 would be at 0.2 s, the end time)
+    assert s.frames_taken == math.ceil(0.2 * 30 - 1e-9)
+    y = hist[-1][1]
+    assert y["detected"][0] == 1.0
+    r_T_m = compose(CAM_IN_ROBOT, MARKER_IN_CAM)  # truth, independent of F_g
+    r_T_p = compose(r_T_m, (Rotation.from_euler("xyz", MARKER_TO_GRASP_RPY),
+                            np.array(MARKER_TO_GRASP_XYZ)))
+    est_m, est_p = y["marker_pose_detected"], y["grasp_pose_detected"]
+    # 0.6 m: first-order bound 1.5 (z/f) 0.5 px (1 + sqrt2 z/L) = 7 mm (test_vision_aruco)
+    assert np.linalg.norm(est_m[:3] - r_T_m[1]) < 0.007
+    dtheta = (Rotation.from_quat(est_m[3:]).inv() * r_T_m[0]).magnitude()
+    assert dtheta < np.radians(3.0)
+    # grasp: dp <= dt + dtheta |t_p| (exact for the chain)
+    assert np.linalg.norm(est_p[:3] - r_T_p[1]) <= np.linalg.norm(est_m[:3] - r_T_m[1]) + \
+        dtheta * np.linalg.norm(MARKER_TO_GRASP_XYZ) + 1e-9
+    assert 0.0 < y["reprojection_error"][0] < 0.5
+
+
+def test_stepping_at_the_frame_rate_renders_every_step():
+    s = make()
+    hist = run(s, 0.0, 10 / 30, 1 / 30)
+    assert s.frames_taken == 10
+    assert all(y["detected"][0] == 1.0 for _, y in hist)
+    # no latency: output at t + h comes from the frame taken at t
+    np.testing.assert_allclose([y["frame_time"][0] for _, y in hist],
+                               np.arange(10) / 30, atol=1e-12)
+
+
+def test_latency_and_frame_times():
+    latency, h, fps = 0.1, 0.001, 30.0
+    s = make(latency=latency, frame_rate=fps)
+    hist = run(s, 0.0, 0.5, h)
+    # capture times: first communication point (multiple of h) at or after k / fps
+    captures = np.array([math.ceil(k / fps / h - 1e-9) * h for k in range(int(0.5 * fps) + 1)])
+    for t_out, y in hist:
+        published = captures[captures + latency <= t_out + 1e-9]
+        if published.size == 0:
+            assert y["frame_time"][0] == -1.0 and y["detected"][0] == 0.0
+        else:
+            assert y["frame_time"][0] == pytest.approx(published[-1], abs=1e-12)
+    assert hist[-1][1]["detected"][0] == 1.0
+
+
+def test_marker_lost_holds_last_detection_and_drops_flag():
+    lost_from = 0.3  # s: the marker jumps 3 m to the side of the camera (out of view)
+    far = (MARKER_IN_CAM[0], np.array([3.0, 0.0, 0.6]))
+
+    def inputs(t):
+        return world_poses(far if t >= lost_from else MARKER_IN_CAM)
+
+    s = make()
+    hist = run(s, 0.0, 0.6, 0.001, inputs)
+    before = [y for t, y in hist if t <= lost_from]
+    after = [y for t, y in hist if t >= lost_from + 1 / 30 + 0.002]
+    assert before[-1]["detected"][0] == 1.0
+    assert all(y["detected"][0] == 0.0 for y in after)
+    for y in after:  # held, not zeroed
+        np.testing.assert_array_equal(y["marker_pose_detected"], before[-1]["marker_pose_detected"])
+        np.testing.assert_array_equal(y["grasp_pose_detected"], before[-1]["grasp_pose_detected"])
+    # ... and found again when it comes back
+    hist2 = run(s, 0.6, 0.7, 0.001, lambda t: world_poses())
+    assert hist2[-1][1]["detected"][0] == 1.0
+
+
+def test_marker_behind_the_camera_is_not_an_error():
+    behind = (MARKER_IN_CAM[0], np.array([0.0, 0.0, -0.6]))
+    s = make()
+    hist = run(s, 0.0, 0.1, 0.01, lambda t: world_poses(behind))
+    assert all(y["detected"][0] == 0.0 for _, y in hist)
+    np.testing.assert_array_equal(hist[-1][1]["marker_pose_detected"], [0, 0, 0, 0, 0, 0, 1])
+
+
+def test_images_saved_every_n_frames(tmp_path):
+    s = make(save_dir=str(tmp_path / "frames"), save_every=3)
+    run(s, 0.0, 10 / 30, 1 / 30)
+    files = sorted((tmp_path / "frames").glob("*.png"))
+    assert [f.name for f in files] == [f"cam_{k:06d}.png" for k in (0, 3, 6, 9)]
+    img = cv2.imread(str(files[0]))
+    assert img.shape == (480, 640, 3)
+    # axes drawn in colour (drawFrameAxes): the grey render alone has equal channels
+    assert np.any(img[:, :, 0] != img[:, :, 2])
+
+
+def test_same_seed_same_outputs_and_state_rollback():
+    kw = dict(noise_std=6.0, blur_sigma=0.8, seed=5)
+    a, b = make(**kw), make(**kw)
+    ha, hb = run(a, 0.0, 0.2, 0.01), run(b, 0.0, 0.2, 0.01)
+    for (_, ya), (_, yb) in zip(ha, hb, strict=True):
+        for k in ya:
+            np.testing.assert_array_equal(ya[k], yb[k])
+    state = a.get_state()
+    first = run(a, 0.2, 0.4, 0.01)
+    a.set_state(state)
+    again = run(a, 0.2, 0.4, 0.01)
+    for (_, y1), (_, y2) in zip(first, again, strict=True):
+        for k in y1:
+            np.testing.assert_array_equal(y1[k], y2[k])
+    c = make(noise_std=6.0, blur_sigma=0.8, seed=6)
+    hc = run(c, 0.0, 0.2, 0.01)
+    assert not np.array_equal(hc[-1][1]["marker_pose_detected"], ha[-1][1]["marker_pose_detected"])
+
+
+def test_bad_inputs_and_parameters_name_the_culprit():
+    s = make()
+    s.u["marker_pose"][:] = 0.0  # zero quaternion
+    with pytest.raises(SlaveError, match="marker_pose"):
+        s.do_step(0.0, 0.01)
+    with pytest.raises(SlaveError, match="intrinsics"):
+        make(intrinsics=[500.0, 500.0, 320.0])
+    with pytest.raises(SlaveError, match="marker_id"):
+        make(marker_id=250)
+    with pytest.raises(SlaveError, match="dictionary"):
+        CameraSlave("c", dictionary="DICT_4X4_9999")
+    with pytest.raises(SlaveError, match="frame_rate"):
+        make(frame_rate=0.0)
+    with pytest.raises(SlaveError, match="noise_std"):
+        make(noise_std=-1.0)
+
+
+def test_tracking_box_gives_the_same_detections_as_the_whole_frame():
+    def inputs(t):  # the marker drifts across the view, then jumps (lost and re-found)
+        shift = np.array([0.3 * t, -0.1 * t, 0.2 * t]) if t < 0.5 else np.array([-0.1, 0, 0])
+        return world_poses((MARKER_IN_CAM[0], MARKER_IN_CAM[1] + shift))
+
+    kw = dict(noise_std=3.0, blur_sigma=0.5, seed=2)
+    fast, full = make(track_roi=True, **kw), make(track_roi=False, **kw)
+    ha, hb = run(fast, 0.0, 0.8, 0.01, inputs), run(full, 0.0, 0.8, 0.01, inputs)
+    assert all(y["detected"][0] == 1.0 for _, y in ha)
+    for (_, ya), (_, yb) in zip(ha, hb, strict=True):
+        # the sub-pixel iterations stop at 0.01 px, from slightly different starts in the
+        # crop: sqrt(2) z^2 0.01 px / (f L) = 1e-4 m at 0.7 m (measured: 2e-6)
+        np.testing.assert_allclose(ya["marker_pose_detected"], yb["marker_pose_detected"],
+                                   atol=1e-4)

@@ -1,0 +1,66 @@
+"""Rigid-transform helpers against scipy's Rotation (an independent implementation)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from onorbit_cosim.vision.transforms import (
+    invert_transform,
+    matrix_to_pose,
+    matrix_to_quat,
+    pose_to_matrix,
+    quat_to_matrix,
+    rotation_angle,
+    rpy_to_matrix,
+)
+
+RNG = np.random.default_rng(7)
+ROTATIONS = Rotation.random(200, random_state=7)
+
+
+def test_quaternion_matrix_round_trip_against_scipy():
+    for rot in ROTATIONS:
+        q = rot.as_quat()  # [x, y, z, w], scipy's convention = ours
+        np.testing.assert_allclose(quat_to_matrix(q), rot.as_matrix(), atol=1e-13)
+        q_ours = matrix_to_quat(rot.as_matrix())
+        assert q_ours[3] >= 0
+        # q and -q are the same rotation
+        assert min(np.abs(q_ours - q).max(), np.abs(q_ours + q).max()) < 1e-12
+    # a non-normalised quaternion is normalised
+    np.testing.assert_allclose(quat_to_matrix(3.0 * ROTATIONS[0].as_quat()),
+                               ROTATIONS[0].as_matrix(), atol=1e-13)
+
+
+def test_rotations_near_pi_are_accurate():
+    for axis in np.eye(3):
+        R = Rotation.from_rotvec(np.pi * axis).as_matrix()
+        np.testing.assert_allclose(quat_to_matrix(matrix_to_quat(R)), R, atol=1e-13)
+
+
+def test_rpy_is_urdf_fixed_axis_xyz():
+    # URDF rpy = rotations about the fixed x, y, z axes in that order = scipy 'xyz' (extrinsic)
+    for rpy in RNG.uniform(-np.pi, np.pi, size=(50, 3)):
+        np.testing.assert_allclose(rpy_to_matrix(rpy),
+                                   Rotation.from_euler("xyz", rpy).as_matrix(), atol=1e-13)
+
+
+def test_pose_conversions_and_inverse():
+    for rot in ROTATIONS[:50]:
+        t = RNG.normal(size=3)
+        pose = np.concatenate([t, rot.as_quat()])
+        T = pose_to_matrix(pose)
+        np.testing.assert_allclose(T[:3, :3], rot.as_matrix(), atol=1e-13)
+        np.testing.assert_allclose(T[:3, 3], t)
+        np.testing.assert_allclose(pose_to_matrix(matrix_to_pose(T)), T, atol=1e-13)
+        np.testing.assert_allclose(invert_transform(T) @ T, np.eye(4), atol=1e-13)
+        np.testing.assert_allclose(pose_to_matrix(T), T)  # a 4x4 passes through
+    assert rotation_angle(Rotation.from_rotvec([0, 0.3, 0]).as_matrix()) == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("bad", [
+    np.zeros(7), [0, 0, 0, np.nan, 0, 0, 1], np.zeros(6), np.ones((3, 3)),
+    np.diag([1.0, 1.0, 1.0, 2.0]), np.diag([1.0, 1.0, -1.0, 1.0]),
+])
+def test_bad_poses_raise_value_error(bad):
+    with pytest.raises(ValueError):
+        pose_to_matrix(bad)
