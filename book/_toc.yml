@@ -2,4 +2,8 @@
 format: jb-book
 root: intro
 chapters:
+  - file: chapters/cosim_master
   - file: chapters/vision_pipeline
+  - file: chapters/orbit_propagation
+  - file: chapters/orbital_perturbations
+  - file: chapters/free_floating_dynamics

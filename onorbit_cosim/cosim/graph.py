@@ -243,13 +243,33 @@ class ConnectionGraph:
         order: list[str] = []
         while ready:
             i = ready.pop(0)
-            order.extend(sorted(comps[i], key=rank.__getitem__))
+            order.extend(self._order_cycle(comps[i], edges, rank))
             for j in sorted(succ[i]):
                 indeg[j] -= 1
                 if indeg[j] == 0:
                     ready.append(j)
             ready.sort(key=lambda k: min(rank[n] for n in comps[k]))
         return order
+
+    def _order_cycle(self, comp: list[str], edges: Mapping, rank: Mapping) -> list[str]:
+        """Order inside a feedback cycle: repeatedly take a slave none of whose remaining
+        sources is left; when every one has a source left, break the cycle at the
+        first-listed slave without direct feedthrough (its output does not need the others'
+        new values), else at the first-listed slave."""
+        if len(comp) == 1:
+            return list(comp)
+        left = sorted(comp, key=rank.__getitem__)
+        ft = self.feedthrough_slaves()
+        out: list[str] = []
+        while left:
+            inside = set(left)
+            free = [n for n in left
+                    if not any(n in edges.get(m, ()) for m in inside if m != n)]
+            if not free:
+                free = [n for n in left if n not in ft] or left
+            out.append(free[0])
+            left.remove(free[0])
+        return out
 
     def feedthrough_order(self) -> list[str]:
         """Order in which to refresh direct-feedthrough outputs at a communication point

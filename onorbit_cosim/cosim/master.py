@@ -262,9 +262,15 @@ class Master:
                     f"these cannot: {cannot}"
                 )
         self.single_rate = single_rate
+        # t(tick) = (a + tick b) / c in integers: int / int is correctly rounded, the same
+        # float as float(t0 + tick * self.tick), without Fraction arithmetic per call
+        c = math.lcm(self.t0.denominator, tick.denominator)
+        self._ta = self.t0.numerator * (c // self.t0.denominator)
+        self._tb = tick.numerator * (c // tick.denominator)
+        self._tc = c
 
     def time(self, tick: int) -> float:
-        return float(self.t0 + tick * self.tick)
+        return (self._ta + tick * self._tb) / self._tc
 
     # --------------------------------------------------------------- initialise
     def initialize(self) -> None:
@@ -311,6 +317,7 @@ class Master:
         order = self.graph.slave_order(opt.order or list(self.slaves))
         self.order = order if opt.algorithm == "gauss-seidel" else list(self.slaves)
         self.ft_order = self.graph.feedthrough_order()
+        self.ft_slaves = set(self.ft_order)
 
         # Initial inputs from the sources' start outputs; slaves leave initialisation in
         # dependency order, so each sees the initial outputs of the slaves before it.
@@ -396,6 +403,20 @@ class Master:
                 lk.du[dst] = va[seg] + (t + 0.5 * h - ta) * slope[seg]
                 lk.dd[dst] = 0.0
 
+    def _gather_at(self, name: str, t: float) -> None:
+        """Inputs of ``name`` at time ``t`` itself: sources already at ``t`` exactly, the
+        others extrapolated to ``t`` (order 0 or 1)."""
+        order = self.options.extrapolation
+        for lk in self.links_into[name]:
+            ta, va, slope = lk.hist.line(t, order)
+            seg = slice(lk.s0, lk.s1)
+            dst = slice(lk.d0, lk.d1)
+            if slope is None:
+                lk.du[dst] = va[seg]
+            else:
+                lk.du[dst] = va[seg] + (t - ta) * slope[seg]
+            lk.dd[dst] = 0.0
+
     def _step_slave(self, name: str, t: float, h: float) -> bool:
         s = self.slaves[name]
         try:
@@ -428,12 +449,25 @@ class Master:
                     continue
                 return False
             if not jacobi:
+                if n in self.ft_slaves and n not in self.loop_slaves:
+                    # outputs at t + h from the inputs at t + h (not from the held or
+                    # midpoint input of the step): the slaves after n read them now
+                    self._gather_at(n, t + h)
+                    self.slaves[n].update_outputs(t + h)
                 for hist in self.hist_of[n]:
                     hist.push(t + h)
         if jacobi and ok:
             for n in names:
                 for hist in self.hist_of[n]:
                     hist.push(self.time(tick + nt[n]))
+        if ok and self.ft_order:
+            # direct-feedthrough outputs consistent with the new inputs before they are
+            # recorded (loops iterated), grouped by end time for multi-rate
+            ends: dict[int, list[str]] = {}
+            for n in names:
+                ends.setdefault(tick + nt[n], []).append(n)
+            for end in sorted(ends):
+                self._refresh_feedthrough(ends[end], self.time(end))
         return ok
 
     def _save(self):
@@ -493,7 +527,10 @@ class Master:
                     if opt.rollback:
                         self._interval_with_rollback(due, tick, nt)
                     else:
-                        self._refresh_feedthrough(due, self.time(tick)) if self.ft_order else None
+                        if self.ft_order and not self.single_rate:
+                            # single rate: the end of the previous interval (or the
+                            # initialisation) refreshed them at this time already
+                            self._refresh_feedthrough(due, self.time(tick))
                         if not self._interval(due, tick, nt):
                             bad = [n for n in due]
                             raise RunError(

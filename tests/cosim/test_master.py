@@ -217,3 +217,15 @@ def test_jacobi_sees_only_the_past():
 def test_bad_master_settings(opts, match):
     with pytest.raises(MasterError, match=match):
         Master({"c": Constant("c")}, [], MasterOptions(**opts))
+
+
+def test_gauss_seidel_order_in_a_cycle_puts_feedthrough_after_its_source():
+    """Listed gain-first, the cycle a -> g -> b -> a is broken at a slave without direct
+    feedthrough, and the gain still steps after its source."""
+    from onorbit_cosim.cosim.graph import ConnectionGraph
+
+    slaves = {"g": Gain("g"), "b": Integrator("b"), "a": Integrator("a")}
+    conns = [Connection("a", "y", "g", "u"), Connection("g", "y", "b", "u"),
+             Connection("b", "y", "a", "u")]
+    order = ConnectionGraph(slaves, conns).slave_order(list(slaves))
+    assert order.index("a") < order.index("g") and order[0] != "g"
