@@ -7,3 +7,4 @@ chapters:
   - file: chapters/orbit_propagation
   - file: chapters/orbital_perturbations
   - file: chapters/free_floating_dynamics
+  - file: chapters/symbolic_dynamics_control

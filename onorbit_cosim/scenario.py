@@ -423,7 +423,8 @@ def fmu_search_path() -> list[Path]:
 def resolve_fmu(ref: str, base: Path) -> Path | None:
     cands = [base / ref, Path(ref)]
     for d in fmu_search_path():
-        cands += [d / ref, d / f"{ref}.fmu"]
+        # a bare name means the FMI 2.0 build, then the FMI 3.0 one (`fmi3/NAME` to choose)
+        cands += [d / ref, d / f"{ref}.fmu", d / "fmi2" / f"{ref}.fmu", d / "fmi3" / f"{ref}.fmu"]
     for c in cands:
         if c.is_file():
             return c

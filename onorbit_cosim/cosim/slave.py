@@ -366,7 +366,11 @@ class Slave:
         """A port table (name, direction, size, unit, meaning), as in the docstrings."""
         rows = [("name", "direction", "size", "unit", "description")]
         for p in self.parameter_list():
-            rows.append((p.name, "parameter", str(p.size or ""), p.unit, p.description))
+            default = np.asarray(p.default).tolist() if p.resolved_kind == "array" else p.default
+            text = repr(default)
+            text = text if len(text) <= 40 else text[:37] + "..."
+            rows.append((p.name, "parameter", str(p.size or ""), p.unit,
+                         f"{p.description} (default {text})"))
         for p in self.port_list():
             desc = p.description + (f" [{p.frame}]" if p.frame else "")
             rows.append((p.name, p.causality, str(p.size), p.unit, desc))

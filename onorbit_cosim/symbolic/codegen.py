@@ -1,0 +1,258 @@
+"""Compiled CasADi functions with an on-disk cache, called through ctypes.
+
+Calling a ``casadi.Function`` from Python costs about 27 us whatever its size (argument
+conversion); the same generated C function called through ctypes with preallocated numpy
+buffers costs about 1 us (architecture.md, performance notes). :func:`compiled_function`
+therefore
+
+1. hashes the model description and the code-generation options (``key``);
+2. on a cache hit loads ``<cache>/<name>_<hash>.so`` without building any expression;
+3. on a miss builds the SX function, generates C (``casadi.CodeGenerator``), compiles it
+   with the machine's C compiler (``$CC`` or ``gcc``, ``-O2`` by default), printing a message
+   while it does, and stores the library and a JSON description atomically;
+4. without a compiler (or with ``ONORBIT_COSIM_NO_COMPILE=1``) falls back to evaluating
+   the SX function in CasADi's virtual machine (same interface, slower).
+
+Cache directory: ``$ONORBIT_COSIM_CACHE`` or ``~/.cache/onorbit_cosim/casadi``; compiler
+flags ``$ONORBIT_COSIM_CFLAGS`` (part of the cache key).
+
+The returned object owns one float64 buffer per input and output (``f.inputs[name]``,
+``f.outputs[name]``); ``f()`` evaluates in place. Matrix outputs are stored column-major
+by CasADi; :meth:`CompiledFunction.out` returns them as ``(rows, cols)`` arrays.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+CODEGEN_VERSION = "1"  # bump when the generated code's meaning changes
+DEFAULT_FLAGS = ("-O2", "-fPIC", "-shared")
+
+
+def default_flags() -> tuple[str, ...]:
+    """``$ONORBIT_COSIM_CFLAGS`` (e.g. "-O1 -fPIC -shared") or :data:`DEFAULT_FLAGS`."""
+    env = os.environ.get("ONORBIT_COSIM_CFLAGS")
+    return tuple(env.split()) if env else DEFAULT_FLAGS
+
+
+def cache_dir() -> Path:
+    d = os.environ.get("ONORBIT_COSIM_CACHE")
+    return Path(d) if d else Path.home() / ".cache" / "onorbit_cosim" / "casadi"
+
+
+def find_compiler() -> str | None:
+    if os.environ.get("ONORBIT_COSIM_NO_COMPILE", "") not in ("", "0"):
+        return None
+    cc = os.environ.get("CC", "gcc")
+    return shutil.which(cc)
+
+
+def source_digest(extra: tuple[str, ...] = ()) -> str:
+    """Hash of the code that builds the expressions (this package and ``extra`` files), so a
+    change of the symbolic code can never load a stale library."""
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")) + sorted(Path(p) for p in extra):
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def hash_key(key: object, sources: tuple[str, ...] = ()) -> str:
+    import casadi
+
+    text = json.dumps(key, sort_keys=True, default=str)
+    text += f"|casadi={casadi.__version__}|codegen={CODEGEN_VERSION}|src={source_digest(sources)}"
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+class CompiledFunction:
+    """One CasADi function with preallocated numpy buffers (compiled or SX fallback).
+
+    ``info`` holds ``compiled`` (bool), ``library`` (path), ``c_bytes`` (size of the
+    generated C), ``n_instructions`` (SX operations), ``compile_s``, ``cache_hit``.
+    """
+
+    def __init__(self, name: str, meta: dict, library: Path | None = None, sx_function=None):
+        self.name = name
+        self.meta = meta
+        self.in_names = [d["name"] for d in meta["inputs"]]
+        self.out_names = [d["name"] for d in meta["outputs"]]
+        self.in_shapes = {d["name"]: tuple(d["shape"]) for d in meta["inputs"]}
+        self.out_shapes = {d["name"]: tuple(d["shape"]) for d in meta["outputs"]}
+        self.inputs = {k: np.zeros(int(np.prod(s))) for k, s in self.in_shapes.items()}
+        self.outputs = {k: np.zeros(int(np.prod(s))) for k, s in self.out_shapes.items()}
+        self.info = dict(meta.get("info", {}))
+        self._sx = sx_function
+        if library is not None:
+            self._load(library)
+            self.info["compiled"] = True
+            self.info["library"] = str(library)
+        else:
+            if sx_function is None:
+                raise ValueError("CompiledFunction needs a library or an SX function")
+            self.info["compiled"] = False
+            self._fn = self._call_sx
+            self._args = ()
+
+    def _load(self, library: Path) -> None:
+        lib = ctypes.CDLL(str(library))
+        self._lib = lib
+        work = getattr(lib, f"{self.name}_work")
+        i64 = ctypes.c_longlong
+        sz = [i64(), i64(), i64(), i64()]
+        work.argtypes = [ctypes.POINTER(i64)] * 4
+        if work(*[ctypes.byref(s) for s in sz]) != 0:
+            raise RuntimeError(f"{library}: {self.name}_work failed")
+        sz_arg, sz_res, sz_iw, sz_w = (max(int(s.value), 1) for s in sz)
+        self._iw = np.zeros(sz_iw, dtype=np.int64)
+        self._w = np.zeros(sz_w)
+        self._arg = (ctypes.c_void_p * max(sz_arg, len(self.in_names)))()
+        self._res = (ctypes.c_void_p * max(sz_res, len(self.out_names)))()
+        for i, k in enumerate(self.in_names):
+            self._arg[i] = self.inputs[k].ctypes.data
+        for i, k in enumerate(self.out_names):
+            self._res[i] = self.outputs[k].ctypes.data
+        fn = getattr(lib, self.name)
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                       ctypes.c_int]
+        fn.restype = ctypes.c_int
+        self._fn = fn
+        self._args = (ctypes.addressof(self._arg), ctypes.addressof(self._res),
+                      self._iw.ctypes.data, self._w.ctypes.data, 0)
+
+    def __call__(self) -> None:
+        """Evaluate with the current contents of ``inputs`` into ``outputs``."""
+        if self._fn(*self._args) != 0:
+            raise RuntimeError(f"generated function {self.name} returned an error")
+
+    def bind(self, inputs: dict | None = None, outputs: dict | None = None) -> None:
+        """Use the given float64 arrays as input/output buffers from now on (no copies per
+        call; e.g. a slave's own port buffers, which the master fills in place)."""
+        for table, given, ptrs, names in ((self.inputs, inputs, "_arg", self.in_names),
+                                          (self.outputs, outputs, "_res", self.out_names)):
+            for k, a in (given or {}).items():
+                if k not in table:
+                    raise KeyError(f"{self.name} has no buffer {k!r}; it has {names}")
+                if (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.ndim != 1
+                        or not a.flags.c_contiguous or a.size != table[k].size):
+                    raise ValueError(f"{self.name}: buffer {k!r} must be a contiguous float64 "
+                                     f"vector of {table[k].size} values")
+                table[k] = a
+                if self.info.get("compiled"):
+                    getattr(self, ptrs)[names.index(k)] = a.ctypes.data
+
+    def _call_sx(self) -> int:
+        res = self._sx.call([self.inputs[k] for k in self.in_names])
+        for k, r in zip(self.out_names, res, strict=True):
+            self.outputs[k][:] = np.asarray(r).ravel(order="F")
+        return 0
+
+    def evaluate(self, **inputs) -> dict[str, np.ndarray]:
+        """Convenience (slow path): set the given inputs, evaluate, return shaped copies."""
+        for k, v in inputs.items():
+            if k not in self.inputs:
+                raise KeyError(f"{self.name} has no input {k!r}; inputs are {self.in_names}")
+            a = np.asarray(v, dtype=float)
+            self.inputs[k][:] = a.ravel(order="F")
+        self()
+        return {k: self.out(k).copy() for k in self.out_names}
+
+    def out(self, name: str) -> np.ndarray:
+        r, c = self.out_shapes[name]
+        buf = self.outputs[name]
+        return buf if c == 1 else buf.reshape(c, r).T
+
+
+def compiled_function(
+    name: str,
+    build: Callable[[], object],
+    key: object,
+    flags: tuple[str, ...] | None = None,
+    verbose: bool = True,
+    compile: bool = True,
+    sources: tuple[str, ...] = (),
+) -> CompiledFunction:
+    """A :class:`CompiledFunction` for ``build()`` (a ``casadi.Function`` with dense outputs),
+    from the cache when ``key`` (any JSON-able description of the model and options) and
+    ``flags`` were seen before. ``sources``: further files whose text enters the key (the
+    modules that build the expression, beyond this package)."""
+    import casadi as ca
+
+    cc = find_compiler() if compile else None
+    flags = default_flags() if flags is None else tuple(flags)
+    digest = hash_key({"key": key, "flags": list(flags), "name": name}, sources)
+    d = cache_dir()
+    lib = d / f"{name}_{digest}.so"
+    meta_path = d / f"{name}_{digest}.json"
+    if cc is not None and lib.exists() and meta_path.exists():
+        t0 = time.perf_counter()
+        meta = json.loads(meta_path.read_text())
+        meta.setdefault("info", {})
+        f = CompiledFunction(name, meta, library=lib)
+        f.info["cache_hit"] = True
+        f.info["load_s"] = time.perf_counter() - t0
+        return f
+    t0 = time.perf_counter()
+    fun = build()
+    if fun.name() != name:
+        raise ValueError(f"build() returned function {fun.name()!r}, expected {name!r}")
+    build_s = time.perf_counter() - t0
+    meta = {
+        "inputs": [{"name": fun.name_in(i), "shape": list(fun.size_in(i))}
+                   for i in range(fun.n_in())],
+        "outputs": [{"name": fun.name_out(i), "shape": list(fun.size_out(i))}
+                    for i in range(fun.n_out())],
+        "info": {"n_instructions": int(fun.n_instructions()), "build_s": build_s,
+                 "flags": list(flags)},
+    }
+    for i in range(fun.n_out()):
+        if fun.sparsity_out(i).nnz() != fun.sparsity_out(i).numel():
+            raise ValueError(f"{name}: output {fun.name_out(i)!r} is sparse; densify it")
+    if cc is None:
+        if verbose:
+            print(f"onorbit_cosim: no C compiler found (or ONORBIT_COSIM_NO_COMPILE set); "
+                  f"{name} runs in CasADi's SX virtual machine (slower)", file=sys.stderr)
+        f = CompiledFunction(name, meta, sx_function=fun)
+        f.info["cache_hit"] = False
+        return f
+    d.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=d) as tmp:
+        cfile = f"{name}_{digest}.c"
+        cg = ca.CodeGenerator(cfile, {"with_header": False})
+        cg.add(fun)
+        cg.generate(tmp + os.sep)
+        csrc = Path(tmp) / cfile
+        c_bytes = csrc.stat().st_size
+        if verbose:
+            print(f"onorbit_cosim: compiling {name} ({c_bytes / 1e3:.0f} kB of C, "
+                  f"{fun.n_instructions()} operations) with {Path(cc).name} "
+                  f"{' '.join(flags)} into {d} ...", file=sys.stderr, flush=True)
+        t1 = time.perf_counter()
+        tmp_lib = Path(tmp) / f"{name}.so"
+        proc = subprocess.run([cc, *flags, str(csrc), "-o", str(tmp_lib), "-lm"],
+                              capture_output=True, text=True)
+        compile_s = time.perf_counter() - t1
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {csrc} failed:\n{proc.stderr[-2000:]}")
+        meta["info"].update(c_bytes=c_bytes, compile_s=compile_s)
+        os.replace(tmp_lib, lib)
+        os.replace(csrc, d / cfile)  # kept for inspection (size, the book)
+        tmp_meta = Path(tmp) / "meta.json"
+        tmp_meta.write_text(json.dumps(meta, indent=1))
+        os.replace(tmp_meta, meta_path)
+    if verbose:
+        print(f"onorbit_cosim: compiled {name} in {compile_s:.1f} s", file=sys.stderr)
+    f = CompiledFunction(name, meta, library=lib)
+    f.info["cache_hit"] = False
+    return f

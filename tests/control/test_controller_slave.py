@@ -1,0 +1,155 @@
+"""Controller torques vs the Table 1 formulas evaluated with Pinocchio's matrices, and the
+controller slave's life-cycle and error messages."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from symbolic_reference import load_model_with_plant, pin_reference
+
+from onorbit_cosim.control import TABLE4_GAINS, Gains, TaskSpaceController
+from onorbit_cosim.control.slave import ControllerSlave
+from onorbit_cosim.cosim.slave import SlaveError
+
+REPO = Path(__file__).resolve().parents[2]
+FAST = ("-O0", "-fPIC", "-shared")
+ETS7 = REPO / "models/ets7/ets7.urdf"
+HUMANOID = REPO / "models/humanoid/humanoid.urdf"
+
+
+def pin_law(plant, tree, frame, law, act, cfg, u, fl, tl, pose_d, twist_d, accel_d, g, q_s):
+    """Laws 2-4 of Table 1 (errata) from Pinocchio's M, c, J, Jdot u with numpy."""
+    pin = plant.pin
+    n = tree.n_dof
+    ref = pin_reference(plant, tree, frame, cfg, u, fl, tl)
+    M, c, J, Q = ref["M"], ref["c"], ref["J"], ref["Q"]
+    m = [6 + i for i in act]
+    b = [i for i in range(6 + n) if i not in m]
+    Mbb_inv = np.linalg.inv(M[np.ix_(b, b)])
+    Mbm = M[np.ix_(b, m)]
+    Ms = M[np.ix_(m, m)] - Mbm.T @ Mbb_inv @ Mbm
+    Cs = c[m] - Mbm.T @ Mbb_inv @ c[b]
+    tau_ext = Q[m] - Mbm.T @ Mbb_inv @ Q[b]
+    Jg = J[:, m] - J[:, b] @ Mbb_inv @ Mbm
+    # Jdot u: classical acceleration of the frame at udot = 0
+    qp, vp = plant.to_pin(cfg, u)
+    R = Rotation.from_quat(qp[3:7]).as_matrix()
+    a = np.zeros(6 + n)
+    a[:3] = -R.T @ np.cross(u[3:6], u[:3])
+    pin.forwardKinematics(plant.model, plant.data, qp, vp, a)
+    pin.updateFramePlacements(plant.model, plant.data)
+    acc = pin.getFrameClassicalAcceleration(plant.model, plant.data,
+                                            plant.model.getFrameId(frame),
+                                            pin.LOCAL_WORLD_ALIGNED)
+    drift = np.r_[acc.linear, acc.angular] + J[:, b] @ Mbb_inv @ (Q[b] - c[b])
+    x, Rf = plant.frame_pose(cfg, frame)
+    Rd = Rotation.from_quat(pose_d[3:]).as_matrix()
+    e = np.r_[pose_d[:3] - x, Rotation.from_matrix(Rd @ Rf.T).as_rotvec()]
+    edot = twist_d - J @ u
+    kp, kd, kps, kds = g["kp"], g["kd"], g["kps"], g["kds"]
+    pdd_r = accel_d + kd * edot + kp * e
+    qm, qdm = cfg[7:][act], u[6:][act]
+    v_a = kps * (q_s - qm) - kds * qdm
+    Jp = np.linalg.pinv(Jg)
+    N = np.eye(len(act)) - Jp @ Jg
+    if law == 2:
+        return Ms @ (Jp @ (pdd_r - drift) + N @ v_a) + Cs - tau_ext
+    if law == 3:
+        return Ms @ Jp @ (pdd_r - drift) + N @ v_a + Cs - tau_ext
+    Mi = np.linalg.inv(Ms)
+    Lam = np.linalg.inv(Jg @ Mi @ Jg.T)
+    F = Lam @ pdd_r + Lam @ (Jg @ Mi @ Cs - drift)
+    Jt = Mi @ Jg.T @ Lam
+    return Jg.T @ F + (np.eye(len(act)) - Jg.T @ Jt.T) @ v_a - tau_ext
+
+
+@pytest.mark.parametrize("model,frame,law,actuated", [
+    (ETS7, "end_effector", 2, "all"), (ETS7, "end_effector", 4, "all"),
+    (HUMANOID, "right_grasp", 3, "arm"), (HUMANOID, "left_grasp", 4, "all"),
+])
+def test_torques_match_pinocchio_formulas(model, frame, law, actuated):
+    tree, _, plant = load_model_with_plant(model, frame)
+    n = tree.n_dof
+    rng = np.random.default_rng(law)
+    gains = Gains(kp=rng.uniform(1, 5, 6), kd=rng.uniform(1, 5, 6), w0=0.0)
+    ctrl = TaskSpaceController(tree, frame, law=law, actuated=actuated, gains=gains,
+                               cflags=FAST, verbose=False)
+    nm = ctrl.n_actuated
+    q_s = rng.normal(size=nm)
+    gains.kps, gains.kds = rng.uniform(0.1, 1, nm), rng.uniform(0.1, 1, nm)
+    ctrl.set_gains(gains)
+    ctrl.set_q_s(q_s)
+    for _ in range(2):
+        cfg = np.r_[rng.normal(size=3), Rotation.random(random_state=rng).as_quat(),
+                    rng.uniform(-1, 1, n)]
+        u = 0.3 * rng.normal(size=6 + n)
+        fl, tl = rng.normal(size=(2, 3 * tree.n_links))
+        x, R = plant.frame_pose(cfg, frame)
+        pose_d = np.r_[x + rng.normal(0, 0.05, 3),
+                       (Rotation.from_rotvec(rng.normal(0, 0.1, 3)) *
+                        Rotation.from_matrix(R)).as_quat()]
+        twist_d, accel_d = rng.normal(size=(2, 6))
+        tau = ctrl.torque(cfg, u, pose_d, twist_d, accel_d, fl, tl)
+        g = {"kp": gains.kp, "kd": gains.kd, "kps": gains.kps, "kds": gains.kds}
+        ref = pin_law(plant, tree, frame, law, ctrl.actuated, cfg, u, fl, tl, pose_d,
+                      twist_d, accel_d, g, q_s)
+        assert np.abs(tau[ctrl.actuated] - ref).max() < 1e-9 * max(1, np.abs(ref).max())
+        passive = [i for i in range(n) if i not in ctrl.actuated]
+        assert not tau[passive].any()
+
+
+def test_table4_defaults():
+    assert TABLE4_GAINS[1] == (0.1, 0.5) and TABLE4_GAINS[2] == (0.5, 10.0)
+    assert TABLE4_GAINS[4] == (pytest.approx(np.sqrt(0.5)), pytest.approx(np.sqrt(10)))
+    v = Gains().vector(4, 7)
+    assert np.allclose(v[:6], np.sqrt(0.5)) and np.allclose(v[6:12], np.sqrt(10))
+    v1 = Gains().vector(1, 7)
+    assert np.allclose(v1[:6], 0.1) and np.allclose(v1[6:13], 0.5)  # law 1: joint K_d
+
+
+def make_slave(**params):
+    s = ControllerSlave("ctrl", **params)
+    s.setup_experiment(0.0, 1.0)
+    s.enter_initialization_mode()
+    return s
+
+
+def test_controller_slave_life_cycle():
+    tree, frame, plant = load_model_with_plant(ETS7, "end_effector")
+    n = tree.n_dof
+    s = make_slave(model=str(ETS7), frame=frame, law="force", kp=[2.0], kd=[3.0])
+    assert s.port("joint_torque").size == n and s.port("link_force").size == 3 * tree.n_links
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(-0.5, 0.5, n)
+    cfg = np.r_[0.1, 0.2, 0.3, Rotation.random(random_state=rng).as_quat(), q0]
+    x, R = plant.frame_pose(cfg, frame)
+    pose_d = np.r_[x + 0.01, Rotation.from_matrix(R).as_quat()]
+    s.set_start_values({"base_position": cfg[:3], "base_quaternion": cfg[3:7], "q": q0,
+                        "pose_desired": pose_d})
+    s.exit_initialization_mode()
+    ref = TaskSpaceController(tree, frame, law=4, gains=Gains(kp=2.0, kd=3.0), q_s=q0,
+                              verbose=False)
+    tau_ref = ref.torque(cfg, np.zeros(6 + n), pose_d)
+    assert np.allclose(s.y["joint_torque"], tau_ref, rtol=1e-12, atol=1e-12)
+    assert np.allclose(s.y["task_error"][:3], 0.01)
+    s.u["qd"][:] = 0.1
+    assert s.do_step(0.0, 0.001)
+    tau2 = ref.torque(cfg, np.r_[np.zeros(6), np.full(n, 0.1)], pose_d)
+    assert np.allclose(s.y["joint_torque"], tau2, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("params,match", [
+    ({}, "parameter 'model'"),
+    ({"model": "/nonexistent.urdf"}, "no file"),
+    ({"model": str(ETS7), "frame": "hand"}, "no frame or link 'hand'"),
+    ({"model": str(ETS7), "frame": "end_effector", "law": "fast"}, "unknown control law"),
+    ({"model": str(ETS7), "frame": "end_effector", "kd": [1.0, 2.0]}, "'kd'"),
+    ({"model": str(ETS7), "frame": "end_effector", "q_s": [1.0, 2.0]}, "q_s"),
+])
+def test_controller_slave_errors(params, match):
+    with pytest.raises(SlaveError, match=match):
+        s = make_slave(**params)
+        s.exit_initialization_mode()

@@ -1,0 +1,114 @@
+"""Quintic minimum-jerk planner: boundary conditions, the closed-form minimum-jerk
+profile, exact angular rates (finite differences of the attitude), re-planning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from onorbit_cosim.control.planner import PoseTrajectory, quintic_coefficients
+from onorbit_cosim.control.slave import PlannerSlave
+from onorbit_cosim.cosim.slave import SlaveError
+
+
+def pose(x, rotvec):
+    return np.r_[x, Rotation.from_rotvec(rotvec).as_quat()]
+
+
+def test_minimum_jerk_profile_from_rest():
+    """From rest: x0 + (x1 - x0)(10 s^3 - 15 s^4 + 6 s^5) (Flash & Hogan 1985); the
+    attitude rotates about one fixed axis with the same profile (slerp)."""
+    p0, p1 = pose([0.1, 0.2, 0.3], [0.1, 0, 0]), pose([0.5, -0.2, 0.4], [0.2, 0.5, -0.3])
+    T = 2.0
+    tr = PoseTrajectory.plan(1.0, T, p0, p1)
+    R0 = Rotation.from_quat(p0[3:])
+    phi1 = (Rotation.from_quat(p1[3:]) * R0.inv()).as_rotvec()
+    for t in np.linspace(1.0, 3.0, 7):
+        s = (t - 1.0) / T
+        shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+        ps, tw, ac = tr.evaluate(t)
+        assert np.allclose(ps[:3], p0[:3] + (p1[:3] - p0[:3]) * shape, atol=1e-14)
+        R = Rotation.from_rotvec(phi1 * shape) * R0
+        assert (Rotation.from_quat(ps[3:]) * R.inv()).magnitude() < 1e-13
+        sd = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+        assert np.allclose(tw, np.r_[(p1[:3] - p0[:3]) * sd, phi1 * sd], atol=1e-13)
+    ps, tw, ac = tr.evaluate(5.0)  # held at the goal
+    assert np.allclose(ps[:3], p1[:3]) and not tw.any() and not ac.any()
+
+
+def test_quintic_boundary_conditions():
+    rng = np.random.default_rng(0)
+    x0, v0, a0, x1 = rng.normal(size=(4, 3))
+    T = 1.7
+    c = quintic_coefficients(x0, v0, a0, x1, T)
+    P = np.polynomial.polynomial
+    for k in range(3):
+        poly = c[:, k]
+        assert np.isclose(P.polyval(0, poly), x0[k]) and np.isclose(P.polyval(T, poly), x1[k])
+        d1, d2 = P.polyder(poly), P.polyder(poly, 2)
+        assert np.isclose(P.polyval(0, d1), v0[k]) and abs(P.polyval(T, d1)) < 1e-12
+        assert np.isclose(P.polyval(0, d2), a0[k]) and abs(P.polyval(T, d2)) < 1e-12
+
+
+def test_angular_rates_are_exact_with_a_moving_start():
+    """A re-plan from a moving start: omega, omegadot vs central differences of R(t)."""
+    rng = np.random.default_rng(1)
+    tw0, ac0 = rng.normal(size=6), rng.normal(size=6)
+    tr = PoseTrajectory.plan(0.0, 1.5, pose([0, 0, 0], [0.3, -0.2, 0.1]),
+                             pose([1, 2, 3], [-1.0, 0.8, 0.5]), tw0, ac0)
+    ps, tw, ac = tr.evaluate(0.0)
+    assert np.allclose(tw, tw0, atol=1e-14) and np.allclose(ac, ac0, atol=1e-14)
+    h = 1e-5
+    for t in (0.3, 0.8, 1.2):
+        Rp = Rotation.from_quat(tr.evaluate(t + h)[0][3:])
+        Rm = Rotation.from_quat(tr.evaluate(t - h)[0][3:])
+        omega_fd = (Rp * Rm.inv()).as_rotvec() / (2 * h)  # world-axes rate
+        _, tw, ac = tr.evaluate(t)
+        assert np.allclose(tw[3:], omega_fd, atol=1e-8)
+        w_fd = (tr.evaluate(t + h)[1] - tr.evaluate(t - h)[1]) / (2 * h)
+        assert np.allclose(ac, w_fd, atol=1e-6)
+
+
+def make_planner(**params):
+    s = PlannerSlave("planner", **params)
+    s.setup_experiment(0.0, 10.0)
+    s.enter_initialization_mode()
+    return s
+
+
+def test_planner_slave_replans_when_the_goal_moves():
+    start, goal = pose([0, 0, 0], [0, 0, 0]), pose([0.3, 0, 0], [0, 0, 0.4])
+    s = make_planner(duration=1.0)
+    s.set_start_values({"pose_current": start, "pose_goal": goal})
+    s.exit_initialization_mode()
+    assert np.allclose(s.y["pose_desired"], start)
+    h = 0.01
+    t = 0.0
+    for _ in range(50):
+        s.do_step(t, h)
+        t += h
+    before = s.y["pose_desired"].copy(), s.y["twist_desired"].copy()
+    assert s.n_plans == 1
+    new_goal = pose([0.3, 0.2, 0.1], [0, 0.2, 0.4])
+    s.u["pose_goal"][:] = new_goal
+    s.do_step(t, h)
+    assert s.n_plans == 2
+    # continuous re-plan: the desired motion goes on smoothly from where it was
+    assert np.linalg.norm(s.y["pose_desired"][:3] - before[0][:3]) < 2 * h * (
+        np.linalg.norm(before[1][:3]) + 1e-3)
+    for _ in range(200):
+        t += h
+        s.do_step(t, h)
+    assert np.allclose(s.y["pose_desired"][:3], new_goal[:3], atol=1e-12)
+    assert np.allclose(s.y["twist_desired"], 0.0)
+
+
+def test_planner_slave_bad_parameters():
+    s = make_planner(duration=0.0)
+    s.set_start_values({"pose_goal": pose([0, 0, 0], [0, 0, 0])})
+    with pytest.raises(SlaveError, match="duration"):
+        s.exit_initialization_mode()
+    s = make_planner(pose_start=[1.0, 2.0])
+    with pytest.raises(SlaveError, match="pose_start"):
+        s.exit_initialization_mode()
