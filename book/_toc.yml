@@ -8,3 +8,4 @@ chapters:
   - file: chapters/orbital_perturbations
   - file: chapters/free_floating_dynamics
   - file: chapters/symbolic_dynamics_control
+  - file: chapters/scenario1_ets7

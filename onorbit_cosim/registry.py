@@ -24,7 +24,12 @@ BUILTIN_SLAVES: dict[str, str] = {
     "joint_trajectory": "onorbit_cosim.multibody.slave:JointTrajectorySlave",
     "task_space_controller": "onorbit_cosim.control.slave:ControllerSlave",
     "cartesian_planner": "onorbit_cosim.control.slave:PlannerSlave",
+    "base_attitude_lvlh": "onorbit_cosim.multibody.attitude:BaseAttitudeLVLH",
+    "wrench_switch": "onorbit_cosim.multibody.attitude:WrenchSwitch",
     "camera": "onorbit_cosim.vision.slave:CameraSlave",
+    "pbvs_goal": "onorbit_cosim.vision.servoing:GraspGoal",
+    "indirect_pbvs": "onorbit_cosim.vision.servoing:IndirectServo",
+    "servo_monitor": "onorbit_cosim.vision.servoing:ServoMonitor",
 }
 
 

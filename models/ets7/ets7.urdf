@@ -33,7 +33,7 @@
     <inertial>
       <origin xyz="0.435 0 0" rpy="0 0 0"/>
       <mass value="22.45"/>
-      <inertia ixx="0.102" ixy="0" ixz="-0.00214" iyy="3.378" iyz="0" izz="3.752"/>
+      <inertia ixx="0.102" ixy="0" ixz="-0.00214" iyy="3.651" iyz="0" izz="3.752"/>
     </inertial>
     <visual><origin xyz="0.2175 0 0" rpy="1.5707963267949 0 1.5707963267949"/><geometry><cylinder radius="0.06" length="0.435"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>
     <visual><origin xyz="0.6525 0 0" rpy="1.5707963267949 0 1.5707963267949"/><geometry><cylinder radius="0.05" length="0.435"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>
@@ -49,7 +49,7 @@
     <inertial>
       <origin xyz="0.315 0 0.275" rpy="0 0 0"/>
       <mass value="21.89"/>
-      <inertia ixx="0.4327" ixy="0" ixz="-0.6328" iyy="2.266" iyz="0" izz="2.528"/>
+      <inertia ixx="0.4327" ixy="0" ixz="-0.6328" iyy="2.448" iyz="0" izz="2.528"/>
     </inertial>
     <visual><origin xyz="0.1575 0 0.1375" rpy="0.853091186091417 0 1.5707963267949"/><geometry><cylinder radius="0.06" length="0.418150690541101"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>
     <visual><origin xyz="0.4725 0 0.275" rpy="1.5707963267949 0 1.5707963267949"/><geometry><cylinder radius="0.05" length="0.315"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>
@@ -81,7 +81,7 @@
     <inertial>
       <origin xyz="0 0 0.1385" rpy="0 0 0"/>
       <mass value="26"/>
-      <inertia ixx="0.5727" ixy="0" ixz="-0.2313" iyy="0.5987" iyz="0" izz="0.129"/>
+      <inertia ixx="0.5727" ixy="0" ixz="-0.2313" iyy="0.641" iyz="0" izz="0.129"/>
     </inertial>
     <visual><origin xyz="0 0 0.06925" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.1385"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>
     <visual><origin xyz="0 0 0.20775" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.1385"/></geometry><material name="grey"><color rgba="0.75 0.75 0.78 1"/></material></visual>

@@ -349,11 +349,19 @@ class Master:
         if not ft:
             return
         loop = [n for n in ft if n in self.loop_slaves]
+        # Multi-rate: sources may be behind or ahead of t; their values at t come from the
+        # histories (inter-/extrapolated). Single rate (and initialisation): all are at t.
+        from_history = not self.single_rate and getattr(self, "_running", False)
         for n in ft:
             if n in self.loop_slaves:
                 continue
-            self._gather_exact(n)
+            if from_history:
+                self._gather_at(n, t)
+            else:
+                self._gather_exact(n)
             self.slaves[n].update_outputs(t)
+            for hist in self.hist_of[n]:  # the next feedthrough slave reads this sample
+                hist.push(t)
         if loop:
             opt = self.options
             for _ in range(opt.loop_max_iterations):
@@ -460,14 +468,11 @@ class Master:
             for n in names:
                 for hist in self.hist_of[n]:
                     hist.push(self.time(tick + nt[n]))
-        if ok and self.ft_order:
+        if ok and self.ft_order and self.single_rate:
             # direct-feedthrough outputs consistent with the new inputs before they are
-            # recorded (loops iterated), grouped by end time for multi-rate
-            ends: dict[int, list[str]] = {}
-            for n in names:
-                ends.setdefault(tick + nt[n], []).append(n)
-            for end in sorted(ends):
-                self._refresh_feedthrough(ends[end], self.time(end))
+            # recorded (loops iterated). Multi-rate: deferred in run() until every source
+            # has reached the end time.
+            self._refresh_feedthrough(names, self.time(tick + nt[names[0]]))
         return ok
 
     def _save(self):
@@ -506,13 +511,29 @@ class Master:
                 recorder.sample(n, 0, self.time(0))
         next_due = {n: 0 for n in self.slaves}
         tick = 0
+        self._running = True
         last_report = wall0
         rank = {n: i for i, n in enumerate(self.order)}
         h_adapt = self.period[next(iter(self.slaves))] if self.slaves else 1
         h_min = max(1, int(as_fraction(opt.min_step) / self.tick)) if opt.min_step else 1
         h_max = int(as_fraction(opt.max_step) / self.tick) if opt.max_step else 1 << 62
+        # Multi-rate: a feedthrough slave's outputs at the end T of its interval are
+        # refreshed (and recorded) once every slave has reached T, i.e. when the loop gets
+        # to tick T, so they use its sources' values at T, not at an earlier point.
+        pending: dict[int, list[str]] = {}
+        deferred = set() if self.single_rate else set(self.ft_order)
+
+        def settle(at: int) -> None:
+            names = pending.pop(at, None)
+            if names:
+                self._refresh_feedthrough(names, self.time(at))
+                if recorder is not None:
+                    for n in names:
+                        recorder.sample(n, at, self.time(at))
+
         try:
             while tick < n_stop:
+                settle(tick)
                 due = [n for n in self.order if next_due[n] == tick]
                 if not self.single_rate:
                     due.sort(key=rank.__getitem__)
@@ -527,10 +548,6 @@ class Master:
                     if opt.rollback:
                         self._interval_with_rollback(due, tick, nt)
                     else:
-                        if self.ft_order and not self.single_rate:
-                            # single rate: the end of the previous interval (or the
-                            # initialisation) refreshed them at this time already
-                            self._refresh_feedthrough(due, self.time(tick))
                         if not self._interval(due, tick, nt):
                             bad = [n for n in due]
                             raise RunError(
@@ -542,9 +559,13 @@ class Master:
                 for n in due:
                     next_due[n] = tick + nt[n]
                     stats.steps[n] += 1
-                    if recorder is not None:
+                    if n in deferred:
+                        pending.setdefault(next_due[n], []).append(n)
+                    elif recorder is not None:
                         recorder.sample(n, next_due[n], self.time(next_due[n]))
                 tick = min(next_due.values())
+                if tick >= n_stop:
+                    settle(tick)
                 if progress is not None:
                     now = _time.perf_counter()
                     if now - last_report >= progress_interval:

@@ -229,3 +229,24 @@ def test_gauss_seidel_order_in_a_cycle_puts_feedthrough_after_its_source():
              Connection("b", "y", "a", "u")]
     order = ConnectionGraph(slaves, conns).slave_order(list(slaves))
     assert order.index("a") < order.index("g") and order[0] != "g"
+
+
+@pytest.mark.parametrize("extrapolation", [0, 1])
+def test_multirate_feedthrough_reads_its_sources_at_its_own_time(extrapolation):
+    """A slow gain (0.1 s) fed by a fast ramp (0.05 s): its output at each of its
+    communication points is k t exactly, not a value from half a step earlier."""
+    slaves = {"c": Constant("c", value=[1.0]), "ramp": Integrator("ramp"), "g": Gain("g", k=2.0)}
+    m = Master(slaves, [Connection("c", "y", "ramp", "u"), Connection("ramp", "y", "g", "u")],
+               MasterOptions(algorithm="jacobi", step=0.05, slave_steps={"g": 0.1},
+                             stop_time=1.0, extrapolation=extrapolation))
+    seen = []
+
+    class Rec:
+        def sample(self, name, tick, t):
+            if name == "g":
+                seen.append((t, slaves["g"].y["y"][0]))
+
+    m.run(Rec())
+    t, y = np.array(seen).T
+    assert len(t) == 11 and t[-1] == 1.0
+    np.testing.assert_allclose(y, 2 * t, rtol=1e-14, atol=1e-15)

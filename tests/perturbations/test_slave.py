@@ -143,8 +143,8 @@ def test_fixed_size_ports_with_max_links():
         make(max_links=2, n_links=3, masses=np.ones(2), inertias=np.ones(18))
     with pytest.raises(SlaveError, match=r"'masses' is required"):
         make(max_links=4, n_links=3)
-    with pytest.warns(UserWarning):  # the ETS-VII model (7 links) in 32-link ports
-        s = make({"position": r}, max_links=32, model=str(ETS7), allow_triangle_violation=True)
+    # the ETS-VII model (7 links) in 32-link ports
+    s = make({"position": r}, max_links=32, model=str(ETS7))
     assert s.port("link_force").size == 96 and s._n == 7
 
 
@@ -155,12 +155,9 @@ def test_link_data_from_the_urdf():
     n = tree.n_links
     r, v, rho, quat = scenario(n)
     inputs = {"position": r, "link_com_position": rho.ravel(), "link_quaternion": quat.ravel()}
-    # the published ETS-VII link inertias (models.md) break the triangle inequality
-    with pytest.raises(SlaveError, match=r"link 2 \('link2'\).*triangle inequality"):
-        make(inputs, model=str(ETS7))
-    with pytest.warns(UserWarning) as record:
-        s = make(inputs, model=str(ETS7), allow_triangle_violation=True)
-    assert sorted(str(w.message).split("'")[3] for w in record) == ["link2", "link3", "link5"]
+    # the shipped model carries the physical correction of the published link 2, 3, 5
+    # tensors (models/ets7/README.md); a violating tensor is rejected (test below)
+    s = make(inputs, model=str(ETS7))
     assert s.port("link_force").size == 3 * n
     f, tau = truth_wrenches(r, rho, quat, tree.masses, [lk.inertial.inertia for lk in tree.links])
     assert close(s.y["link_force"], f, 1e-9)
