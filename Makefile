@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 FMUDIR := build/fmus
-DEMO_SCENARIO ?= ets7-gravity-gradient
+DEMO_SCENARIO ?= humanoid-visual-servoing
 DEMO_OUT ?= results/demo
 
 .PHONY: all setup fmus demo test test-fast lint book bench clean

@@ -9,3 +9,4 @@ chapters:
   - file: chapters/free_floating_dynamics
   - file: chapters/symbolic_dynamics_control
   - file: chapters/scenario1_ets7
+  - file: chapters/scenario3_visual_servoing
