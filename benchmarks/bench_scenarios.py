@@ -27,6 +27,13 @@ SCENARIOS: list[tuple[str, str, list[str]]] = [
     ("ETS-VII, gravity gradient", "ets7-gravity-gradient", []),
     ("ETS-VII, no gravity gradient", "ets7-gravity-gradient", ["gg.enabled=false"]),
     ("ETS-VII, SGP4 orbit FMU", "ets7-gravity-gradient-sgp4", []),
+    ("humanoid arm, law 1 (velocity)", "humanoid-arm-controllers", ["ctrl.law=velocity"]),
+    ("humanoid arm, law 2 (acc. with M*)", "humanoid-arm-controllers",
+     ["ctrl.law=acceleration_premultiplied"]),
+    ("humanoid arm, law 3 (acc. without M*)", "humanoid-arm-controllers",
+     ["ctrl.law=acceleration"]),
+    ("humanoid arm, law 4 (force)", "humanoid-arm-controllers", ["ctrl.law=force"]),
+    ("humanoid visual servoing, law 3", "humanoid-visual-servoing", []),
 ]
 
 

@@ -24,6 +24,8 @@ BUILTIN_SLAVES: dict[str, str] = {
     "joint_trajectory": "onorbit_cosim.multibody.slave:JointTrajectorySlave",
     "task_space_controller": "onorbit_cosim.control.slave:ControllerSlave",
     "cartesian_planner": "onorbit_cosim.control.slave:PlannerSlave",
+    "waypoint_trajectory": "onorbit_cosim.control.reference:WaypointTrajectorySlave",
+    "tracking_error": "onorbit_cosim.control.reference:TrackingErrorSlave",
     "base_attitude_lvlh": "onorbit_cosim.multibody.attitude:BaseAttitudeLVLH",
     "wrench_switch": "onorbit_cosim.multibody.attitude:WrenchSwitch",
     "camera": "onorbit_cosim.vision.slave:CameraSlave",

@@ -197,7 +197,7 @@ VALUES = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=None,
+@settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutations=st.lists(st.tuples(KEYS, VALUES), min_size=1, max_size=3))
 def test_mutated_scenarios_fail_only_with_scenario_errors(tmp_path, mutations):
@@ -211,9 +211,26 @@ def test_mutated_scenarios_fail_only_with_scenario_errors(tmp_path, mutations):
         p = write(tmp_path, data)
     except yaml.YAMLError:
         return
+    from onorbit_cosim.api import execute
+
     try:
-        onorbit_cosim.run(p, out=tmp_path / "out", until=0.05)
+        built, master = prepare(load_scenario(p))
+        # at most 200 base steps: a mutated step can be tiny (1e-300 s), which is valid
+        until = master.time(min(master.n_stop, 200))
+        execute(built, master, tmp_path / "out", until=until)
     except ScenarioError as e:
         assert str(e).strip(), "empty message"
         assert str(p) in str(e) or "--set" in str(e) or "scenario" in str(e)
         return
+
+
+def test_unit_mismatch_names_both_ports(tmp_path):
+    fmus = REPO / "build" / "fmus" / "fmi2"
+    data = {
+        "slaves": {"mass": {"fmu": str(fmus / "MassSpring.fmu")},
+                   "decay": {"fmu": str(fmus / "Dahlquist.fmu")}},
+        "connections": ["mass.x -> decay.u"],
+    }
+    msg, p = error_of(tmp_path, data)
+    assert "unit mismatch" in msg and "mass.x is in 'm'" in msg and "expects '1/s'" in msg
+    assert re.search(r"s\.yaml:\d+: connections", msg), msg
