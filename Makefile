@@ -32,7 +32,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 test: fmus lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=25
 
 # While iterating: skip the cases marked slow (CI and `make test` run everything).
 test-fast: fmus

@@ -6,7 +6,9 @@ Perturbation FMUs at 100 Hz (humanoid) and 10 Hz (ISS), Simple Orbit FMU at 10 H
 Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_visual_servoing.py
 [stop_time]``. Prints the real-time factor and where the wall time goes: every slave's
 ``do_step`` and feedthrough ``update_outputs`` are timed, the rest is the master (gather,
-histories, recording).
+histories, recording). The ``us/step`` column is the slave's time per 1 ms master step
+(all its calls), the figure to compare between versions; the load average printed first
+says how busy the machine was (other processes slow every figure down).
 """
 
 from __future__ import annotations
@@ -26,39 +28,90 @@ SCENARIO = ROOT / "onorbit_cosim/scenarios/humanoid-visual-servoing.yaml"
 
 def main(stop_time: float = 2.0, law: int = 3) -> None:
     os.chdir(ROOT)  # the scenario's model paths are relative to the repository root
+    print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
 
+    # CPU time of this process (not wall time): on a shared machine the wall time also
+    # counts the time other processes had the core, the CPU time far less so
+    clock = time.process_time
+
     def timed(name, fn, what):
         def wrapper(*a, **k):
-            t0 = time.perf_counter()
+            t0 = clock()
             try:
                 return fn(*a, **k)
             finally:
-                spent[(name, what)] += time.perf_counter() - t0
+                spent[(name, what)] += clock() - t0
                 calls[(name, what)] += 1
         return wrapper
 
     for name, s in built.slaves.items():
         s.do_step = timed(name, s.do_step, "do_step")
         s.update_outputs = timed(name, s.update_outputs, "update_outputs")
+    run_cpu = [0.0]
+    master_run = master.run
+
+    def run(*a, **k):  # CPU time of the stepping loop (Master.run) alone
+        c0 = clock()
+        try:
+            return master_run(*a, **k)
+        finally:
+            run_cpu[0] += clock() - c0
+
+    master.run = run
     with tempfile.TemporaryDirectory() as out:
         res = execute(built, master, Path(out))
+    cpu = run_cpu[0]
     sm = res.summary
     wall = sm["run_wall_time"]
     print(f"humanoid-visual-servoing, law {law}: {sm['simulated_time']:.2f} s simulated in "
           f"{wall:.2f} s wall: real-time factor {sm['real_time_factor']:.3f} "
           f"(target >= 10)")
+    print(f"CPU time of the run: {cpu:.2f} s: CPU real-time factor "
+          f"{sm['simulated_time'] / cpu:.3f} (what one free core would give)")
+    steps = sm["simulated_time"] / 1e-3
     print(f"per 1 ms step: {wall / sm['simulated_time']:.3f} ms wall")
+    base = cpu  # shares and the "master (rest)" line: of the run's CPU time
     total = sum(spent.values())
-    print(f"{'slave':10s} {'call':15s} {'calls':>7s} {'total s':>8s} {'us/call':>8s} {'share':>6s}")
+    print(f"{'slave':10s} {'call':15s} {'calls':>7s} {'total s':>8s} {'us/call':>8s} "
+          f"{'us/step':>8s} {'share':>6s}")
     for (name, what), s in sorted(spent.items(), key=lambda kv: -kv[1]):
         n = calls[(name, what)]
-        print(f"{name:10s} {what:15s} {n:7d} {s:8.3f} {1e6 * s / n:8.1f} {s / wall:6.1%}")
-    print(f"{'master':10s} {'(rest)':15s} {'':7s} {wall - total:8.3f} {'':8s} "
-          f"{(wall - total) / wall:6.1%}")
+        print(f"{name:10s} {what:15s} {n:7d} {s:8.3f} {1e6 * s / n:8.1f} {1e6 * s / steps:8.1f} "
+              f"{s / base:6.1%}")
+    print(f"{'master':10s} {'(rest)':15s} {'':7s} {base - total:8.3f} {'':8s} "
+          f"{1e6 * (base - total) / steps:8.1f} {(base - total) / base:6.1%}")
+
+
+
+def bench_planner(steps: int = 3000) -> None:
+    """The planner slave alone, as in the scenario: 1 kHz, a new goal every 33 steps (30 Hz
+    camera), re-planned from the desired state; CPU time per step."""
+    import numpy as np
+
+    from onorbit_cosim.control.slave import PlannerSlave
+
+    s = PlannerSlave("planner", duration=8.0)
+    s.setup_experiment(0.0, None)
+    s.enter_initialization_mode()
+    s.set_start_values({"pose_current": [0.3, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0],
+                        "pose_goal": [0.4, 0.3, -0.1, 0.1, 0.0, 0.0, 0.995]})
+    s.exit_initialization_mode()
+    rng = np.random.default_rng(0)
+    goals = [np.r_[0.4, 0.3, -0.1, 0.1, 0.0, 0.0, 0.995] + 1e-3 * rng.normal(size=7)
+             for _ in range(steps // 33 + 1)]
+    c0 = time.process_time()
+    for k in range(steps):
+        if k % 33 == 0:
+            s.u["pose_goal"][:] = goals[k // 33]
+        s.do_step(k * 1e-3, 1e-3)
+    dt = (time.process_time() - c0) / steps
+    print(f"planner slave alone: {1e6 * dt:.1f} us per 1 ms step (CPU), {s.n_plans} plans "
+          f"in {steps} steps")
 
 
 if __name__ == "__main__":
     main(*(float(a) for a in sys.argv[1:2]))
+    bench_planner()

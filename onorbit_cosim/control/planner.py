@@ -13,10 +13,15 @@ acceleration follow exactly from the left Jacobian of SO(3):
 ``omega = J_l(phi) phidot``, ``omegadot = J_l(phi) phiddot + Jdot_l(phi, phidot) phidot``.
 
 All vectors in F_g; positions m, angles rad, quaternions [x, y, z, w] (frame -> F_g).
+
+Cost: ``evaluate`` runs at every step (1 kHz), so it works on Python floats with the closed
+forms of :meth:`PoseTrajectory.evaluate_lists` (about 10 us; scipy ``Rotation`` costs tens
+of microseconds per call); scipy is used only once per plan.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +82,37 @@ def left_jacobian_dot(phi, phidot):
     return da_dt * P + a * Pd + db_dt * P @ P + b * (Pd @ P + P @ Pd)
 
 
+def _quat_normalized(q) -> tuple[float, float, float, float]:
+    """``q / |q|`` of a quaternion ``[x, y, z, w]`` as a tuple of floats (ValueError if zero)."""
+    x, y, z, w = (float(c) for c in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not n > 0.0:
+        raise ValueError("zero quaternion")
+    return (x / n, y / n, z / n, w / n)
+
+
+def quat_angle(q1, q0) -> float:
+    """Angle (rad, in [0, pi]) of the rotation ``R(q1) R(q0)^T`` between two quaternions
+    ``[x, y, z, w]`` (normalised here): ``2 atan2(|v|, |w|)`` of ``q1 (x) conj(q0)``."""
+    ax, ay, az, aw = _quat_normalized(q1)
+    bx, by, bz, bw = _quat_normalized(q0)
+    # q1 (x) conj(q0), conj(q0) = (-bx, -by, -bz, bw)
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    w = aw * bw + ax * bx + ay * by + az * bz
+    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
+
+
+def _horner(c, t):
+    """Position, rate and acceleration of ``sum_k c[k] t^k`` (c: 6 floats), same operation
+    order as :func:`_poly`."""
+    c0, c1, c2, c3, c4, c5 = c
+    return (c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5)))),
+            c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + 5 * t * c5))),
+            2 * c2 + t * (6 * c3 + t * (12 * c4 + 20 * t * c5)))
+
+
 @dataclass
 class PoseTrajectory:
     """A quintic pose trajectory starting at ``t0`` (see the module docstring)."""
@@ -87,6 +123,15 @@ class PoseTrajectory:
     c_rot: np.ndarray  # (6, 3) rotation vector relative to R0
     R0: np.ndarray
     goal: np.ndarray  # (7,) pose
+
+    def __post_init__(self):
+        # per-plan constants of evaluate() as plain floats (numpy on 3-vectors and scipy
+        # Rotation cost microseconds per call; evaluate runs at every 1 ms step)
+        self._cp = [tuple(col) for col in np.asarray(self.c_pos, float).T.tolist()]
+        self._cr = [tuple(col) for col in np.asarray(self.c_rot, float).T.tolist()]
+        # R0 as a unit quaternion (R0 is a rotation matrix: the trace/Shepperd formula)
+        self._q0 = _quat_from_matrix(np.asarray(self.R0, float))
+        self.goal_list = np.asarray(self.goal, float).tolist()
 
     @classmethod
     def plan(cls, t0, T, pose0, pose_goal, twist0=None, accel0=None) -> PoseTrajectory:
@@ -102,16 +147,83 @@ class PoseTrajectory:
         c_rot = quintic_coefficients(np.zeros(3), twist0[3:], accel0[3:], phi1, T)
         return cls(float(t0), float(T), c_pos, c_rot, R0, pose_goal.copy())
 
+    def evaluate_lists(self, t) -> tuple[list, list, list]:
+        """:meth:`evaluate` as plain lists of floats (pose 7, twist 6, accel 6).
+
+        Closed forms on scalars: ``J_l w = w + a phi x w + b phi x (phi x w)`` and
+        ``Jdot_l phidot = da/dt phi x phidot + db/dt phi x (phi x phidot)
+        + b phidot x (phi x phidot)`` (the ``phidot x phidot`` terms vanish); the attitude
+        is ``q = exp(phi) (x) q0``, signed like scipy's ``Rotation.as_quat`` of a matrix
+        (largest-magnitude component positive)."""
+        dt = t - self.t0
+        tau = min(max(dt, 0.0), self.T)
+        x = [_horner(c, tau) for c in self._cp]
+        r = [_horner(c, tau) for c in self._cr]
+        p0, p1, p2 = r[0][0], r[1][0], r[2][0]
+        th2 = p0 * p0 + p1 * p1 + p2 * p2
+        th = math.sqrt(th2)
+        # attitude: exp(phi) as a quaternion, times q0
+        k = 0.5 - th2 / 48.0 if th < 1e-6 else math.sin(0.5 * th) / th
+        ex, ey, ez, ew = k * p0, k * p1, k * p2, math.cos(0.5 * th)
+        bx, by, bz, bw = self._q0
+        q = [ew * bx + ex * bw + ey * bz - ez * by,
+             ew * by - ex * bz + ey * bw + ez * bx,
+             ew * bz + ex * by - ey * bx + ez * bw,
+             ew * bw - ex * bx - ey * by - ez * bz]
+        big = max(range(4), key=lambda i: abs(q[i]))
+        if q[big] < 0.0:
+            q = [-c for c in q]
+        pose = [x[0][0], x[1][0], x[2][0], *q]
+        if dt >= self.T:
+            return pose, [0.0] * 6, [0.0] * 6
+        if th < 1e-4:
+            a, b = 0.5 - th2 / 24, 1 / 6 - th2 / 120
+        else:
+            a, b = (1 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
+        d0, d1, d2 = r[0][1], r[1][1], r[2][1]
+        # phi x phid, phi x (phi x phid)
+        c0, c1, c2 = p1 * d2 - p2 * d1, p2 * d0 - p0 * d2, p0 * d1 - p1 * d0
+        e0, e1, e2 = p1 * c2 - p2 * c1, p2 * c0 - p0 * c2, p0 * c1 - p1 * c0
+        omega = [d0 + a * c0 + b * e0, d1 + a * c1 + b * e1, d2 + a * c2 + b * e2]
+        f0, f1, f2 = r[0][2], r[1][2], r[2][2]
+        g0, g1, g2 = p1 * f2 - p2 * f1, p2 * f0 - p0 * f2, p0 * f1 - p1 * f0
+        h0, h1, h2 = p1 * g2 - p2 * g1, p2 * g0 - p0 * g2, p0 * g1 - p1 * g0
+        if th < 1e-4:
+            pd = p0 * d0 + p1 * d1 + p2 * d2
+            da_dt, db_dt = -1 / 12 * pd, -1 / 60 * pd
+        else:
+            dth = (p0 * d0 + p1 * d1 + p2 * d2) / th
+            da_dt = (th * math.sin(th) - 2 * (1 - math.cos(th))) / th**3 * dth
+            db_dt = ((1 - math.cos(th)) * th - 3 * (th - math.sin(th))) / th**4 * dth
+        # phid x (phi x phid)
+        k0, k1, k2 = d1 * c2 - d2 * c1, d2 * c0 - d0 * c2, d0 * c1 - d1 * c0
+        omegadot = [f0 + a * g0 + b * h0 + da_dt * c0 + db_dt * e0 + b * k0,
+                    f1 + a * g1 + b * h1 + da_dt * c1 + db_dt * e1 + b * k1,
+                    f2 + a * g2 + b * h2 + da_dt * c2 + db_dt * e2 + b * k2]
+        return (pose, [x[0][1], x[1][1], x[2][1], *omega],
+                [x[0][2], x[1][2], x[2][2], *omegadot])
+
     def evaluate(self, t):
         """(pose (7), twist (6), accel (6)) at time t (held at the goal after t0 + T)."""
-        tau = min(max(t - self.t0, 0.0), self.T)
-        x, v, a = _poly(self.c_pos, tau)
-        phi, phid, phidd = _poly(self.c_rot, tau)
-        if t - self.t0 >= self.T:
-            v, a, phid, phidd = (np.zeros(3) for _ in range(4))
-        Jl = left_jacobian(phi)
-        omega = Jl @ phid
-        omegadot = Jl @ phidd + left_jacobian_dot(phi, phid) @ phid
-        R = Rotation.from_rotvec(phi).as_matrix() @ self.R0
-        pose = np.r_[x, Rotation.from_matrix(R).as_quat()]
-        return pose, np.r_[v, omega], np.r_[a, omegadot]
+        pose, twist, acc = self.evaluate_lists(t)
+        return np.array(pose), np.array(twist), np.array(acc)
+
+
+def _quat_from_matrix(R) -> tuple[float, float, float, float]:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix (Shepperd's method)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, float).tolist()
+    tr = m00 + m11 + m22
+    if tr >= max(m00, m11, m22):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

@@ -56,10 +56,10 @@ measured pose ``pose_current`` from rest (``"measured"``).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from onorbit_cosim.control.controller import (
     Gains,
@@ -68,7 +68,7 @@ from onorbit_cosim.control.controller import (
     resolve_actuated,
 )
 from onorbit_cosim.control.laws import law_number
-from onorbit_cosim.control.planner import PoseTrajectory
+from onorbit_cosim.control.planner import PoseTrajectory, quat_angle
 from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
 
 
@@ -253,11 +253,21 @@ class PlannerSlave(Slave):
         self._write(t0)
 
     def _goal_moved(self) -> bool:
-        g, old = self.u["pose_goal"], self.traj.goal
-        if np.linalg.norm(g[:3] - old[:3]) > self.p["replan_tol_m"]:
+        """Whether ``pose_goal`` moved from the plan's goal by more than ``replan_tol_m`` or
+        ``replan_tol_rad`` (rotation angle of ``R_goal R_old^T``). An unchanged goal (the
+        usual case between camera frames) is recognised by exact equality first."""
+        g = self.u["pose_goal"].tolist()
+        old = self.traj.goal_list
+        if g == old:
+            return False
+        dx, dy, dz = g[0] - old[0], g[1] - old[1], g[2] - old[2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) > self.p["replan_tol_m"]:
             return True
-        rel = Rotation.from_quat(g[3:7]) * Rotation.from_quat(old[3:7]).inv()
-        return rel.magnitude() > self.p["replan_tol_rad"]
+        try:
+            return quat_angle(g[3:7], old[3:7]) > self.p["replan_tol_rad"]
+        except ValueError:
+            raise SlaveError(f"slave {self.name!r}: input 'pose_goal' has a zero quaternion "
+                             f"{g[3:7]} (expected [qx, qy, qz, qw] of a rotation)") from None
 
     def _maybe_replan(self, t: float) -> None:
         if not self._goal_moved():
@@ -272,10 +282,11 @@ class PlannerSlave(Slave):
         self.n_plans += 1
 
     def _write(self, t: float) -> None:
-        pose, twist, acc = self.traj.evaluate(t)
-        self.y["pose_desired"][:] = pose
-        self.y["twist_desired"][:] = twist
-        self.y["accel_desired"][:] = acc
+        pose, twist, acc = self.traj.evaluate_lists(t)
+        y = self.y
+        y["pose_desired"][:] = pose
+        y["twist_desired"][:] = twist
+        y["accel_desired"][:] = acc
 
     def step(self, t: float, h: float) -> bool:
         self._maybe_replan(t)

@@ -34,12 +34,9 @@ import math
 import numpy as np
 
 
-def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``dexp_theta^-1 w`` on so(3) (left trivialisation), for ``thetadot`` of
-    ``R = exp([theta]x) R0`` given the world-axes angular velocity ``w``."""
+def _dexp_inv_so3_t(a0, a1, a2, w0, w1, w2) -> tuple[float, float, float]:
+    """:func:`dexp_inv_so3` on Python floats, as a tuple."""
     # scalar arithmetic: np.cross costs ~10 us per call on 3-vectors
-    a0, a1, a2 = float(theta[0]), float(theta[1]), float(theta[2])
-    w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
     t2 = a0 * a0 + a1 * a1 + a2 * a2
     if t2 < 1e-8:
         # series of (1 - (t/2) cot(t/2)) / t^2 = 1/12 + t^2/720 + ...
@@ -49,7 +46,14 @@ def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
         c = (1.0 - 0.5 * t / math.tan(0.5 * t)) / t2
     b0, b1, b2 = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0  # theta x w
     d0, d1, d2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0  # theta x (theta x w)
-    return np.array([w0 - 0.5 * b0 + c * d0, w1 - 0.5 * b1 + c * d1, w2 - 0.5 * b2 + c * d2])
+    return (w0 - 0.5 * b0 + c * d0, w1 - 0.5 * b1 + c * d1, w2 - 0.5 * b2 + c * d2)
+
+
+def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``dexp_theta^-1 w`` on so(3) (left trivialisation), for ``thetadot`` of
+    ``R = exp([theta]x) R0`` given the world-axes angular velocity ``w``."""
+    return np.array(_dexp_inv_so3_t(float(theta[0]), float(theta[1]), float(theta[2]),
+                                    float(w[0]), float(w[1]), float(w[2])))
 
 
 def quat_from_rotvec(th) -> tuple[float, float, float, float]:
@@ -71,17 +75,22 @@ def quat_mul(a, b) -> tuple[float, float, float, float]:
             aw * bw - ax * bx - ay * by - az * bz)
 
 
-def rotvec_from_quat(q) -> np.ndarray:
-    """log of a unit quaternion ``(x, y, z, w)`` as the rotation vector with angle in
-    [0, pi] (atan2 form: accurate at every angle)."""
+def _rotvec_from_quat_t(q) -> tuple[float, float, float]:
+    """:func:`rotvec_from_quat` as a tuple of floats."""
     x, y, z, w = q
     if w < 0.0:
         x, y, z, w = -x, -y, -z, -w
     s = math.sqrt(x * x + y * y + z * z)
     if s < 1e-300:
-        return np.zeros(3)
+        return (0.0, 0.0, 0.0)
     k = 2.0 * math.atan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
+    return (k * x, k * y, k * z)
+
+
+def rotvec_from_quat(q) -> np.ndarray:
+    """log of a unit quaternion ``(x, y, z, w)`` as the rotation vector with angle in
+    [0, pi] (atan2 form: accurate at every angle)."""
+    return np.array(_rotvec_from_quat_t(q))
 
 
 class RK4Lie:
@@ -106,7 +115,7 @@ class RK4Lie:
         loses about 8 digits near |theta| = pi; that round-off, not truncation, dominated
         the momentum drift of long runs at small steps."""
         x = x0 + delta
-        x[0:3] = rotvec_from_quat(quat_mul(quat_from_rotvec(delta), quat0))
+        x[0:3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta), quat0))
         return x
 
     def _stage(self, skel, x0, quat0, delta, v):
@@ -118,36 +127,104 @@ class RK4Lie:
     @staticmethod
     def _rate(delta, v):
         d = v.copy()
-        d[0:3] = dexp_inv_so3(delta, v)
+        d0, d1, d2 = delta[0:3].tolist()
+        w0, w1, w2 = v[0:3].tolist()
+        d[0:3] = _dexp_inv_so3_t(d0, d1, d2, w0, w1, w2)
         return d
 
     def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
+        # the arithmetic (and its order) is that of the textbook RKMK4 stages below; the
+        # per-stage Python work is kept to the few array operations the stages need
         x0 = skel.getPositions()
         v0 = skel.getVelocities()
         if tau is not None:
             skel.setForces(tau)
         quat0 = quat_from_rotvec(x0)
-        skel.setVelocities(v0)
-        skel.computeForwardDynamics()
+        skel.computeForwardDynamics()  # positions and velocities are the skeleton's own
         a1 = skel.getAccelerations()
         d1 = v0
-        v2 = v0 + 0.5 * h * a1
-        e2 = 0.5 * h * d1
+        hh = 0.5 * h
+        v2 = v0 + hh * a1
+        e2 = hh * d1
         a2 = self._stage(skel, x0, quat0, e2, v2)
         d2 = self._rate(e2, v2)
-        v3 = v0 + 0.5 * h * a2
-        e3 = 0.5 * h * d2
+        v3 = v0 + hh * a2
+        e3 = hh * d2
         a3 = self._stage(skel, x0, quat0, e3, v3)
         d3 = self._rate(e3, v3)
         v4 = v0 + h * a3
         e4 = h * d3
         a4 = self._stage(skel, x0, quat0, e4, v4)
         d4 = self._rate(e4, v4)
-        delta = (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-        v_new = v0 + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        h6 = h / 6.0
+        delta = h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        v_new = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         skel.setPositions(self._retract(x0, quat0, delta))
         skel.setVelocities(v_new)
 
+
+    def step_many(self, skels, h: float, taus) -> None:
+        """:meth:`step` for several independent skeletons at once (each with its own
+        ``tau``, or None): the same arithmetic element by element, so the same numbers as
+        one :meth:`step` per skeleton, with the array operations done once on the
+        concatenated states."""
+        if len(skels) == 1:
+            self.step(skels[0], h, taus[0])
+            return
+        key = tuple(sk.getNumDofs() for sk in skels)
+        if self._d is None or self._d[0] != key:
+            ends = np.cumsum(key).tolist()
+            self._d = (key, list(zip([0, *ends[:-1]], ends, strict=True)))
+        spans = self._d[1]
+        x0 = np.concatenate([sk.getPositions() for sk in skels])
+        v0 = np.concatenate([sk.getVelocities() for sk in skels])
+        for sk, tau in zip(skels, taus, strict=True):
+            if tau is not None:
+                sk.setForces(tau)
+            sk.computeForwardDynamics()
+        quat0 = [quat_from_rotvec(x0[a:a + 3]) for a, _ in spans]
+        items = list(zip(skels, spans, quat0, strict=True))
+
+        def stage(delta, v):
+            x = x0 + delta
+            for sk, (a, b), q0 in items:
+                x[a:a + 3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
+                sk.setPositions(x[a:b])
+                sk.setVelocities(v[a:b])
+                sk.computeForwardDynamics()
+            return np.concatenate([sk.getAccelerations() for sk in skels])
+
+        def rate(delta, v):
+            d = v.copy()
+            for a, _ in spans:
+                d0, d1, d2 = delta[a:a + 3].tolist()
+                w0, w1, w2 = v[a:a + 3].tolist()
+                d[a:a + 3] = _dexp_inv_so3_t(d0, d1, d2, w0, w1, w2)
+            return d
+
+        a1 = np.concatenate([sk.getAccelerations() for sk in skels])
+        d1 = v0
+        hh = 0.5 * h
+        v2 = v0 + hh * a1
+        e2 = hh * d1
+        a2 = stage(e2, v2)
+        d2 = rate(e2, v2)
+        v3 = v0 + hh * a2
+        e3 = hh * d2
+        a3 = stage(e3, v3)
+        d3 = rate(e3, v3)
+        v4 = v0 + h * a3
+        e4 = h * d3
+        a4 = stage(e4, v4)
+        d4 = rate(e4, v4)
+        h6 = h / 6.0
+        delta = h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        v_new = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        x = x0 + delta
+        for sk, (a, b), q0 in items:
+            x[a:a + 3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
+            sk.setPositions(x[a:b])
+            sk.setVelocities(v_new[a:b])
 
 class DartEuler:
     """DART's built-in semi-implicit Euler (``World.step``), first order."""

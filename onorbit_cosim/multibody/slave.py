@@ -112,6 +112,33 @@ class _Body:
              tuple(float(c) for c in fr.transform[:3, 3] - self.local_com[fr.link]))
             for name, fr in sorted(tree.frames.items())]
 
+    def bind(self, u: dict, y: dict, accel_mode: bool) -> None:
+        """Views of this body's port buffers (fixed after initialisation mode; the master
+        writes into them in place), so a step does no name look-ups or reshapes."""
+        pre, L = self.prefix, self.L
+        self.u_link_torque = u[pre + "link_torque"].reshape(L, 3)
+        self.u_link_force = u[pre + "link_force"].reshape(L, 3)
+        self.u_base_torque = u[pre + "base_torque"]
+        self.u_base_force = u[pre + "base_force"]
+        self.u_joint_torque = (u[pre + "joint_torque"]
+                               if self.n and not (accel_mode and pre == "") else None)
+        self.w_torque, self.w_force = self.wrench[:, 0:3], self.wrench[:, 3:6]
+        self.w_torque0, self.w_force0 = self.wrench[0, 0:3], self.wrench[0, 3:6]
+        self.F_joint = self.force[6:]
+        self.y_com_position = y[pre + "link_com_position"].reshape(L, 3)
+        self.y_quaternion = y[pre + "link_quaternion"].reshape(L, 4)
+        self.y_omega = y[pre + "link_omega"].reshape(L, 3)
+        self.y_com_velocity = y[pre + "link_com_velocity"].reshape(L, 3)
+        self.y_base = tuple(y[pre + k] for k in (
+            "base_position", "base_quaternion", "base_velocity", "base_omega",
+            "linear_momentum", "angular_momentum", "com_position", "kinetic_energy"))
+        self.y_joint = (y[pre + "q"], y[pre + "qd"]) if self.n else None
+        self.y_frames = [(y[pre + f"frame_pose_{name}"], k, qf, r)
+                         for name, k, qf, r in self.frame_data]
+        # row blocks of the stacked Jacobian, with their body node and CoM offset
+        self.jac_items = [(self.J[6 * k:6 * k + 6], body, self.local_com[k])
+                          for k, body in enumerate(self.bodies)]
+
     def link_quaternions(self, x) -> list:
         """Unit quaternions ``(x, y, z, w)`` link -> F_g of every link, in link order."""
         xl = x.tolist()
@@ -127,9 +154,9 @@ class _Body:
         return out
 
     def update_jacobians(self):
-        skel, J = self.skel, self.J
-        for k, body in enumerate(self.bodies):
-            J[6 * k:6 * k + 6] = skel.getWorldJacobian(body, self.local_com[k])
+        get = self.skel.getWorldJacobian
+        for Jk, body, com in self.jac_items:
+            Jk[:] = get(body, com)
         self.J_valid = True
 
 
@@ -326,6 +353,9 @@ class DartSlave(Slave):
                 if j.getNumDofs() > 0:
                     j.setActuatorType(dart.dynamics.ActuatorType.ACCELERATION)
         self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
+        for b in self._bodies:
+            b.bind(self.u, self.y, self._accel_mode)
+        self._du_list = list(self.du.values())
         self._write_outputs()
 
     def _vector(self, key: str, n: int) -> np.ndarray:
@@ -348,21 +378,29 @@ class DartSlave(Slave):
     def _generalised_force(self, b: _Body, u: dict) -> np.ndarray:
         """``[F_b; tau] + sum_k J_k^T [n_k; f_k]`` in DART coordinates (6 + n), with the
         stacked CoM Jacobians of the current configuration (one matrix product)."""
-        pre = b.prefix
         F = b.force
         w = b.wrench
-        w[:, 0:3] = u[pre + "link_torque"].reshape(b.L, 3)
-        w[:, 3:6] = u[pre + "link_force"].reshape(b.L, 3)
-        w[0, 0:3] += u[pre + "base_torque"]
-        w[0, 3:6] += u[pre + "base_force"]
+        if u is self.u:  # the bound input views (no interpolated copies)
+            b.w_torque[:] = b.u_link_torque
+            b.w_force[:] = b.u_link_force
+            b.w_torque0 += b.u_base_torque
+            b.w_force0 += b.u_base_force
+            jt = b.u_joint_torque
+        else:
+            pre = b.prefix
+            b.w_torque[:] = u[pre + "link_torque"].reshape(b.L, 3)
+            b.w_force[:] = u[pre + "link_force"].reshape(b.L, 3)
+            b.w_torque0 += u[pre + "base_torque"]
+            b.w_force0 += u[pre + "base_force"]
+            jt = None if b.u_joint_torque is None else u[pre + "joint_torque"]
         if w.any():
             if not b.J_valid:
                 b.update_jacobians()
             np.dot(w.reshape(-1), b.J, out=F)
         else:
             F[:] = 0.0
-        if b.n and not (self._accel_mode and pre == ""):
-            F[6:] += u[pre + "joint_torque"]
+        if jt is not None:
+            b.F_joint += jt
         return F
 
     def step(self, t: float, h: float):
@@ -370,7 +408,7 @@ class DartSlave(Slave):
             return True
         nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
         dt = h / nsub
-        self._interp = any(d.any() for d in self.du.values())
+        self._interp = any(d.any() for d in self._du_list)
         rk4 = isinstance(self._integrator, RK4Lie)
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
@@ -378,8 +416,11 @@ class DartSlave(Slave):
             if self._accel_mode:
                 self._set_joint_accelerations(self._bodies[0].skel, u["joint_acceleration"])
             if rk4:
+                # the skeletons are independent: all generalised forces (each from its own
+                # configuration), then one RKMK4 step of all of them
+                taus = [self._generalised_force(b, u) for b in self._bodies]  # own buffers
+                self._integrator.step_many([b.skel for b in self._bodies], dt, taus)
                 for b in self._bodies:
-                    self._integrator.step(b.skel, dt, self._generalised_force(b, u))
                     b.J_valid = False
             else:
                 taus = [self._generalised_force(b, u).copy() for b in self._bodies]
@@ -388,7 +429,7 @@ class DartSlave(Slave):
                 for b in self._bodies:
                     b.J_valid = False
         for b in self._bodies:
-            if not np.all(np.isfinite(b.skel.getVelocities())):
+            if not np.isfinite(b.skel.getVelocities()).all():
                 raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
                                  f"non-finite at t = {t + h} s (inputs too large for "
                                  f"internal_step = {self.p['internal_step']} s?)")
@@ -405,45 +446,42 @@ class DartSlave(Slave):
     # ------------------------------------------------------------------------ outputs
     def _write_outputs(self) -> None:
         for b in self._bodies:
-            pre = b.prefix
-            y = self.y
             skel = b.skel
             x = skel.getPositions()
             v = skel.getVelocities()
-            cp = y[pre + "link_com_position"].reshape(b.L, 3)
-            lq = y[pre + "link_quaternion"].reshape(b.L, 4)
             # link velocities from the stacked CoM Jacobians, which the next step reuses
             # for the generalised force of the link wrenches (same configuration)
             if not b.J_valid:
                 b.update_jacobians()
             tw = (b.J @ v).reshape(b.L, 6)
-            y[pre + "link_omega"].reshape(b.L, 3)[:] = tw[:, 0:3]
-            y[pre + "link_com_velocity"].reshape(b.L, 3)[:] = tw[:, 3:6]
+            b.y_omega[:] = tw[:, 0:3]
+            b.y_com_velocity[:] = tw[:, 3:6]
+            cp = b.y_com_position
             for k, body in enumerate(b.bodies):
                 cp[k] = body.getCOM()
             quats = b.link_quaternions(x)
-            lq[:] = quats
-            lq *= np.where(lq[:, 3:4] < 0.0, -1.0, 1.0)  # w >= 0
-            y[pre + "base_position"][:] = x[3:6]
+            b.y_quaternion[:] = [qk if qk[3] >= 0.0 else (-qk[0], -qk[1], -qk[2], -qk[3])
+                                 for qk in quats]  # w >= 0
+            y_bp, y_bq, y_bv, y_bo, y_P, y_L, y_com, y_ke = b.y_base
+            y_bp[:] = x[3:6]
             bq = quat_from_rotvec(x[0:3])
-            y[pre + "base_quaternion"][:] = bq if bq[3] >= 0.0 else [-c for c in bq]
-            y[pre + "base_velocity"][:] = v[3:6]
-            y[pre + "base_omega"][:] = v[0:3]
-            if b.n:
-                y[pre + "q"][:] = x[6:]
-                y[pre + "qd"][:] = v[6:]
+            y_bq[:] = bq if bq[3] >= 0.0 else [-c for c in bq]
+            y_bv[:] = v[3:6]
+            y_bo[:] = v[0:3]
+            if b.y_joint is not None:
+                b.y_joint[0][:] = x[6:]
+                b.y_joint[1][:] = v[6:]
             # generalised momentum M v = [L about the base origin; P] (dart_model.py)
             mom = skel.getMassMatrix() @ v
             P = mom[3:6]
             com = skel.getCOM()
             r = com - x[3:6]
-            y[pre + "linear_momentum"][:] = P
-            y[pre + "angular_momentum"][:] = mom[0:3] - np.array(
+            y_P[:] = P
+            y_L[:] = mom[0:3] - np.array(
                 [r[1] * P[2] - r[2] * P[1], r[2] * P[0] - r[0] * P[2], r[0] * P[1] - r[1] * P[0]])
-            y[pre + "com_position"][:] = com
-            y[pre + "kinetic_energy"][0] = 0.5 * float(v @ mom)
-            for fname, k, qf, r in b.frame_data:
-                out = y[pre + f"frame_pose_{fname}"]
+            y_com[:] = com
+            y_ke[0] = 0.5 * float(v @ mom)
+            for out, k, qf, r in b.y_frames:
                 qk = quats[k]
                 out[:3] = cp[k] + quat_rotate(qk, r)
                 qq = quat_mul(qk, qf)

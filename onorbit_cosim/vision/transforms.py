@@ -136,6 +136,13 @@ def invert_transform(T) -> np.ndarray:
 
 
 def rotation_angle(R) -> float:
-    """Angle (rad, in [0, pi]) of a rotation matrix: ``acos((tr R - 1) / 2)``."""
-    c = 0.5 * (np.trace(np.asarray(R, dtype=float)) - 1.0)
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    """Angle (rad, in [0, pi]) of a rotation matrix.
+
+    ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``: the same angle as
+    ``acos((tr R - 1) / 2)`` but well conditioned near 0 (where acos turns a 1e-16 change of
+    the trace into 1e-8 rad) and near pi.
+    """
+    R = np.asarray(R, dtype=float)
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    c = 0.5 * (np.trace(R) - 1.0)
+    return float(np.arctan2(s, c))
