@@ -57,7 +57,6 @@ measured pose ``pose_current`` from rest (``"measured"``).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -73,13 +72,15 @@ from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
 
 
 def _load_tree(slave: Slave, path: str):
-    from onorbit_cosim.multibody.urdf import load_urdf
+    from onorbit_cosim.multibody.urdf import ModelError, load_urdf, resolve_model_path
 
     if not path:
         raise SlaveError(f"slave {slave.name!r}: parameter 'model' (URDF path) is required")
-    if not Path(path).exists():
-        raise SlaveError(f"slave {slave.name!r}: parameter 'model': no file {path!r}")
-    return load_urdf(path)
+    try:  # as given, else relative to the repository's models/ (like dart_multibody)
+        resolved = resolve_model_path(path)
+    except ModelError:
+        raise SlaveError(f"slave {slave.name!r}: parameter 'model': no file {path!r}") from None
+    return load_urdf(resolved)
 
 
 def _opt_array(slave: Slave, key: str, sizes: tuple[int, ...]):

@@ -8,7 +8,6 @@ Wraps :mod:`onorbit_cosim.perturbations.gravity` and
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 
@@ -210,14 +209,16 @@ class PerturbationSlave(Slave):
         cached = getattr(self, "_tree_cache", None)
         if cached is not None and cached[0] == path:
             return cached[1]
-        from onorbit_cosim.multibody.urdf import load_urdf
+        from onorbit_cosim.multibody.urdf import ModelError, load_urdf, resolve_model_path
 
-        if not Path(path).is_file():
+        try:  # as given, else relative to the repository's models/ (like dart_multibody)
+            resolved = resolve_model_path(path)
+        except ModelError:
             raise SlaveError(
                 f"slave {self.name!r}: parameter 'model': file {path!r} does not exist"
-            )
+            ) from None
         try:
-            tree = load_urdf(path)
+            tree = load_urdf(resolved)
         except SlaveError as e:
             raise SlaveError(f"slave {self.name!r}: parameter 'model': {e}") from None
         self._tree_cache = (path, tree)
