@@ -32,11 +32,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 test: fmus lint
-	$(BIN)/python -m pytest -q --durations=25
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal --durations=25
 
 # While iterating: skip the cases marked slow (CI and `make test` run everything).
 test-fast: fmus
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "not slow"
 
 book: fmus
 	$(BIN)/onorbit-cosim book
