@@ -318,6 +318,21 @@ class Master:
         self.order = order if opt.algorithm == "gauss-seidel" else list(self.slaves)
         self.ft_order = self.graph.feedthrough_order()
         self.ft_slaves = set(self.ft_order)
+        # Gauss-Seidel refreshes a feedthrough slave right after its step; it needs another
+        # refresh at the end of the interval only if a source steps after it (a feedback
+        # cycle) or it is in an algebraic loop. Jacobi refreshes all of them at the end.
+        pos = {n: i for i, n in enumerate(self.order)}
+        self.ft_end_refresh = {
+            n for n in self.ft_slaves
+            if opt.algorithm == "jacobi" or n in self.loop_slaves
+            or any(pos[lk.src] >= pos[n] for lk in self.links_into[n])
+        }
+        grown = True
+        while grown:  # ...and the feedthrough slaves downstream of those
+            more = {lk.dst for lk in self.links
+                    if lk.src in self.ft_end_refresh and lk.dst in self.ft_slaves}
+            grown = not more <= self.ft_end_refresh
+            self.ft_end_refresh |= more
 
         # Initial inputs from the sources' start outputs; slaves leave initialisation in
         # dependency order, so each sees the initial outputs of the slaves before it.
@@ -472,7 +487,9 @@ class Master:
             # direct-feedthrough outputs consistent with the new inputs before they are
             # recorded (loops iterated). Multi-rate: deferred in run() until every source
             # has reached the end time.
-            self._refresh_feedthrough(names, self.time(tick + nt[names[0]]))
+            again = [n for n in names if n in self.ft_end_refresh]
+            if again:
+                self._refresh_feedthrough(again, self.time(tick + nt[names[0]]))
         return ok
 
     def _save(self):
