@@ -52,7 +52,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import FeedthroughSlave, Param, Port, Slave, SlaveError
 
 _UNIT_POSE = [0, 0, 0, 0, 0, 0, 1]
 
@@ -167,7 +167,7 @@ class WaypointTrajectorySlave(Slave):
         return True
 
 
-class TrackingErrorSlave(Slave):
+class TrackingErrorSlave(FeedthroughSlave):
     """Position and orientation error between a desired and a measured pose (see the module
     docstring)."""
 
@@ -191,7 +191,7 @@ class TrackingErrorSlave(Slave):
                  depends_on=deps),
         ]
 
-    def _compute(self) -> None:
+    def compute(self) -> None:
         d, m = self.u["pose_desired"], self.u["pose_measured"]
         for key, q in (("pose_desired", d[3:7]), ("pose_measured", m[3:7])):
             if not np.linalg.norm(q) > 0.0:
@@ -203,12 +203,4 @@ class TrackingErrorSlave(Slave):
         y["orientation_error"][:] = rv
         y["orientation_error_norm"][0] = np.linalg.norm(rv)
 
-    def initialize(self, t0: float) -> None:
-        self._compute()
 
-    def output(self, t: float) -> None:
-        self._compute()
-
-    def step(self, t: float, h: float) -> bool:
-        self._compute()
-        return True

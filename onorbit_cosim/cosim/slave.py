@@ -381,6 +381,27 @@ class Slave:
         return "\n".join(lines)
 
 
+class FeedthroughSlave(Slave):
+    """A slave without state whose outputs are a function of its current inputs and
+    parameters: implement ``compute()``; initialisation, ``output`` (direct feedthrough)
+    and ``step`` all call it. Declare ``depends_on`` on its outputs."""
+
+    can_get_set_state = True
+
+    def compute(self) -> None:
+        raise NotImplementedError
+
+    def initialize(self, t0: float) -> None:
+        self.compute()
+
+    def output(self, t: float) -> None:
+        self.compute()
+
+    def step(self, t: float, h: float) -> bool:
+        self.compute()
+        return True
+
+
 @dataclass
 class SlaveInfo:
     """Plain description of a slave type for `onorbit-cosim list`."""

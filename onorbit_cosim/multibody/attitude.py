@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import FeedthroughSlave, Param, Port, SlaveError
 from onorbit_cosim.multibody.integrators import quat_mul
 from onorbit_cosim.orbit.constants import MU_EARTH
 
@@ -114,7 +114,7 @@ def principal_lvlh_start(tree, a_m: float, i_rad: float, q=None, mu: float = MU_
     }
 
 
-class BaseAttitudeLVLH(Slave):
+class BaseAttitudeLVLH(FeedthroughSlave):
     """Base attitude relative to LVLH: roll, pitch, yaw.
 
     ``R_rel = R_l^T R_b`` maps base axes to LVLH axes. The angles are those of the
@@ -160,7 +160,7 @@ class BaseAttitudeLVLH(Slave):
                  frame="base -> LVLH"),
         ]
 
-    def _compute(self) -> None:
+    def compute(self) -> None:
         qb, ql = self.u["base_quaternion"], self.u["q_lvlh"]
         if not (np.linalg.norm(qb) > 0.0 and np.linalg.norm(ql) > 0.0):
             raise SlaveError(f"slave {self.name!r}: inputs 'base_quaternion' and 'q_lvlh' "
@@ -182,17 +182,11 @@ class BaseAttitudeLVLH(Slave):
             raise SlaveError(f"slave {self.name!r}: parameter 'q_nominal' must be a non-zero "
                              f"quaternion [x, y, z, w], got {qn.tolist()}")
         self._q_nom = tuple((qn / nrm).tolist())
-        self._compute()
-
-    def output(self, t: float) -> None:
-        self._compute()
-
-    def step(self, t: float, h: float) -> bool:
-        self._compute()
-        return True
+        self.compute()
 
 
-class WrenchSwitch(Slave):
+
+class WrenchSwitch(FeedthroughSlave):
     """Pass link wrenches through, or zeros (``enabled: false``).
 
     =============  =========  ====  ====  ==========================================
@@ -229,7 +223,7 @@ class WrenchSwitch(Slave):
                  depends_on=("torque_in",), frame="F_g"),
         ]
 
-    def _compute(self) -> None:
+    def compute(self) -> None:
         if self.p["enabled"]:
             self.y["link_force"][:] = self.u["force_in"]
             self.y["link_torque"][:] = self.u["torque_in"]
@@ -237,12 +231,4 @@ class WrenchSwitch(Slave):
             self.y["link_force"][:] = 0.0
             self.y["link_torque"][:] = 0.0
 
-    def initialize(self, t0: float) -> None:
-        self._compute()
 
-    def output(self, t: float) -> None:
-        self._compute()
-
-    def step(self, t: float, h: float) -> bool:
-        self._compute()
-        return True
