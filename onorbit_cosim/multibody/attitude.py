@@ -33,12 +33,7 @@ from onorbit_cosim.orbit.constants import MU_EARTH
 
 def _quat_conj_mul(a, b):
     """``conj(a) (x) b`` for quaternions ``[x, y, z, w]`` (Hamilton)."""
-    ax, ay, az, aw = -a[0], -a[1], -a[2], a[3]
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
+    return quat_mul((-a[0], -a[1], -a[2], a[3]), b)
 
 
 def roll_pitch_yaw(q) -> tuple[float, float, float]:
