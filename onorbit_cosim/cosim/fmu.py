@@ -302,6 +302,62 @@ def _extracted(path: Path) -> str:
     return folder
 
 
+_EXIT_GUARDED: set[int] = set()
+
+
+def _guard_process_exit(lib) -> None:
+    """Work around a use-after-free at process exit in FMUs made with pythonfmu (0.7) and
+    pythonfmu3 (0.3).
+
+    Their shared library keeps the embedded interpreter's guard in a static
+    ``std::shared_ptr`` and resets it again in an ``__attribute__((destructor))`` function
+    (``finalizePythonInterpreter``). At ``exit()`` the C++ static destructor runs first (an
+    ``atexit`` handler) and frees the guard; the library destructor then runs from
+    ``_dl_fini`` and releases the freed block a second time. Depending on the heap this is
+    silent or aborts the process after all work is done ("corrupted double-linked list",
+    SIGABRT): valgrind shows the invalid read in ``finalizePythonInterpreter``. The library
+    cannot be unloaded early (it has ``STB_GNU_UNIQUE`` symbols, so ``dlclose`` is a no-op).
+
+    Calling the exported ``finalizePythonInterpreter`` from a Python ``atexit`` handler
+    resets the pointer while it is still valid; both later resets then find it empty. Live
+    instances keep their own reference to the guard, so this is safe with instances that
+    were never freed. Libraries without that symbol are left alone.
+    """
+    try:
+        fn = lib.finalizePythonInterpreter
+    except AttributeError:
+        return
+    handle = getattr(lib, "_handle", id(lib))
+    if handle in _EXIT_GUARDED:
+        return
+    _EXIT_GUARDED.add(handle)
+    fn.argtypes = []
+    fn.restype = None
+    atexit.register(fn)
+
+
+def extract_with_exit_guard(path: str | os.PathLike) -> str:
+    """Unzip an FMU (once per process, as :class:`FmuSlave` does), load its shared library
+    and apply :func:`_guard_process_exit` to it; return the folder.
+
+    For code that runs an FMU made with pythonfmu through another importer in this process,
+    e.g. ``fmpy.simulate_fmu(extract_with_exit_guard(path), ...)``: fmpy then loads the
+    same, already guarded library from that folder (and leaves the folder in place)."""
+    import fmpy
+    from fmpy import read_model_description
+
+    path = Path(path)
+    folder = _extracted(path)
+    md = read_model_description(folder)
+    fmi3 = md.fmiVersion.startswith("3")
+    ident = (md.coSimulation or md.modelExchange).modelIdentifier
+    platform = fmpy.platform_tuple if fmi3 else fmpy.platform
+    lib = Path(folder, "binaries", platform, ident + fmpy.sharedLibraryExtension)
+    if lib.is_file():
+        _guard_process_exit(ctypes.CDLL(str(lib)))
+    return folder
+
+
 class _TypedBuffer:
     """One FMI type's value references and values, with float64 views for the ports."""
 
@@ -573,6 +629,7 @@ class FmuSlave(Slave):
         self._fmu = fmu
         self._enable_error_logging()
         self._lib = fmu.dll
+        _guard_process_exit(fmu.dll)
         self._component = ctypes.c_void_p(fmu.component)
 
     def _enable_error_logging(self) -> None:

@@ -4,6 +4,7 @@ fmpy.simulate_fmu and runs through FmuSlave, against closed forms."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import subprocess
 import sys
@@ -71,9 +72,14 @@ def test_validates(decay, v):
 
 
 _STANDALONE = '''
-import sys, numpy as np
-from fmpy import simulate_fmu
-res = simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.1,
+import atexit, ctypes, glob, sys, numpy as np
+from fmpy import extract, simulate_fmu
+folder = extract(sys.argv[1])
+# pythonfmu's use-after-free at exit (see onorbit_cosim.cosim.fmu._guard_process_exit),
+# worked around here without onorbit_cosim, the way any other host can
+for lib in glob.glob(f"{folder}/binaries/*/*.so"):
+    atexit.register(ctypes.CDLL(lib).finalizePythonInterpreter)
+res = simulate_fmu(folder, stop_time=1.0, output_interval=0.1,
                    start_values={"a": 2.0, "x0": 1.5, "poly": "1 0 1", "weights[2]": -4.0})
 np.save(sys.argv[2], res)
 '''
@@ -197,3 +203,42 @@ def test_several_instances_in_one_process(v):
     for s in slaves:
         s.terminate()
         s.free()
+
+
+_EXIT_GUARD = '''
+import atexit, json, sys
+from onorbit_cosim.cosim import fmu as fmu_mod
+registered, real_register = [], atexit.register
+
+
+def register(fn, *args, **kwargs):  # see what gets registered, and still register it
+    registered.append(fn)
+    return real_register(fn, *args, **kwargs)
+
+
+atexit.register = register
+for path in sys.argv[1:]:
+    s = fmu_mod.FmuSlave("x", path)
+    s.setup_experiment(0.0)
+names = [getattr(f, "__name__", "") for f in registered]
+print(json.dumps({"guarded": len(fmu_mod._EXIT_GUARDED),
+                  "finalizers": names.count("finalizePythonInterpreter")}))
+'''
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_pythonfmu_exit_guard_is_installed_once_per_library(v):
+    """pythonfmu's shared library frees its interpreter guard twice at exit (a heap-dependent
+    SIGABRT, "corrupted double-linked list", seen on CI and under valgrind as an invalid
+    read in finalizePythonInterpreter). FmuSlave registers the library's own
+    finalizePythonInterpreter with atexit, once per library, and nothing for C FMUs."""
+    build = _fmu_build_module()
+    out = ROOT / "build" / "fmus"
+    build.build_all(out, only="PyGain", verbose=False)
+    build.build_all(out, only="Gain", verbose=False)
+    py_fmu = str(build.fmu_path("PyGain", v, out))
+    c_fmu = str(build.fmu_path("Gain", v, out))
+    p = subprocess.run([sys.executable, "-c", _EXIT_GUARD, py_fmu, py_fmu, c_fmu],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == {"guarded": 1, "finalizers": 1}

@@ -75,8 +75,10 @@ import numpy as np
 mode, path, params, names = sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), sys.argv[4:]
 if mode == "fmpy":
     import fmpy
-    res = fmpy.simulate_fmu(path, stop_time=180.0, output_interval=20.0, start_values=params,
-                            output=names, fmi_type="CoSimulation")
+    from onorbit_cosim.cosim.fmu import extract_with_exit_guard
+    res = fmpy.simulate_fmu(extract_with_exit_guard(path), stop_time=180.0,
+                            output_interval=20.0, start_values=params, output=names,
+                            fmi_type="CoSimulation")
     print(json.dumps(np.column_stack([res[n] for n in names]).tolist()))
 else:
     from onorbit_cosim.cosim.fmu import FmuSlave
@@ -100,17 +102,8 @@ def _run(mode, path, params, names=()):
     proc = subprocess.run([sys.executable, "-c", _RUN, mode, str(path), json.dumps(params),
                            *names], capture_output=True, text=True, timeout=120)
     lines = proc.stdout.strip().splitlines()
-    if proc.returncode < 0 and lines and mode == "fmpy":
-        # pythonfmu 0.7's FMI 2 wrapper corrupts the heap at interpreter teardown about once
-        # in 50 runs of a String-parameter FMU ("corrupted double-linked list", SIGABRT),
-        # after all results were printed: the values are still checked below, the crash at
-        # exit is reported as a warning (it is not in our code and cannot be fixed here).
-        import warnings
-
-        warnings.warn(f"FMU subprocess died at exit with signal {-proc.returncode}: "
-                      f"{proc.stderr.strip()[-200:]}", stacklevel=2)
-    else:
-        assert proc.returncode == 0, proc.stderr[-2000:]
+    # strict: pythonfmu's abort at process exit is worked around (fmu._guard_process_exit)
+    assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(lines[-1])
 
 

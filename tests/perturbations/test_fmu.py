@@ -102,10 +102,11 @@ json.dump(res, open(out, "w"))
 _SIMULATE = '''
 import json, sys
 from fmpy import simulate_fmu
+from onorbit_cosim.cosim.fmu import extract_with_exit_guard
 path, job, out = sys.argv[1:4]
 job = json.load(open(job))
-res = simulate_fmu(path, start_time=0.0, stop_time=0.05, output_interval=0.01,
-                   start_values=job["start"], output=job["output"])
+res = simulate_fmu(extract_with_exit_guard(path), start_time=0.0, stop_time=0.05,
+                   output_interval=0.01, start_values=job["start"], output=job["output"])
 json.dump({n: res[n].tolist() for n in job["output"]}, open(out, "w"))
 '''
 
