@@ -1,8 +1,10 @@
 """The Perturbation FMU (pythonfmu / pythonfmu3 export of PerturbationSlave, 32-link
 ports): builds, validates clean with fmpy, simulates, and equals the Python slave.
 
-Every FMU instance runs in its own Python process: pythonfmu FMUs crash the process when
-a second instance is created in it (NTNU-IHB/PythonFMU#213, not released in 0.6.5)."""
+Every FMU is run in its own Python process: a pythonfmu FMU imports its slave module by
+name into the importing interpreter, so the FMI 2.0 and 3.0 builds of one model would share
+one module in a single process (see tests/orbit/test_orbit_fmus.py). Several instances of
+one build in one process are fine (tests/cosim/test_fmu_export.py)."""
 
 from __future__ import annotations
 
