@@ -52,7 +52,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from onorbit_cosim.cosim.slave import FeedthroughSlave, Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import (
+    POSE_UNIT,
+    FeedthroughSlave,
+    Param,
+    Port,
+    Slave,
+    SlaveError,
+)
 
 _UNIT_POSE = [0, 0, 0, 0, 0, 0, 1]
 
@@ -83,7 +90,7 @@ class WaypointTrajectorySlave(Slave):
     parameters = (
         Param("times", [0.0, 1.0], "s", "waypoint times t_0 < t_1 < ... (N >= 2)",
               kind="array"),
-        Param("poses", [_UNIT_POSE, _UNIT_POSE], "m, 1",
+        Param("poses", [_UNIT_POSE, _UNIT_POSE], POSE_UNIT,
               "N x 7 waypoint poses, one row per time: x, y, z (F_g, m), qx, qy, qz, qw "
               "(frame -> F_g)", kind="array"),
     )
@@ -114,7 +121,7 @@ class WaypointTrajectorySlave(Slave):
 
     def ports(self) -> list[Port]:
         return [
-            Port("pose_desired", "output", 7, "m", "desired position and quaternion "
+            Port("pose_desired", "output", 7, POSE_UNIT, "desired position and quaternion "
                  "[x,y,z,w] frame -> F_g", start=_UNIT_POSE, frame="F_g"),
             Port("twist_desired", "output", 6, "m/s, rad/s", "desired [v; omega]",
                  frame="F_g"),
@@ -178,9 +185,9 @@ class TrackingErrorSlave(FeedthroughSlave):
     def ports(self) -> list[Port]:
         deps = ("pose_desired", "pose_measured")
         return [
-            Port("pose_desired", "input", 7, "m", "desired pose [x,y,z,qx,qy,qz,qw]",
+            Port("pose_desired", "input", 7, POSE_UNIT, "desired pose [x,y,z,qx,qy,qz,qw]",
                  start=_UNIT_POSE, frame="F_g"),
-            Port("pose_measured", "input", 7, "m, 1", "measured pose [x,y,z,qx,qy,qz,qw]",
+            Port("pose_measured", "input", 7, POSE_UNIT, "measured pose [x,y,z,qx,qy,qz,qw]",
                  start=_UNIT_POSE, frame="F_g"),
             Port("position_error", "output", 3, "m", "x_d - x", depends_on=deps,
                  frame="F_g"),

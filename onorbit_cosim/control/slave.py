@@ -15,7 +15,7 @@ base_velocity       input      3       m/s       velocity of the base origin, F_
 base_omega          input      3       rad/s     base angular velocity, F_g axes
 q                   input      n       rad, m    joint positions
 qd                  input      n       rad/s     joint velocities
-pose_desired        input      7       m, -      desired frame position (F_g) and quaternion
+pose_desired        input      7       m, 1      desired frame position (F_g) and quaternion
                                                  [x, y, z, w] (frame -> F_g)
 twist_desired       input      6       m/s,      desired [v; omega] of the frame, F_g
                                        rad/s
@@ -38,11 +38,11 @@ Quintic minimum-jerk pose trajectories (:mod:`onorbit_cosim.control.planner`), r
 whenever ``pose_goal`` moves by more than ``replan_tol_m`` / ``replan_tol_rad``.
 
 ==================  =========  ======  ========  ===============================================
-pose_goal           input      7       m, -      goal pose (F_g), [x, y, z, qx, qy, qz, qw]
-pose_current        input      7       m, -      measured frame pose: start of the first plan
+pose_goal           input      7       m, 1      goal pose (F_g), [x, y, z, qx, qy, qz, qw]
+pose_current        input      7       m, 1      measured frame pose: start of the first plan
                                                  (if ``pose_start`` is empty) and of re-plans
                                                  when ``replan_from = "measured"``
-pose_desired        output     7       m, -      desired pose
+pose_desired        output     7       m, 1      desired pose
 twist_desired       output     6       m/s,      desired [v; omega], F_g
                                        rad/s
 accel_desired       output     6       m/s^2,    desired [a; omegadot], F_g
@@ -68,7 +68,7 @@ from onorbit_cosim.control.controller import (
 )
 from onorbit_cosim.control.laws import law_number
 from onorbit_cosim.control.planner import PoseTrajectory, quat_angle
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
 
 
 def _load_tree(slave: Slave, path: str):
@@ -146,7 +146,7 @@ class ControllerSlave(Slave):
             Port("base_omega", "input", 3, "rad/s", "base angular velocity", frame="F_g"),
             Port("q", "input", n, "rad", "joint positions"),
             Port("qd", "input", n, "rad/s", "joint velocities"),
-            Port("pose_desired", "input", 7, "m", "desired position and quaternion [x,y,z,w]",
+            Port("pose_desired", "input", 7, POSE_UNIT, "desired position and quaternion [x,y,z,w]",
                  start=[0, 0, 0, 0, 0, 0, 1], frame="F_g"),
             Port("twist_desired", "input", 6, "m/s, rad/s", "desired [v; omega]", frame="F_g"),
             Port("accel_desired", "input", 6, "m/s^2, rad/s^2", "desired [a; omegadot]",
@@ -217,7 +217,8 @@ class PlannerSlave(Slave):
     can_get_set_state = True
     parameters = (
         Param("duration", 10.2, "s", "duration of each (re)plan (Fig. 10: 10.2 s)"),
-        Param("pose_start", [], "m", "start pose (7); empty: pose_current at t0", kind="array"),
+        Param("pose_start", [], POSE_UNIT, "start pose (7); empty: pose_current at t0",
+              kind="array"),
         Param("replan_tol_m", 1e-6, "m", "goal position change that triggers a re-plan"),
         Param("replan_tol_rad", 1e-6, "rad", "goal rotation change that triggers a re-plan"),
         Param("replan_from", "desired", "", "start of a re-plan", choices=("desired", "measured")),
@@ -226,11 +227,11 @@ class PlannerSlave(Slave):
     def ports(self) -> list[Port]:
         unit = [0, 0, 0, 0, 0, 0, 1]
         return [
-            Port("pose_goal", "input", 7, "m", "goal pose [x,y,z,qx,qy,qz,qw]", start=unit,
+            Port("pose_goal", "input", 7, POSE_UNIT, "goal pose [x,y,z,qx,qy,qz,qw]", start=unit,
                  frame="F_g"),
-            Port("pose_current", "input", 7, "m", "measured pose of the task frame",
+            Port("pose_current", "input", 7, POSE_UNIT, "measured pose of the task frame",
                  start=unit, frame="F_g"),
-            Port("pose_desired", "output", 7, "m", "desired pose", start=unit, frame="F_g"),
+            Port("pose_desired", "output", 7, POSE_UNIT, "desired pose", start=unit, frame="F_g"),
             Port("twist_desired", "output", 6, "m/s, rad/s", "desired [v; omega]", frame="F_g"),
             Port("accel_desired", "output", 6, "m/s^2, rad/s^2", "desired [a; omegadot]",
                  frame="F_g"),

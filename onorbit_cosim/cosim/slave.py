@@ -41,6 +41,11 @@ Causality = Literal["input", "output"]
 ParamKind = Literal["real", "integer", "boolean", "string", "array"]
 
 
+#: Unit string of every 7-element pose port ``[x, y, z, qx, qy, qz, qw]``: metres, then a
+#: unit quaternion (dimensionless). One string everywhere, since the master compares units.
+POSE_UNIT = "m, 1"
+
+
 class SlaveError(Exception):
     """A user-caused problem with a slave: bad parameter, failed step, missing file.
 

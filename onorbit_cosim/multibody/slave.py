@@ -14,7 +14,7 @@ import math
 import dartpy as dart
 import numpy as np
 
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
 from onorbit_cosim.multibody.dart_model import DartWorld
 from onorbit_cosim.multibody.integrators import DartEuler, RK4Lie, quat_from_rotvec, quat_mul
 from onorbit_cosim.multibody.urdf import ModelError, load_urdf, resolve_model_path
@@ -311,7 +311,7 @@ class DartSlave(Slave):
             P("com_position", "output", 3, "m", "system centre of mass")
             P("kinetic_energy", "output", 1, "J", "system kinetic energy", frame="")
             for fname in sorted(tree.frames):
-                P(f"frame_pose_{fname}", "output", 7, "m, 1",
+                P(f"frame_pose_{fname}", "output", 7, POSE_UNIT,
                   f"pose of frame {fname!r}: position, then quaternion [x,y,z,w] frame -> F_g")
         return out
 

@@ -97,7 +97,7 @@ connections:
   - robot.base_quaternion -> goal.base_quaternion
   - robot.frame_pose_left_grasp -> goal.hand_pose
   - goal.pose_goal -> planner.pose_goal
-  - goal.pose_current -> planner.pose_current
+  - robot.frame_pose_left_grasp -> planner.pose_current
   - robot.base_position -> ctrl.base_position
   - robot.base_quaternion -> ctrl.base_quaternion
   - robot.base_velocity -> ctrl.base_velocity

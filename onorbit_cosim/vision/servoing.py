@@ -52,7 +52,7 @@ import math
 
 import numpy as np
 
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
 
 from .transforms import (
     matrix_to_pose,
@@ -64,7 +64,6 @@ from .transforms import (
 )
 
 IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-POSE_UNIT = "m, 1"
 
 
 def _pose_matrix(slave: Slave, name: str, value) -> np.ndarray:
@@ -114,19 +113,15 @@ class GraspGoal(Slave):
     base_quaternion      input      4     1      robot base -> F_g, [x, y, z, w]
     hand_pose            input      7     m, 1   measured hand task frame -> F_g (the goal
                                                  before the first detection)
-    pose_goal            output     7     m      goal of the hand frame, F_g:
+    pose_goal            output     7     m, 1   goal of the hand frame, F_g:
                                                  g_T_r r_T_p p_T_h (held between frames)
     goal_valid           output     1     1      1 once a detection has set the goal
     goal_frame_time      output     1     s      capture time of the frame behind the goal
     goal_updates         output     1     1      number of goal changes forwarded
     base_pose            output     7     m, 1   [base_position, base_quaternion] (feedthrough;
                                                  the camera's ``robot_pose``)
-    pose_current         output     7     m      ``hand_pose`` (feedthrough; the planner's
-                                                 ``pose_current``, whose unit string is "m")
     ===================  =========  ====  =====  ===========================================
 
-    (The unit strings of the planner-side poses are "m" because the planner's ports say
-    so and the master compares unit strings; the content is the same 7-vector pose.)
 
     A new camera frame (``frame_time`` changed, ``detected`` = 1) gives a new goal with
     the base pose of that communication point; it is forwarded when it differs from the
@@ -158,15 +153,11 @@ class GraspGoal(Slave):
                  start=(0.0, 0.0, 0.0, 1.0), frame="F_g"),
             Port("hand_pose", "input", 7, POSE_UNIT, "measured hand task frame -> F_g",
                  start=IDENTITY_POSE, frame="F_g"),
-            # unit "m" as the planner's pose ports (the master compares unit strings)
-            Port("pose_goal", "output", 7, "m", "hand goal g_T_r r_T_p p_T_h",
+            Port("pose_goal", "output", 7, POSE_UNIT, "hand goal g_T_r r_T_p p_T_h",
                  start=IDENTITY_POSE, frame="F_g"),
             Port("base_pose", "output", 7, POSE_UNIT, "robot base -> F_g as one pose "
                  "(for the camera's robot_pose)", start=IDENTITY_POSE, frame="F_g",
                  depends_on=("base_position", "base_quaternion")),
-            Port("pose_current", "output", 7, "m", "hand_pose passed through (for the "
-                 "planner's pose_current)", start=IDENTITY_POSE, frame="F_g",
-                 depends_on=("hand_pose",)),
             Port("goal_valid", "output", 1, "1", "1 once a detection has set the goal"),
             Port("goal_frame_time", "output", 1, "s", "capture time of the goal's frame",
                  start=-1.0),
@@ -191,7 +182,6 @@ class GraspGoal(Slave):
     def output(self, t: float) -> None:
         self.y["base_pose"][0:3] = self.u["base_position"]
         self.y["base_pose"][3:7] = self.u["base_quaternion"]
-        self.y["pose_current"][:] = self.u["hand_pose"]
 
     def goal_from_detection(self) -> np.ndarray:
         """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs."""
@@ -249,8 +239,8 @@ class ServoMonitor(Slave):
 
     def ports(self) -> list[Port]:
         return [
-            Port("pose_desired", "input", 7, "m", "desired hand pose (planner; unit as its "
-                 "port)", start=IDENTITY_POSE, frame="F_g"),
+            Port("pose_desired", "input", 7, POSE_UNIT, "desired hand pose (planner)",
+                 start=IDENTITY_POSE, frame="F_g"),
             Port("hand_pose", "input", 7, POSE_UNIT, "measured hand pose",
                  start=IDENTITY_POSE, frame="F_g"),
             Port("grasp_true", "input", 7, POSE_UNIT, "true handrail grasp frame",
@@ -368,7 +358,7 @@ class IndirectServo(Slave):
                  start=(0.0, 0.0, 0.0, 1.0), frame="F_g"),
             Port("q", "input", n, "rad", "joint positions", frame="joint"),
             Port("qd", "input", n, "rad/s", "joint velocities", frame="joint"),
-            Port("pose_desired", "input", 7, "m", "desired hand pose (planner)",
+            Port("pose_desired", "input", 7, POSE_UNIT, "desired hand pose (planner)",
                  start=IDENTITY_POSE, frame="F_g"),
             Port("twist_desired", "input", 6, "m/s, rad/s", "desired [v; omega]",
                  frame="F_g"),

@@ -60,7 +60,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
 
 from .aruco import (
     CORNER_REFINEMENT,
@@ -118,18 +118,17 @@ class CameraSlave(Slave):
     )
 
     def ports(self) -> list[Port]:
-        pose_unit = "m, 1"
         return [
-            Port("camera_pose", "input", 7, pose_unit, "camera optical frame (z forward, x right,"
+            Port("camera_pose", "input", 7, POSE_UNIT, "camera optical frame (z forward, x right,"
                  " y down) -> F_g, [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
-            Port("marker_pose", "input", 7, pose_unit, "marker frame (z out of the printed face)"
+            Port("marker_pose", "input", 7, POSE_UNIT, "marker frame (z out of the printed face)"
                  " -> F_g, [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
-            Port("robot_pose", "input", 7, pose_unit, "robot base frame -> F_g,"
+            Port("robot_pose", "input", 7, POSE_UNIT, "robot base frame -> F_g,"
                  " [x, y, z, qx, qy, qz, qw]", start=IDENTITY_POSE, frame="F_g"),
-            Port("marker_pose_detected", "output", 7, pose_unit, "estimated marker frame -> "
+            Port("marker_pose_detected", "output", 7, POSE_UNIT, "estimated marker frame -> "
                  "robot base frame (r_T_m), last detection held", start=IDENTITY_POSE,
                  frame="robot base"),
-            Port("grasp_pose_detected", "output", 7, pose_unit, "estimated grasp frame -> robot"
+            Port("grasp_pose_detected", "output", 7, POSE_UNIT, "estimated grasp frame -> robot"
                  " base frame (r_T_p), last detection held", start=IDENTITY_POSE,
                  frame="robot base"),
             Port("detected", "output", 1, "1", "1.0 if the latest frame detected the marker"),

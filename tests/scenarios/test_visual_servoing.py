@@ -78,10 +78,9 @@ def test_grasp_goal_transforms_holds_and_waits_for_a_detection():
     g.do_step(0.003, 0.001)
     assert np.allclose(_matrix(g.y["pose_goal"]), want, atol=1e-12)
     assert g.y["goal_updates"][0] == 1.0
-    # feedthrough helpers
+    # feedthrough helper: the base pose as one 7-vector
     g.output(0.004)
     assert np.allclose(g.y["base_pose"], np.r_[g.u["base_position"], base_q])
-    assert np.allclose(g.y["pose_current"], hand)
 
 
 def _fk_hand(tree, q, base):
