@@ -108,10 +108,66 @@ class RunStats:
         return self.simulated_time / self.wall_time if self.wall_time > 0 else math.inf
 
 
-class _Link:
-    """One connection, compiled: source buffer slice -> destination buffer slice."""
+class _History:
+    """The last samples (time, value) of one output, for inter-/extrapolation.
 
-    __slots__ = ("conn", "src", "dst", "sy", "s0", "s1", "du", "dd", "d0", "d1", "hist")
+    A ring of ``depth`` rows: a push copies the output into the next row (no shifting), and
+    the sample ``k`` steps back is row ``(head - k) % depth``. Times are Python floats (the
+    scans compare scalars). ``rows`` are the ring's rows as views, so that every reader can
+    keep fixed views into them (``_Link.src_rows``)."""
+
+    __slots__ = ("arr", "depth", "buf", "rows", "times", "head", "n")
+
+    def __init__(self, arr: np.ndarray, depth: int = 3):
+        self.arr = arr
+        self.depth = depth
+        self.buf = np.zeros((depth, arr.size))
+        self.rows = list(self.buf)
+        self.times = [-math.inf] * depth
+        self.head = 0
+        self.n = 0
+
+    def push(self, t: float) -> None:
+        t = float(t)
+        head = self.head
+        if self.n and self.times[head] == t:  # same time again (rollback / re-initialisation)
+            np.copyto(self.rows[head], self.arr)
+            return
+        head = (head + 1) % self.depth
+        np.copyto(self.rows[head], self.arr)
+        self.times[head] = t
+        self.head = head
+        if self.n < self.depth:
+            self.n += 1
+
+    def discard_after(self, t: float) -> None:
+        while self.n and self.times[self.head] > t:
+            self.times[self.head] = -math.inf
+            self.head = (self.head - 1) % self.depth
+            self.n -= 1
+
+    def locate(self, t_limit: float, order: int):
+        """``(row a, row b or None)``: ``a`` the newest sample at or before ``t_limit``
+        (the oldest if none is), ``b`` the one before it when ``order`` is 1 and there
+        is one (the two points of the line through the samples)."""
+        times, depth = self.times, self.depth
+        lim = t_limit + 1e-15 * max(1.0, abs(t_limit))
+        k, i = 0, self.head
+        last = self.n - 1
+        while k < last and times[i] > lim:
+            k += 1
+            i = (i - 1) % depth
+        if order == 0 or k >= last:
+            return i, None
+        return i, (i - 1) % depth
+
+
+class _Link:
+    """One connection, compiled: source buffer slice -> destination buffer slice, with
+    fixed views (the source slice of every history row, the destination slices)."""
+
+    __slots__ = ("conn", "src", "dst", "sy", "s0", "s1", "du", "dd", "d0", "d1", "hist",
+                 "src_rows", "src_now", "du_dst", "dd_dst", "dd_zero")
 
     def __init__(self, conn: Connection, slaves: Mapping[str, Slave], hist: _History):
         self.conn = conn
@@ -125,46 +181,18 @@ class _Link:
         self.du = dst.u[conn.dst_port]
         self.dd = dst.du[conn.dst_port]
         self.hist = hist
+        self.src_rows = [row[self.s0:self.s1] for row in hist.rows]
+        self.src_now = self.sy[self.s0:self.s1]
+        self.du_dst = self.du[self.d0:self.d1]
+        self.dd_dst = self.dd[self.d0:self.d1]
+        self.dd_zero = False  # whether dd_dst is known to be all zero
 
-
-class _History:
-    """The last samples (time, value) of one output, for inter-/extrapolation."""
-
-    __slots__ = ("buf", "times", "n", "arr")
-
-    def __init__(self, arr: np.ndarray, depth: int = 3):
-        self.arr = arr
-        self.buf = np.zeros((depth, arr.size))
-        self.times = np.full(depth, -np.inf)
-        self.n = 0
-
-    def push(self, t: float) -> None:
-        if self.n and self.times[0] == t:  # same time again (rollback / re-initialisation)
-            self.buf[0] = self.arr
-            return
-        self.buf[1:] = self.buf[:-1]
-        self.times[1:] = self.times[:-1]
-        self.buf[0] = self.arr
-        self.times[0] = t
-        self.n = min(self.n + 1, len(self.times))
-
-    def discard_after(self, t: float) -> None:
-        while self.n and self.times[0] > t:
-            self.buf[:-1] = self.buf[1:]
-            self.times[:-1] = self.times[1:]
-            self.times[-1] = -np.inf
-            self.n -= 1
-
-    def line(self, t_limit: float, order: int):
-        """(t_a, value, slope) of the model usable up to ``t_limit``."""
-        k = 0
-        while k < self.n - 1 and self.times[k] > t_limit + 1e-15 * max(1.0, abs(t_limit)):
-            k += 1
-        if order == 0 or k + 1 >= self.n:
-            return self.times[k], self.buf[k], None
-        t1, t0 = self.times[k], self.times[k + 1]
-        slope = (self.buf[k] - self.buf[k + 1]) / (t1 - t0)
-        return t1, self.buf[k], slope
+    def set_value(self, row: int) -> None:
+        """Destination = the source slice of history row ``row``, derivative 0."""
+        np.copyto(self.du_dst, self.src_rows[row])
+        if not self.dd_zero:
+            self.dd_dst.fill(0.0)
+            self.dd_zero = True
 
 
 class Master:
@@ -354,8 +382,10 @@ class Master:
 
     def _gather_exact(self, name: str) -> None:
         for lk in self.links_into[name]:
-            lk.du[lk.d0:lk.d1] = lk.sy[lk.s0:lk.s1]
-            lk.dd[lk.d0:lk.d1] = 0.0
+            np.copyto(lk.du_dst, lk.src_now)
+            if not lk.dd_zero:
+                lk.dd_dst.fill(0.0)
+                lk.dd_zero = True
 
     def _refresh_feedthrough(self, due: Sequence[str], t: float) -> None:
         """Recompute direct-feedthrough outputs of ``due`` slaves at time t."""
@@ -413,32 +443,41 @@ class Master:
         order = opt.extrapolation
         interp = self.slaves[name].can_interpolate_inputs
         for lk in self.links_into[name]:
-            ta, va, slope = lk.hist.line(limit, order)
-            seg = slice(lk.s0, lk.s1)
-            dst = slice(lk.d0, lk.d1)
-            if slope is None:
-                lk.du[dst] = va[seg]
-                lk.dd[dst] = 0.0
-            elif interp:
-                lk.du[dst] = va[seg] + (t - ta) * slope[seg]
-                lk.dd[dst] = slope[seg]
+            hist = lk.hist
+            a, b = hist.locate(limit, order)
+            if b is None:
+                lk.set_value(a)
+                continue
+            ta = hist.times[a]
+            va = lk.src_rows[a]
+            slope = (va - lk.src_rows[b]) / (ta - hist.times[b])
+            if interp:
+                np.copyto(lk.du_dst, va + (t - ta) * slope)
+                np.copyto(lk.dd_dst, slope)
+                lk.dd_zero = False
             else:
-                lk.du[dst] = va[seg] + (t + 0.5 * h - ta) * slope[seg]
-                lk.dd[dst] = 0.0
+                np.copyto(lk.du_dst, va + (t + 0.5 * h - ta) * slope)
+                if not lk.dd_zero:
+                    lk.dd_dst.fill(0.0)
+                    lk.dd_zero = True
 
     def _gather_at(self, name: str, t: float) -> None:
         """Inputs of ``name`` at time ``t`` itself: sources already at ``t`` exactly, the
         others extrapolated to ``t`` (order 0 or 1)."""
         order = self.options.extrapolation
         for lk in self.links_into[name]:
-            ta, va, slope = lk.hist.line(t, order)
-            seg = slice(lk.s0, lk.s1)
-            dst = slice(lk.d0, lk.d1)
-            if slope is None:
-                lk.du[dst] = va[seg]
-            else:
-                lk.du[dst] = va[seg] + (t - ta) * slope[seg]
-            lk.dd[dst] = 0.0
+            hist = lk.hist
+            a, b = hist.locate(t, order)
+            if b is None:
+                lk.set_value(a)
+                continue
+            ta = hist.times[a]
+            va = lk.src_rows[a]
+            slope = (va - lk.src_rows[b]) / (ta - hist.times[b])
+            np.copyto(lk.du_dst, va + (t - ta) * slope)
+            if not lk.dd_zero:
+                lk.dd_dst.fill(0.0)
+                lk.dd_zero = True
 
     def _step_slave(self, name: str, t: float, h: float) -> bool:
         s = self.slaves[name]
