@@ -95,6 +95,7 @@ class _Body:
         # whether they belong to the skeleton's current configuration
         self.J = np.zeros((6 * self.L, self.ndof))
         self.J_valid = False
+        self.fast = None  # compiled output function (compiled_outputs.py), if any
         # link attitudes by a quaternion chain (cheaper from Python than one
         # getWorldTransform per link): q_k = q_parent (x) q_origin (x) q_joint(q)
         self.parent = [lk.parent for lk in tree.links]
@@ -215,6 +216,12 @@ class DartSlave(Slave):
                                                            quaternion [x,y,z,w] frame -> F_g
     ==========================  =========  ====  ========  =========================================
 
+    The per-link outputs, the momentum and the CoM Jacobians of ``J^T w`` come from one
+    generated C function per body (``output_kinematics: compiled``, default;
+    compiled_outputs.py, checked against DART's own calls in the tests), or from DART's
+    ``getWorldJacobian``/``getCOM``/``getMassMatrix`` (``dart``, also used when no C
+    compiler is found). The dynamics are DART's either way.
+
     Named frames are the model's massless fixed leaf links (urdf.py): e.g. ETS-VII
     ``end_effector``; humanoid ``left_grasp``, ``right_grasp``, ``head_camera`` (OpenCV
     optical frame: z forward, x right, y down); ISS ``marker``, ``grasp``.
@@ -250,6 +257,10 @@ class DartSlave(Slave):
               kind="array"),
         Param("contacts", False, "", "contacts between the bodies, collision shapes = the "
               "URDF visual primitives (dart integrator only)", kind="boolean"),
+        Param("output_kinematics", "compiled", "", "compiled (one generated C function per "
+              "body for the per-link outputs and CoM Jacobians, compiled_outputs.py; DART's "
+              "own path when no C compiler is found) | dart (getWorldJacobian, getCOM, "
+              "getMassMatrix per step)", kind="string", choices=("compiled", "dart")),
     )
 
     # ------------------------------------------------------------------ model loading
@@ -355,8 +366,29 @@ class DartSlave(Slave):
         self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
         for b in self._bodies:
             b.bind(self.u, self.y, self._accel_mode)
+            b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
         self._du_list = list(self.du.values())
         self._write_outputs()
+
+    def _compiled_outputs(self, b: _Body):
+        """The body's compiled output function bound to its port buffers, or None without
+        a C compiler (DART's own calls are then used)."""
+        from onorbit_cosim.symbolic.codegen import find_compiler
+
+        if find_compiler() is None:
+            return None
+        from onorbit_cosim.multibody.compiled_outputs import compiled_outputs
+
+        f = compiled_outputs(b)
+        pre, y = b.prefix, self.y
+        outs = {"JT": b.J.reshape(-1)}
+        for key in ("link_com_position", "link_quaternion", "link_omega", "link_com_velocity",
+                    "linear_momentum", "angular_momentum", "com_position", "kinetic_energy"):
+            outs[key] = y[pre + key]
+        for name, *_ in b.frame_data:
+            outs["frame_" + name] = y[pre + "frame_pose_" + name]
+        f.bind(outputs=outs)
+        return f
 
     def _vector(self, key: str, n: int) -> np.ndarray:
         a = np.asarray(self.p[key], dtype=float).reshape(-1)
@@ -449,6 +481,9 @@ class DartSlave(Slave):
             skel = b.skel
             x = skel.getPositions()
             v = skel.getVelocities()
+            if b.fast is not None:
+                self._write_compiled(b, x, v)
+                continue
             # link velocities from the stacked CoM Jacobians, which the next step reuses
             # for the generalised force of the link wrenches (same configuration)
             if not b.J_valid:
@@ -486,6 +521,27 @@ class DartSlave(Slave):
                 out[:3] = cp[k] + quat_rotate(qk, r)
                 qq = quat_mul(qk, qf)
                 out[3:] = qq if qq[3] >= 0.0 else [-c for c in qq]
+
+    @staticmethod
+    def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray) -> None:
+        """:meth:`_write_outputs` of one body through its compiled function: the link and
+        system outputs and ``J`` straight into their buffers, the base and joint outputs
+        copied here."""
+        f = b.fast
+        bq = quat_from_rotvec(x[0:3])
+        f.inputs["x"][:] = x
+        f.inputs["v"][:] = v
+        f.inputs["quat_b"][:] = bq
+        f()
+        b.J_valid = True
+        y_bp, y_bq, y_bv, y_bo = b.y_base[0:4]
+        y_bp[:] = x[3:6]
+        y_bq[:] = bq if bq[3] >= 0.0 else [-c for c in bq]
+        y_bv[:] = v[3:6]
+        y_bo[:] = v[0:3]
+        if b.y_joint is not None:
+            b.y_joint[0][:] = x[6:]
+            b.y_joint[1][:] = v[6:]
 
     # -------------------------------------------------------------------------- state
     def get_state(self):

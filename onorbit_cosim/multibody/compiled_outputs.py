@@ -1,0 +1,140 @@
+"""The DART slave's per-step outputs of one skeleton in one generated C function.
+
+After every step the slave needs, at the new state, the CoM position, attitude and twist of
+every link, the stacked CoM Jacobians (for ``sum_k J_k^T w_k`` of the link wrenches in the
+next step), the system momentum, centre of mass and kinetic energy, and the named frame
+poses. From dartpy that is one ``getWorldJacobian`` and one ``getCOM`` per link plus
+``getMassMatrix``, about 10 us each once the state has changed (DART recomputes its
+kinematics lazily), and a Python loop over the links. This module builds the same
+quantities as one CasADi expression of the state, from the same kinematic tree DART was
+built from (:class:`~onorbit_cosim.symbolic.dynamics.SymbolicModel`), and compiles it with
+:func:`~onorbit_cosim.symbolic.codegen.compiled_function` (cached by model); a call costs a
+few microseconds.
+
+Conventions are those of ``dart_model.py`` (DART coordinates): inputs ``x = [theta; p; q]``
+(``theta`` is not read: the base attitude comes as the quaternion ``quat_b``, the one the
+slave already computes for its ``base_quaternion`` output), ``v = [omega_b; pdot; qdot]``,
+world axes. Outputs:
+
+=================  ===========  ==========================================================
+name               shape        meaning (F_g)
+=================  ===========  ==========================================================
+link_com_position  3L           CoM of each link
+link_quaternion    4L           link -> F_g, [x, y, z, w], w >= 0 (the same quaternion chain
+                                as the slave's Python path)
+link_omega         3L           angular velocity of each link
+link_com_velocity  3L           CoM velocity of each link
+JT                 (6+n) x 6L   transpose of the stacked CoM Jacobians: its column-major
+                                buffer is ``J`` (6L x (6+n), rows ``[omega_k; v_ck]``) in
+                                row-major order, the slave's ``J`` array
+linear_momentum    3            sum m_k v_ck
+angular_momentum   3            about the system CoM: sum I_k omega_k + m_k (c_k - c) x v_ck
+com_position       3            system centre of mass
+kinetic_energy     1            1/2 sum (m_k |v_ck|^2 + omega_k . I_k omega_k)
+frame_<name>       7            named frame: origin, then quaternion frame -> F_g (w >= 0)
+=================  ===========  ==========================================================
+
+``tests/multibody/test_compiled_outputs.py`` checks every output against DART's own
+(``outputs='dart'`` in the slave) at random states.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from onorbit_cosim.multibody.integrators import quat_mul
+from onorbit_cosim.symbolic.codegen import CompiledFunction, compiled_function
+from onorbit_cosim.symbolic.dynamics import SymbolicModel
+from onorbit_cosim.symbolic.functions import model_fingerprint
+
+FUNCTION_NAME = "dart_outputs"
+
+
+def _positive_w(qk):
+    """The quaternion with w >= 0 (the sign convention of every quaternion port)."""
+    sign = ca.if_else(qk[3] >= 0.0, 1.0, -1.0)
+    return [c * sign for c in qk]
+
+
+def _rotate(qk, r):
+    """``R(q) r`` for a unit quaternion, the arithmetic of ``slave.quat_rotate``."""
+    x, y, z, w = qk
+    vx, vy, vz = r
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
+            vz + w * tz + x * ty - y * tx)
+
+
+def outputs_function(body) -> ca.Function:
+    """The casadi.Function of one ``multibody.slave._Body`` (its tree and the quaternion
+    chain data the slave's Python path uses)."""
+    tree = body.tree
+    model = SymbolicModel(tree)
+    s = model.sym
+    L, n = tree.n_links, tree.n_dof
+    theta = ca.SX.sym("theta", 3)
+    x = ca.vertcat(theta, s.r_b, s.q)
+    rdot_b, omega_b = s.v_b[0:3], s.v_b[3:6]
+    v = ca.vertcat(omega_b, rdot_b, s.qd)
+    xl = [None] * 6 + [s.q[i] for i in range(n)]
+
+    # link attitudes: q_k = q_parent (x) q_origin (x) q_joint, as _Body.link_quaternions
+    quats = [tuple(s.quat_b[i] for i in range(4))]
+    for k in range(1, L):
+        qk = quat_mul(quats[body.parent[k]], body.q_origin[k])
+        a = body.rot_axis[k]
+        if a is not None:
+            h = 0.5 * xl[body.q_col[k]]
+            sh = ca.sin(h)
+            qk = quat_mul(qk, (a[0] * sh, a[1] * sh, a[2] * sh, ca.cos(h)))
+        quats.append(qk)
+
+    com = [s.r_b + model.rho_com[k] for k in range(L)]
+    # stacked CoM Jacobians in DART order: rows [omega; v_c], columns [omega_b, pdot, qd]
+    blocks = []
+    for k in range(L):
+        Jk = model.link_com_jacobian(k)  # rows [v_c; omega], columns [rdot_b, omega_b, qd]
+        Jk = ca.vertcat(Jk[3:6, :], Jk[0:3, :])
+        blocks.append(ca.horzcat(Jk[:, 3:6], Jk[:, 0:3], Jk[:, 6:]))
+    J = ca.vertcat(*blocks)
+    twist = ca.mtimes(J, v)
+    omegas = [twist[6 * k:6 * k + 3] for k in range(L)]
+    vcoms = [twist[6 * k + 3:6 * k + 6] for k in range(L)]
+
+    masses = [float(lk.inertial.mass) for lk in tree.links]
+    m_tot = sum(masses)
+    P = sum((masses[k] * vcoms[k] for k in range(L)), ca.SX.zeros(3))
+    c_sys = sum((masses[k] * com[k] for k in range(L)), ca.SX.zeros(3)) / m_tot
+    Lc = ca.SX.zeros(3)
+    ke = ca.SX(0.0)
+    for k in range(L):
+        Iw_w = ca.mtimes(model.inertia_world[k], omegas[k])
+        Lc = Lc + Iw_w + masses[k] * ca.cross(com[k] - c_sys, vcoms[k])
+        ke = ke + 0.5 * (masses[k] * ca.dot(vcoms[k], vcoms[k]) + ca.dot(omegas[k], Iw_w))
+
+    outs = {
+        "link_com_position": ca.vertcat(*com),
+        "link_quaternion": ca.vertcat(*[c for qk in quats for c in _positive_w(qk)]),
+        "link_omega": ca.vertcat(*omegas),
+        "link_com_velocity": ca.vertcat(*vcoms),
+        "JT": ca.densify(J.T),
+        "linear_momentum": P,
+        "angular_momentum": Lc,
+        "com_position": c_sys,
+        "kinetic_energy": ke,
+    }
+    for name, k, qf, r in body.frame_data:
+        pos = [com[k][i] + c for i, c in enumerate(_rotate(quats[k], r))]
+        outs["frame_" + name] = ca.vertcat(*pos, *_positive_w(quat_mul(quats[k], qf)))
+    outs = {key: ca.densify(val) for key, val in outs.items()}
+    return ca.Function(FUNCTION_NAME, [x, s.quat_b, v], list(outs.values()),
+                       ["x", "quat_b", "v"], list(outs), {"cse": True})
+
+
+def compiled_outputs(body, verbose: bool = True) -> CompiledFunction:
+    """The compiled :func:`outputs_function` of ``body`` (from the cache when the model
+    was seen before). Without a C compiler the caller keeps DART's own outputs."""
+    key = {"model": model_fingerprint(body.tree), "what": FUNCTION_NAME,
+           "frames": [(nm, k, list(qf), list(r)) for nm, k, qf, r in body.frame_data]}
+    return compiled_function(FUNCTION_NAME, lambda: outputs_function(body), key,
+                             verbose=verbose, sources=(__file__,))
