@@ -425,7 +425,7 @@ class DartSlave(Slave):
             b.w_torque0 += u[pre + "base_torque"]
             b.w_force0 += u[pre + "base_force"]
             jt = None if b.u_joint_torque is None else u[pre + "joint_torque"]
-        if w.any():
+        if np.count_nonzero(w):  # (cheaper than w.any() on small arrays)
             if not b.J_valid:
                 b.update_jacobians()
             np.dot(w.reshape(-1), b.J, out=F)
@@ -440,7 +440,7 @@ class DartSlave(Slave):
             return True
         nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
         dt = h / nsub
-        self._interp = any(d.any() for d in self._du_list)
+        self._interp = any(np.count_nonzero(d) for d in self._du_list)
         rk4 = isinstance(self._integrator, RK4Lie)
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
