@@ -112,6 +112,37 @@ def bench_planner(steps: int = 3000) -> None:
           f"in {steps} steps")
 
 
+def bench_physics_floor(n: int = 3000) -> None:
+    """What DART itself costs per simulated millisecond in this scenario: the forward
+    dynamics of the humanoid and of the ISS after a state change (DART recomputes its
+    kinematics lazily, so an unchanged state would look cheaper), times the four RKMK4
+    stages of a 1 ms step. Its inverse is the real-time factor no co-simulation of this
+    scenario can beat with the rk4 integrator, before any other slave or the master."""
+    from onorbit_cosim.multibody.slave import DartSlave
+
+    s = DartSlave("robot", model="models/humanoid/humanoid.urdf",
+                  target_model="models/iss_handrail/iss_handrail.urdf")
+    s.setup_experiment(0.0, None)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    total = 0.0
+    for sk in s.skeletons:
+        x0 = sk.getPositions()
+        xs = [x0, x0 + 1e-4]
+        c0 = time.process_time()
+        for i in range(n):
+            sk.setPositions(xs[i & 1])
+            sk.computeForwardDynamics()
+            sk.getAccelerations()
+        per = (time.process_time() - c0) / n
+        total += 4 * per
+        print(f"DART forward dynamics of {sk.getName()!r} ({sk.getNumDofs()} dofs) after a "
+              f"state change: {1e6 * per:.1f} us")
+    print(f"DART alone, 4 RK4 stages per 1 ms step: {1e6 * total:.0f} us per simulated ms, "
+          f"a ceiling of {1e-3 / total:.1f}x real time for the rk4 integrator")
+
+
 if __name__ == "__main__":
     main(*(float(a) for a in sys.argv[1:2]))
     bench_planner()
+    bench_physics_floor()
