@@ -190,9 +190,18 @@ class _Link:
     def set_value(self, row: int) -> None:
         """Destination = the source slice of history row ``row``, derivative 0."""
         np.copyto(self.du_dst, self.src_rows[row])
+        self.zero_derivative()
+
+    def zero_derivative(self) -> None:
         if not self.dd_zero:
             self.dd_dst.fill(0.0)
             self.dd_zero = True
+
+    def line(self, a: int, b: int):
+        """``(t_a, value at t_a, slope)`` of the source slice through history rows a, b."""
+        times = self.hist.times
+        ta, va = times[a], self.src_rows[a]
+        return ta, va, (va - self.src_rows[b]) / (ta - times[b])
 
 
 class Master:
@@ -383,9 +392,7 @@ class Master:
     def _gather_exact(self, name: str) -> None:
         for lk in self.links_into[name]:
             np.copyto(lk.du_dst, lk.src_now)
-            if not lk.dd_zero:
-                lk.dd_dst.fill(0.0)
-                lk.dd_zero = True
+            lk.zero_derivative()
 
     def _refresh_feedthrough(self, due: Sequence[str], t: float) -> None:
         """Recompute direct-feedthrough outputs of ``due`` slaves at time t."""
@@ -443,41 +450,31 @@ class Master:
         order = opt.extrapolation
         interp = self.slaves[name].can_interpolate_inputs
         for lk in self.links_into[name]:
-            hist = lk.hist
-            a, b = hist.locate(limit, order)
+            a, b = lk.hist.locate(limit, order)
             if b is None:
                 lk.set_value(a)
                 continue
-            ta = hist.times[a]
-            va = lk.src_rows[a]
-            slope = (va - lk.src_rows[b]) / (ta - hist.times[b])
+            ta, va, slope = lk.line(a, b)
             if interp:
                 np.copyto(lk.du_dst, va + (t - ta) * slope)
                 np.copyto(lk.dd_dst, slope)
                 lk.dd_zero = False
             else:
                 np.copyto(lk.du_dst, va + (t + 0.5 * h - ta) * slope)
-                if not lk.dd_zero:
-                    lk.dd_dst.fill(0.0)
-                    lk.dd_zero = True
+                lk.zero_derivative()
 
     def _gather_at(self, name: str, t: float) -> None:
         """Inputs of ``name`` at time ``t`` itself: sources already at ``t`` exactly, the
         others extrapolated to ``t`` (order 0 or 1)."""
         order = self.options.extrapolation
         for lk in self.links_into[name]:
-            hist = lk.hist
-            a, b = hist.locate(t, order)
+            a, b = lk.hist.locate(t, order)
             if b is None:
                 lk.set_value(a)
                 continue
-            ta = hist.times[a]
-            va = lk.src_rows[a]
-            slope = (va - lk.src_rows[b]) / (ta - hist.times[b])
+            ta, va, slope = lk.line(a, b)
             np.copyto(lk.du_dst, va + (t - ta) * slope)
-            if not lk.dd_zero:
-                lk.dd_dst.fill(0.0)
-                lk.dd_zero = True
+            lk.zero_derivative()
 
     def _step_slave(self, name: str, t: float, h: float) -> bool:
         s = self.slaves[name]

@@ -56,18 +56,11 @@ def _positive_w(qk):
     return [c * sign for c in qk]
 
 
-def _rotate(qk, r):
-    """``R(q) r`` for a unit quaternion, the arithmetic of ``slave.quat_rotate``."""
-    x, y, z, w = qk
-    vx, vy, vz = r
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
-            vz + w * tz + x * ty - y * tx)
-
-
 def outputs_function(body) -> ca.Function:
     """The casadi.Function of one ``multibody.slave._Body`` (its tree and the quaternion
     chain data the slave's Python path uses)."""
+    from onorbit_cosim.multibody.slave import quat_rotate  # (slave imports this module lazily)
+
     tree = body.tree
     model = SymbolicModel(tree)
     s = model.sym
@@ -78,16 +71,8 @@ def outputs_function(body) -> ca.Function:
     v = ca.vertcat(omega_b, rdot_b, s.qd)
     xl = [None] * 6 + [s.q[i] for i in range(n)]
 
-    # link attitudes: q_k = q_parent (x) q_origin (x) q_joint, as _Body.link_quaternions
-    quats = [tuple(s.quat_b[i] for i in range(4))]
-    for k in range(1, L):
-        qk = quat_mul(quats[body.parent[k]], body.q_origin[k])
-        a = body.rot_axis[k]
-        if a is not None:
-            h = 0.5 * xl[body.q_col[k]]
-            sh = ca.sin(h)
-            qk = quat_mul(qk, (a[0] * sh, a[1] * sh, a[2] * sh, ca.cos(h)))
-        quats.append(qk)
+    # link attitudes: the quaternion chain of the slave's Python path, on symbols
+    quats = body.quaternion_chain(tuple(s.quat_b[i] for i in range(4)), xl, ca.sin, ca.cos)
 
     com = [s.r_b + model.rho_com[k] for k in range(L)]
     # stacked CoM Jacobians in DART order: rows [omega; v_c], columns [omega_b, pdot, qd]
@@ -124,7 +109,7 @@ def outputs_function(body) -> ca.Function:
         "kinetic_energy": ke,
     }
     for name, k, qf, r in body.frame_data:
-        pos = [com[k][i] + c for i, c in enumerate(_rotate(quats[k], r))]
+        pos = [com[k][i] + c for i, c in enumerate(quat_rotate(quats[k], r))]
         outs["frame_" + name] = ca.vertcat(*pos, *_positive_w(quat_mul(quats[k], qf)))
     outs = {key: ca.densify(val) for key, val in outs.items()}
     return ca.Function(FUNCTION_NAME, [x, s.quat_b, v], list(outs.values()),

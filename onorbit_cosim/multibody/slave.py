@@ -143,14 +143,21 @@ class _Body:
     def link_quaternions(self, x) -> list:
         """Unit quaternions ``(x, y, z, w)`` link -> F_g of every link, in link order."""
         xl = x.tolist()
-        out = [quat_from_rotvec(xl[0:3])]
+        return self.quaternion_chain(quat_from_rotvec(xl[0:3]), xl)
+
+    def quaternion_chain(self, q_base, xl, sin=math.sin, cos=math.cos) -> list:
+        """``q_k = q_parent (x) q_origin (x) q_joint(q)`` from the base quaternion and the
+        DART positions ``xl`` (a list; only the joint entries are read). Also evaluated on
+        CasADi symbols (``compiled_outputs.py``, with ``sin``/``cos`` = ``casadi.sin``/``cos``),
+        so both output paths use the same arithmetic."""
+        out = [q_base]
         for k in range(1, self.L):
             qk = quat_mul(out[self.parent[k]], self.q_origin[k])
             a = self.rot_axis[k]
             if a is not None:
                 h = 0.5 * xl[self.q_col[k]]
-                sh = math.sin(h)
-                qk = quat_mul(qk, (a[0] * sh, a[1] * sh, a[2] * sh, math.cos(h)))
+                sh = sin(h)
+                qk = quat_mul(qk, (a[0] * sh, a[1] * sh, a[2] * sh, cos(h)))
             out.append(qk)
         return out
 
@@ -497,15 +504,8 @@ class DartSlave(Slave):
             quats = b.link_quaternions(x)
             b.y_quaternion[:] = [qk if qk[3] >= 0.0 else (-qk[0], -qk[1], -qk[2], -qk[3])
                                  for qk in quats]  # w >= 0
-            y_bp, y_bq, y_bv, y_bo, y_P, y_L, y_com, y_ke = b.y_base
-            y_bp[:] = x[3:6]
-            bq = quat_from_rotvec(x[0:3])
-            y_bq[:] = bq if bq[3] >= 0.0 else [-c for c in bq]
-            y_bv[:] = v[3:6]
-            y_bo[:] = v[0:3]
-            if b.y_joint is not None:
-                b.y_joint[0][:] = x[6:]
-                b.y_joint[1][:] = v[6:]
+            self._write_base(b, x, v, quat_from_rotvec(x[0:3]))
+            y_P, y_L, y_com, y_ke = b.y_base[4:]
             # generalised momentum M v = [L about the base origin; P] (dart_model.py)
             mom = skel.getMassMatrix() @ v
             P = mom[3:6]
@@ -534,6 +534,11 @@ class DartSlave(Slave):
         f.inputs["quat_b"][:] = bq
         f()
         b.J_valid = True
+        DartSlave._write_base(b, x, v, bq)
+
+    @staticmethod
+    def _write_base(b: _Body, x: np.ndarray, v: np.ndarray, bq) -> None:
+        """Base pose and twist, joint coordinates and rates (both output paths)."""
         y_bp, y_bq, y_bv, y_bo = b.y_base[0:4]
         y_bp[:] = x[3:6]
         y_bq[:] = bq if bq[3] >= 0.0 else [-c for c in bq]
