@@ -166,8 +166,8 @@ class _Link:
     """One connection, compiled: source buffer slice -> destination buffer slice, with
     fixed views (the source slice of every history row, the destination slices)."""
 
-    __slots__ = ("conn", "src", "dst", "sy", "s0", "s1", "du", "dd", "d0", "d1", "hist",
-                 "src_rows", "src_now", "du_dst", "dd_dst", "dd_zero")
+    __slots__ = ("conn", "src", "dst", "hist", "src_rows", "src_now", "du_dst", "dd_dst",
+                 "dd_zero")
 
     def __init__(self, conn: Connection, slaves: Mapping[str, Slave], hist: _History):
         self.conn = conn
@@ -175,16 +175,13 @@ class _Link:
         self.dst = conn.dst
         src, dst = slaves[conn.src], slaves[conn.dst]
         sp, dp = src.port(conn.src_port), dst.port(conn.dst_port)
-        self.s0, self.s1 = conn.src_slice or (0, sp.size)
-        self.d0, self.d1 = conn.dst_slice or (0, dp.size)
-        self.sy = src.y[conn.src_port]
-        self.du = dst.u[conn.dst_port]
-        self.dd = dst.du[conn.dst_port]
+        s0, s1 = conn.src_slice or (0, sp.size)
+        d0, d1 = conn.dst_slice or (0, dp.size)
         self.hist = hist
-        self.src_rows = [row[self.s0:self.s1] for row in hist.rows]
-        self.src_now = self.sy[self.s0:self.s1]
-        self.du_dst = self.du[self.d0:self.d1]
-        self.dd_dst = self.dd[self.d0:self.d1]
+        self.src_rows = [row[s0:s1] for row in hist.rows]
+        self.src_now = src.y[conn.src_port][s0:s1]
+        self.du_dst = dst.u[conn.dst_port][d0:d1]
+        self.dd_dst = dst.du[conn.dst_port][d0:d1]
         self.dd_zero = False  # whether dd_dst is known to be all zero
 
     def set_value(self, row: int) -> None:

@@ -35,7 +35,7 @@ frame_<name>       7            named frame: origin, then quaternion frame -> F_
 =================  ===========  ==========================================================
 
 ``tests/multibody/test_compiled_outputs.py`` checks every output against DART's own
-(``outputs='dart'`` in the slave) at random states.
+(``output_kinematics='dart'`` in the slave) at random states.
 """
 
 from __future__ import annotations
@@ -121,5 +121,10 @@ def compiled_outputs(body, verbose: bool = True) -> CompiledFunction:
     was seen before). Without a C compiler the caller keeps DART's own outputs."""
     key = {"model": model_fingerprint(body.tree), "what": FUNCTION_NAME,
            "frames": [(nm, k, list(qf), list(r)) for nm, k, qf, r in body.frame_data]}
+    # the expression is built by this file and by the slave's quaternion helpers: all of
+    # them enter the cache key, so an edit there can never load a stale library
+    from onorbit_cosim.multibody import integrators, slave
+
     return compiled_function(FUNCTION_NAME, lambda: outputs_function(body), key,
-                             verbose=verbose, sources=(__file__,))
+                             verbose=verbose,
+                             sources=(__file__, slave.__file__, integrators.__file__))
