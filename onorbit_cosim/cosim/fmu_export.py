@@ -149,6 +149,10 @@ class _AdapterMixin:
                 self._register(V[typ](prm.name, getter=self._param_getter(prm.name),
                                       setter=self._param_setter(prm.name), **common),
                                prm.unit if kind == "real" else None)
+        # value reference -> (port, element) of every port element, for the vectorised
+        # get/set of whole blocks (_port_plan); the getters and setters do the same per element
+        self._elem: dict[int, tuple[str, int, bool]] = {}
+        self._plans: dict = {}
         for p in self._build_ports:
             causality = V["input"] if p.causality == "input" else V["output"]
             desc = p.description + (f" [{p.frame}]" if p.frame else "")
@@ -157,7 +161,9 @@ class _AdapterMixin:
                           description=desc or None, getter=self._port_getter(p.name, i))
                 if p.causality == "input":
                     kw["setter"] = self._port_setter(p.name, i)
-                self._register(V["Real"](nm, **kw), p.unit)
+                var = V["Real"](nm, **kw)
+                self._register(var, p.unit)
+                self._elem[var.value_reference] = (p.name, i, p.causality == "input")
 
     def _register(self, var, unit: str | None) -> None:
         self.register_variable(var)  # units are written by _fix_model_description
@@ -217,6 +223,57 @@ class _AdapterMixin:
             self._buf[name][i] = v
             self._dirty = True
         return set_in
+
+    # ------------------------------------------------------- vectorised port access
+    # pythonfmu's get_real / set_real (pythonfmu3's get_float64 / set_float64) call one
+    # Python getter or setter per scalar, ~3 us each: 1 ms for the few hundred inputs of a
+    # Perturbation FMU. A call whose value references are all port elements (what an
+    # importer sends every step) is done here instead with one numpy copy per port, the same
+    # values as the per-element calls; any other call goes through the base class.
+    def _port_plan(self, vrs, inputs: bool):
+        """``[(port, element indices, positions in the call), ...]`` for ``vrs``, or None
+        when one of them is not a port element (an input, if ``inputs``) or one repeats."""
+        key = (inputs, tuple(vrs))
+        plan = self._plans.get(key, ())
+        if plan != ():
+            return plan
+        elems = [self._elem.get(vr) for vr in key[1]]
+        plan = None
+        if all(e is not None and (e[2] or not inputs) for e in elems) \
+                and len(set(key[1])) == len(elems):
+            groups: dict[str, tuple[list, list]] = {}
+            for pos, (name, i, _) in enumerate(elems):
+                g = groups.setdefault(name, ([], []))
+                g[0].append(i)
+                g[1].append(pos)
+            plan = [(name, np.array(idx), np.array(pos)) for name, (idx, pos) in groups.items()]
+        self._plans[key] = plan
+        return plan
+
+    def _set_ports(self, vrs, values) -> bool:
+        plan = self._port_plan(vrs, True)
+        if plan is None:
+            return False
+        vals = np.asarray(values, dtype=float)
+        buf = self._buf
+        for name, idx, pos in plan:
+            buf[name][idx] = vals[pos]
+        self._dirty = True
+        return True
+
+    def _get_ports(self, vrs):
+        plan = self._port_plan(vrs, False)
+        if plan is None:
+            return None
+        if self._dirty and self._entered and self._slave._initialized \
+                and any(name in self._feedthrough for name, _, _ in plan):
+            self._guard(self._slave.update_outputs, self._t)
+            self._dirty = False
+        out = np.empty(len(vrs))
+        buf = self._buf
+        for name, idx, pos in plan:
+            out[pos] = buf[name][idx]
+        return out.tolist()
 
     # ------------------------------------------------------------------ life-cycle
     def _guard(self, fn, *args):
@@ -331,6 +388,14 @@ class Fmi2SlaveAdapter(_AdapterMixin, _Fmi2Slave):
     def do_step(self, current_time, step_size):
         return self._step(current_time, step_size)
 
+    def get_real(self, vrs):
+        out = self._get_ports(vrs)
+        return _Fmi2Slave.get_real(self, vrs) if out is None else out
+
+    def set_real(self, vrs, values):
+        if not self._set_ports(vrs, values):
+            _Fmi2Slave.set_real(self, vrs, values)
+
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
         import pickle
@@ -364,6 +429,14 @@ class Fmi3SlaveAdapter(_AdapterMixin, _Fmi3Slave):
 
     def do_step(self, current_time, step_size, *args):
         return self._step(current_time, step_size)
+
+    def get_float64(self, vrs):
+        out = self._get_ports(vrs)
+        return _Fmi3Slave.get_float64(self, vrs) if out is None else out
+
+    def set_float64(self, vrs, values):
+        if not self._set_ports(vrs, values):
+            _Fmi3Slave.set_float64(self, vrs, values)
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -242,3 +242,48 @@ def test_pythonfmu_exit_guard_is_installed_once_per_library(v):
                        capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
     assert json.loads(p.stdout.strip().splitlines()[-1]) == {"guarded": 1, "finalizers": 1}
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_block_get_set_match_pythonfmu_per_element(decay, v):
+    """The adapter does a get/set of port elements as one numpy copy per port
+    (``_AdapterMixin._get_ports`` / ``_set_ports``); a call that also names a parameter
+    goes through pythonfmu's own per-variable loop. Both must give the same values, in the
+    order asked for, and the feedthrough output must follow the input (y = gain u)."""
+    from fmpy import instantiate_fmu
+
+    from onorbit_cosim.cosim.fmu import extract_with_exit_guard
+
+    path = decay(v)
+    folder = extract_with_exit_guard(path)
+    md = read_model_description(folder)
+    vr = {x.name: x.valueReference for x in md.modelVariables}
+    fmu = instantiate_fmu(folder, md, fmi_type="CoSimulation")
+    get = fmu.getFloat64 if v == "3.0" else fmu.getReal
+    put = fmu.setFloat64 if v == "3.0" else fmu.setReal
+    gain, a = -3.0, 0.7
+    put([vr["gain"], vr["a"]], [gain, a])  # parameters only: pythonfmu's loop
+    if v == "3.0":
+        fmu.enterInitializationMode(startTime=0.0)
+    else:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+    put([vr["u"]], [0.25])
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.1)
+    outs = ["xs[3]", "x", "y", "xs[1]", "poly_t", "extra[2]", "xs[2]", "extra[1]"]
+    block = get([vr[n] for n in outs])                      # the adapter's block path
+    mixed = get([vr["gain"]] + [vr[n] for n in outs])       # pythonfmu's per-variable path
+    assert mixed[0] == gain
+    assert list(block) == list(mixed[1:])
+    x = block[outs.index("x")]
+    assert block[outs.index("xs[2]")] == pytest.approx(2.0 * x, rel=1e-15)  # weights 1 2 3
+    # a new input, then the feedthrough output through the block path: y = gain u
+    put([vr["u"]], [1.5])
+    assert list(get([vr["y"], vr["x"]])) == [gain * 1.5, x]
+    put([vr["u"]], [2.0])
+    assert list(get([vr["gain"], vr["y"]])) == [gain, gain * 2.0]
+    # inputs read back through both paths
+    assert list(get([vr["u"]])) == list(get([vr["a"], vr["u"]]))[1:] == [2.0]
+    fmu.terminate()
+    fmu.freeInstance()
