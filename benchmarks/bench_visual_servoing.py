@@ -9,6 +9,11 @@ Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_v
 histories, recording). The ``us/step`` column is the slave's time per 1 ms master step
 (all its calls), the figure to compare between versions; the load average printed first
 says how busy the machine was (other processes slow every figure down).
+
+Then the floor: what the libraries themselves cost per simulated second, before any of our
+code: OpenCV's rendering and ArUco detection of the camera frames (timed inside the run) and
+DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step). Their sum bounds
+the real-time factor any co-simulation of this scenario can reach on this machine.
 """
 
 from __future__ import annotations
@@ -50,6 +55,27 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     for name, s in built.slaves.items():
         s.do_step = timed(name, s.do_step, "do_step")
         s.update_outputs = timed(name, s.update_outputs, "update_outputs")
+    cam = built.slaves["cam"]
+    lib: dict[str, float] = defaultdict(float)  # OpenCV work of the camera, CPU s
+
+    def lib_timed(what, fn):
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                lib[what] += clock() - t0
+        return wrapper
+
+    cam_init = cam.initialize
+
+    def initialize(*a, **k):  # the camera and detector exist once the slave is initialised
+        out = cam_init(*a, **k)
+        cam._camera.render_relative = lib_timed("render", cam._camera.render_relative)
+        cam._detector.detect = lib_timed("detect", cam._detector.detect)
+        return out
+
+    cam.initialize = initialize
     run_cpu = [0.0]
     master_run = master.run
 
@@ -83,6 +109,11 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
               f"{s / base:6.1%}")
     print(f"{'master':10s} {'(rest)':15s} {'':7s} {base - total:8.3f} {'':8s} "
           f"{1e6 * (base - total) / steps:8.1f} {(base - total) / base:6.1%}")
+    per_s = {k: v / sm["simulated_time"] for k, v in lib.items()}
+    print(f"camera: {cam.frames_taken} frames; per simulated s, rendering "
+          f"{1e3 * per_s.get('render', 0.0):.1f} ms and ArUco detection + pose "
+          f"{1e3 * per_s.get('detect', 0.0):.1f} ms of CPU")
+    return sum(per_s.values())
 
 
 
@@ -112,7 +143,7 @@ def bench_planner(steps: int = 3000) -> None:
           f"in {steps} steps")
 
 
-def bench_physics_floor(n: int = 3000) -> None:
+def bench_physics_floor(n: int = 3000) -> float:
     """What DART itself costs per simulated millisecond in this scenario: the forward
     dynamics of the humanoid and of the ISS after a state change (DART recomputes its
     kinematics lazily, so an unchanged state would look cheaper), times the four RKMK4
@@ -140,9 +171,19 @@ def bench_physics_floor(n: int = 3000) -> None:
               f"state change: {1e6 * per:.1f} us")
     print(f"DART alone, 4 RK4 stages per 1 ms step: {1e6 * total:.0f} us per simulated ms, "
           f"a ceiling of {1e-3 / total:.1f}x real time for the rk4 integrator")
+    return total / 4  # one forward dynamics of every skeleton
+
+
+def floor(camera_per_s: float, fd_per_step: float, steps_per_s: int = 1000) -> None:
+    """The real-time factor the library work alone allows (see the module docstring)."""
+    for name, n_fd in (("rk4", 4), ("dart", 1)):
+        lib = camera_per_s + steps_per_s * n_fd * fd_per_step
+        print(f"floor with integrator {name}: OpenCV {1e3 * camera_per_s:.0f} ms + DART "
+              f"{1e3 * steps_per_s * n_fd * fd_per_step:.0f} ms per simulated s: at most "
+              f"{1.0 / lib:.1f}x real time, with a master and every other slave of zero cost")
 
 
 if __name__ == "__main__":
-    main(*(float(a) for a in sys.argv[1:2]))
+    camera_per_s = main(*(float(a) for a in sys.argv[1:2]))
     bench_planner()
-    bench_physics_floor()
+    floor(camera_per_s, bench_physics_floor())

@@ -195,12 +195,21 @@ class ControllerSlave(Slave):
         self.ctrl.bind({k: self.u[k] for k in self.ctrl.inputs if k in self.u},
                        {k: self.y[k] for k in self.ctrl.outputs})
         self._quat_d = self.u["pose_desired"][3:7]
+        # the law is a function of its input buffers alone (no time, no state): outputs for
+        # the very inputs of the last evaluation are still in y. A Gauss-Seidel master asks
+        # again after a step and at the end of the interval, often with unchanged inputs;
+        # the bytes (not ==, which equates 0.0 and -0.0) decide.
+        self._law_inputs = [self.ctrl.inputs[k] for k in self.ctrl.function.in_names]
+        self._law_key = None
         self.output(t0)
 
     def output(self, t: float) -> None:
         if not self._quat_d.any():
             raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero quaternion")
-        self.ctrl.function()
+        key = b"".join([a.tobytes() for a in self._law_inputs])
+        if key != self._law_key:
+            self.ctrl.function()
+            self._law_key = key
 
     def step(self, t: float, h: float) -> bool:
         self.output(t)

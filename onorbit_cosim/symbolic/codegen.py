@@ -7,9 +7,11 @@ therefore
 
 1. hashes the model description and the code-generation options (``key``);
 2. on a cache hit loads ``<cache>/<name>_<hash>.so`` without building any expression;
-3. on a miss builds the SX function, generates C (``casadi.CodeGenerator``), compiles it
-   with the machine's C compiler (``$CC`` or ``gcc``, ``-O2`` by default), printing a message
-   while it does, and stores the library and a JSON description atomically;
+3. on a miss builds the SX function, generates C (``casadi.CodeGenerator``), cuts a long
+   function body into parts (:func:`split_body`: GCC's compile time grows faster than
+   linearly with the length of one function), compiles it with the machine's C compiler
+   (``$CC`` or ``gcc``, ``-O2`` by default), printing a message while it does, and stores
+   the library and a JSON description atomically;
 4. without a compiler (or with ``ONORBIT_COSIM_NO_COMPILE=1``) falls back to evaluating
    the SX function in CasADi's virtual machine (same interface, slower).
 
@@ -27,6 +29,7 @@ import ctypes
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -37,8 +40,65 @@ from pathlib import Path
 
 import numpy as np
 
-CODEGEN_VERSION = "1"  # bump when the generated code's meaning changes
+CODEGEN_VERSION = "2"  # bump when the generated code changes (2: split_body)
 DEFAULT_FLAGS = ("-O2", "-fPIC", "-shared")
+
+
+# A function body longer than this many statements is split by split_body.
+SPLIT_STATEMENTS = 400
+
+_F0_HEAD = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
+    "casadi_real* w, int mem) {"
+_DECL = re.compile(r"^  casadi_real (a\d+(?:, a\d+)*);$")
+_STMT = re.compile(r"^  (?:a\d+=[^;]*|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=a\d+);$")
+_VAR = re.compile(r"\ba(\d+)\b")
+
+
+def split_body(c_source: str, max_statements: int = SPLIT_STATEMENTS) -> str | None:
+    """CasADi's C for an SX function with the body of ``casadi_f0`` cut into functions of at
+    most ``max_statements`` statements, or None when there is nothing to split (or the body
+    is not the plain statement list this expects; then the source is compiled as it is).
+
+    Why: an SX function becomes one straight-line C function whose thousands of scalar
+    locals ``a0001...`` make GCC's register allocator superlinear: the 47k statements of
+    the humanoid's law 1 take 120 s to compile at -O2 (75 % in "LRA hard reg assignment")
+    and 113 s at -O1; -O0 compiles in 6 s but runs 5x slower. Here the locals become one
+    array ``a[]`` in the caller, and consecutive statements move into ``noinline``
+    functions taking it: law 1 then compiles in about 25 s at -O2 and runs as fast (22 us
+    per call either way). The statements, and so the arithmetic and its order, are
+    unchanged; only where the intermediate values live is."""
+    lines = c_source.split("\n")
+    try:
+        i0 = lines.index(_F0_HEAD)
+    except ValueError:
+        return None
+    i1 = lines.index("}", i0)
+    body = lines[i0 + 1:i1]
+    if not body or body[-1] != "  return 0;":
+        return None
+    n_vars, stmts = 0, []
+    for ln in body[:-1]:
+        m = _DECL.match(ln)
+        if m:
+            n_vars += m.group(1).count(",") + 1
+        elif _STMT.match(ln):
+            stmts.append(_VAR.sub(lambda v: f"a[{int(v.group(1))}]", ln))
+        else:
+            return None  # not the plain statement list: leave the source alone
+    if len(stmts) <= max_statements:
+        return None
+    parts, calls = [], []
+    for k in range(0, len(stmts), max_statements):
+        fn = f"casadi_f0_part{k // max_statements}"
+        parts.append(f"static CASADI_NOINLINE void {fn}(const casadi_real** arg, "
+                     f"casadi_real** res, casadi_int* iw, casadi_real* w, casadi_real* a) {{")
+        parts += stmts[k:k + max_statements]
+        parts.append("}")
+        calls.append(f"  {fn}(arg, res, iw, w, a);")
+    head = ["#if defined(__GNUC__)", "#define CASADI_NOINLINE __attribute__((noinline))",
+            "#else", "#define CASADI_NOINLINE", "#endif"]
+    f0 = [_F0_HEAD, f"  casadi_real a[{max(n_vars, 1)}];", *calls, "  return 0;"]
+    return "\n".join(lines[:i0] + head + parts + f0 + lines[i1:])
 
 
 def default_flags() -> tuple[str, ...]:
@@ -233,6 +293,10 @@ def compiled_function(
         cg.add(fun)
         cg.generate(tmp + os.sep)
         csrc = Path(tmp) / cfile
+        split = split_body(csrc.read_text())
+        if split is not None:
+            csrc.write_text(split)
+        meta["info"]["split"] = split is not None
         c_bytes = csrc.stat().st_size
         if verbose:
             print(f"onorbit_cosim: compiling {name} ({c_bytes / 1e3:.0f} kB of C, "
