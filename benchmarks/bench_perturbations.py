@@ -20,9 +20,9 @@ from scipy.spatial.transform import Rotation
 from onorbit_cosim.perturbations.gravity import (
     differential_gravity,
     gravity_gradient_torque,
-    quaternion_to_matrix,
 )
 from onorbit_cosim.perturbations.slave import PerturbationSlave
+from onorbit_cosim.rotations import quats_to_matrices
 
 L = 15
 
@@ -71,11 +71,11 @@ def main(argv=None):
         print(f"  {label:46s} {per_call_us(lambda s=s: s.do_step(0.0, 1e-3)):8.1f}")
     r, v, rho, quat, _ = inputs()
     inertia = np.tile(np.diag([1.0, 2.0, 2.5]), (L, 1, 1))
-    rot = quaternion_to_matrix(quat)
+    rot = quats_to_matrices(quat)
     print(f"  {'function: differential_gravity':46s} "
           f"{per_call_us(lambda: differential_gravity(r, rho)):8.1f}")
-    print(f"  {'function: quaternion_to_matrix':46s} "
-          f"{per_call_us(lambda: quaternion_to_matrix(quat, out=rot)):8.1f}")
+    print(f"  {'function: quats_to_matrices':46s} "
+          f"{per_call_us(lambda: quats_to_matrices(quat, out=rot)):8.1f}")
     print(f"  {'function: gravity_gradient_torque':46s} "
           f"{per_call_us(lambda: gravity_gradient_torque(r, rho, rot, inertia)):8.1f}")
     if args.fmu:

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from onorbit_cosim.rotations import quat_from_matrix
+
 
 def quintic_coefficients(x0, v0, a0, x1, T):
     """Coefficients c0..c5 (rows) of x(t) = sum c_k t^k with x(0)=x0, x'(0)=v0, x''(0)=a0,
@@ -82,28 +84,6 @@ def left_jacobian_dot(phi, phidot):
     return da_dt * P + a * Pd + db_dt * P @ P + b * (Pd @ P + P @ Pd)
 
 
-def _quat_normalized(q) -> tuple[float, float, float, float]:
-    """``q / |q|`` of a quaternion ``[x, y, z, w]`` as a tuple of floats (ValueError if zero)."""
-    x, y, z, w = (float(c) for c in q)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not n > 0.0:
-        raise ValueError("zero quaternion")
-    return (x / n, y / n, z / n, w / n)
-
-
-def quat_angle(q1, q0) -> float:
-    """Angle (rad, in [0, pi]) of the rotation ``R(q1) R(q0)^T`` between two quaternions
-    ``[x, y, z, w]`` (normalised here): ``2 atan2(|v|, |w|)`` of ``q1 (x) conj(q0)``."""
-    ax, ay, az, aw = _quat_normalized(q1)
-    bx, by, bz, bw = _quat_normalized(q0)
-    # q1 (x) conj(q0), conj(q0) = (-bx, -by, -bz, bw)
-    x = -aw * bx + ax * bw - ay * bz + az * by
-    y = -aw * by + ax * bz + ay * bw - az * bx
-    z = -aw * bz - ax * by + ay * bx + az * bw
-    w = aw * bw + ax * bx + ay * by + az * bz
-    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-
-
 def _horner(c, t):
     """Position, rate and acceleration of ``sum_k c[k] t^k`` (c: 6 floats), same operation
     order as :func:`_poly`."""
@@ -130,7 +110,7 @@ class PoseTrajectory:
         self._cp = [tuple(col) for col in np.asarray(self.c_pos, float).T.tolist()]
         self._cr = [tuple(col) for col in np.asarray(self.c_rot, float).T.tolist()]
         # R0 as a unit quaternion (R0 is a rotation matrix: the trace/Shepperd formula)
-        self._q0 = _quat_from_matrix(np.asarray(self.R0, float))
+        self._q0 = quat_from_matrix(self.R0, canonical=False)
         self.goal_list = np.asarray(self.goal, float).tolist()
 
     @classmethod
@@ -207,23 +187,3 @@ class PoseTrajectory:
         """(pose (7), twist (6), accel (6)) at time t (held at the goal after t0 + T)."""
         pose, twist, acc = self.evaluate_lists(t)
         return np.array(pose), np.array(twist), np.array(acc)
-
-
-def _quat_from_matrix(R) -> tuple[float, float, float, float]:
-    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix (Shepperd's method)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, float).tolist()
-    tr = m00 + m11 + m22
-    if tr >= max(m00, m11, m22):
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
-    elif m00 >= m11 and m00 >= m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
-    elif m11 >= m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
-    n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

@@ -49,6 +49,9 @@ Direct feedthrough, no state: ``output(t)`` and ``step`` evaluate the current in
 
 from __future__ import annotations
 
+import bisect
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -60,25 +63,14 @@ from onorbit_cosim.cosim.slave import (
     Slave,
     SlaveError,
 )
+from onorbit_cosim.rotations import (
+    quat_from_rotvec,
+    quat_mul,
+    quat_normalized,
+    rotvec_from_unit_quat,
+)
 
 _UNIT_POSE = [0, 0, 0, 0, 0, 0, 1]
-
-
-def _quat_from_rotvec(v) -> np.ndarray:
-    """Unit quaternion [x, y, z, w] of the rotation vector ``v``."""
-    th = float(np.sqrt(v @ v))
-    k = 0.5 - th * th / 48.0 if th < 1e-6 else np.sin(0.5 * th) / th
-    return np.array([k * v[0], k * v[1], k * v[2], np.cos(0.5 * th)])
-
-
-def _quat_mul(a, b) -> np.ndarray:
-    """Hamilton product ``a b`` of quaternions [x, y, z, w] (rotation b, then a)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
 
 
 class WaypointTrajectorySlave(Slave):
@@ -137,34 +129,42 @@ class WaypointTrajectorySlave(Slave):
         self._phi = np.array([
             (Rotation.from_quat(P[i + 1, 3:7]) * Rotation.from_quat(P[i, 3:7]).inv())
             .as_rotvec() for i in range(self._t.size - 1)])
+        # the same tables as Python lists for evaluate()
+        self._tl = self._t.tolist()
+        self._xl = self._x.tolist()
+        self._ql = self._quat.tolist()
+        self._dxl = np.diff(self._x, axis=0).tolist()
+        self._phil = self._phi.tolist()
         self._write(t0)
 
     def evaluate(self, t: float):
-        """``(pose (7), twist (6), accel (6))`` at time ``t`` (F_g).
+        """``(pose (7), twist (6), accel (6))`` at time ``t`` (F_g), as arrays."""
+        return tuple(np.array(v) for v in self.evaluate_lists(t))
+
+    def evaluate_lists(self, t: float) -> tuple[list, list, list]:
+        """:meth:`evaluate` as lists of floats.
 
         Closed form of :class:`~onorbit_cosim.control.planner.PoseTrajectory` for a
         rest-to-rest segment (the rotation keeps its axis, so ``omega = sdot phi_i`` and
-        ``omegadot = sddot phi_i`` exactly), without its per-call scipy rotations."""
-        tk = self._t
-        if t <= tk[0]:
-            return np.r_[self._x[0], self._quat[0]], np.zeros(6), np.zeros(6)
-        if t >= tk[-1]:
-            return np.r_[self._x[-1], self._quat[-1]], np.zeros(6), np.zeros(6)
-        i = int(np.searchsorted(tk, t, side="right")) - 1
+        ``omegadot = sddot phi_i`` exactly), on Python floats (this runs every step)."""
+        tk = self._tl
+        if t <= tk[0] or t >= tk[-1]:
+            k = 0 if t <= tk[0] else len(tk) - 1
+            return self._xl[k] + self._ql[k], [0.0] * 6, [0.0] * 6
+        i = bisect.bisect_right(tk, t) - 1
         T = tk[i + 1] - tk[i]
         tau = (t - tk[i]) / T
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
         sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
         sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T**2
-        dx = self._x[i + 1] - self._x[i]
-        phi = self._phi[i]
-        pose = np.empty(7)
-        pose[0:3] = self._x[i] + s * dx
-        pose[3:7] = _quat_mul(_quat_from_rotvec(s * phi), self._quat[i])
-        return pose, np.r_[sd * dx, sd * phi], np.r_[sdd * dx, sdd * phi]
+        x0, dx, phi = self._xl[i], self._dxl[i], self._phil[i]
+        pose = [x0[j] + s * dx[j] for j in range(3)]
+        pose += quat_mul(quat_from_rotvec([s * c for c in phi]), self._ql[i])
+        return (pose, [sd * c for c in dx] + [sd * c for c in phi],
+                [sdd * c for c in dx] + [sdd * c for c in phi])
 
     def _write(self, t: float) -> None:
-        pose, twist, acc = self.evaluate(t)
+        pose, twist, acc = self.evaluate_lists(t)
         self.y["pose_desired"][:] = pose
         self.y["twist_desired"][:] = twist
         self.y["accel_desired"][:] = acc
@@ -199,15 +199,18 @@ class TrackingErrorSlave(FeedthroughSlave):
         ]
 
     def compute(self) -> None:
-        d, m = self.u["pose_desired"], self.u["pose_measured"]
-        for key, q in (("pose_desired", d[3:7]), ("pose_measured", m[3:7])):
-            if not np.linalg.norm(q) > 0.0:
-                raise SlaveError(f"slave {self.name!r}: input {key!r} has a zero quaternion")
+        d, m = self.u["pose_desired"].tolist(), self.u["pose_measured"].tolist()
+        try:
+            qd, qm = quat_normalized(d[3:7]), quat_normalized(m[3:7])
+        except ValueError:
+            key = "pose_desired" if not any(d[3:7]) else "pose_measured"
+            raise SlaveError(f"slave {self.name!r}: input {key!r} has a zero or non-finite "
+                             f"quaternion") from None
         y = self.y
-        y["position_error"][:] = d[:3] - m[:3]
-        y["position_error_norm"][0] = np.linalg.norm(y["position_error"])
-        rv = (Rotation.from_quat(d[3:7]) * Rotation.from_quat(m[3:7]).inv()).as_rotvec()
+        e = [d[0] - m[0], d[1] - m[1], d[2] - m[2]]
+        y["position_error"][:] = e
+        y["position_error_norm"][0] = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        # R_d R_m^T = R(q_d conj(q_m)); its log has the angle in [0, pi]
+        rv = rotvec_from_unit_quat(quat_mul(qd, (-qm[0], -qm[1], -qm[2], qm[3])))
         y["orientation_error"][:] = rv
-        y["orientation_error_norm"][0] = np.linalg.norm(rv)
-
-
+        y["orientation_error_norm"][0] = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])

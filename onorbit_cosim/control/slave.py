@@ -67,8 +67,9 @@ from onorbit_cosim.control.controller import (
     resolve_actuated,
 )
 from onorbit_cosim.control.laws import law_number
-from onorbit_cosim.control.planner import PoseTrajectory, quat_angle
+from onorbit_cosim.control.planner import PoseTrajectory
 from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
+from onorbit_cosim.rotations import quat_angle
 
 
 def _load_tree(slave: Slave, path: str):

@@ -27,8 +27,8 @@ import math
 import numpy as np
 
 from onorbit_cosim.cosim.slave import FeedthroughSlave, Param, Port, SlaveError
-from onorbit_cosim.multibody.integrators import quat_mul
 from onorbit_cosim.orbit.constants import MU_EARTH
+from onorbit_cosim.rotations import quat_mul
 
 
 def _quat_conj_mul(a, b):

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from onorbit_cosim.multibody.integrators import quat_mul
+from onorbit_cosim.rotations import quat_mul, quat_rotate
 from onorbit_cosim.symbolic.codegen import CompiledFunction, compiled_function
 from onorbit_cosim.symbolic.dynamics import SymbolicModel
 from onorbit_cosim.symbolic.functions import model_fingerprint
@@ -59,8 +59,6 @@ def _positive_w(qk):
 def outputs_function(body) -> ca.Function:
     """The casadi.Function of one ``multibody.slave._Body`` (its tree and the quaternion
     chain data the slave's Python path uses)."""
-    from onorbit_cosim.multibody.slave import quat_rotate  # (slave imports this module lazily)
-
     tree = body.tree
     model = SymbolicModel(tree)
     s = model.sym
@@ -121,10 +119,12 @@ def compiled_outputs(body, verbose: bool = True) -> CompiledFunction:
     was seen before). Without a C compiler the caller keeps DART's own outputs."""
     key = {"model": model_fingerprint(body.tree), "what": FUNCTION_NAME,
            "frames": [(nm, k, list(qf), list(r)) for nm, k, qf, r in body.frame_data]}
-    # the expression is built by this file and by the slave's quaternion helpers: all of
-    # them enter the cache key, so an edit there can never load a stale library
-    from onorbit_cosim.multibody import integrators, slave
+    # the expression is built by this file, the slave's quaternion chain and the rotation
+    # helpers: all of them enter the cache key, so an edit there can never load a stale
+    # library
+    from onorbit_cosim import rotations
+    from onorbit_cosim.multibody import slave
 
     return compiled_function(FUNCTION_NAME, lambda: outputs_function(body), key,
                              verbose=verbose,
-                             sources=(__file__, slave.__file__, integrators.__file__))
+                             sources=(__file__, slave.__file__, rotations.__file__))

@@ -33,6 +33,9 @@ import math
 
 import numpy as np
 
+from onorbit_cosim.rotations import quat_from_rotvec, quat_mul
+from onorbit_cosim.rotations import rotvec_from_unit_quat as _rotvec_from_quat_t
+
 
 def _dexp_inv_so3_t(a0, a1, a2, w0, w1, w2) -> tuple[float, float, float]:
     """:func:`dexp_inv_so3` on Python floats, as a tuple."""
@@ -54,43 +57,6 @@ def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     ``R = exp([theta]x) R0`` given the world-axes angular velocity ``w``."""
     return np.array(_dexp_inv_so3_t(float(theta[0]), float(theta[1]), float(theta[2]),
                                     float(w[0]), float(w[1]), float(w[2])))
-
-
-def quat_from_rotvec(th) -> tuple[float, float, float, float]:
-    """exp of a rotation vector as a unit quaternion ``(x, y, z, w)`` (first 3 entries of
-    ``th`` are used)."""
-    a0, a1, a2 = float(th[0]), float(th[1]), float(th[2])
-    t = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    k = 0.5 - t * t / 48.0 if t < 1e-6 else math.sin(0.5 * t) / t
-    return (k * a0, k * a1, k * a2, math.cos(0.5 * t))
-
-
-def quat_mul(a, b) -> tuple[float, float, float, float]:
-    """Hamilton product ``a b`` of ``(x, y, z, w)`` quaternions."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
-
-
-def _rotvec_from_quat_t(q) -> tuple[float, float, float]:
-    """:func:`rotvec_from_quat` as a tuple of floats."""
-    x, y, z, w = q
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-300:
-        return (0.0, 0.0, 0.0)
-    k = 2.0 * math.atan2(s, w) / s
-    return (k * x, k * y, k * z)
-
-
-def rotvec_from_quat(q) -> np.ndarray:
-    """log of a unit quaternion ``(x, y, z, w)`` as the rotation vector with angle in
-    [0, pi] (atan2 form: accurate at every angle)."""
-    return np.array(_rotvec_from_quat_t(q))
 
 
 class RK4Lie:

@@ -16,58 +16,15 @@ import numpy as np
 
 from onorbit_cosim.cosim.slave import POSE_UNIT, Param, Port, Slave, SlaveError
 from onorbit_cosim.multibody.dart_model import DartWorld
-from onorbit_cosim.multibody.integrators import DartEuler, RK4Lie, quat_from_rotvec, quat_mul
+from onorbit_cosim.multibody.integrators import DartEuler, RK4Lie
 from onorbit_cosim.multibody.urdf import ModelError, load_urdf, resolve_model_path
-
-# ----------------------------------------------------------------- small rotation helpers
-# (scalar arithmetic: scipy.spatial.transform costs tens of microseconds per call)
-
-
-def quat_from_matrix(R) -> tuple[float, float, float, float]:
-    """Rotation matrix -> unit quaternion ``(x, y, z, w)``, ``w >= 0`` (Shepperd)."""
-    m00, m01, m02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
-    m10, m11, m12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
-    m20, m21, m22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
-    tr = m00 + m11 + m22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
-    if q[3] < 0.0:
-        q = (-q[0], -q[1], -q[2], -q[3])
-    return q
-
-
-def quat_rotate(q, v) -> tuple[float, float, float]:
-    """``R(q) v`` for a unit quaternion ``(x, y, z, w)``."""
-    x, y, z, w = q
-    vx, vy, vz = v
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
-            vz + w * tz + x * ty - y * tx)
-
-
-def rotvec_from_quat(q) -> np.ndarray:
-    """Rotation vector of a (not necessarily unit) quaternion [x, y, z, w] given by a user."""
-    x, y, z, w = (float(v) for v in q)
-    nrm = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / nrm, y / nrm, z / nrm, w / nrm
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
-    ang = 2.0 * math.atan2(s, w)
-    return np.array([x, y, z]) * (ang / s)
-
+from onorbit_cosim.rotations import (
+    quat_from_matrix,
+    quat_from_rotvec,
+    quat_mul,
+    quat_rotate,
+    rotvec_from_quat,
+)
 
 # --------------------------------------------------------------------------- DART slave
 

@@ -51,6 +51,7 @@ from onorbit_cosim.multibody.tree import (
     Link,
     homogeneous,
 )
+from onorbit_cosim.rotations import rpy_to_matrix
 
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 URDF_JOINT_TYPES = SUPPORTED_JOINT_TYPES + ("floating", "planar")
@@ -75,18 +76,6 @@ class Visual:
     transform: np.ndarray
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
     mesh: str = ""
-
-
-def rpy_to_matrix(rpy) -> np.ndarray:
-    """URDF roll-pitch-yaw (fixed axes x, y, z) -> rotation matrix Rz(y) Ry(p) Rx(r)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), \
-        math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
 
 
 class _Ctx:

@@ -29,6 +29,8 @@ import math
 
 import numpy as np
 
+from onorbit_cosim.rotations import quat_from_matrix
+
 
 class DegenerateFrameError(ValueError):
     """LVLH is undefined: position zero, or position parallel to velocity."""
@@ -65,25 +67,9 @@ def lvlh_axes(r, v) -> np.ndarray:
 
 
 def matrix_to_quaternion(R) -> np.ndarray:
-    """Quaternion [x, y, z, w] (Hamilton, scalar last) of a rotation matrix, Shepperd's
-    method (largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 first; no loss of precision)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (tuple(row) for row in R)
-    tr = m00 + m11 + m22
-    best = max(tr, m00, m11, m22)
-    if best == tr:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
-    elif best == m00:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
-    elif best == m11:
-        s = 2.0 * math.sqrt(1.0 - m00 + m11 - m22)
-        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 - m00 - m11 + m22)
-        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
-    n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return np.array(q) / n
+    """Quaternion [x, y, z, w] of a rotation matrix (Shepperd, :mod:`onorbit_cosim.rotations`),
+    with the sign the method gives."""
+    return np.array(quat_from_matrix(R, canonical=False))
 
 
 def lvlh_quaternion(R_l) -> np.ndarray:

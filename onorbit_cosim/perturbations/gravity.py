@@ -75,48 +75,13 @@ __all__ = [
     "gravity_gradient_torque",
     "j2_acceleration",
     "point_mass_gravity",
-    "quaternion_to_matrix",
     "tidal_acceleration",
 ]
 
 
-def _quaternion_product_map() -> np.ndarray:
-    """(16, 9): the rotation-matrix entries as a linear map of the products q_i q_j
-    (times 2 / |q|^2), minus the identity (Hamilton, [x, y, z, w])."""
-    a = np.zeros((9, 4, 4))
-    x, y, z, w = range(4)
-    for entry, terms in enumerate((
-        ((-1, y, y), (-1, z, z)), ((1, x, y), (-1, w, z)), ((1, x, z), (1, w, y)),
-        ((1, x, y), (1, w, z)), ((-1, x, x), (-1, z, z)), ((1, y, z), (-1, w, x)),
-        ((1, x, z), (-1, w, y)), ((1, y, z), (1, w, x)), ((-1, x, x), (-1, y, y)),
-    )):
-        for sign, i, j in terms:
-            a[entry, i, j] += sign
-    return np.ascontiguousarray(a.reshape(9, 16).T)
-
-
-_Q_MAP = _quaternion_product_map()
-_EYE9 = np.eye(3).reshape(9)
 # Levi-Civita as a (9, 3) map: (a x b)_k = sum_ij eps_ijk a_i b_j
 _EPS = np.array([[np.linalg.det(np.eye(3)[[i, j, k]]) for k in range(3)]
                  for i in range(3) for j in range(3)])
-
-
-def quaternion_to_matrix(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Rotation matrices from quaternions ``[x, y, z, w]`` (Hamilton, scalar last).
-
-    ``q``: (L, 4); returns (L, 3, 3), ``R @ v_link = v_world`` for a link -> world
-    quaternion. Quaternions need not be normalised (a zero quaternion gives NaN). One
-    linear map of the 16 products ``q_i q_j`` (few numpy calls: this runs every step).
-    """
-    q = np.asarray(q, dtype=float)
-    s = 2.0 / np.einsum("ij,ij->i", q, q)
-    qq = (q[:, :, None] * (q * s[:, None])[:, None, :]).reshape(-1, 16)
-    r = (qq @ _Q_MAP + _EYE9).reshape(-1, 3, 3)
-    if out is None:
-        return r
-    out[:] = r
-    return out
 
 
 def point_mass_gravity(r: np.ndarray, mu: float = MU_EARTH) -> np.ndarray:
@@ -203,8 +168,8 @@ def gravity_gradient_torque(
     (Earth's centre -> link k CoM), ``I_k^world = R_k I_k^body R_k^T``.
 
     ``t_l``: (3,) m, F_i; ``rho``: (L, 3) m, F_g; ``rotation``: (L, 3, 3) link -> F_g
-    (see :func:`quaternion_to_matrix`); ``inertia_body``: (L, 3, 3) kg m^2 about the CoM
-    in link axes. Returns (L, 3).
+    (see :func:`onorbit_cosim.rotations.quats_to_matrices`); ``inertia_body``: (L, 3, 3)
+    kg m^2 about the CoM in link axes. Returns (L, 3).
     """
     r = np.asarray(t_l, dtype=float) + np.asarray(rho, dtype=float)
     r2 = np.einsum("ij,ij->i", r, r)

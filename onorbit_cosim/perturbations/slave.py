@@ -13,6 +13,7 @@ import numpy as np
 
 from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
 from onorbit_cosim.orbit.constants import MU_EARTH, SOLAR_RADIATION_PRESSURE_1AU
+from onorbit_cosim.rotations import quats_to_matrices
 
 from .environment import drag_force, srp_force
 from .gravity import (
@@ -21,7 +22,6 @@ from .gravity import (
     gravity_gradient_torque,
     j2_acceleration,
     point_mass_gravity,
-    quaternion_to_matrix,
     tidal_acceleration,
 )
 
@@ -409,7 +409,7 @@ class PerturbationSlave(Slave):
 
         if p["gravity_gradient"]:
             quat = u["link_quaternion"][: 4 * n].reshape(n, 4)
-            rot = quaternion_to_matrix(quat)
+            rot = quats_to_matrices(quat)
             torque[:] = gravity_gradient_torque(t_l, rho, rot, self._inertia)
             if not np.isfinite(torque).all():  # a zero quaternion gives NaN; find it
                 zero = np.flatnonzero(~np.any(quat, axis=1))

@@ -11,73 +11,23 @@ Conventions (architecture.md):
 - RPY (URDF / ROS ``rpy``): fixed-axis roll about x, then pitch about y, then yaw about z,
   ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
 
-The formulas are written out here (closed forms) so that the tests can check them
-against an independent library (scipy ``Rotation``).
+The rotation formulas live in :mod:`onorbit_cosim.rotations` (one copy for the package);
+the tests check them against an independent library (scipy ``Rotation``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-_QUAT_NORM_MIN = 1e-9
+from onorbit_cosim.rotations import quat_from_matrix, quat_to_matrix, rpy_to_matrix
 
-
-def quat_to_matrix(q) -> np.ndarray:
-    """Rotation matrix of the quaternion ``[x, y, z, w]`` (normalised first).
-
-    Raises ValueError for a non-finite or zero quaternion.
-    """
-    q = np.asarray(q, dtype=float).reshape(-1)
-    if q.size != 4 or not np.all(np.isfinite(q)):
-        raise ValueError(f"quaternion must be 4 finite numbers [x, y, z, w], got {q}")
-    n = np.linalg.norm(q)
-    if n < _QUAT_NORM_MIN:
-        raise ValueError(f"quaternion has zero norm: {q}")
-    x, y, z, w = q / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
+__all__ = ["invert_transform", "make_transform", "matrix_to_pose", "matrix_to_quat",
+           "pose_to_matrix", "quat_to_matrix", "rotation_angle", "rpy_to_matrix",
+           "xyz_rpy_to_matrix"]
 
 def matrix_to_quat(R) -> np.ndarray:
-    """Unit quaternion ``[x, y, z, w]`` (with ``w >= 0``) of a rotation matrix.
-
-    Shepperd's method: pick the largest of ``w, x, y, z`` to divide by, for accuracy.
-    """
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    diag = (tr, R[0, 0], R[1, 1], R[2, 2])
-    k = int(np.argmax(diag))
-    if k == 0:
-        s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
-        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s,
-                      (R[1, 0] - R[0, 1]) / s, 0.25 * s])
-    elif k == 1:
-        s = 2.0 * np.sqrt(max(1.0 + R[0, 0] - R[1, 1] - R[2, 2], 0.0))
-        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s,
-                      (R[2, 1] - R[1, 2]) / s])
-    elif k == 2:
-        s = 2.0 * np.sqrt(max(1.0 - R[0, 0] + R[1, 1] - R[2, 2], 0.0))
-        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s,
-                      (R[0, 2] - R[2, 0]) / s])
-    else:
-        s = 2.0 * np.sqrt(max(1.0 - R[0, 0] - R[1, 1] + R[2, 2], 0.0))
-        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s,
-                      (R[1, 0] - R[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
-
-
-def rpy_to_matrix(rpy) -> np.ndarray:
-    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` for ``rpy = (roll, pitch, yaw)`` in rad (URDF)."""
-    r, p, y = (float(v) for v in np.asarray(rpy, dtype=float).reshape(3))
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    """Unit quaternion ``[x, y, z, w]`` (with ``w >= 0``) of a rotation matrix (Shepperd)."""
+    return np.array(quat_from_matrix(R))
 
 
 def make_transform(R=None, t=None) -> np.ndarray:

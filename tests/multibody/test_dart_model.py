@@ -11,13 +11,9 @@ from onorbit_cosim.multibody.dart_model import (
     dart_to_paper_velocity,
     paper_to_dart_velocity,
 )
-from onorbit_cosim.multibody.integrators import (
-    dexp_inv_so3,
-    quat_from_rotvec,
-    quat_mul,
-    rotvec_from_quat,
-)
+from onorbit_cosim.multibody.integrators import dexp_inv_so3
 from onorbit_cosim.multibody.urdf import load_urdf
+from onorbit_cosim.rotations import quat_from_rotvec, quat_mul, rotvec_from_quat
 
 from .conftest import DATA, MODELS
 

@@ -9,7 +9,8 @@ from perturbation_truth import MU, elements_to_rv, mrp_to_dcm
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from onorbit_cosim.perturbations.gravity import gravity_gradient_torque, quaternion_to_matrix
+from onorbit_cosim.perturbations.gravity import gravity_gradient_torque
+from onorbit_cosim.rotations import quats_to_matrices as quaternion_to_matrix
 
 DEG = np.pi / 180
 

@@ -218,7 +218,7 @@ def test_errors_at_initialization(params, message):
         make(**params)
 
 
-# the zero quaternion divides by zero inside quaternion_to_matrix before the error is raised
+# the zero quaternion divides by zero inside quats_to_matrices before the error is raised
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_parameter_and_input_errors():
     with pytest.raises(SlaveError, match="not one of"):
