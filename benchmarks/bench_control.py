@@ -7,8 +7,9 @@ other arm passive) it prints:
 - the size of the generated code (SX operations, kB of C), the gcc time of its first
   build (recorded in the cache) and the time to load it from the cache (cache hit);
 - microseconds per evaluation: the generated function through ctypes with preallocated
-  buffers (``ctrl.evaluate()``), and one full controller-slave ``output()`` (port copies +
-  evaluation), i.e. the Python call included. Target: <= 50 us.
+  buffers (``ctrl.evaluate()``), and one full controller-slave ``output()`` after an input
+  changed (port copies + evaluation), i.e. the Python call included. Target: <= 50 us.
+  ``repeat us``: ``output()`` again with the same inputs (the slave skips the evaluation).
 
 No asserts (timings are not tests).
 
@@ -51,7 +52,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     print(f"humanoid: {tree.n_dof} joints + 6 base DOF, task frame left_grasp")
     print(f"{'law':>28} {'joints':>6} {'SX ops':>8} {'C kB':>7} {'gcc s':>7} "
-          f"{'hit ms':>7} {'eval us':>8} {'slave us':>9}")
+          f"{'hit ms':>7} {'eval us':>8} {'slave us':>9} {'repeat us':>9}")
     for law in args.laws:
         for act in ("all", "arm"):
             t0 = time.perf_counter()
@@ -73,12 +74,22 @@ def main() -> None:
             s.enter_initialization_mode()
             s.set_start_values({"pose_desired": [0.3, 0.2, 0.1, 0, 0, 0, 1]})
             s.exit_initialization_mode()
-            t_slave = per_call_us(lambda s=s: s.output(0.0))
+            # a new input every call (the slave re-evaluates only when an input changed)
+            q0 = [float(s.u["q"][0]), float(s.u["q"][0]) + 1e-3]
+            flip = [0]
+
+            def changed(s=s, q0=q0, flip=flip):
+                flip[0] ^= 1
+                s.u["q"][0] = q0[flip[0]]
+                s.output(0.0)
+
+            t_slave = per_call_us(changed)
+            t_same = per_call_us(lambda s=s: s.output(0.0))
             gcc = info.get("compile_s", float("nan"))
             cold = "" if info.get("cache_hit") else f" (first build {first:.1f} s)"
             print(f"{LAW_NAMES[law]:>28} {act:>6} {info.get('n_instructions', 0):>8} "
                   f"{info.get('c_bytes', 0) / 1e3:>7.0f} {gcc:>7.1f} {hit * 1e3:>7.1f} "
-                  f"{t_eval:>8.1f} {t_slave:>9.1f}{cold}", flush=True)
+                  f"{t_eval:>8.1f} {t_slave:>9.1f} {t_same:>9.1f}{cold}", flush=True)
     print("target: <= 50 us per evaluation including the Python call (slave us)")
 
 

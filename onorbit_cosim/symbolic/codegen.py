@@ -10,7 +10,7 @@ therefore
 3. on a miss builds the SX function, generates C (``casadi.CodeGenerator``), cuts a long
    function body into parts (:func:`split_body`: GCC's compile time grows faster than
    linearly with the length of one function), compiles it with the machine's C compiler
-   (``$CC`` or ``gcc``, ``-O2`` by default), printing a message while it does, and stores
+   (``$CC`` or ``gcc``, ``-O1`` by default), printing a message while it does, and stores
    the library and a JSON description atomically;
 4. without a compiler (or with ``ONORBIT_COSIM_NO_COMPILE=1``) falls back to evaluating
    the SX function in CasADi's virtual machine (same interface, slower).
@@ -41,7 +41,9 @@ from pathlib import Path
 import numpy as np
 
 CODEGEN_VERSION = "2"  # bump when the generated code changes (2: split_body)
-DEFAULT_FLAGS = ("-O2", "-fPIC", "-shared")
+# -O1: on the split bodies -O2 adds ~50 % compile time and no speed (law 3 of the humanoid:
+# 8.3 s / 17.5 us per call at -O1, 12.7 s / 17.8 us at -O2; law 1: 21 s / 35 us, 33 s / 35 us)
+DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
 
 
 # A function body longer than this many statements is split by split_body.
@@ -64,9 +66,10 @@ def split_body(c_source: str, max_statements: int = SPLIT_STATEMENTS) -> str | N
     the humanoid's law 1 take 120 s to compile at -O2 (75 % in "LRA hard reg assignment")
     and 113 s at -O1; -O0 compiles in 6 s but runs 5x slower. Here the locals become one
     array ``a[]`` in the caller, and consecutive statements move into ``noinline``
-    functions taking it: law 1 then compiles in about 25 s at -O2 and runs as fast (22 us
-    per call either way). The statements, and so the arithmetic and its order, are
-    unchanged; only where the intermediate values live is."""
+    functions taking it: law 1 then compiles in 33 s at -O2 (21 s at -O1, the default) and
+    runs as fast as before (the same time per call, within the 5 % noise of this machine).
+    The statements, and so the arithmetic and its order, are unchanged; only where the
+    intermediate values live is."""
     lines = c_source.split("\n")
     try:
         i0 = lines.index(_F0_HEAD)

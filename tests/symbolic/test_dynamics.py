@@ -18,7 +18,7 @@ from symbolic_reference import PinocchioPlant, pin_reference, random_tree, tree_
 from onorbit_cosim.symbolic import compiled_dynamics
 
 REPO = Path(__file__).resolve().parents[2]
-FAST = ("-O0", "-fPIC", "-shared")  # tests compile fast; the benchmark uses -O2
+FAST = ("-O0", "-fPIC", "-shared")  # tests compile fast; the default is -O1
 MODELS = {
     "ets7": (REPO / "models/ets7/ets7.urdf", "end_effector"),
     "humanoid": (REPO / "models/humanoid/humanoid.urdf", "left_grasp"),
