@@ -42,37 +42,30 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     # counts the time other processes had the core, the CPU time far less so
     clock = time.process_time
 
-    def timed(name, fn, what):
+    def timed(fn, key, into=spent):
+        """``fn`` adding its CPU time to ``into[key]`` (and counting its calls)."""
         def wrapper(*a, **k):
             t0 = clock()
             try:
                 return fn(*a, **k)
             finally:
-                spent[(name, what)] += clock() - t0
-                calls[(name, what)] += 1
+                into[key] += clock() - t0
+                calls[key] += 1
         return wrapper
 
     for name, s in built.slaves.items():
-        s.do_step = timed(name, s.do_step, "do_step")
-        s.update_outputs = timed(name, s.update_outputs, "update_outputs")
+        s.do_step = timed(s.do_step, (name, "do_step"))
+        s.update_outputs = timed(s.update_outputs, (name, "update_outputs"))
     cam = built.slaves["cam"]
-    lib: dict[str, float] = defaultdict(float)  # OpenCV work of the camera, CPU s
-
-    def lib_timed(what, fn):
-        def wrapper(*a, **k):
-            t0 = clock()
-            try:
-                return fn(*a, **k)
-            finally:
-                lib[what] += clock() - t0
-        return wrapper
+    # OpenCV work of the camera, CPU s: inside cam's do_step, so kept out of `spent`
+    lib: dict[str, float] = defaultdict(float)
 
     cam_init = cam.initialize
 
     def initialize(*a, **k):  # the camera and detector exist once the slave is initialised
         out = cam_init(*a, **k)
-        cam._camera.render_relative = lib_timed("render", cam._camera.render_relative)
-        cam._detector.detect = lib_timed("detect", cam._detector.detect)
+        cam._camera.render_relative = timed(cam._camera.render_relative, "render", lib)
+        cam._detector.detect = timed(cam._detector.detect, "detect", lib)
         return out
 
     cam.initialize = initialize

@@ -33,8 +33,7 @@ import math
 
 import numpy as np
 
-from onorbit_cosim.rotations import quat_from_rotvec, quat_mul
-from onorbit_cosim.rotations import rotvec_from_unit_quat as _rotvec_from_quat_t
+from onorbit_cosim.rotations import quat_from_rotvec, quat_mul, rotvec_from_unit_quat
 
 
 def _dexp_inv_so3_t(a0, a1, a2, w0, w1, w2) -> tuple[float, float, float]:
@@ -81,7 +80,7 @@ class RK4Lie:
         loses about 8 digits near |theta| = pi; that round-off, not truncation, dominated
         the momentum drift of long runs at small steps."""
         x = x0 + delta
-        x[0:3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta), quat0))
+        x[0:3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta), quat0))
         return x
 
     def _stage(self, skel, x0, quat0, delta, v):
@@ -154,7 +153,7 @@ class RK4Lie:
         def stage(delta, v):
             x = x0 + delta
             for sk, (a, b), q0 in items:
-                x[a:a + 3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
+                x[a:a + 3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
                 sk.setPositions(x[a:b])
                 sk.setVelocities(v[a:b])
                 sk.computeForwardDynamics()
@@ -188,7 +187,7 @@ class RK4Lie:
         v_new = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         x = x0 + delta
         for sk, (a, b), q0 in items:
-            x[a:a + 3] = _rotvec_from_quat_t(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
+            x[a:a + 3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
             sk.setPositions(x[a:b])
             sk.setVelocities(v_new[a:b])
 

@@ -79,14 +79,12 @@ def split_body(c_source: str, max_statements: int = SPLIT_STATEMENTS) -> str | N
     body = lines[i0 + 1:i1]
     if not body or body[-1] != "  return 0;":
         return None
-    n_vars, stmts = 0, []
+    stmts, n_vars = [], 1  # the array holds every intermediate the statements name
     for ln in body[:-1]:
-        m = _DECL.match(ln)
-        if m:
-            n_vars += m.group(1).count(",") + 1
-        elif _STMT.match(ln):
+        if _STMT.match(ln):
+            n_vars = max(n_vars, 1 + max(int(i) for i in _VAR.findall(ln)))
             stmts.append(_VAR.sub(lambda v: f"a[{int(v.group(1))}]", ln))
-        else:
+        elif not _DECL.match(ln):
             return None  # not the plain statement list: leave the source alone
     if len(stmts) <= max_statements:
         return None
@@ -100,7 +98,7 @@ def split_body(c_source: str, max_statements: int = SPLIT_STATEMENTS) -> str | N
         calls.append(f"  {fn}(arg, res, iw, w, a);")
     head = ["#if defined(__GNUC__)", "#define CASADI_NOINLINE __attribute__((noinline))",
             "#else", "#define CASADI_NOINLINE", "#endif"]
-    f0 = [_F0_HEAD, f"  casadi_real a[{max(n_vars, 1)}];", *calls, "  return 0;"]
+    f0 = [_F0_HEAD, f"  casadi_real a[{n_vars}];", *calls, "  return 0;"]
     return "\n".join(lines[:i0] + head + parts + f0 + lines[i1:])
 
 
