@@ -77,10 +77,19 @@ def _python_sources(entry: dict) -> list[Path]:
     return files
 
 
+def _native_module(entry: dict):
+    import importlib
+
+    return importlib.import_module(entry["generator"])
+
+
 def _jobs(only: str | None):
     for entry in catalog.C_FMUS:
         for v in entry["fmi_versions"]:
             yield "C", entry, v
+    for entry in catalog.NATIVE_FMUS:
+        for v in entry["fmi_versions"]:
+            yield "native", entry, v
     for entry in catalog.PYTHON_FMUS:
         for v in entry["fmi_versions"]:
             yield "Python", entry, v
@@ -92,7 +101,7 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
     out = Path(out)
     stamps = out / ".stamps"
     stamps.mkdir(parents=True, exist_ok=True)
-    names = {e["name"] for e in catalog.C_FMUS + catalog.PYTHON_FMUS}
+    names = {e["name"] for e in catalog.C_FMUS + catalog.PYTHON_FMUS + catalog.NATIVE_FMUS}
     if only is not None and only not in names:
         raise BuildError(f"--only {only!r}: no FMU of that name in fmus/catalog.py; "
                          f"known: {sorted(names)}")
@@ -105,6 +114,8 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
         paths.append(target)
         if kind == "C":
             digest = _hash(specs.source_files(specs.MODELS[name]), entry, v)
+        elif kind == "native":
+            digest = _hash(_native_module(entry).source_files(), entry, v)
         else:
             digest = _hash(_python_sources(entry), entry, v)
         stamp = stamps / f"fmi{v[0]}-{name}.sha256"
@@ -115,6 +126,8 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
         try:
             if kind == "C":
                 specs.build_c_fmu(name, v, target)
+            elif kind == "native":
+                _native_module(entry).build(target, v)
             else:
                 from onorbit_cosim.cosim.fmu_export import build_fmu
 

@@ -485,7 +485,12 @@ def make_slave(scen: Scenario, name: str) -> Slave:
         except SlaveError as e:
             raise ScenarioError(f"{scen.where('slaves', name, 'fmu')}: {e}") from None
     try:
-        slave.set_parameters(_resolve_paths(spec.parameters, scen.base_dir()))
+        params = _resolve_paths(spec.parameters, scen.base_dir())
+        if spec.fmu is not None:  # native FMUs: model: URDF -> link arrays, option codes
+            from .fmu_build import fmu_scenario_parameters
+
+            params = fmu_scenario_parameters(slave, params, f"slave {name!r}")
+        slave.set_parameters(params)
     except SlaveError as e:
         key = _first_key_in(str(e), spec.parameters)
         raise ScenarioError(

@@ -64,6 +64,10 @@ class ModelSpec:
     can_interpolate_inputs: bool = False  # FMI 2 only (FMI 3 CS has no input derivatives)
     stop_time: float = 1.0
     step_size: float = 0.01
+    # Models outside fmus/testfmus (the native FMUs, onorbit_cosim/fmu_build): the folder of
+    # their model.c, and further files copied into sources/ (included by model.c).
+    source_dir: Path | None = None
+    extra_sources: tuple[Path, ...] = ()
 
 
 MODELS: dict[str, ModelSpec] = {
@@ -162,14 +166,18 @@ def _units(spec: ModelSpec) -> str:
 
 def source_files(spec: ModelSpec) -> list[Path]:
     """Every file the FMU is compiled from (for the rebuild stamp)."""
+    model_dir = spec.source_dir or HERE / spec.name
     return [COMMON / "model.h", COMMON / "model_log.c", COMMON / "fmi2_cs.c",
-            COMMON / "fmi3_cs.c", HERE / spec.name / "model.c", Path(__file__).resolve()]
+            COMMON / "fmi3_cs.c", model_dir / "model.c", Path(__file__).resolve(),
+            *spec.extra_sources]
 
 
 def guid(spec: ModelSpec, fmi_version: str) -> str:
     h = hashlib.sha256(fmi_version.encode())
     for f in source_files(spec):
         h.update(f.read_bytes())
+    if spec.source_dir is not None:  # native FMUs: start values differ between builds
+        h.update(repr(spec.variables).encode())
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, h.hexdigest())) + "}"
 
 
@@ -355,17 +363,19 @@ def write_source_fmu(spec: ModelSpec, fmi_version: str, root: Path) -> None:
     (src / "vars.h").write_text(vars_h(spec, fmi_version))
     wrapper = "fmi3_cs.c" if fmi_version.startswith("3") else "fmi2_cs.c"
     for f in (COMMON / "model.h", COMMON / "model_log.c", COMMON / wrapper,
-              HERE / spec.name / "model.c"):
+              (spec.source_dir or HERE / spec.name) / "model.c", *spec.extra_sources):
         shutil.copy(f, src / f.name)
     if fmi_version.startswith("3"):
         (src / "buildDescription.xml").write_text(build_description(spec))
 
 
-def build_c_fmu(name: str, fmi_version: str, out_file: Path) -> Path:
-    """Generate the source FMU of ``name``, compile it with fmpy.build and zip it."""
+def build_c_fmu(name: str | ModelSpec, fmi_version: str, out_file: Path) -> Path:
+    """Generate the source FMU of ``name`` (or of a ModelSpec), compile it with fmpy.build
+    and zip it."""
     from fmpy.build import build_platform_binary
 
-    spec = MODELS[name]
+    spec = name if isinstance(name, ModelSpec) else MODELS[name]
+    name = spec.name
     out_file = Path(out_file)
     out_file.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu-{name}-") as tmp:

@@ -40,7 +40,7 @@ FMU_BUILD_PARAMS = {"max_links": MAX_LINKS}
 
 #: The entry for ``fmus/catalog.py`` (``PYTHON_FMUS``).
 CATALOG_ENTRY = dict(
-    name="Perturbation",
+    name="PerturbationPy",
     slave=SLAVE_CLASS,
     fmi_versions=("2.0", "3.0"),
     build_params=FMU_BUILD_PARAMS,
