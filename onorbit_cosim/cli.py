@@ -1,4 +1,4 @@
-"""`onorbit-cosim`: run, list, describe, plot, book, ssp.
+"""`onorbit-cosim`: run, list, describe, plot, book, ssp, fmu build.
 
 Exit codes: 0 ok, 2 bad input (scenario, parameters, files), 1 failure during a run.
 User errors print one message, no traceback (set ONORBIT_DEBUG=1 for tracebacks).
@@ -162,6 +162,49 @@ def cmd_ssp(args) -> int:
     return EXIT_OK
 
 
+def cmd_fmu(args) -> int:
+    """``fmu build perturbation|simple-orbit``: a native (self-contained C) FMU."""
+    out = Path(args.output)
+    if out.suffix != ".fmu":
+        _err(f"-o {args.output!r}: expected a file name ending in .fmu")
+        return EXIT_INPUT
+    name = args.name or out.stem
+    if not name.isidentifier():
+        _err(f"--name {name!r}: the model identifier must be a C identifier (letters, digits, "
+             "underscores); give --name")
+        return EXIT_INPUT
+    if args.model_kind == "perturbation":
+        from .fmu_build import perturbation
+
+        if args.model is not None and not Path(args.model).is_file():
+            _err(f"--model {args.model!r}: file not found (a URDF)")
+            return EXIT_INPUT
+        try:
+            masses, _ = (perturbation.urdf_link_data(args.model, True)
+                         if args.model else (None, None))
+        except (ValueError, OSError) as e:
+            _err(f"--model {args.model!r}: {e}")
+            return EXIT_INPUT
+        cap = args.max_links if args.max_links is not None else perturbation.MAX_LINKS
+        if masses is not None and len(masses) > cap:
+            _err(f"--model {args.model!r} has {len(masses)} links; --max-links is {cap}")
+            return EXIT_INPUT
+        if cap < 1:
+            _err(f"--max-links {cap}: expected >= 1")
+            return EXIT_INPUT
+        path = perturbation.build(out, args.fmi_version, model=args.model, max_links=cap,
+                                  model_name=name)
+    else:
+        if args.model is not None or args.max_links is not None:
+            _err("--model and --max-links apply to 'perturbation' only")
+            return EXIT_INPUT
+        from .fmu_build import simple_orbit
+
+        path = simple_orbit.build(out, args.fmi_version, model_name=name)
+    print(f"wrote {path} (FMI {args.fmi_version}, native C, model identifier {name!r})")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="onorbit-cosim",
@@ -203,6 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("output", help="export: .ssp file to write; import: folder for the scenario")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
     s.set_defaults(func=cmd_ssp)
+
+    f = sub.add_parser("fmu", help="build a native (self-contained C) FMU for another host")
+    f.add_argument("action", choices=["build"])
+    f.add_argument("model_kind", choices=["perturbation", "simple-orbit"],
+                   help="which FMU")
+    f.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    f.add_argument("--model", help="perturbation: URDF whose links become the start values "
+                   "of n_links, masses and inertias")
+    f.add_argument("--max-links", type=int, help="perturbation: link capacity (default 32)")
+    f.add_argument("--fmi-version", choices=["2.0", "3.0"], default="2.0")
+    f.add_argument("--name", help="model identifier (default: the output file's stem)")
+    f.set_defaults(func=cmd_fmu)
     return p
 
 

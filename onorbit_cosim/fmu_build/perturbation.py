@@ -175,7 +175,8 @@ def generated_c() -> str:
 # ------------------------------------------------------------------------- the spec
 def spec(max_links: int = MAX_LINKS, masses: Sequence[float] | None = None,
          inertias: Sequence[float] | None = None, description: str | None = None,
-         model_name: str = NAME, gen_file: Path | None = None):
+         model_name: str = NAME, gen_file: Path | None = None,
+         allow_triangle_violation: bool = False):
     """The variable list (fmus/testfmus/specs.py ``ModelSpec``) of the native FMU.
 
     ``masses`` (n numbers) and ``inertias`` (9 n, row-major per link) give the start values
@@ -207,8 +208,9 @@ def spec(max_links: int = MAX_LINKS, masses: Sequence[float] | None = None,
         Var("masses", "parameter", tuple(m0), "kg", "link masses (first n_links used)", size=L),
         Var("inertias", "parameter", tuple(i0), "kg m^2", "link inertia tensors about the CoM "
             "in link axes, 3x3 row-major, link k at [9k, 9k+9)", size=9 * L),
-        Var("allow_triangle_violation", "parameter", 0.0, "1", "accept inertias that break "
-            "the triangle inequality (a warning is logged)", type="boolean"),
+        Var("allow_triangle_violation", "parameter", float(allow_triangle_violation), "1",
+            "accept inertias that break the triangle inequality (a warning is logged)",
+            type="boolean"),
         Var("gravity_gradient", "parameter", 1.0, "1", "gravity-gradient torque on",
             type="boolean"),
         Var("differential_gravity", "parameter", 1.0, "1", "differential gravity force: "
@@ -289,15 +291,23 @@ def build(out_file: str | Path, fmi_version: str = "2.0", model: str | Path | No
     ``model``: a URDF whose links become the start values of ``n_links``, ``masses`` and
     ``inertias`` (checked as the Python slave checks them), for use in another host.
     """
+    import warnings
+
     masses = inertias = None
     description = None
+    violates = False
     if model is not None:
-        masses, inertias = urdf_link_data(model)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            masses, inertias = urdf_link_data(model)
+        # a published model that breaks the triangle inequality (ETS-VII): the FMU built
+        # for it accepts it by default, as the scenario does
+        violates = any("triangle inequality" in str(w.message) for w in caught)
         description = (f"per-link differential gravity and gravity-gradient torque, start "
                        f"values from {Path(model).name} ({len(masses)} links, capacity "
                        f"{max_links}); native C generated from CasADi")
     gen = write_generated()
-    s = spec(max_links, masses, inertias, description, model_name, gen)
+    s = spec(max_links, masses, inertias, description, model_name, gen, violates)
     return native.build(s, fmi_version, out_file, max_links=max_links)
 
 

@@ -1,0 +1,353 @@
+"""The native (C) Simple Orbit and Perturbation FMUs, FMI 2.0 and 3.0.
+
+Truth: the Python models, which stay the reference (:class:`SimpleOrbitSlave`,
+:class:`SimpleOrbit` with other constants, :class:`PerturbationSlave` and the functions
+of ``perturbations.gravity`` / ``environment``), at random inputs; fmpy's validator; the
+dynamic linker (``ldd``: no libpython); a Python without this project on its path
+(``-I -S``) running the FMU through fmpy's own ``simulate_fmu``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+from scipy.spatial.transform import Rotation
+
+from onorbit_cosim.cosim.fmu import FmuSlave
+from onorbit_cosim.cosim.slave import SlaveError
+from onorbit_cosim.fmu_build import perturbation as native_pert
+from onorbit_cosim.orbit.constants import MU_EARTH
+from onorbit_cosim.orbit.frames import lvlh_kinematics
+from onorbit_cosim.orbit.simple_orbit import SimpleOrbit
+from onorbit_cosim.orbit.slave import SimpleOrbitSlave
+from onorbit_cosim.perturbations.gravity import differential_gravity, gravity_gradient_torque
+from onorbit_cosim.perturbations.slave import PerturbationSlave
+from onorbit_cosim.rotations import quats_to_matrices
+
+ROOT = Path(__file__).resolve().parents[2]
+VERSIONS = ("2.0", "3.0")
+CAP = native_pert.MAX_LINKS
+RTOL = 1e-12  # the issue's bound; the C repeats the Python arithmetic up to operation order
+
+
+def _build_module():
+    name = "onorbit_fmus_build"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "fmus" / "build.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    build = _build_module()
+    out = ROOT / "build" / "fmus"
+    for name in ("SimpleOrbit", "Perturbation"):
+        build.build_all(out, only=name, verbose=False)  # stamped: no rebuild when current
+    return lambda name, v: build.fmu_path(name, v, out)
+
+
+def _start(slave, inputs=None):
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    if inputs:  # the Python slave has 'acceleration' only with reference_acceleration
+        names = {q.name for q in slave.port_list()}
+        slave.set_start_values({k: a for k, a in inputs.items() if k in names})
+    slave.exit_initialization_mode()
+    return slave
+
+
+# --------------------------------------------------------------------------- generic
+@pytest.mark.parametrize("v", VERSIONS)
+@pytest.mark.parametrize("name", ["SimpleOrbit", "Perturbation"])
+def test_validates_and_links_no_python(fmus, name, v, tmp_path):
+    path = fmus(name, v)
+    assert validate_fmu(str(path)) == []
+    with zipfile.ZipFile(path) as z:
+        so = [n for n in z.namelist() if n.endswith(".so")]
+        assert so == [f"binaries/{'x86_64-linux' if v == '3.0' else 'linux64'}/{name}.so"]
+        z.extract(so[0], tmp_path)
+    ldd = subprocess.run(["ldd", str(tmp_path / so[0])], capture_output=True, text=True,
+                         check=True).stdout
+    assert "python" not in ldd.lower(), ldd
+    libs = {ln.split()[0] for ln in ldd.splitlines() if ln.strip()}
+    assert all(lib.startswith(("linux-vdso", "libm.", "libc.", "/lib", "ld-linux"))
+               for lib in libs), ldd
+
+
+CLEAN_RUN = r"""
+import json, sys
+try:
+    import onorbit_cosim  # noqa: F401
+    sys.exit("onorbit_cosim is importable: the isolation failed")
+except ImportError:
+    pass
+from fmpy import simulate_fmu
+path, start, names = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3])
+res = simulate_fmu(path, start_time=0.0, stop_time=2.0, output_interval=1.0,
+                   start_values=start, output=names)
+print(json.dumps({n: res[n].tolist() for n in names}))
+"""
+
+
+def _clean_python(*args):
+    """Run CLEAN_RUN in ``python -I -S`` whose path holds only the standard library and
+    the folders of fmpy and its dependencies, not this project (no .pth, no cwd)."""
+    import fmpy
+
+    site = str(Path(fmpy.__file__).resolve().parents[1])
+    boot = f"import sys; sys.path.append({site!r}); exec(sys.stdin.read())"
+    proc = subprocess.run([sys.executable, "-I", "-S", "-c", boot, *args], input=CLEAN_RUN,
+                          capture_output=True, text=True, timeout=120, cwd="/")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_runs_in_a_python_without_this_project(fmus, v):
+    if shutil.which("ldd") is None:  # pragma: no cover
+        pytest.fail("ldd missing")
+    if v == "2.0":
+        names = [f"position[{k}]" for k in (1, 2, 3)]
+    else:
+        names = ["position"]
+    got = _clean_python(str(fmus("SimpleOrbit", v)), json.dumps({"a_km": 7000.0, "e": 0.01}),
+                        json.dumps(names))
+    want = SimpleOrbit(7000e3, 0.01, np.radians(51.64), 0.0, 0.0, 0.0).state(2.0).r
+    last = np.array([got[n][-1] for n in names]).ravel()
+    np.testing.assert_allclose(last, want, rtol=RTOL)
+
+
+# ------------------------------------------------------------------------ Simple Orbit
+ORBITS = [
+    dict(a_km=12000.0, e=0.3, i_deg=63.0, raan_deg=20.0, argp_deg=50.0, mean_anomaly_deg=30.0),
+    dict(a_km=6878.0, e=0.0, i_deg=51.6, j2_drift=False),
+    dict(a_km=9000.0, e=0.1, i_deg=98.0, j2_mean_motion=True, timing="perigee_passage",
+         t_p=100.0, t_0=20.0),
+    dict(a_km=40000.0, e=0.8, i_deg=5.0, raan_deg=300.0, argp_deg=10.0,
+         mean_anomaly_deg=359.0),
+]
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+@pytest.mark.parametrize("params", ORBITS, ids=range(len(ORBITS)))
+def test_simple_orbit_equals_python_slave(fmus, v, params):
+    from onorbit_cosim.fmu_build import simple_orbit
+
+    fmu = _start(FmuSlave("f", fmus("SimpleOrbit", v),
+                          **simple_orbit.scenario_parameters(params, "f")))
+    ref = _start(SimpleOrbitSlave("r", **params))
+    rng = np.random.default_rng(5)
+    t = 0.0
+    for h in rng.uniform(1.0, 900.0, size=30):
+        fmu.do_step(t, h)
+        ref.do_step(t, h)
+        t += h
+        for port, want in ref.y.items():
+            np.testing.assert_allclose(fmu.y[port], want, rtol=RTOL,
+                                       atol=RTOL * np.max(np.abs(want)), err_msg=port)
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_simple_orbit_constants_are_parameters(fmus, v):
+    """mu, J2, R_e of the FMU against the Python model built with the same constants."""
+    mu, j2, re = 3.986e14, 2.0e-3, 6.4e6
+    fmu = _start(FmuSlave("f", fmus("SimpleOrbit", v), a_km=7200.0, e=0.05, i_deg=40.0,
+                          mu=mu, J2=j2, R_e=re, j2_mean_motion=True))
+    orbit = SimpleOrbit(7200e3, 0.05, np.radians(40.0), 0.0, 0.0, 0.0, j2_mean_motion=True,
+                        mu=mu, j2=j2, r_e=re)
+    fmu.do_step(0.0, 5000.0)
+    s = orbit.state(5000.0)
+    np.testing.assert_allclose(fmu.y["position"], s.r, rtol=RTOL)
+    np.testing.assert_allclose(fmu.y["acceleration"], s.a, rtol=RTOL)
+    _, omega, _ = lvlh_kinematics(s.r, s.v, s.a, s.jerk)
+    np.testing.assert_allclose(fmu.y["omega_lvlh"], omega, rtol=RTOL)
+    # and it matters: the default mu puts the point elsewhere (mean motion differs)
+    default = SimpleOrbit(7200e3, 0.05, np.radians(40.0), 0.0, 0.0, 0.0, j2_mean_motion=True)
+    assert np.linalg.norm(default.state(5000.0).r - s.r) > 1e3
+
+
+@pytest.mark.parametrize(("params", "match"), [
+    ({"e": 1.5}, "'e'.*0 <= e < 1"),
+    ({"a_km": 6000.0}, "perigee radius.*inside the Earth"),
+    ({"timing": 1, "mean_anomaly_deg": 3.0}, "'mean_anomaly_deg'"),
+    ({"timing": 7}, "'timing' = 7"),
+])
+def test_simple_orbit_bad_parameters_fail_naming_them(fmus, params, match):
+    with pytest.raises(SlaveError, match=match):
+        _start(FmuSlave("f", fmus("SimpleOrbit", "2.0"), **params))
+
+
+# ------------------------------------------------------------------------ Perturbation
+L = 4
+MASSES = [100.0, 5.0, 20.0, 7.5]
+INERTIAS = np.concatenate([
+    np.diag([500.0, 800.0, 350.0]).ravel(), np.diag([2.0, 3.0, 4.0]).ravel(),
+    [10.0, 1.0, -0.5, 1.0, 12.0, 0.3, -0.5, 0.3, 8.0], np.diag([0.2, 0.3, 0.4]).ravel()])
+OFF = dict(differential_gravity="off", gravity_gradient=False)
+TERMS = {  # each term alone, then all together
+    "exact": dict(differential_gravity="exact", gravity_gradient=False),
+    "linear": dict(differential_gravity="linear", gravity_gradient=False),
+    "j2": dict(OFF, j2=True),
+    "drag": dict(OFF, drag=True, drag_area=[1.0, 2.0, 0.5, 0.1], drag_cd=2.1),
+    "drag_inertial_atmosphere": dict(OFF, drag=True, drag_area=[1.0, 2.0, 0.5, 0.1],
+                                     atmosphere_corotates=False),
+    "srp": dict(OFF, srp=True, srp_area=[1.0, 2.0, 3.0, 4.0], sun_direction=[0.3, -1.0, 0.2],
+                srp_cr=1.8),
+    "srp_shadow": dict(OFF, srp=True, srp_area=[1.0, 2.0, 3.0, 4.0], shadow=True,
+                       sun_direction=[-1.0, 0.01, 0.02]),
+    "gravity_gradient": dict(differential_gravity="off", gravity_gradient=True),
+    "reference_acceleration": dict(OFF, reference_acceleration=True, j2=True),
+    "all": dict(j2=True, drag=True, drag_area=[1.0, 2.0, 0.5, 0.1], srp=True,
+                srp_area=[1.0, 2.0, 3.0, 4.0]),
+}
+
+
+def _inputs(seed, altitude=None):
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(size=3)
+    pos *= (6378e3 + (altitude or rng.uniform(200e3, 900e3))) / np.linalg.norm(pos)
+    return {"position": pos, "velocity": rng.normal(size=3) * 4e3,
+            "acceleration": -MU_EARTH * pos / np.linalg.norm(pos) ** 3 * 1.01,
+            "link_com_position": rng.normal(size=3 * L) * 3.0,
+            # not normalised on purpose: both sides normalise
+            "link_quaternion": Rotation.random(L, random_state=seed).as_quat().ravel() * 1.3,
+            "link_com_velocity": rng.normal(size=3 * L)}
+
+
+def _padded(u):
+    out = {}
+    for k, a in u.items():
+        per = {"link_com_position": 3, "link_quaternion": 4, "link_com_velocity": 3}.get(k)
+        if per is None:
+            out[k] = a
+            continue
+        full = np.zeros(per * CAP)
+        if k == "link_quaternion":
+            full[3::4] = 1.0
+        full[: a.size] = a
+        out[k] = full
+    return out
+
+
+def _pert_fmu(path, **params):
+    fp = native_pert.scenario_parameters({"n_links": L, "masses": MASSES,
+                                          "inertias": INERTIAS, **params}, CAP, "f")
+    return FmuSlave("f", path, **fp)
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+@pytest.mark.parametrize("term", list(TERMS))
+def test_perturbation_equals_python_slave_per_term(fmus, v, term):
+    params = TERMS[term]
+    for seed in range(3):
+        u = _inputs(seed)
+        if term == "srp_shadow":  # behind the Earth: the links are in the shadow
+            u["position"] = np.array([6.9e6, 1e3, -2e3])
+        ref = PerturbationSlave("r", n_links=L, masses=MASSES, inertias=INERTIAS, **params)
+        _start(ref, u)
+        ref.do_step(0.0, 0.001)
+        fmu = _start(_pert_fmu(fmus("Perturbation", v), **params), _padded(u))
+        fmu.do_step(0.0, 0.001)
+        for port in ("link_force", "link_torque"):
+            got = fmu.y[port]
+            want = ref.y[port].reshape(L, 3)
+            assert not np.any(got[3 * L:]), "inactive links must be zero"
+            scale = np.linalg.norm(want, axis=1, keepdims=True)
+            if term == "j2":
+                # a_J2(t + rho) - a_J2(t) is formed by subtraction in both (gravity.py):
+                # the bound is relative to the terms subtracted, m |a_J2(t)| ~ 1e-2 m
+                scale = np.array(MASSES)[:, None] * 2e-2
+            err = np.abs(got[: 3 * L].reshape(L, 3) - want)
+            assert np.all(err <= RTOL * scale + 1e-300), (term, port, err / scale)
+        if term == "srp_shadow":
+            assert not np.any(fmu.y["link_force"])
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_perturbation_constants_are_parameters(fmus, v):
+    """mu of the FMU against the gravity functions called with that mu (independent of
+    the slave, which uses the constants module)."""
+    mu = 3.5e14
+    u = _inputs(7)
+    fmu = _start(_pert_fmu(fmus("Perturbation", v), mu=mu), _padded(u))
+    fmu.do_step(0.0, 0.001)
+    rho = u["link_com_position"].reshape(L, 3)
+    force = np.array(MASSES)[:, None] * differential_gravity(u["position"], rho, mu)
+    rot = quats_to_matrices(u["link_quaternion"].reshape(L, 4))
+    torque = gravity_gradient_torque(u["position"], rho, rot, INERTIAS.reshape(L, 3, 3), mu)
+    np.testing.assert_allclose(fmu.y["link_force"][: 3 * L].reshape(L, 3), force, rtol=RTOL)
+    np.testing.assert_allclose(fmu.y["link_torque"][: 3 * L].reshape(L, 3), torque,
+                               rtol=1e-11, atol=RTOL * np.max(np.abs(torque)))
+
+
+def test_perturbation_model_parameter_is_filled_from_the_urdf(fmus):
+    from onorbit_cosim.multibody.urdf import load_urdf
+
+    model = ROOT / "models" / "humanoid" / "humanoid.urdf"
+    tree = load_urdf(model)
+    params = native_pert.scenario_parameters({"model": str(model)}, CAP, "pert")
+    assert params["n_links"] == tree.n_links == 15
+    np.testing.assert_array_equal(params["masses"][:15], [lk.inertial.mass for lk in tree.links])
+    assert not np.any(params["masses"][15:])
+    u = _inputs(3)
+    u["link_com_position"] = np.random.default_rng(1).normal(size=45)
+    u["link_quaternion"] = Rotation.random(15, random_state=1).as_quat().ravel()
+    u["link_com_velocity"] = np.zeros(45)
+    fmu = _start(FmuSlave("f", fmus("Perturbation", "2.0"), **params), _padded(u))
+    ref = _start(PerturbationSlave("r", model=str(model)), u)
+    fmu.do_step(0.0, 0.001)
+    ref.do_step(0.0, 0.001)
+    np.testing.assert_allclose(fmu.y["link_torque"][:45], ref.y["link_torque"], rtol=1e-11,
+                               atol=RTOL * np.max(np.abs(ref.y["link_torque"])))
+
+
+@pytest.mark.parametrize(("params", "match"), [
+    (dict(masses=[100.0, -5.0, 20.0, 7.5]), r"masses\[2\] \(link 1\)"),
+    (dict(n_links=40), "n_links = 40: expected 1 ... 32"),
+    (dict(inertias=np.concatenate([np.diag([1.0, 1.0, 5.0]).ravel(), INERTIAS[9:]])),
+     "link 0.*triangle inequality"),
+    (dict(inertias=np.concatenate([np.diag([1.0, -1.0, 1.0]).ravel(), INERTIAS[9:]])),
+     "link 0.*not positive definite"),
+    (dict(differential_gravity=5), "differential_gravity = 5"),
+])
+def test_perturbation_bad_parameters_fail_naming_them(fmus, params, match):
+    with pytest.raises(SlaveError, match=match):
+        _start(_pert_fmu(fmus("Perturbation", "2.0"), **params), _padded(_inputs(0)))
+
+
+def test_perturbation_for_a_urdf_carries_its_links(tmp_path):
+    """`onorbit-cosim fmu build perturbation --model X.urdf` writes the URDF's links as the
+    start values: the FMU runs in another host with no parameter set."""
+    from onorbit_cosim.cli import main
+
+    out = tmp_path / "Ets7Pert.fmu"
+    model = ROOT / "models" / "ets7" / "ets7.urdf"
+    assert main(["fmu", "build", "perturbation", "--model", str(model), "-o", str(out),
+                 "--max-links", "7"]) == 0
+    assert validate_fmu(str(out)) == []
+    from onorbit_cosim.multibody.urdf import load_urdf
+
+    tree = load_urdf(model)
+    u = _inputs(2)
+    rho = np.random.default_rng(2).normal(size=21)
+    quat = Rotation.random(7, random_state=2).as_quat().ravel()
+    fmu = _start(FmuSlave("f", out), {"position": u["position"], "link_com_position": rho,
+                                      "link_quaternion": quat})
+    fmu.do_step(0.0, 0.05)
+    masses = np.array([lk.inertial.mass for lk in tree.links])
+    want = masses[:, None] * differential_gravity(u["position"], rho.reshape(7, 3))
+    np.testing.assert_allclose(fmu.y["link_force"].reshape(7, 3), want, rtol=RTOL)
+    assert main(["fmu", "build", "perturbation", "--model", str(tmp_path / "no.urdf"),
+                 "-o", str(out)]) == 2
