@@ -9,8 +9,9 @@
 
 A scenario written for the Python slaves keeps working with the native FMUs:
 :func:`fmu_scenario_parameters` turns ``model: X.urdf`` into the FMU's ``n_links``,
-``masses`` and ``inertias``, and the option names of ``differential_gravity`` and
-``timing`` into their Integer codes.
+``masses`` and ``inertias`` (per-link arrays shorter than the FMU's capacity are
+zero-padded), and the option names of ``differential_gravity`` and ``timing`` into their
+Integer codes.
 """
 
 from __future__ import annotations
@@ -33,16 +34,11 @@ def fmu_scenario_parameters(slave, params: Mapping[str, Any], where: str) -> dic
     def integer(name: str) -> bool:
         return name in decl and decl[name].resolved_kind == "integer"
 
-    if "model" in out and "model" not in decl and {"masses", "inertias", "n_links"} <= set(decl):
+    if "model" not in decl and {"masses", "inertias", "n_links"} <= set(decl):
+        # the native Perturbation FMU: URDF -> link arrays, short arrays zero-padded
         from .perturbation import scenario_parameters
 
-        cap = int(decl["masses"].size or 0)
-        return scenario_parameters(out, cap, where)
-    if isinstance(out.get("differential_gravity"), str) and integer("differential_gravity"):
-        from .perturbation import scenario_parameters
-
-        cap = int(decl["masses"].size or 0) if "masses" in decl else 0
-        return scenario_parameters(out, cap, where)
+        return scenario_parameters(out, int(decl["masses"].size or 0), where)
     if isinstance(out.get("timing"), str) and integer("timing"):
         from .simple_orbit import scenario_parameters
 

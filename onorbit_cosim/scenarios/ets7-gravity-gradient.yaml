@@ -70,11 +70,11 @@ slaves:
     fmu: fmi2/Perturbation
     parameters: {model: models/ets7/ets7.urdf, gravity_gradient: true,
                  differential_gravity: exact}
-    step: 0.1
+    step: 0.05
   gg:
     type: onorbit_cosim.multibody.attitude:WrenchSwitch
     parameters: {n_links: 7, enabled: true}
-    step: 0.1
+    step: 0.05
   att:
     type: onorbit_cosim.multibody.attitude:BaseAttitudeLVLH
     parameters:

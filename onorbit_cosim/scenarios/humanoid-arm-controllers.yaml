@@ -25,16 +25,15 @@ description: >-
 # The torso recoils while the arm moves, so the joint angles that realise the intermediate
 # and final poses in F_g differ from the ones above: the controller finds them.
 # Frames: orbit outputs in F_i (ECI); robot, controller, trajectory ports in F_g (origin on
-# the reference point, ECI axes). Rates: robot, controller, trajectory 1 ms (physics and
-# control); orbit and perturbation 10 ms (the environment wrench is ~1e-4 N m and changes
-# on the orbit time scale; the FMUs cost 0.1-0.4 ms per call); tracking error 10 ms (it is
-# only recorded).
+# the reference point, ECI axes). Rates: robot, controller, trajectory, and the native
+# (C) orbit and perturbation FMUs with the compensation switch, 1 ms (the physics step;
+# an FMU call costs a few microseconds); tracking error 10 ms (it is only recorded).
 slaves:
   orbit:
     fmu: fmi2/SimpleOrbit
     parameters: {a_km: 6878.0, e: 0.0, i_deg: 51.6, raan_deg: 0.0, argp_deg: 0.0,
                  mean_anomaly_deg: 0.0, j2_drift: false}
-    step: 0.01
+    step: 0.001
   traj:
     type: onorbit_cosim.control.reference:WaypointTrajectorySlave
     parameters:
@@ -64,11 +63,11 @@ slaves:
     fmu: fmi2/Perturbation
     parameters: {model: models/humanoid/humanoid.urdf, gravity_gradient: true,
                  differential_gravity: exact}
-    step: 0.01
+    step: 0.001
   comp:
     type: onorbit_cosim.multibody.attitude:WrenchSwitch
     parameters: {n_links: 15, enabled: true}
-    step: 0.01
+    step: 0.001
   ctrl:
     type: task_space_controller
     parameters:

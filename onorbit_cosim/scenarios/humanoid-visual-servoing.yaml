@@ -22,7 +22,7 @@ slaves:
     fmu: fmi2/SimpleOrbit
     parameters: {a_km: 6878.0, e: 0.0, i_deg: 51.6, raan_deg: 0.0, argp_deg: 0.0,
                  mean_anomaly_deg: 0.0, j2_drift: false}
-    step: 0.1
+    step: 0.001
   robot:
     type: dart_multibody
     parameters:
@@ -45,12 +45,12 @@ slaves:
     fmu: fmi2/Perturbation
     parameters: {model: models/humanoid/humanoid.urdf, gravity_gradient: true,
                  differential_gravity: exact}
-    step: 0.01
+    step: 0.001
   pert_iss:
     fmu: fmi2/Perturbation
     parameters: {model: models/iss_handrail/iss_handrail.urdf, gravity_gradient: true,
                  differential_gravity: exact}
-    step: 0.1
+    step: 0.001
   cam:
     type: camera
     parameters: {frame_rate: 30.0, dictionary: DICT_5X5_250, marker_id: 238,
