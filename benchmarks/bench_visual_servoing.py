@@ -2,7 +2,7 @@
 
 Scenario ``humanoid-visual-servoing`` as bundled: DART humanoid + ISS at 1 kHz (RK4), the
 law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 kHz),
-Perturbation FMUs at 100 Hz (humanoid) and 10 Hz (ISS), Simple Orbit FMU at 10 Hz.
+native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
 Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_visual_servoing.py
 [stop_time]``. Prints the real-time factor and where the wall time goes: every slave's
 ``do_step`` and feedthrough ``update_outputs`` are timed, the rest is the master (gather,

@@ -5,5 +5,6 @@
 - :mod:`.environment`: atmospheric drag (Vallado's exponential atmosphere) and solar
   radiation pressure per link.
 - :mod:`.slave`: :class:`~.slave.PerturbationSlave` (scenario type ``perturbation``).
-- :mod:`.fmu`: the Perturbation FMU (32-link ports) and its catalog entry.
+- :mod:`.fmu`: the pythonfmu export of the slave (``PerturbationPy``, 32-link ports); the
+  native (C) Perturbation FMU of the scenarios is :mod:`onorbit_cosim.fmu_build.perturbation`.
 """

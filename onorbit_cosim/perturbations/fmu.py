@@ -1,5 +1,9 @@
-"""The Perturbation FMU: :class:`~onorbit_cosim.perturbations.slave.PerturbationSlave`
-exported with :func:`onorbit_cosim.cosim.fmu_export.build_fmu`.
+"""The pythonfmu Perturbation FMU (``PerturbationPy``):
+:class:`~onorbit_cosim.perturbations.slave.PerturbationSlave` exported with
+:func:`onorbit_cosim.cosim.fmu_export.build_fmu`. It runs only in a Python that has this
+package; the bundled scenarios use the native (C) ``Perturbation`` FMU of
+:mod:`onorbit_cosim.fmu_build.perturbation`, which has the same ports and per-link arrays
+(plus ``mu``, ``J2``, ``R_e``; no String ``model``: the scenario layer fills the arrays).
 
 Fixed port size
 ---------------
