@@ -60,10 +60,10 @@ def _time_step(kind: str, path: str, n: int) -> float:
         step(i * 1e-3)
     best = float("inf")
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: waiting for a busy machine's cores not counted
         for i in range(n):
             step(0.05 + i * 1e-3)
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (time.process_time() - t0) / n)
     s.terminate()
     return best * 1e6
 
@@ -75,10 +75,10 @@ def _ctypes_call_us(n: int = 200_000) -> float:
     f.argtypes = [ctypes.c_long]
     best = float("inf")
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for i in range(n):
             f(i)
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (time.process_time() - t0) / n)
     return best * 1e6
 
 
@@ -94,7 +94,8 @@ def main(argv=None) -> int:
     d = Path(args.fmu_dir)
     print(f"a bare ctypes call (libc labs), the floor of any FMI call from Python: "
           f"{_ctypes_call_us():.2f} us (0.1-0.2 us on an idle machine; scale the rest by it)")
-    print("set + doStep + get through FmuSlave, one communication step (us, best of 5)")
+    print("set + doStep + get through FmuSlave, one communication step (us of process CPU "
+          "time, best of 5)")
     print(f"  {'FMU':34s} {'native C':>10s} {'pythonfmu':>10s} {'target':>8s}")
     for kind, native, py, target in (("pert", "Perturbation", "PerturbationPy", 10.0),
                                      ("orbit", "SimpleOrbit", "SimpleOrbitPy", 5.0)):
