@@ -74,6 +74,10 @@ def _python_sources(entry: dict) -> list[Path]:
         del sys.path[:len(extra)]
     if spec is not None and spec.origin and spec.origin.endswith(".py"):
         files.append(Path(spec.origin))
+    if entry.get("bundle"):
+        from onorbit_cosim.fmu_build import bundle
+
+        files += bundle.sources()
     return files
 
 
@@ -129,13 +133,19 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
             elif kind == "native":
                 _native_module(entry).build(target, v)
             else:
-                from onorbit_cosim.cosim.fmu_export import build_fmu
+                import tempfile
 
-                built = build_fmu(entry["slave"], target.parent, name, fmi_version=v,
-                                  build_params=entry.get("build_params", {}),
-                                  description=entry.get("description", ""),
-                                  project_files=[ROOT / p for p in
-                                                 entry.get("project_files", ())])
+                from onorbit_cosim.cosim.fmu_export import build_fmu
+                from onorbit_cosim.fmu_build import bundle
+
+                project = [ROOT / p for p in entry.get("project_files", ())]
+                with tempfile.TemporaryDirectory(prefix=f"bundle-{name}-") as tmp:
+                    if entry.get("bundle"):  # the FMU carries our modules it imports
+                        project.append(bundle.stage(tmp))
+                    built = build_fmu(entry["slave"], target.parent, name, fmi_version=v,
+                                      build_params=entry.get("build_params", {}),
+                                      description=entry.get("description", ""),
+                                      project_files=project)
                 assert built == target, (built, target)
         except Exception as e:
             stamp.unlink(missing_ok=True)

@@ -5,7 +5,9 @@
 name), ``slave`` ("module:Class"), ``fmi_versions``, ``build_params`` (parameters fixed at
 build time, e.g. anything that sizes a port), optional ``description`` and
 ``project_files`` (paths relative to the repository root, bundled into the FMU for slave
-modules outside the installed package).
+modules outside the installed package), ``bundle`` (True: the FMU carries the modules of
+``onorbit_cosim`` it imports, :mod:`onorbit_cosim.fmu_build.bundle`, so that a host needs
+only the third-party packages).
 
 ``C_FMUS``: C source FMUs under ``fmus/testfmus/`` (see ``fmus/testfmus/specs.py``), compiled
 with fmpy's CMake build helper. Keys: ``name``, ``fmi_versions``.
@@ -28,13 +30,13 @@ PYTHON_FMUS = [
     dict(
         name="Sgp4Orbit", slave="onorbit_cosim.orbit.slave:Sgp4OrbitSlave",
         fmi_versions=("2.0", "3.0"),
-        description="SGP4 adaptor (sgp4 package, WGS-72, opsmode i), TEME",
+        description="SGP4 adaptor (sgp4 package, WGS-72, opsmode i), TEME", bundle=True,
     ),
     dict(
         name="CustomPath", slave="onorbit_cosim.orbit.slave:CustomPathSlave",
         fmi_versions=("2.0", "3.0"),
         description="Custom Path: C2 quintic Hermite splines through waypoints (inline JSON "
-        "or file)",
+        "or file)", bundle=True,
     ),
     dict(
         name="PerturbationPy", slave="onorbit_cosim.perturbations.slave:PerturbationSlave",

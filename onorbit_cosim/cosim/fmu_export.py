@@ -7,7 +7,8 @@ script that subclasses pythonfmu's ``Fmi2Slave`` (or pythonfmu3's ``Fmi3Slave``)
 and post-processes the ``modelDescription.xml`` in the zip (units, descriptions,
 ``ModelStructure`` with output dependencies and initial unknowns) so that
 ``fmpy.validation.validate_fmu`` reports no problem. The FMU imports ``onorbit_cosim`` at
-run time (it must be installed in the Python that loads the FMU).
+run time: installed in the Python that loads the FMU, or carried in its ``resources/``
+(``project_files``; ``fmus/build.py`` does so for the catalog entries with ``bundle``).
 
 Variable mapping (FMI structured naming, the convention of :mod:`onorbit_cosim.cosim.fmu`):
 
@@ -49,10 +50,19 @@ from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
 import numpy as np
-from pythonfmu import Fmi2Slave as _Fmi2Slave
-from pythonfmu.enums import Fmi2Status as _Fmi2Status
-from pythonfmu3 import Fmi3Slave as _Fmi3Slave
-from pythonfmu3.enums import Fmi3Status as _Fmi3Status
+
+# Inside an FMU only one of the two is at hand (the builder copies pythonfmu into an FMI 2.0
+# FMU's resources, pythonfmu3 into an FMI 3.0 one): the other adapter is then unusable.
+try:
+    from pythonfmu import Fmi2Slave as _Fmi2Slave
+    from pythonfmu.enums import Fmi2Status as _Fmi2Status
+except ImportError:  # pragma: no cover (inside an FMI 3.0 FMU)
+    _Fmi2Slave, _Fmi2Status = object, None
+try:
+    from pythonfmu3 import Fmi3Slave as _Fmi3Slave
+    from pythonfmu3.enums import Fmi3Status as _Fmi3Status
+except ImportError:  # pragma: no cover (inside an FMI 2.0 FMU)
+    _Fmi3Slave, _Fmi3Status = object, None
 
 from .slave import Port, Slave, SlaveError
 

@@ -1,0 +1,84 @@
+"""The SGP4 and Custom Path pythonfmu FMUs carry the modules of ours they import
+(onorbit_cosim.fmu_build.bundle): they run, through fmpy's own simulate_fmu, in a Python
+that cannot import this project (``-I -S``, only the folder of the third-party packages on
+the path), and give the Python slaves' numbers."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from onorbit_cosim.orbit.slave import CustomPathSlave, Sgp4OrbitSlave
+
+ROOT = Path(__file__).resolve().parents[2]
+WAYPOINTS = json.dumps([
+    {"t": 0.0, "position": [7.0e6, 0.0, 0.0], "velocity": [0.0, 7.5e3, 0.0]},
+    {"t": 60.0, "position": [6.98e6, 4.5e5, 1.0e3], "velocity": [-600.0, 7.45e3, 16.0]},
+    {"t": 120.0, "position": [6.93e6, 9.0e5, 2.0e3], "velocity": [-1200.0, 7.4e3, 16.0]},
+])
+SCRIPT = r"""
+import json, os, sys
+try:
+    import onorbit_cosim  # noqa: F401
+    sys.exit("onorbit_cosim is importable: the isolation failed")
+except ImportError:
+    pass
+from fmpy import simulate_fmu
+path, start, names = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3])
+res = simulate_fmu(path, start_time=0.0, stop_time=60.0, output_interval=30.0,
+                   start_values=start, output=names)
+print(json.dumps({n: res[n].tolist() for n in names}), flush=True)
+os._exit(0)  # pythonfmu's library frees an object twice at interpreter exit (README)
+"""
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    name = "onorbit_fmus_build"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "fmus" / "build.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    build = sys.modules[name]
+    out = ROOT / "build" / "fmus"
+    for n in ("Sgp4Orbit", "CustomPath"):
+        build.build_all(out, only=n, verbose=False)
+    return lambda n, v: build.fmu_path(n, v, out)
+
+
+def _clean_run(path, start, names):
+    import fmpy
+
+    site = str(Path(fmpy.__file__).resolve().parents[1])
+    boot = f"import sys; sys.path.append({site!r}); exec(sys.stdin.read())"
+    proc = subprocess.run([sys.executable, "-I", "-S", "-c", boot, str(path),
+                           json.dumps(start), json.dumps(names)], input=SCRIPT,
+                          capture_output=True, text=True, timeout=300, cwd="/")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _python(slave, t):
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    slave.do_step(0.0, t)
+    return slave.y["position"].copy()
+
+
+@pytest.mark.parametrize(("name", "v", "cls", "start"), [
+    ("Sgp4Orbit", "2.0", Sgp4OrbitSlave, {}),
+    ("CustomPath", "3.0", CustomPathSlave, {"waypoints": WAYPOINTS}),
+])
+def test_bundled_fmu_runs_without_this_project(fmus, name, v, cls, start):
+    names = [f"position[{k}]" for k in (1, 2, 3)]  # fmu_export: scalars in both versions
+    got = _clean_run(fmus(name, v), start, names)
+    last = np.array([got[n][-1] for n in names]).ravel()
+    np.testing.assert_allclose(last, _python(cls("ref", **start), 60.0), rtol=1e-12)
