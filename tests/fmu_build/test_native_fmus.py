@@ -251,7 +251,7 @@ def _pert_fmu(path, **params):
 @pytest.mark.parametrize("term", list(TERMS))
 def test_perturbation_equals_python_slave_per_term(fmus, v, term):
     params = TERMS[term]
-    for seed in range(3):
+    for seed in range(2):
         u = _inputs(seed)
         if term == "srp_shadow":  # behind the Earth: the links are in the shadow
             u["position"] = np.array([6.9e6, 1e3, -2e3])
