@@ -22,3 +22,12 @@ def open_result(path):
     from .cosim.results import Result
 
     return Result.open(path)
+
+
+def __getattr__(name):
+    # ``onorbit_cosim.campaign(...)``: the campaign package is callable (runs a campaign)
+    if name == "campaign":
+        import importlib
+
+        return importlib.import_module(".campaign", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

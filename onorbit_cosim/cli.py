@@ -1,4 +1,4 @@
-"""`onorbit-cosim`: run, list, describe, plot, book, ssp.
+"""`onorbit-cosim`: run, list, describe, plot, book, ssp, campaign.
 
 Exit codes: 0 ok, 2 bad input (scenario, parameters, files), 1 failure during a run.
 User errors print one message, no traceback (set ONORBIT_DEBUG=1 for tracebacks).
@@ -162,6 +162,52 @@ def cmd_ssp(args) -> int:
     return EXIT_OK
 
 
+def cmd_campaign(args) -> int:
+    from .campaign import CampaignError, campaign, load_campaign, read_table
+    from .campaign.report import format_stats, metric_columns, plot_metrics, summarize
+
+    try:
+        if args.action == "run":
+            res = campaign(args.file, out=args.out, scheduler=args.scheduler,
+                           workers=args.workers,
+                           progress=not args.quiet and (sys.stderr.isatty() or args.progress))
+            t = res.table
+            n_ok = int((t["status"] == "ok").sum()) if len(t) else 0
+            print(f"{res.folder}: {len(t)} runs ({n_ok} ok, {len(t) - n_ok} failed); ran "
+                  f"{res.ran} now in {res.wall_time_s:.3g} s, {res.skipped} finished before; "
+                  f"table in {res.folder / 'metrics.parquet'}")
+            if res.status == "interrupted":
+                _err("interrupted: the finished runs are kept; run again to resume")
+                return EXIT_FAIL
+            return EXIT_OK
+        folder = Path(args.file)
+        if folder.is_file():  # the campaign file: its default folder
+            from .campaign.run import safe_folder_name
+
+            camp = load_campaign(folder)
+            folder = Path(args.out) if args.out else (
+                Path("results") / "campaigns" / safe_folder_name(camp.name))
+        table = read_table(folder)
+        camp = load_campaign(folder / "campaign.yaml")
+        keys = list(camp.spec.grid) + list(camp.spec.dispersions) + list(camp.spec.seeds)
+        by = args.by if args.by is not None else list(camp.spec.grid)
+        for b in by:
+            if b not in table.columns:
+                raise CampaignError(f"--by {b}: not a column of {folder / 'metrics.parquet'}; "
+                                    f"the grid keys are {list(camp.spec.grid)}")
+        metrics = metric_columns(table, keys)
+        stats = summarize(table, by, metrics)
+        print(format_stats(stats, by))
+        files = plot_metrics(table, stats, by, metrics, folder / "figures")
+        stats.to_csv(folder / "report.csv", index=False)
+        print(f"{len(files)} figure(s) in {folder / 'figures'}; statistics in "
+              f"{folder / 'report.csv'}")
+        return EXIT_OK
+    except CampaignError as e:
+        _err(str(e))
+        return EXIT_INPUT
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="onorbit-cosim",
@@ -203,6 +249,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("output", help="export: .ssp file to write; import: folder for the scenario")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
     s.set_defaults(func=cmd_ssp)
+
+    c = sub.add_parser(
+        "campaign", help="dispersed runs and sweeps of a scenario on Dask; their statistics",
+        description="campaign run FILE: run (or resume) every member of a campaign; campaign "
+        "report FILE|FOLDER: per-group statistics (mean, 95%% interval) and figures.",
+        epilog="example: onorbit-cosim campaign run my-campaign.yaml --workers 2 && "
+        "onorbit-cosim campaign report my-campaign.yaml")
+    c.add_argument("action", choices=["run", "report"])
+    c.add_argument("file", help="campaign file (YAML); report: also a campaign folder")
+    c.add_argument("--out", help="campaign folder (default results/campaigns/<name>)")
+    c.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster (e.g. tcp://host:8786)")
+    c.add_argument("--workers", type=int,
+                   help="local cluster size (default: the cores; 0 = in this process)")
+    c.add_argument("--by", action="append", metavar="KEY",
+                   help="report: group by this column (default: the grid keys)")
+    c.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_campaign)
     return p
 
 

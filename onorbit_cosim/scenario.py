@@ -340,29 +340,35 @@ def _allowed_keys(model: type[BaseModel]) -> list[str]:
 
 
 def _format_validation(scen: Scenario, err: ValidationError, data: dict) -> str:
+    return format_validation(scen.where, err, ScenarioSpec)
+
+
+def format_validation(where, err: ValidationError, root: type[BaseModel]) -> str:
+    """pydantic's errors as 'file:line: key: problem' lines; ``where(*keypath)`` places a key,
+    ``root`` is the schema the data was validated against (to list the allowed keys)."""
     msgs = []
     for item in err.errors()[:5]:
         loc = tuple(item["loc"])
         kind = item["type"]
         if kind == "extra_forbidden":
             key = loc[-1]
-            model = _model_at(loc[:-1])
+            model = _model_at(loc[:-1], root)
             allowed = _allowed_keys(model) if model else []
             msgs.append(
-                f"{scen.where(*loc)}: unknown key {key!r}" + suggest(str(key), allowed)
+                f"{where(*loc)}: unknown key {key!r}" + suggest(str(key), allowed)
                 + (f"; allowed keys are {allowed}" if allowed else "")
             )
         elif kind == "missing":
-            msgs.append(f"{scen.where(*loc)}: required key is missing")
+            msgs.append(f"{where(*loc)}: required key is missing")
         else:
             val = item.get("input")
-            msgs.append(f"{scen.where(*loc)}: {item['msg']} (got {val!r})")
+            msgs.append(f"{where(*loc)}: {item['msg']} (got {val!r})")
     more = len(err.errors()) - 5
     return "\n".join(msgs) + (f"\n... and {more} more" if more > 0 else "")
 
 
-def _model_at(loc: tuple) -> type[BaseModel] | None:
-    model: type[BaseModel] = ScenarioSpec
+def _model_at(loc: tuple, root: type[BaseModel] = None) -> type[BaseModel] | None:
+    model: type[BaseModel] = root or ScenarioSpec
     i = 0
     while i < len(loc):
         key = loc[i]

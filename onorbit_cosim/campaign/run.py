@@ -1,0 +1,276 @@
+"""Running a campaign: one Dask task per run, one results folder per run, one metrics table.
+
+A campaign folder holds::
+
+    campaign.yaml        the campaign file as run
+    plan.json            every run: ID, grid index, sample, sampled values, overrides
+    runs/<id>/           each run's results folder (signals, summary.json, ...) and
+      run.json           its row of the metrics table (written last, atomically)
+    metrics.parquet      one row per run: run_id, grid_index, sample, the sampled values,
+                         the metrics, status, error, wall_time_s, folder
+
+Execution: ``client=`` (a ``dask.distributed.Client``) or ``scheduler=`` (an address such as
+``tcp://10.0.0.5:8786``) runs the tasks on that cluster; by default a ``LocalCluster`` with
+one single-threaded worker process per core of this machine; ``workers=0`` runs them one
+after another in this process (no Dask). On a remote cluster the workers need this package
+installed and the campaign folder on a file system they share with the client (each run
+writes its own folder there); the metrics table is always written by the client.
+
+A run whose ``run.json`` exists, says ``ok`` or ``failed`` and has the same overrides
+(digest) is finished: running the campaign again runs only the others (resume). A failing
+run is a row with its error; the others go on. Ctrl-C cancels what is running, keeps every
+finished run and writes the table of those.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .plan import RunPlan, plan
+from .spec import Campaign, CampaignError, check_against_scenario, load_campaign
+
+FINISHED = ("ok", "failed")
+
+
+def safe_folder_name(name: str) -> str:
+    """A campaign name as one folder name: no separators, no '..', nothing hidden."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "campaign"
+    return s[:100]
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=str, allow_nan=False))
+    os.replace(tmp, path)
+
+
+def _finite_or_none(x):
+    if isinstance(x, float) and x != x or x in (float("inf"), float("-inf")):
+        return None
+    return x
+
+
+def run_one(scenario_ref: str, run_dir: str, run: RunPlan, metrics: list[str] | None) -> dict:
+    """Run one member of a campaign (a Dask task: module level, picklable arguments).
+
+    Never raises for a failing run: the row says ``failed`` and holds the error."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    from ..api import run as run_scenario
+    from ..cosim.master import RunError
+    from ..scenario import ScenarioError
+
+    folder = Path(run_dir)
+    if folder.exists():  # an unfinished earlier attempt: start clean
+        shutil.rmtree(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    row: dict[str, Any] = {"run_id": run.run_id, "grid_index": run.grid_index,
+                           "sample": run.sample, **run.values}
+    t0 = time.perf_counter()
+    status, error, found = "ok", None, {}
+    try:
+        result = run_scenario(scenario_ref, out=folder, set=list(run.overrides))
+        found = (result.summary or {}).get("metrics") or {}
+        if (result.summary or {}).get("metrics_error"):
+            status, error = "failed", result.summary["metrics_error"]
+    except (ScenarioError, RunError) as e:
+        status, error = "failed", f"{type(e).__name__}: {e}"
+    except Exception as e:  # a slave's own bug: recorded, the campaign goes on
+        status, error = "failed", f"{type(e).__name__}: {e}"
+    names = metrics if metrics is not None else sorted(found)
+    for m in names:
+        row[m] = _finite_or_none(found.get(m))
+    row.update(status=status, error=error, wall_time_s=time.perf_counter() - t0,
+               folder=str(folder), digest=run.digest())
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_json_atomic(folder / "run.json", row)
+    return row
+
+
+@dataclass
+class CampaignResult:
+    """What a campaign run returns: the table and where it lives."""
+
+    folder: Path
+    table: pd.DataFrame
+    status: str  # ok | interrupted
+    ran: int = 0  # runs executed now (the rest were finished before: resume)
+    skipped: int = 0
+    wall_time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> pd.DataFrame:
+        return self.table[self.table["status"] != "ok"]
+
+
+def _finished_row(run_dir: Path, run: RunPlan) -> dict | None:
+    try:
+        row = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if row.get("status") in FINISHED and row.get("digest") == run.digest():
+        return row
+    return None
+
+
+def write_table(folder: Path, rows: list[dict]) -> pd.DataFrame:
+    df = pd.DataFrame(rows)
+    if len(df):
+        df = df.sort_values(["grid_index", "sample"]).reset_index(drop=True)
+    tmp = folder / "metrics.parquet.tmp"
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, folder / "metrics.parquet")
+    return df
+
+
+def read_table(folder: str | os.PathLike) -> pd.DataFrame:
+    """The metrics table of a campaign folder (one row per run)."""
+    path = Path(folder) / "metrics.parquet"
+    if not path.is_file():
+        raise CampaignError(f"{folder}: no metrics.parquet (not a campaign folder, or "
+                            "no run has finished yet)")
+    return pd.read_parquet(path)
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool | Callable):
+        self.cb = enabled if callable(enabled) else None
+        self.bar = None
+        if enabled is True:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="run", dynamic_ncols=True)
+        self.done = self.failed = 0
+        self.total = total
+
+    def update(self, row: dict, running: int) -> None:
+        self.done += 1
+        self.failed += row["status"] != "ok"
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"failed {self.failed}, running {running}")
+        if self.cb is not None:
+            self.cb(self.done, self.failed, running, self.total)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def campaign(
+    campaign_file: str | os.PathLike | dict | Campaign,
+    out: str | os.PathLike | None = None,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool | Callable = False,
+) -> CampaignResult:
+    """Run (or resume) a campaign; see the module docstring.
+
+    ``out``: campaign folder (default ``results/campaigns/<name>``). ``client``: an existing
+    ``dask.distributed.Client``; ``scheduler``: the address of a running Dask scheduler;
+    ``workers``: size of the local cluster (default: the machine's cores; 0 = no Dask).
+    ``progress``: True for a bar, or a callable ``(done, failed, running, total)``.
+    """
+    camp = campaign_file if isinstance(campaign_file, Campaign) else load_campaign(campaign_file)
+    check_against_scenario(camp)
+    folder = Path(out) if out is not None else (
+        Path("results") / "campaigns" / safe_folder_name(camp.name))
+    try:
+        (folder / "runs").mkdir(parents=True, exist_ok=True)
+        (folder / "campaign.yaml").write_text(camp.text)
+    except OSError as e:
+        raise CampaignError(f"{folder}: cannot write the campaign folder: "
+                            f"{e.strerror or e}") from None
+    runs = plan(camp)
+    _write_json_atomic(folder / "plan.json", [
+        {"run_id": r.run_id, "grid_index": r.grid_index, "sample": r.sample,
+         "values": r.values, "overrides": list(r.overrides)} for r in runs])
+    rows: dict[str, dict] = {}
+    todo: list[RunPlan] = []
+    for r in runs:
+        row = _finished_row(folder / "runs" / r.run_id, r)
+        if row is not None:
+            rows[r.run_id] = row
+        else:
+            todo.append(r)
+    skipped = len(rows)
+    scen_ref = camp.scenario_ref()
+    metrics = camp.spec.metrics
+    bar = _Progress(len(todo), progress)
+    status = "ok"
+    t0 = time.perf_counter()
+    try:
+        if todo and workers == 0 and client is None and scheduler is None:
+            for r in todo:
+                row = run_one(scen_ref, str(folder / "runs" / r.run_id), r, metrics)
+                rows[r.run_id] = row
+                bar.update(row, 0)
+        elif todo:
+            _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, workers)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    finally:
+        bar.close()
+        table = write_table(folder, [rows[r.run_id] for r in runs if r.run_id in rows])
+    return CampaignResult(folder, table, status, ran=len(rows) - skipped, skipped=skipped,
+                          wall_time_s=time.perf_counter() - t0)
+
+
+def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, workers):
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except OSError as e:
+                raise CampaignError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
+                                    f"there ({e})") from None
+        else:
+            n = workers or os.cpu_count() or 1
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+            client = Client(cluster)
+    futures = {}
+    try:
+        for r in todo:
+            fut = client.submit(run_one, scen_ref, str(folder / "runs" / r.run_id), r, metrics,
+                                key=f"onorbit-run-{folder.name}-{r.run_id}-{r.digest()}",
+                                pure=False)
+            futures[fut] = r
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        remaining = len(futures)
+        for fut in as_completed(futures):
+            r = futures[fut]
+            remaining -= 1
+            running = min(n_workers, remaining)
+            try:
+                row = fut.result()
+            except Exception as e:  # the worker died (segfault, memory): the run failed
+                row = {"run_id": r.run_id, "grid_index": r.grid_index, "sample": r.sample,
+                       **r.values, "status": "failed",
+                       "error": f"worker lost: {type(e).__name__}: {e}", "wall_time_s": None,
+                       "folder": str(folder / "runs" / r.run_id), "digest": r.digest()}
+            rows[r.run_id] = row
+            bar.update(row, running)
+    finally:
+        for fut in futures:
+            if not fut.done():
+                fut.cancel()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
