@@ -167,17 +167,35 @@ class Campaign:
         return ref
 
 
+BUNDLED_DIR = Path(__file__).resolve().parent.parent / "scenarios" / "campaigns"
+
+
+def bundled_campaigns() -> list[str]:
+    return sorted(q.stem for q in BUNDLED_DIR.glob("*.yaml"))
+
+
+def resolve_campaign_path(ref: str | os.PathLike) -> Path:
+    """A path, or the name of a bundled campaign (``onorbit_cosim/scenarios/campaigns``)."""
+    p = Path(ref)
+    if p.is_file() or p.suffix in (".yaml", ".yml") or os.sep in str(ref):
+        return p
+    cand = BUNDLED_DIR / f"{ref}.yaml"
+    return cand if cand.is_file() else p
+
+
 def load_campaign(ref: str | os.PathLike | dict) -> Campaign:
     """Read and validate a campaign file (a path or a dict)."""
     if isinstance(ref, dict):
         path, text, data = None, yaml.safe_dump(ref, sort_keys=False), ref
     else:
-        path = Path(ref)
+        path = resolve_campaign_path(ref)
         try:
             raw = path.read_bytes()
         except OSError as e:
-            raise CampaignError(f"{path}: cannot read the campaign file: "
-                                f"{e.strerror or e}") from None
+            bundled = bundled_campaigns()
+            raise CampaignError(f"{path}: cannot read the campaign file: {e.strerror or e}"
+                                + suggest(str(ref), bundled)
+                                + f"; bundled campaigns are {bundled}") from None
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as e:

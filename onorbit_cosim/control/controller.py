@@ -29,7 +29,7 @@ from onorbit_cosim.control import laws as laws_module
 from onorbit_cosim.control.laws import LAW_NAMES, controller_function, gain_layout, law_number
 from onorbit_cosim.multibody.tree import Inertial, KinematicTree
 from onorbit_cosim.symbolic.codegen import compiled_function
-from onorbit_cosim.symbolic.dynamics import SymbolicModel
+from onorbit_cosim.symbolic.dynamics import SymbolicModel, inertial_vector
 from onorbit_cosim.symbolic.functions import model_fingerprint
 
 # Table 4 (models.md): diag gains over the task coordinates (law 1: K_d over the joints)
@@ -168,18 +168,22 @@ class TaskSpaceController:
         self.actuated = resolve_actuated(tree, frame, actuated)
         self.mismatch = mismatch or Mismatch()
         self.tree = perturbed_tree(tree, self.mismatch)
-        key = {"model": model_fingerprint(self.tree), "frame": frame, "law": self.law,
-               "actuated": self.actuated, "what": "controller"}
+        # masses and inertias are an input of the generated code: one library per kinematic
+        # structure, law and joint selection serves every mismatch and payload
+        key = {"model": model_fingerprint(tree, inertials=False), "frame": frame,
+               "law": self.law, "actuated": self.actuated, "what": "controller",
+               "inertial": "input"}
         name = f"tsc_law{self.law}"
         self.function = compiled_function(
             name,
-            lambda: controller_function(SymbolicModel(self.tree), frame, self.law,
-                                        self.actuated, name=name),
+            lambda: controller_function(SymbolicModel(tree, inertial_input=True), frame,
+                                        self.law, self.actuated, name=name),
             key, compile=compile, verbose=verbose, flags=cflags,
             sources=(laws_module.__file__,))
         f = self.function
         self.inputs = f.inputs
         self.outputs = f.outputs
+        self.set_model(self.tree)
         self.inputs["base_quaternion"][3] = 1.0
         self.inputs["pose_desired"][6] = 1.0
         self.set_gains(gains or Gains())
@@ -200,6 +204,16 @@ class TaskSpaceController:
     @property
     def n_actuated(self) -> int:
         return len(self.actuated)
+
+    def set_model(self, tree: KinematicTree) -> None:
+        """The masses, CoM offsets and inertias the controller assumes, from ``tree`` (same
+        kinematic structure as the plant's; no new build)."""
+        if model_fingerprint(tree, inertials=False)["links"] != \
+                model_fingerprint(self.plant_tree, inertials=False)["links"]:
+            raise ValueError(f"model {tree.name!r}: not the kinematic structure of "
+                             f"{self.plant_tree.name!r} (joints, frames or massless links differ)")
+        self.tree = tree
+        self.function.inputs["inertial"][:] = inertial_vector(tree)
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains

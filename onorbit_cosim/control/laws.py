@@ -152,7 +152,9 @@ def controller_function(model: SymbolicModel, frame: str, law, actuated=None,
     ``base_omega`` (3), ``q``, ``qd`` (n), ``link_force`` (3L, at each CoM), ``link_torque``
     (3L), ``pose_desired`` (7: x_d, quat_d desired -> F_g), ``twist_desired`` (6: v_d,
     omega_d), ``accel_desired`` (6), ``gains`` (:func:`gain_layout`), ``q_s`` (n_m, rad:
-    null-space target of the actuated joints)
+    null-space target of the actuated joints); with a model built with
+    ``inertial_input=True`` also ``inertial`` (10L: the model's masses, CoM offsets and
+    inertias at run time, :func:`~onorbit_cosim.symbolic.dynamics.inertial_vector`)
 
     -> ``joint_torque`` (n: all joints, zero on passive ones, N m), ``task_error`` (6: e),
     ``task_error_rate`` (6: edot).
@@ -242,10 +244,11 @@ def controller_function(model: SymbolicModel, frame: str, law, actuated=None,
     for k, i in enumerate(act):
         tau[i] = tau_m[k]
     nm = name or f"tsc_law{law}"
+    extra = [] if s.inertial is None else [s.inertial]
     inner = ca.Function(
         nm + "_inner",
         [s.config, s.velocity, s.link_force, s.link_torque, pose_d, twist_d, accel_d, gains,
-         q_s],
+         q_s, *extra],
         [ca.densify(tau), ca.densify(e), ca.densify(edot)])
     # the outer function takes the slave's ports one by one, so that the controller slave
     # can hand its own port buffers to the generated code (no copies, slave protocol)
@@ -256,10 +259,11 @@ def controller_function(model: SymbolicModel, frame: str, law, actuated=None,
     ins = [ca.SX.sym(k, size) for k, size in zip(in_names, in_sizes, strict=True)]
     cfg = ca.vertcat(ins[0], ins[1], ins[4])
     vel = ca.vertcat(ins[2], ins[3], ins[5])
-    outs = inner(cfg, vel, ins[6], ins[7], ins[8], ins[9], ins[10], gains, q_s)
+    inertial = [ca.SX.sym("inertial", s.inertial.shape[0])] if extra else []
+    outs = inner(cfg, vel, ins[6], ins[7], ins[8], ins[9], ins[10], gains, q_s, *inertial)
     return ca.Function(
-        nm, ins + [gains, q_s], list(outs),
-        list(in_names) + ["gains", "q_s"],
+        nm, ins + [gains, q_s, *inertial], list(outs),
+        list(in_names) + ["gains", "q_s"] + (["inertial"] if extra else []),
         ["joint_torque", "task_error", "task_error_rate"],
         {"cse": True},
     )

@@ -53,6 +53,7 @@ class Symbols:
     qd: ca.SX
     link_force: ca.SX  # (3L) N, F_g, applied at each link CoM
     link_torque: ca.SX  # (3L) N m, F_g
+    inertial: ca.SX | None = None  # (10L) per link [m, com (3), Ixx Iyy Izz Ixy Ixz Iyz]
 
     @property
     def config(self) -> ca.SX:
@@ -68,15 +69,37 @@ class Symbols:
         return ca.vertcat(self.v_b[0:3], quat_rate_world(self.quat_b, self.v_b[3:6]), self.qd)
 
 
+INERTIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
+
+
+def inertial_vector(tree: KinematicTree) -> np.ndarray:
+    """The tree's inertial parameters in the layout of ``Symbols.inertial`` (10 per link, link
+    order): mass (kg), CoM in the link frame (m), inertia about the CoM in link-frame axes
+    (kg m^2: Ixx, Iyy, Izz, Ixy, Ixz, Iyz)."""
+    out = np.empty(10 * tree.n_links)
+    for k, lk in enumerate(tree.links):
+        I = np.asarray(lk.inertial.inertia, float)
+        out[10 * k:10 * k + 10] = [lk.inertial.mass, *np.asarray(lk.inertial.com, float),
+                                   I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+    return out
+
+
 class SymbolicModel:
     """Free-floating multibody dynamics of one tree as SX expressions.
 
     Like Pinocchio's ``Model``/``Data`` split, the tree is read-only input; every expression
     is built once in the constructor (kinematics, ``M``, ``c``) or on demand (Jacobians of
     named frames, reductions for a chosen set of actuated joints).
+
+    ``inertial_input=True``: the masses, CoM offsets and inertias are the symbol
+    ``sym.inertial`` (layout :func:`inertial_vector`) instead of the tree's numbers, so one
+    compiled function serves every mass distribution of the same kinematic structure (a
+    model mismatch or a payload needs no new build). Links of zero mass stay constant zeros
+    (frames only): masslessness is part of the structure. With ``False`` (default) the
+    numbers are folded into the expressions.
     """
 
-    def __init__(self, tree: KinematicTree):
+    def __init__(self, tree: KinematicTree, inertial_input: bool = False):
         if tree.n_links == 0 or tree.links[0].joint is not None:
             raise ValueError(f"model {tree.name!r}: the first link must be the free-floating root")
         self.tree = tree
@@ -89,6 +112,7 @@ class SymbolicModel:
             v_b=ca.SX.sym("v_b", 6), qd=ca.SX.sym("qd", n),
             link_force=ca.SX.sym("link_force", 3 * L),
             link_torque=ca.SX.sym("link_torque", 3 * L),
+            inertial=ca.SX.sym("inertial", 10 * L) if inertial_input else None,
         )
         self._forward_kinematics()
         self._motion_subspaces()
@@ -120,16 +144,35 @@ class SymbolicModel:
             self.R.append(Rj)
             self.rho.append(p)
         # CoM offsets from r_b and CoM rotational inertias in world axes
-        self.rho_com = [self.rho[k] + ca.mtimes(self.R[k], ca.DM(lk.inertial.com))
-                        for k, lk in enumerate(self.tree.links)]
+        mass, com, inertia = self._inertials()
+        self.rho_com = [self.rho[k] + ca.mtimes(self.R[k], com[k])
+                        for k in range(self.tree.n_links)]
         self.inertia_world = [
-            ca.mtimes([self.R[k], ca.DM(lk.inertial.inertia), self.R[k].T])
-            for k, lk in enumerate(self.tree.links)
+            ca.mtimes([self.R[k], inertia[k], self.R[k].T]) for k in range(self.tree.n_links)
         ]
         self.spatial_inertias = [
-            spatial_inertia(lk.inertial.mass, self.rho_com[k], self.inertia_world[k])
-            for k, lk in enumerate(self.tree.links)
+            spatial_inertia(mass[k], self.rho_com[k], self.inertia_world[k])
+            for k in range(self.tree.n_links)
         ]
+
+    def _inertials(self):
+        """Per link: mass, CoM (link frame), inertia about the CoM (link axes): numbers of
+        the tree, or entries of ``sym.inertial`` (zero-mass links stay zero)."""
+        p = self.sym.inertial
+        mass, com, inertia = [], [], []
+        for k, lk in enumerate(self.tree.links):
+            if p is None or lk.inertial.mass == 0:
+                mass.append(lk.inertial.mass)
+                com.append(ca.DM(lk.inertial.com))
+                inertia.append(ca.DM(lk.inertial.inertia))
+                continue
+            v = p[10 * k:10 * k + 10]
+            mass.append(v[0])
+            com.append(v[1:4])
+            inertia.append(ca.vertcat(ca.horzcat(v[4], v[7], v[8]),
+                                      ca.horzcat(v[7], v[5], v[9]),
+                                      ca.horzcat(v[8], v[9], v[6])))
+        return mass, com, inertia
 
     def _motion_subspaces(self) -> None:
         """Columns S_i (6-vectors [omega; v_O]) of every velocity coordinate and its link."""

@@ -16,8 +16,12 @@ DYNAMICS_OUTPUTS = (
 )
 
 
-def model_fingerprint(tree: KinematicTree) -> dict:
-    """Everything of a tree the dynamics depend on, as JSON-able data (the cache key)."""
+def model_fingerprint(tree: KinematicTree, inertials: bool = True) -> dict:
+    """Everything of a tree the dynamics depend on, as JSON-able data (the cache key).
+
+    ``inertials=False``: the kinematic structure only (joints, frames, which links carry
+    mass), the key of functions built with ``SymbolicModel(tree, inertial_input=True)``,
+    which take the masses and inertias as an input."""
 
     def arr(a):
         return [float(x).hex() for x in np.asarray(a, float).ravel()]
@@ -25,9 +29,11 @@ def model_fingerprint(tree: KinematicTree) -> dict:
     links = []
     for lk in tree.links:
         j = lk.joint
+        mass = ({"m": float(lk.inertial.mass).hex(), "com": arr(lk.inertial.com),
+                 "I": arr(lk.inertial.inertia)} if inertials
+                else {"massless": lk.inertial.mass == 0})
         links.append({
-            "name": lk.name, "m": float(lk.inertial.mass).hex(), "com": arr(lk.inertial.com),
-            "I": arr(lk.inertial.inertia),
+            "name": lk.name, **mass,
             "joint": None if j is None else {
                 "type": j.type, "parent": j.parent, "origin": arr(j.origin), "axis": arr(j.axis),
                 "q": j.q_index},

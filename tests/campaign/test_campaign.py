@@ -202,3 +202,31 @@ def test_report_prints_groups_and_writes_figures(tmp_path, capsys):
         ["x1_final.png", "x2_final.png"]
     plan_json = json.loads((tmp_path / "c" / "plan.json").read_text())
     assert len(plan_json) == 4 and plan_json[0]["run_id"] == "g000-s0000"
+
+
+@pytest.mark.parametrize("name", __import__(
+    "onorbit_cosim.campaign.spec", fromlist=["bundled_campaigns"]).bundled_campaigns())
+def test_bundled_campaigns_are_valid(name):
+    """Every bundled campaign loads and names slaves and metrics of its scenario."""
+    from onorbit_cosim.campaign.spec import check_against_scenario
+
+    camp = load_campaign(name)
+    check_against_scenario(camp)
+    runs = plan(camp)
+    assert len(runs) == camp.spec.samples * max(1, math.prod(len(v) for v in
+                                                             camp.spec.grid.values()))
+
+
+def test_readme_campaign_example_is_valid():
+    """The README's campaign example loads and matches its scenario (docs = code)."""
+    import re
+    from pathlib import Path
+
+    from onorbit_cosim.campaign.spec import check_against_scenario
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    sec = text[text.index("## Campaigns"):]
+    block = re.search(r"```yaml\n(.*?)```", sec, re.S).group(1)
+    camp = load_campaign(yaml.safe_load(block))
+    check_against_scenario(camp)
+    assert len(plan(camp)) == 10 * 4 * 3

@@ -153,3 +153,52 @@ def test_controller_slave_errors(params, match):
     with pytest.raises(SlaveError, match=match):
         s = make_slave(**params)
         s.exit_initialization_mode()
+
+
+@pytest.mark.parametrize("law", [3, 4])
+def test_mismatched_model_is_an_input_not_a_new_build(tmp_path, monkeypatch, law):
+    """Masses and inertias are a run-time input of the compiled law (issue "Campaigns"):
+    a second mismatch draw loads the same library (no new .so in the cache), and its
+    torques equal the Table 1 formulas on Pinocchio's matrices of the *mismatched* model
+    (written to URDF and loaded by Pinocchio)."""
+    from symbolic_reference import PinocchioPlant, tree_to_urdf
+
+    from onorbit_cosim.control.controller import Mismatch, perturbed_tree
+    from onorbit_cosim.multibody.urdf import load_urdf
+
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(tmp_path))
+    tree = load_urdf(ETS7)
+    frame = "end_effector"
+    first = TaskSpaceController(tree, frame, law=law, cflags=FAST, verbose=False,
+                                mismatch=Mismatch(1.2, 0.9, 0.1, 1))
+    libs = sorted(p.name for p in tmp_path.glob("*.so"))
+    mm = Mismatch(0.8, 1.15, 0.3, 2)
+    ctrl = TaskSpaceController(tree, frame, law=law, cflags=FAST, verbose=False, mismatch=mm)
+    assert ctrl.function.info["cache_hit"] and sorted(p.name for p in tmp_path.glob("*.so")) == libs
+    assert len(libs) == 1 and not first.function.info["cache_hit"]
+
+    wrong = perturbed_tree(tree, mm)
+    frames = {k: (wrong.links[f.link].name, f.transform) for k, f in wrong.frames.items()}
+    plant = PinocchioPlant(tree_to_urdf(wrong), wrong.joint_names, frames)
+    rng = np.random.default_rng(10 + law)
+    n = tree.n_dof
+    gains = Gains(kp=rng.uniform(1, 5, 6), kd=rng.uniform(1, 5, 6), w0=0.0,
+                  kps=rng.uniform(0.1, 1, n), kds=rng.uniform(0.1, 1, n))
+    ctrl.set_gains(gains)
+    q_s = rng.normal(size=n)
+    ctrl.set_q_s(q_s)
+    cfg = np.r_[rng.normal(size=3), Rotation.random(random_state=rng).as_quat(),
+                rng.uniform(-1, 1, n)]
+    u = 0.3 * rng.normal(size=6 + n)
+    fl, tl = rng.normal(size=(2, 3 * tree.n_links))
+    x, R = plant.frame_pose(cfg, frame)
+    pose_d = np.r_[x + rng.normal(0, 0.05, 3), Rotation.from_matrix(R).as_quat()]
+    twist_d, accel_d = rng.normal(size=(2, 6))
+    tau = ctrl.torque(cfg, u, pose_d, twist_d, accel_d, fl, tl)
+    g = {"kp": gains.kp, "kd": gains.kd, "kps": gains.kps, "kds": gains.kds}
+    ref = pin_law(plant, wrong, frame, law, ctrl.actuated, cfg, u, fl, tl, pose_d, twist_d,
+                  accel_d, g, q_s)
+    assert np.abs(tau - ref).max() < 1e-9 * max(1, np.abs(ref).max())
+    # and the mismatch matters: the exact model's torques are not these
+    ctrl.set_model(tree)
+    assert np.abs(ctrl.torque(cfg, u, pose_d, twist_d, accel_d, fl, tl) - ref).max() > 1e-3
