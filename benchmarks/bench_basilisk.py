@@ -1,0 +1,229 @@
+"""The same free-floating arm in Basilisk and in onorbit-cosim: cost and agreement.
+
+A hub (100 kg) carries a serial chain of N revolute links (issue "1 kHz loop", target 2:
+ours <= 1.0x Basilisk's cost per simulated second at N = 2 and 6; target 3: ours grows
+linearly in N). One definition of the chain (:func:`chain`: masses, CoM offsets, inertias,
+joint positions and axes, deterministic) is written both as a URDF for our
+``dart_multibody`` slave and as a Basilisk ``Spacecraft`` hub with a
+``spinningBodyNDOFStateEffector``. Both integrate with RK4 at 10 ms, no gravity, from rest,
+under the same constant joint torques ``tau_i = 0.01 (-1)^i N m`` for ``--stop`` seconds
+(default 10 s). Printed per N:
+
+- cost per simulated second of each (wall time of the run loop only: Basilisk's
+  ``ExecuteSimulation``; our ``Master.run`` with a ``constant`` torque slave and the
+  multibody slave, recording off), and the ratio ours / Basilisk;
+- the final base (hub) attitude of each as a rotation vector, and the angle between them
+  (they should agree to the order of the RK4 error at 10 ms, far below 1e-6 rad).
+
+Frames: Basilisk's hub frame B and spinning-body frames S_i (``r_SP_P``: joint origin in the
+parent frame, ``sHat_S``: axis, ``r_ScS_S``: CoM offset, ``ISPntSc_S``: inertia about the
+CoM; ``dcm_S0P`` identity here) are the URDF's base link frame and the link frames of its
+joints; our ``base_quaternion`` maps base -> F_g, Basilisk's ``sigma_BN`` maps N -> B (an
+MRP), compared as rotations base -> inertial.
+
+Needs the optional extra ``bench`` (``pip install -e '.[bench]'``: the ``bsk`` package).
+Shared machines vary by up to 2x within an hour: compare only figures of one run.
+No assertion: this script only prints figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+TAU = 0.01  # N m, joint torque magnitude
+DT = 0.01  # s, integration and communication step of both
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    mass: float  # kg
+    com: tuple[float, float, float]  # m, CoM in the link (joint) frame
+    inertia: tuple[float, float, float]  # kg m^2, principal moments about the CoM, link axes
+    joint_xyz: tuple[float, float, float]  # m, joint origin in the parent frame
+    axis: tuple[float, float, float]  # joint axis in the link frame
+
+
+HUB_MASS = 100.0
+HUB_COM = (0.02, -0.01, 0.03)
+HUB_INERTIA = (10.0, 12.0, 14.0)
+
+
+def chain(n: int) -> list[LinkSpec]:
+    """N links of 0.5 m, alternating z and y axes, masses 5 kg down to 2.5 kg."""
+    out = []
+    for i in range(n):
+        m = 5.0 - 2.5 * i / max(n - 1, 1)
+        out.append(LinkSpec(
+            mass=m, com=(0.25, 0.01 * (-1) ** i, 0.0),
+            inertia=(0.02 * m, 0.11 * m, 0.12 * m),
+            joint_xyz=(1.0, 0.0, 0.2) if i == 0 else (0.5, 0.0, 0.0),
+            axis=(0.0, 0.0, 1.0) if i % 2 == 0 else (0.0, 1.0, 0.0)))
+    return out
+
+
+def torques(n: int) -> list[float]:
+    return [TAU * (-1) ** i for i in range(n)]
+
+
+def urdf(links: list[LinkSpec]) -> str:
+    def v(a):
+        return " ".join(repr(float(x)) for x in a)
+
+    def inertial(m, com, I):
+        return (f'<inertial><origin xyz="{v(com)}" rpy="0 0 0"/><mass value="{m!r}"/>'
+                f'<inertia ixx="{I[0]!r}" iyy="{I[1]!r}" izz="{I[2]!r}" ixy="0" ixz="0" '
+                'iyz="0"/></inertial>')
+
+    out = ['<robot name="bench_chain">',
+           f'<link name="hub">{inertial(HUB_MASS, HUB_COM, HUB_INERTIA)}</link>']
+    parent = "hub"
+    for i, lk in enumerate(links):
+        out.append(f'<link name="link{i}">{inertial(lk.mass, lk.com, lk.inertia)}</link>')
+        out.append(f'<joint name="j{i}" type="continuous"><parent link="{parent}"/>'
+                   f'<child link="link{i}"/><origin xyz="{v(lk.joint_xyz)}" rpy="0 0 0"/>'
+                   f'<axis xyz="{v(lk.axis)}"/></joint>')
+        parent = f"link{i}"
+    out.append("</robot>")
+    return "\n".join(out)
+
+
+def run_basilisk(links: list[LinkSpec], stop: float) -> tuple[float, np.ndarray]:
+    """(wall seconds of ExecuteSimulation, final hub rotation vector base -> inertial)."""
+    from Basilisk.architecture import messaging
+    from Basilisk.simulation import spacecraft
+    from Basilisk.simulation import spinningBodyNDOFStateEffector as sb
+    from Basilisk.utilities import RigidBodyKinematics as rbk
+    from Basilisk.utilities import SimulationBaseClass, macros
+
+    sim = SimulationBaseClass.SimBaseClass()
+    proc = sim.CreateNewProcess("dyn")
+    proc.addTask(sim.CreateNewTask("task", macros.sec2nano(DT)))
+    sc = spacecraft.Spacecraft()
+    sc.ModelTag = "hub"
+    sc.hub.mHub = HUB_MASS
+    sc.hub.r_BcB_B = [[c] for c in HUB_COM]
+    sc.hub.IHubPntBc_B = np.diag(HUB_INERTIA).tolist()
+    sc.hub.sigma_BNInit = [[0.0], [0.0], [0.0]]
+    sc.hub.omega_BN_BInit = [[0.0], [0.0], [0.0]]
+    arm = sb.SpinningBodyNDOFStateEffector()
+    arm.ModelTag = "arm"
+    for lk in links:
+        b = sb.SpinningBody()
+        b.setMass(lk.mass)
+        b.setISPntSc_S(np.diag(lk.inertia).tolist())
+        b.setDCM_S0P(np.eye(3).tolist())
+        b.setR_ScS_S([[c] for c in lk.com])
+        b.setR_SP_P([[c] for c in lk.joint_xyz])
+        b.setSHat_S([[c] for c in lk.axis])
+        b.setThetaInit(0.0)
+        b.setThetaDotInit(0.0)
+        b.setK(0.0)
+        b.setC(0.0)
+        arm.addSpinningBody(b)
+    sc.addStateEffector(arm)
+    payload = messaging.ArrayMotorTorqueMsgPayload()
+    payload.motorTorque = torques(len(links))
+    msg = messaging.ArrayMotorTorqueMsg().write(payload)
+    arm.motorTorqueInMsg.subscribeTo(msg)
+    sim.AddModelToTask("task", sc)
+    sim.AddModelToTask("task", arm)
+    sim.InitializeSimulation()
+    sim.ConfigureStopTime(macros.sec2nano(stop))
+    t0 = time.perf_counter()
+    sim.ExecuteSimulation()
+    wall = time.perf_counter() - t0
+    sigma = np.asarray(sc.scStateOutMsg.read().sigma_BN, float)
+    dcm_BN = np.asarray(rbk.MRP2C(sigma))  # N components -> B components
+    from scipy.spatial.transform import Rotation
+
+    return wall, Rotation.from_matrix(dcm_BN.T).as_rotvec()  # B -> N
+
+
+def run_ours(links: list[LinkSpec], stop: float, folder: Path) -> tuple[float, np.ndarray]:
+    """(wall seconds of Master.run, final base rotation vector base -> F_g)."""
+    from scipy.spatial.transform import Rotation
+
+    from onorbit_cosim.api import prepare
+
+    model = folder / f"chain{len(links)}.urdf"
+    model.write_text(urdf(links))
+    n = len(links)
+    scenario = {
+        "name": f"bench-chain-{n}",
+        "slaves": {
+            "tau": {"type": "constant", "parameters": {"value": torques(n), "unit": "N m"},
+                    "step": DT},
+            "robot": {"type": "dart_multibody", "step": DT,
+                      "parameters": {"model": str(model), "integrator": "rk4",
+                                     "internal_step": DT},
+                      "start": {"link_force": [0.0] * (3 * (n + 1)),
+                                "link_torque": [0.0] * (3 * (n + 1)),
+                                "base_force": [0.0] * 3, "base_torque": [0.0] * 3}},
+        },
+        "connections": ["tau.y -> robot.joint_torque"],
+        "master": {"algorithm": "gauss-seidel", "step": DT, "stop_time": stop},
+    }
+    _, master = prepare(scenario)
+    master.initialize()
+    t0 = time.perf_counter()
+    master.run(None)
+    wall = time.perf_counter() - t0
+    quat = np.array(master.slaves["robot"].y["base_quaternion"], float)
+    master.terminate()
+    return wall, Rotation.from_quat(quat).as_rotvec()
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.spatial.transform import Rotation
+
+    return float((Rotation.from_rotvec(a).inv() * Rotation.from_rotvec(b)).magnitude())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--stop", type=float, default=10.0, help="simulated seconds")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[2, 6, 12, 24])
+    args = ap.parse_args()
+    try:
+        import Basilisk  # noqa: F401
+    except ImportError:
+        print("Basilisk is not installed: pip install -e '.[bench]' (the bsk package)")
+        return 0
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in args.sizes:
+            links = chain(n)
+            run_ours(links, 0.1, Path(tmp))  # warm-up: compiled outputs into the cache
+            w_b, rv_b = run_basilisk(links, args.stop)
+            w_o, rv_o = run_ours(links, args.stop, Path(tmp))
+            rows.append((n, w_o / args.stop, w_b / args.stop, angle_between(rv_o, rv_b),
+                         np.linalg.norm(rv_b)))
+    print(f"hub + N-link arm, RK4 at {DT * 1e3:.0f} ms, {args.stop:g} s simulated, "
+          "constant joint torques")
+    print(f"{'N':>3} {'ours ms/s':>10} {'Basilisk ms/s':>14} {'ratio':>7} "
+          f"{'base rotation rad':>18} {'difference rad':>15}")
+    for n, o, b, d, mag in rows:
+        print(f"{n:>3} {1e3 * o:>10.2f} {1e3 * b:>14.2f} {o / b:>7.2f} {mag:>18.6e} "
+              f"{d:>15.2e}")
+    for n, o, b, _, _ in rows:
+        if n in (2, 6):
+            print(f"target 2, N = {n}: ours / Basilisk = {o / b:.2f} (<= 1.0: "
+                  f"{'holds' if o <= b else 'does not hold'})")
+    if len(rows) >= 2:
+        ns = np.array([r[0] for r in rows], float)
+        cost = np.array([r[1] for r in rows])
+        slope = np.polyfit(np.log(ns), np.log(cost), 1)[0]
+        print(f"target 3: cost ~ N^{slope:.2f} over N = {[r[0] for r in rows]} "
+              f"(linear: exponent <= 1.0 {'holds' if slope <= 1.05 else 'does not hold'}); "
+              f"per added link {1e3 * (cost[-1] - cost[0]) / (ns[-1] - ns[0]):.2f} ms/s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
