@@ -59,4 +59,8 @@ C_FMUS = [
     dict(name="Gain", fmi_versions=("2.0", "3.0")),
     dict(name="FailAt", fmi_versions=("2.0", "3.0")),
     dict(name="Rejecting", fmi_versions=("2.0", "3.0")),
+    dict(name="Feedthrough", fmi_versions=("2.0", "3.0")),
+    dict(name="Terminator", fmi_versions=("2.0", "3.0")),
+    dict(name="Structural", fmi_versions=("3.0",)),
+    dict(name="EarlyReturn", fmi_versions=("3.0",)),
 ]

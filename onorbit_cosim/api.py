@@ -12,6 +12,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+from .cosim.fmu import FmuCallError
 from .cosim.master import Master, MasterError, MasterOptions, RunError, as_fraction
 from .cosim.results import Recorder, Result, compute_metrics, package_versions
 from .cosim.slave import SlaveError
@@ -87,6 +88,7 @@ def execute(built: Built, master: Master, out_dir: Path, until=None, progress=Fa
     meta = {"scenario": scen.text, "scenario_name": scen.name,
             "overrides": json.dumps(scen.overrides), "versions": json.dumps(package_versions())}
     recorder = Recorder(out_dir, built.slaves, built.record, interval, meta)
+    master.record_ticks = interval
     summary: dict[str, Any] = {
         "scenario": scen.name, "scenario_file": str(scen.path) if scen.path else None,
         "overrides": scen.overrides, "results": str(out_dir),
@@ -101,6 +103,9 @@ def execute(built: Built, master: Master, out_dir: Path, until=None, progress=Fa
     try:
         try:
             master.initialize()
+        except FmuCallError as e:  # the FMU failed: a run failure, not bad input
+            raise RunError(f"initialisation failed: {e}",
+                           time=float(master.t0)) from None
         except (SlaveError, MasterError) as e:
             raise ScenarioError(f"{scen.path or '<scenario>'}: {e}") from None
         recorder.open()
@@ -122,6 +127,9 @@ def execute(built: Built, master: Master, out_dir: Path, until=None, progress=Fa
         "run_wall_time": st.wall_time,
         "real_time_factor": st.real_time_factor if st.wall_time > 0 else None,
         "steps": st.steps, "rejected_steps": st.rejected,
+        # a slave that asked to end the simulation (FMI terminateSimulation / fmi2Terminated)
+        "ended_by": (None if st.ended_by is None
+                     else {"slave": st.ended_by, "time": st.ended_at}),
         "loop_iterations": st.loop_iterations,
         "recorded_rows": {n: g.rows for n, g in recorder.groups.items()},
     })

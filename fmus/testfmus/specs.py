@@ -21,7 +21,17 @@ Gain          y = k u (-k u if negate) for 3-vectors; parameters k, negate (Bool
               outputs y (feedthrough from u), n_steps (Integer: accepted steps).
 FailAt        output y = t; doStep from t >= t_fail returns fmiError with a logged message.
 Rejecting     x' = k x, RK4; doStep with h > h_max returns fmiDiscard; get/set state.
+Feedthrough   every variable type, ``<type>_out = <type>_in`` (direct feedthrough): FMI 3
+              real (Float64), float32, int8, uint8, int16, uint16, integer (Int32), uint32,
+              int64, uint64, boolean, string, binary; FMI 2 real, integer, boolean, string.
+Terminator    y = t; asks to end the simulation at t >= t_end (FMI 3 terminateSimulation,
+              FMI 2 fmi2Discard + fmi2Terminated).
+Structural    FMI 3 only: structural parameter n (UInt64, 1..8) sizes the arrays u (input),
+              y = k u (output); total = sum(u).
+EarlyReturn   FMI 3 only: y = t; returns early at multiples of t_event when allowed.
 ============  ==============================================================================
+
+Every wrapper enforces its standard's state machine (see ``common/model.h``).
 """
 
 from __future__ import annotations
@@ -46,13 +56,17 @@ COMMON = HERE / "common"
 @dataclass(frozen=True)
 class Var:
     name: str
-    causality: str  # parameter | input | output
-    start: float | tuple[float, ...] = 0.0
+    causality: str  # parameter | structural (FMI 3 structuralParameter) | input | output
+    start: float | int | str | bytes | tuple = 0.0
     unit: str = "1"
     description: str = ""
-    type: str = "real"  # real | integer | boolean
-    size: int = 1
+    # real (Float64) | float32 | int8 | uint8 | int16 | uint16 | integer (Int32) | uint32 |
+    # int64 | uint64 | boolean | string | binary (FMI 2: real, integer, boolean, string)
+    type: str = "real"
+    size: int = 1  # number of values; with size_param: the capacity (the parameter's max)
     depends_on: tuple[str, ...] = ()  # outputs: inputs with direct feedthrough
+    size_param: str | None = None  # FMI 3: a structural parameter (uint64) sizing this array
+    fmi: tuple[str, ...] = ("2.0", "3.0")  # the FMI versions that have this variable
 
 
 @dataclass(frozen=True)
@@ -64,6 +78,20 @@ class ModelSpec:
     can_interpolate_inputs: bool = False  # FMI 2 only (FMI 3 CS has no input derivatives)
     stop_time: float = 1.0
     step_size: float = 0.01
+
+    early_return: bool = False  # FMI 3: may return early from fmi3DoStep
+    fmi_versions: tuple[str, ...] = ("2.0", "3.0")
+
+    def for_version(self, fmi_version: str) -> tuple[Var, ...]:
+        return tuple(v for v in self.variables if fmi_version in v.fmi)
+
+    def max_of(self, structural: str) -> int:
+        """The largest value of a structural parameter: the capacity of its arrays."""
+        return max(v.size for v in self.variables if v.size_param == structural)
+
+
+def by_name_start(spec: ModelSpec, name: str):
+    return next(v.start for v in spec.variables if v.name == name)
 
 
 MODELS: dict[str, ModelSpec] = {
@@ -130,26 +158,130 @@ MODELS: dict[str, ModelSpec] = {
                 Var("x", "output", 0.0, "1", "state x"),
             ),
         ),
+        ModelSpec(
+            "Feedthrough",
+            "every variable type: each output is its input (FMI 3: Float32/64, Int8..UInt64, "
+            "Boolean, String, Binary; FMI 2: Real, Integer, Boolean, String)",
+            (
+                Var("real_in", "input", 0.0, "1", "real input", type="real"),
+                Var("real_out", "output", 0.0, "1", "= real_in", type="real",
+                    depends_on=("real_in",)),
+                Var("float32_in", "input", 0.0, "1", "float32 input", type="float32", fmi=("3.0",)),
+                Var("float32_out", "output", 0.0, "1", "= float32_in", type="float32",
+                    depends_on=("float32_in",), fmi=("3.0",)),
+                Var("int8_in", "input", 0, "1", "int8 input", type="int8", fmi=("3.0",)),
+                Var("int8_out", "output", 0, "1", "= int8_in", type="int8",
+                    depends_on=("int8_in",), fmi=("3.0",)),
+                Var("uint8_in", "input", 0, "1", "uint8 input", type="uint8", fmi=("3.0",)),
+                Var("uint8_out", "output", 0, "1", "= uint8_in", type="uint8",
+                    depends_on=("uint8_in",), fmi=("3.0",)),
+                Var("int16_in", "input", 0, "1", "int16 input", type="int16", fmi=("3.0",)),
+                Var("int16_out", "output", 0, "1", "= int16_in", type="int16",
+                    depends_on=("int16_in",), fmi=("3.0",)),
+                Var("uint16_in", "input", 0, "1", "uint16 input", type="uint16", fmi=("3.0",)),
+                Var("uint16_out", "output", 0, "1", "= uint16_in", type="uint16",
+                    depends_on=("uint16_in",), fmi=("3.0",)),
+                Var("integer_in", "input", 0, "1", "integer input", type="integer"),
+                Var("integer_out", "output", 0, "1", "= integer_in", type="integer",
+                    depends_on=("integer_in",)),
+                Var("uint32_in", "input", 0, "1", "uint32 input", type="uint32", fmi=("3.0",)),
+                Var("uint32_out", "output", 0, "1", "= uint32_in", type="uint32",
+                    depends_on=("uint32_in",), fmi=("3.0",)),
+                Var("int64_in", "input", 0, "1", "int64 input", type="int64", fmi=("3.0",)),
+                Var("int64_out", "output", 0, "1", "= int64_in", type="int64",
+                    depends_on=("int64_in",), fmi=("3.0",)),
+                Var("uint64_in", "input", 0, "1", "uint64 input", type="uint64", fmi=("3.0",)),
+                Var("uint64_out", "output", 0, "1", "= uint64_in", type="uint64",
+                    depends_on=("uint64_in",), fmi=("3.0",)),
+                Var("boolean_in", "input", 0.0, "1", "boolean input", type="boolean"),
+                Var("boolean_out", "output", 0.0, "1", "= boolean_in", type="boolean",
+                    depends_on=("boolean_in",)),
+                Var("string_in", "input", '', "1", "string input", type="string"),
+                Var("string_out", "output", '', "1", "= string_in", type="string",
+                    depends_on=("string_in",)),
+                Var("binary_in", "input", b'', "1", "binary input", type="binary", fmi=("3.0",)),
+                Var("binary_out", "output", b'', "1", "= binary_in", type="binary",
+                    depends_on=("binary_in",), fmi=("3.0",)),
+            ),
+        ),
+        ModelSpec(
+            "Terminator",
+            "y = t; asks to end the simulation once t reaches t_end (FMI 3 terminateSimulation "
+            "from fmi3DoStep; FMI 2 fmi2Discard with fmi2Terminated true)",
+            (
+                Var("t_end", "parameter", 0.5, "s", "time at which the FMU asks to stop"),
+                Var("y", "output", 0.0, "s", "time"),
+            ),
+        ),
+        ModelSpec(
+            "Structural",
+            "y = k u and total = sum(u) for arrays u, y of n elements (n a structural parameter, "
+            "set in Configuration Mode, 1..8)",
+            (
+                Var("n", "structural", 2, "1", "number of elements of u and y", type="uint64"),
+                Var("k", "parameter", 2.0, "1", "gain"),
+                Var("u", "input", 0.0, "1", "input array", size=8, size_param="n"),
+                Var("y", "output", 0.0, "1", "k u", size=8, size_param="n", depends_on=("u",)),
+                Var("total", "output", 0.0, "1", "sum of u", depends_on=("u",)),
+            ),
+            fmi_versions=("3.0",),
+        ),
+        ModelSpec(
+            "EarlyReturn",
+            "y = t; when the importer allows early return, fmi3DoStep returns early at the "
+            "first multiple of t_event inside the step",
+            (
+                Var("t_event", "parameter", 0.25, "s", "period of the early returns"),
+                Var("y", "output", 0.0, "s", "time reached"),
+            ),
+            early_return=True,
+            fmi_versions=("3.0",),
+        ),
     )
 }
 
-_TYPES2 = {"real": "Real", "integer": "Integer", "boolean": "Boolean"}
-_TYPES3 = {"real": "Float64", "integer": "Int32", "boolean": "Boolean"}
-_TYPECH = {"real": "r", "integer": "i", "boolean": "b"}
+_TYPES2 = {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}
+_TYPES3 = {"real": "Float64", "float32": "Float32", "int8": "Int8", "uint8": "UInt8",
+           "int16": "Int16", "uint16": "UInt16", "integer": "Int32", "uint32": "UInt32",
+           "int64": "Int64", "uint64": "UInt64", "boolean": "Boolean", "string": "String",
+           "binary": "Binary"}
+# VR_TYPE character of each type (read by fmi2_cs.c / fmi3_cs.c)
+_TYPECH = {"real": "r", "float32": "f", "int8": "a", "uint8": "A", "int16": "h",
+           "uint16": "H", "integer": "i", "uint32": "I", "int64": "l", "uint64": "L",
+           "boolean": "b", "string": "s", "binary": "x"}
+# where the values live in ModelState (model.h): v[] holds every type a double holds exactly
+_STORAGE = {"int64": "i64", "uint64": "u64", "string": "str", "binary": "bin"}
+_CAUSCH = {"parameter": "p", "structural": "S", "input": "i", "output": "o"}
 
 
-def _starts(v: Var) -> list[float]:
+def _storage(v: Var) -> str:
+    return _STORAGE.get(v.type, "v")
+
+
+def _starts(v: Var) -> list:
     s = v.start if isinstance(v.start, tuple) else (v.start,) * v.size
     assert len(s) == v.size, v
+    if v.type in ("string", "binary"):
+        return list(s)
+    if _storage(v) != "v":
+        return [int(x) for x in s]
     return [float(x) for x in s]
 
 
-def _fmt(x: float, typ: str, fmi3: bool) -> str:
+def _fmt(x, typ: str, fmi3: bool) -> str:
     if typ == "boolean":
         return "true" if x else "false"
-    if typ == "integer":
-        return str(int(x))
-    return repr(float(x))
+    if typ == "real" or typ == "float32":
+        return repr(float(x))
+    if typ == "binary":
+        return bytes(x).hex()
+    if typ == "string":
+        return str(x)
+    return str(int(x))
+
+
+def _c_string(b: bytes) -> str:
+    return '"' + "".join(f"\\x{c:02x}" for c in b) + '"'
 
 
 def _units(spec: ModelSpec) -> str:
@@ -174,50 +306,78 @@ def guid(spec: ModelSpec, fmi_version: str) -> str:
 
 
 def _layout(spec: ModelSpec, fmi_version: str):
-    """Value references: (vr, var, element or None, value offset) rows and the C tables."""
+    """Value references: (vr, var, element or None, storage offset) rows, the offset of each
+    variable in its storage and the number of values of each storage."""
     fmi3 = fmi_version.startswith("3")
     rows = []
-    offset = 0
+    counts = {"v": 0, "i64": 0, "u64": 0, "str": 0, "bin": 0}
     vr = 1 if fmi3 else 0  # FMI 3: vr 0 is the independent variable `time`
     offsets = {}
-    for v in spec.variables:
+    for v in spec.for_version(fmi_version):
+        st = _storage(v)
+        offset = counts[st]
         offsets[v.name] = offset
         if fmi3 or v.size == 1:
             rows.append((vr, v, None, offset))
             vr += 1
         else:
+            assert v.size_param is None, v
             for i in range(v.size):
                 rows.append((vr, v, i, offset + i))
                 vr += 1
-        offset += v.size
-    return rows, offsets, offset
+        counts[st] += v.size
+    return rows, offsets, counts
 
 
 def vars_h(spec: ModelSpec, fmi_version: str) -> str:
     fmi3 = fmi_version.startswith("3")
-    rows, offsets, n_values = _layout(spec, fmi_version)
-    table = ([(0, "t", 0, 1)] if fmi3 else []) + [
-        (vr, _TYPECH[v.type], off, v.size if (fmi3 and el is None) else 1)
+    rows, offsets, counts = _layout(spec, fmi_version)
+    by_name = {v.name: v for v in spec.for_version(fmi_version)}
+    table = ([(0, "t", 0, 1, "t", -1)] if fmi3 else []) + [
+        (vr, _TYPECH[v.type], off, v.size if (fmi3 and el is None) else 1, _CAUSCH[v.causality],
+         offsets[v.size_param] if v.size_param else -1)
         for vr, v, el, off in rows
     ]
-    starts = [x for v in spec.variables for x in _starts(v)]
+    for v in by_name.values():
+        if v.size_param:
+            assert by_name[v.size_param].type == "uint64", v
+            assert by_name[v.size_param].causality == "structural", v
+    starts = {k: [] for k in counts}
+    for v in spec.for_version(fmi_version):
+        starts[_storage(v)] += _starts(v)
+
+    def arr(ctype: str, name: str, n: str, values, fmt) -> str:
+        body = ", ".join(fmt(x) for x in values) if values else "0"
+        return f"static const {ctype} {name}[{n}] = {{{body}}};"
+
     lines = [
         "/* generated by fmus/testfmus/specs.py: do not edit */",
         "#ifndef VARS_H", "#define VARS_H",
         f'#define MODEL_NAME "{spec.name}"',
         f'#define MODEL_GUID "{guid(spec, fmi_version)}"',
-        f"#define N_VALUES {n_values}",
+        f"#define FMI_MAJOR {3 if fmi3 else 2}",
+        f"#define N_VALUES {max(1, counts['v'])}",
+        f"#define N_I64 {max(1, counts['i64'])}",
+        f"#define N_U64 {max(1, counts['u64'])}",
+        f"#define N_STR {max(1, counts['str'])}",
+        f"#define N_BIN {max(1, counts['bin'])}",
         f"#define N_VARS {len(table)}",
     ]
     lines += [f"#define IDX_{name} {off}" for name, off in offsets.items()]
-    lines.append("static const int VR_OFFSET[N_VARS] = {"
-                 + ", ".join(str(t[2]) for t in table) + "};")
-    lines.append("static const int VR_SIZE[N_VARS] = {"
-                 + ", ".join(str(t[3]) for t in table) + "};")
-    lines.append("static const char VR_TYPE[N_VARS] = {"
-                 + ", ".join(f"'{t[1]}'" for t in table) + "};")
-    lines.append("static const double START_VALUES[N_VALUES] = {"
-                 + ", ".join(repr(x) for x in starts) + "};")
+    lines.append(arr("int", "VR_OFFSET", "N_VARS", [t[2] for t in table], str))
+    lines.append(arr("int", "VR_SIZE", "N_VARS", [t[3] for t in table], str))
+    lines.append(arr("char", "VR_TYPE", "N_VARS", [t[1] for t in table], lambda c: f"'{c}'"))
+    lines.append(arr("char", "VR_CAUS", "N_VARS", [t[4] for t in table], lambda c: f"'{c}'"))
+    lines.append(arr("int", "VR_SIZE_REF", "N_VARS", [t[5] for t in table], str))
+    lines.append(arr("double", "START_VALUES", "N_VALUES", starts["v"], repr))
+    lines.append(arr("int64_t", "START_I64", "N_I64", starts["i64"], lambda x: f"INT64_C({x})"
+                     if x != -(1 << 63) else "INT64_MIN"))
+    lines.append(arr("uint64_t", "START_U64", "N_U64", starts["u64"], lambda x: f"UINT64_C({x})"))
+    lines.append(arr("char *const", "START_STR", "N_STR", starts["str"] or [""],
+                     lambda x: _c_string(str(x).encode())))
+    bins = starts["bin"] or [b""]
+    lines.append(arr("char *const", "START_BIN", "N_BIN", bins, lambda x: _c_string(bytes(x))))
+    lines.append(arr("size_t", "START_BIN_LEN", "N_BIN", [len(bytes(x)) for x in bins], str))
     lines += ["#endif", ""]
     return "\n".join(lines)
 
@@ -239,7 +399,9 @@ def model_description(spec: ModelSpec, fmi_version: str) -> str:
             f'  <CoSimulation modelIdentifier="{spec.name}" '
             'canHandleVariableCommunicationStepSize="true" '
             f'canGetAndSetFMUState="{state}" canSerializeFMUState="{state}" '
-            'providesIntermediateUpdate="false" hasEventMode="false"/>')
+            'providesIntermediateUpdate="false" hasEventMode="false"'
+            + (' mightReturnEarlyFromDoStep="true"' if spec.early_return else "")
+            + "/>")
     else:
         interp = "true" if spec.can_interpolate_inputs else "false"
         out.append(
@@ -264,37 +426,53 @@ def model_description(spec: ModelSpec, fmi_version: str) -> str:
         out.append('    <Float64 name="time" valueReference="0" causality="independent" '
                    'variability="continuous" description="simulation time"/>')
     index = {}  # FMI 2: 1-based index of each scalar; FMI 3: vr of each variable
+    vr_of = {v.name: vr for vr, v, el, _ in rows if el is None}
     for i, (vr, v, el, _off) in enumerate(rows):
         name = v.name if el is None else f"{v.name}[{el + 1}]"
         index[(v.name, el)] = vr if fmi3 else i + 1
+        continuous = v.type in ("real", "float32")
+        var = "continuous" if continuous else "discrete"
         if v.causality == "parameter":
             caus = 'causality="parameter" variability="fixed"'
+        elif v.causality == "structural":
+            caus = 'causality="structuralParameter" variability="fixed"'
         elif v.causality == "input":
-            var = "continuous" if v.type == "real" else "discrete"
             caus = f'causality="input" variability="{var}"'
         else:
-            var = "continuous" if v.type == "real" else "discrete"
             caus = f'causality="output" variability="{var}" initial="calculated"'
         unit = f' unit="{v.unit}"' if (v.unit != "1" and v.type == "real") else ""
         starts = _starts(v)
         has_start = v.causality != "output"
         if fmi3:
             typ = _TYPES3[v.type]
-            start = ""
-            if has_start:
-                vals = starts if el is None else [starts[el]]
+            vals = starts if el is None else [starts[el]]
+            if v.size_param:
+                vals = vals[:int(by_name_start(spec, v.size_param))]
+            start, children = "", []
+            if has_start and v.type in ("string", "binary"):
+                children = [f"      <Start value={quoteattr(_fmt(x, v.type, True))}/>"
+                            for x in vals]
+            elif has_start:
                 start = ' start="' + " ".join(_fmt(x, v.type, True) for x in vals) + '"'
-            head = (f'    <{typ} name="{name}" valueReference="{vr}" {caus}{unit}{start} '
+            extra = ""
+            if v.causality == "structural":
+                extra = f' min="1" max="{spec.max_of(v.name)}"'
+            head = (f'    <{typ} name="{name}" valueReference="{vr}" {caus}{unit}{start}{extra} '
                     f'description={quoteattr(v.description)}')
-            if v.size > 1:
+            if v.size_param:
+                children.append(f'      <Dimension valueReference="{vr_of[v.size_param]}"/>')
+            elif v.size > 1:
+                children.append(f'      <Dimension start="{v.size}"/>')
+            if children:
                 out.append(head + ">")
-                out.append(f'      <Dimension start="{v.size}"/>')
+                out += children
                 out.append(f"    </{typ}>")
             else:
                 out.append(head + "/>")
         else:
             typ = _TYPES2[v.type]
-            start = f' start="{_fmt(starts[el or 0], v.type, False)}"' if has_start else ""
+            start = (f' start={quoteattr(_fmt(starts[el or 0], v.type, False))}'
+                     if has_start else "")
             out.append(f'    <ScalarVariable name="{name}" valueReference="{vr}" {caus} '
                        f'description={quoteattr(v.description)}>')
             out.append(f"      <{typ}{unit}{start}/>")
@@ -302,7 +480,7 @@ def model_description(spec: ModelSpec, fmi_version: str) -> str:
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     outputs = [(v, el) for _vr, v, el, _ in rows if v.causality == "output"]
-    by_name = {v.name: v for v in spec.variables}
+    by_name = {v.name: v for v in spec.for_version(fmi_version)}
 
     def deps(v: Var) -> str:
         ids = []

@@ -11,13 +11,20 @@ Ports from the model description
   vector port ``name``, ordered by their indices (row-major for matrices). FMI 3 array
   variables (``<Dimension>``) become vector ports of the product of their dimensions
   (FMI 3 serialises arrays row-major).
-- Real, Float32/64, Integer/IntN/UIntN, Enumeration and Boolean variables are all exposed
-  as ``float64`` arrays; values are converted at the FMI boundary (integers rounded,
-  booleans ``!= 0``).
+- Every variable type is a port, carried exactly: Real, Float32/64, Integer, Int8..UInt32,
+  Enumeration and Boolean variables as ``float64`` arrays (a double holds all their values
+  exactly; converted at the FMI boundary, booleans ``!= 0``); FMI 3 Int64 / UInt64 as
+  ``int64`` / ``uint64`` arrays (``Port.type``), String as arrays of ``str`` and FMI 3
+  Binary as arrays of ``bytes``. Clock variables are refused with a message naming them
+  (clocks need Event Mode, which this importer does not use).
 - Parameters (causality ``parameter``, variability ``fixed`` or ``tunable``) become
   :class:`Param` entries (vectors ``p[i]`` and FMI 3 arrays as array parameters), so
   :meth:`Slave.set_parameters` checks names and suggests the nearest ones. String
-  parameters are strings.
+  parameters are strings, Binary parameters hex strings, Int64/UInt64 parameters Python
+  integers (exact). FMI 3 structural parameters (causality ``structuralParameter``) are
+  parameters too: set ones are written in Configuration Mode (``fmi3EnterConfigurationMode``
+  .. ``fmi3ExitConfigurationMode``) before initialisation, and the arrays whose
+  ``<Dimension valueReference>`` they are take their size from them.
 - ``Port.depends_on`` of an output comes from ``ModelStructure`` (FMI 2 ``Outputs/Unknown``,
   FMI 3 ``Output``): the input ports among its dependencies; a missing ``dependencies``
   attribute means "depends on all inputs" (``None``).
@@ -32,10 +39,30 @@ those buffers, so one step is one ``fmi?Set*`` call per variable type present am
 inputs, one ``fmi?DoStep``, one ``fmi?Get*`` call per output type, and no Python-level copy
 (the raw C functions are called directly with preallocated arguments).
 
-Errors: a missing file, an FMU without co-simulation, an unsupported FMI version, or an
-FMU function returning ``fmiError``/``fmiFatal`` raise :class:`SlaveError` naming the slave,
-the FMU file, the time and the messages the FMU logged. ``fmiDiscard`` from ``doStep``
-rejects the step (``do_step`` returns False).
+Life cycle
+----------
+FMI 2.0: ``fmi2Instantiate``, ``fmi2SetupExperiment``, parameters, ``fmi2Enter/
+ExitInitializationMode``, ``fmi2DoStep`` ..., ``fmi2Terminate``, ``fmi2FreeInstance``.
+FMI 3.0: ``fmi3InstantiateCoSimulation`` with ``eventModeUsed = false`` and
+``earlyReturnAllowed = false``, [Configuration Mode for structural parameters], parameters,
+``fmi3Enter/ExitInitializationMode`` (the instance is then in Step Mode: ``fmi3EnterStepMode``
+is never called, as the standard allows it only from Event Mode), ``fmi3DoStep`` ...,
+``fmi3Terminate``, ``fmi3FreeInstance``. ``fmi?Terminate`` is called only from the states
+that allow it (not after an FMU error). ``noSetFMUStatePriorToCurrentPoint`` is true unless
+the master may restore an earlier state (rollback, adaptive stepping:
+:attr:`Slave.may_restore_state`).
+
+An FMU asking to end the simulation (FMI 3 ``terminateSimulation`` from ``fmi3DoStep``;
+FMI 2 ``fmi2Discard`` with ``fmi2GetBooleanStatus(fmi2Terminated)`` true, at
+``fmi2LastSuccessfulTime``) sets :attr:`Slave.terminate_requested` and
+:attr:`Slave.terminated_at`; the master records that point and ends the run normally.
+
+Errors: a missing file, an FMU without co-simulation (model exchange only, or scheduled
+execution), an unsupported FMI version raise :class:`SlaveError` (bad input). An FMU
+function returning ``fmiError``/``fmiFatal`` raises :class:`FmuCallError` (a SlaveError)
+naming the slave, the FMU file, the call, the time and the messages the FMU logged; the run
+reports it as a failure (exit 1). ``fmiDiscard`` from ``doStep`` rejects the step
+(``do_step`` returns False).
 """
 
 from __future__ import annotations
@@ -77,6 +104,13 @@ _CTYPES: dict[str, tuple[Any, str]] = {
     "Boolean": (ctypes.c_int, "bool"),  # FMI 3 Boolean is C bool: fixed in _ctype()
 }
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+# FMI variable type -> Port.type of the port made of it (every other type: float64)
+_PORT_TYPE = {"Int64": "int64", "UInt64": "uint64", "String": "string", "Binary": "binary"}
+
+
+class FmuCallError(SlaveError):
+    """An FMU function returned fmiError / fmiFatal (or raised): a failure of the FMU during
+    the run, reported as a run failure (exit 1), not as bad input."""
 
 
 def _ctype(fmi3: bool, type_name: str):
@@ -120,12 +154,18 @@ class _Group:
         return self.elements[0].variable.type
 
 
-def _shape_count(v, variables_by_vr: Mapping[int, Any]) -> int:
+def _shape_count(v, variables_by_vr: Mapping[int, Any],
+                 sizes: Mapping[int, int] | None = None) -> int:
+    """Number of values of variable ``v``: the product of its dimensions; a dimension given
+    by a (structural) parameter takes that parameter's value in ``sizes`` (by value
+    reference) or else its start value."""
     dims = getattr(v, "dimensions", None) or []
     n = 1
     for d in dims:
         if d.start is not None:
             n *= int(d.start)
+        elif sizes and d.valueReference in sizes:
+            n *= int(sizes[d.valueReference])
         else:
             ref = variables_by_vr.get(d.valueReference)
             if ref is None or ref.start is None:
@@ -134,10 +174,17 @@ def _shape_count(v, variables_by_vr: Mapping[int, Any]) -> int:
     return n
 
 
-def _parse_start(v, count: int) -> list[float] | None:
+def _parse_start(v, count: int) -> list | None:
+    """Start values of ``v`` (``count`` of them): floats, or exact ints for Int64/UInt64,
+    str for String, bytes for Binary (hex in the model description)."""
     s = v.start
     if s is None:
         return None
+    if v.type in ("String", "Binary"):
+        parts = list(s) if isinstance(s, (list, tuple)) else [s]
+        if v.type == "Binary":
+            parts = [bytes.fromhex(p) if isinstance(p, str) else bytes(p) for p in parts]
+        return parts * count if len(parts) == 1 and count > 1 else parts
     if isinstance(s, str):
         parts = s.split()
     elif isinstance(s, (list, tuple)):
@@ -145,11 +192,12 @@ def _parse_start(v, count: int) -> list[float] | None:
     else:
         parts = [s]
     out = []
+    exact = v.type in ("Int64", "UInt64")
     for p in parts:
         if isinstance(p, str) and p.lower() in ("true", "false"):
             out.append(1.0 if p.lower() == "true" else 0.0)
         else:
-            out.append(float(p))
+            out.append(int(p) if exact else float(p))
     if len(out) == 1 and count > 1:
         out = out * count
     return out
@@ -206,6 +254,13 @@ def _read_description(path: Path, owner: str):
             "FMI 2.0 and FMI 3.0 co-simulation FMUs are supported"
         )
     if md.coSimulation is None:
+        if getattr(md, "scheduledExecution", None) is not None:
+            raise SlaveError(
+                f"slave {owner!r}: FMU {str(path)!r} is a Scheduled Execution FMU (FMI 3 "
+                "clocked model partitions activated by the importer"
+                + (", also Model Exchange" if md.modelExchange is not None else "")
+                + "); this master runs co-simulation FMUs only"
+            )
         raise SlaveError(
             f"slave {owner!r}: FMU {str(path)!r} does not support co-simulation "
             "(only model exchange); a co-simulation FMU is required"
@@ -213,8 +268,10 @@ def _read_description(path: Path, owner: str):
     return md
 
 
-def _groups(md, owner: str, path: Path) -> tuple[list[_Group], list[_Group]]:
-    """(ports, parameters) of a model description, structured names grouped."""
+def _groups(md, owner: str, path: Path,
+            sizes: Mapping[int, int] | None = None) -> tuple[list[_Group], list[_Group]]:
+    """(ports, parameters) of a model description, structured names grouped; ``sizes``:
+    structural parameter values by value reference (default their start values)."""
     fmi3 = md.fmiVersion.startswith("3")
     by_vr = {v.valueReference: v for v in md.modelVariables}
     port_groups: dict[str, _Group] = {}
@@ -222,14 +279,20 @@ def _groups(md, owner: str, path: Path) -> tuple[list[_Group], list[_Group]]:
     for v in md.modelVariables:
         if v.causality in ("input", "output"):
             target = port_groups
-        elif v.causality == "parameter" and v.variability in ("fixed", "tunable"):
+        elif (v.causality in ("parameter", "structuralParameter")
+              and v.variability in ("fixed", "tunable")):
             target = param_groups
         else:
             continue
-        if v.type not in _CTYPES and v.type != "String":
-            continue  # Binary, Clock: not representable as float ports
-        if v.type == "String" and target is port_groups:
-            continue
+        if v.type == "Clock":
+            raise SlaveError(
+                f"slave {owner!r}: FMU {str(path)!r}: variable {v.name!r} is a Clock "
+                f"({v.causality}); clocked FMUs need Event Mode, which this master does not "
+                "use (it instantiates with eventModeUsed = false)")
+        if v.type not in _CTYPES and v.type not in ("String", "Binary"):
+            raise SlaveError(
+                f"slave {owner!r}: FMU {str(path)!r}: variable {v.name!r} has the type "
+                f"{v.type!r}, which this importer does not know")
         m = _STRUCTURED.match(v.name)
         if m:
             base = m.group("base")
@@ -237,7 +300,7 @@ def _groups(md, owner: str, path: Path) -> tuple[list[_Group], list[_Group]]:
         else:
             base, index = v.name, ()
         try:
-            count = _shape_count(v, by_vr) if fmi3 else 1
+            count = _shape_count(v, by_vr, sizes) if fmi3 else 1
         except ValueError as e:
             raise SlaveError(f"slave {owner!r}: FMU {str(path)!r}: {e}") from None
         g = target.setdefault(base, _Group(base, v.causality))
@@ -359,7 +422,12 @@ def extract_with_exit_guard(path: str | os.PathLike) -> str:
 
 
 class _TypedBuffer:
-    """One FMI type's value references and values, with float64 views for the ports."""
+    """One FMI type's value references and values, with the views the ports use.
+
+    Float64 / Int64 / UInt64: the ports view the C buffer itself (no copy, exact). Other
+    numeric types and Boolean: a float64 array, converted at the call. String / Binary:
+    an object array of ``str`` / ``bytes``, converted at the call (the encoded values are
+    kept alive until the next call, as the FMI functions only borrow them)."""
 
     def __init__(self, lib, fmi3: bool, type_name: str, direction: str, elements):
         suffix = _fn_suffix(fmi3, type_name)
@@ -370,11 +438,28 @@ class _TypedBuffer:
         self.n_vr = len(vrs)
         self.n_values = sum(e.count for e in elements)
         self.vr = (ctypes.c_uint * self.n_vr)(*vrs)
+        self.sizes = None
+        self._keep: list = []
+        if type_name in ("String", "Binary"):
+            self.kind = type_name.lower()
+            if type_name == "String":
+                self.cbuf = (ctypes.c_char_p * self.n_values)()
+                fill = ""
+            else:
+                from fmpy.fmi3 import fmi3Binary
+
+                self.cbuf = (fmi3Binary * self.n_values)()
+                self.sizes = (ctypes.c_size_t * self.n_values)()
+                fill = b""
+            self.values = np.empty(self.n_values, dtype=object)
+            self.values[:] = [fill] * self.n_values
+            self.typed = None
+            return
         ctype = _ctype(fmi3, type_name)
         self.cbuf = (ctype * self.n_values)()
         typed = np.ctypeslib.as_array(self.cbuf)
         self.kind = _CTYPES[type_name][1]
-        if ctype is ctypes.c_double:
+        if ctype is ctypes.c_double or type_name in ("Int64", "UInt64"):
             self.values = typed  # the ports view the C buffer itself: no copy
             self.typed = None
         else:
@@ -383,11 +468,16 @@ class _TypedBuffer:
 
     def bind(self, component, direction: str) -> tuple:
         """(C function, its arguments, converter or None) for the hot path."""
-        args = (component, self.vr, self.n_vr, self.cbuf)
-        if self.fmi3:
-            args += (self.n_values,)
+        if self.sizes is not None:
+            args = (component, self.vr, self.n_vr, self.sizes, self.cbuf, self.n_values)
+        else:
+            args = (component, self.vr, self.n_vr, self.cbuf)
+            if self.fmi3:
+                args += (self.n_values,)
         conv = None
-        if self.typed is not None:
+        if self.kind in ("string", "binary"):
+            conv = self._to_c if direction == "Set" else self._from_c
+        elif self.typed is not None:
             conv = self._to_typed if direction == "Set" else self._from_typed
         return self.fn, args, conv
 
@@ -402,20 +492,51 @@ class _TypedBuffer:
     def _from_typed(self) -> None:
         np.copyto(self.values, self.typed, casting="unsafe")
 
-    def push(self, component) -> int:
-        if self.typed is not None:
-            self._to_typed()
+    def _to_c(self) -> None:
+        if self.kind == "string":
+            self._keep = [str(x).encode("utf-8") for x in self.values]
+            for i, b in enumerate(self._keep):
+                self.cbuf[i] = b
+            return
+        self._keep = []
+        for i, x in enumerate(self.values):
+            data = bytes(x)
+            buf = (ctypes.c_uint8 * max(1, len(data))).from_buffer_copy(data or b"\0")
+            self._keep.append(buf)
+            self.cbuf[i] = ctypes.cast(buf, type(self.cbuf[i]))
+            self.sizes[i] = len(data)
+
+    def _from_c(self) -> None:
+        if self.kind == "string":
+            for i in range(self.n_values):
+                b = self.cbuf[i]
+                self.values[i] = b.decode("utf-8", "replace") if b is not None else ""
+            return
+        for i in range(self.n_values):
+            ptr, n = self.cbuf[i], self.sizes[i]
+            self.values[i] = ctypes.string_at(ptr, n) if (n and ptr) else b""
+
+    def _args(self, component) -> tuple:
+        if self.sizes is not None:
+            return (component, self.vr, self.n_vr, self.sizes, self.cbuf, self.n_values)
         if self.fmi3:
-            return self.fn(component, self.vr, self.n_vr, self.cbuf, self.n_values)
-        return self.fn(component, self.vr, self.n_vr, self.cbuf)
+            return (component, self.vr, self.n_vr, self.cbuf, self.n_values)
+        return (component, self.vr, self.n_vr, self.cbuf)
+
+    def push(self, component) -> int:
+        if self.kind in ("string", "binary"):
+            self._to_c()
+        elif self.typed is not None:
+            self._to_typed()
+        return self.fn(*self._args(component))
 
     def pull(self, component) -> int:
-        if self.fmi3:
-            st = self.fn(component, self.vr, self.n_vr, self.cbuf, self.n_values)
-        else:
-            st = self.fn(component, self.vr, self.n_vr, self.cbuf)
-        if self.typed is not None:
-            self._from_typed()
+        st = self.fn(*self._args(component))
+        if st <= 1:
+            if self.kind in ("string", "binary"):
+                self._from_c()
+            elif self.typed is not None:
+                self._from_typed()
         return st
 
 
@@ -462,13 +583,11 @@ class FmuSlave(Slave):
         self.can_interpolate_inputs = bool(
             not self.fmi3 and getattr(cs, "canInterpolateInputs", False)
         )
-        port_groups, param_groups = _groups(md, name, self.path)
-        self._port_groups = {g.name: g for g in port_groups}
-        self._param_groups = {g.name: g for g in param_groups}
-        self._params = tuple(self._make_param(g) for g in param_groups)
-        self._fixed_ports = self._make_ports(md, port_groups)
+        self._sizes: dict[int, int] = {}  # structural parameter values by value reference
+        self._describe(name)
         self._user_params: set[str] = set()
         self._fmu = None
+        self._fmi_state = "none"  # instantiated | initialization | step | terminated | error
         self._unzipdir: str | None = None
         self._log: deque[str] = deque(maxlen=200)
         self._n_logged = 0
@@ -479,11 +598,30 @@ class FmuSlave(Slave):
         super().__init__(name, **params)
 
     # ------------------------------------------------------------------ description
+    def _describe(self, name: str) -> None:
+        """Ports and parameters from the model description (arrays sized by the structural
+        parameter values in ``self._sizes``)."""
+        md = self.model_description
+        port_groups, param_groups = _groups(md, name, self.path, self._sizes)
+        self._port_groups = {g.name: g for g in port_groups}
+        self._param_groups = {g.name: g for g in param_groups}
+        self._params = tuple(self._make_param(g) for g in param_groups)
+        self._fixed_ports = self._make_ports(md, port_groups)
+        self._structural = {g.name for g in param_groups
+                            if g.causality == "structuralParameter"}
+
     def _make_param(self, g: _Group) -> Param:
         v = g.elements[0].variable
         desc = v.description or ""
-        if g.type_name == "String":
+        if g.causality == "structuralParameter":
+            desc = (desc + " [structural parameter: set in Configuration Mode]").strip()
+        if g.type_name == "String" and g.size == 1:
             return Param(g.name, v.start, "1", desc, kind="string")
+        if g.type_name == "Binary" and g.size == 1:
+            return Param(g.name, v.start or "", "1", desc + " (hex)", kind="string")
+        if g.type_name in ("String", "Binary"):
+            raise SlaveError(f"{self._where()}: parameter {g.name!r} is an array of "
+                             f"{g.type_name} values, which this importer does not set")
         start = []
         for e in g.elements:
             s = _parse_start(e.variable, e.count)
@@ -504,17 +642,22 @@ class FmuSlave(Slave):
         for g in groups:
             v = g.elements[0].variable
             start = None
+            ptype = _PORT_TYPE.get(g.type_name, "float64")
             if g.causality == "input":
                 vals = []
+                fill = {"string": "", "binary": b""}.get(ptype, 0)
                 for e in g.elements:
                     s = _parse_start(e.variable, e.count)
-                    vals += s if s is not None else [0.0] * e.count
+                    vals += s if s is not None else [fill] * e.count
+                if len(vals) != g.size:  # e.g. an array resized by a structural parameter
+                    vals = (vals * g.size)[:g.size] if len(vals) == 1 else \
+                        (vals + [fill] * g.size)[:g.size]
                 start = vals[0] if g.size == 1 else tuple(vals)
             dep: tuple[str, ...] | None = ()
             if g.causality == "output":
                 dep = deps.get(g.name, None)
             ports.append(Port(g.name, g.causality, g.size, _unit(v), v.description or "",
-                              start=start, depends_on=dep))
+                              start=start, depends_on=dep, type=ptype))
         return ports
 
     def parameter_list(self) -> Sequence[Param]:
@@ -525,6 +668,18 @@ class FmuSlave(Slave):
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
         values = dict(values)
+        structural = {k: values.pop(k) for k in list(values) if k in self._structural}
+        if structural:
+            # sizes first: arrays (ports and array parameters) sized by them change size
+            super().set_parameters(structural)
+            self._user_params.update(structural)
+            by_name = {v.name: v.valueReference for v in self.model_description.modelVariables}
+            for k in structural:
+                self._sizes[by_name[k]] = int(self.p[k])
+            kept = {k: self.p[k] for k in self._user_params}
+            self._describe(self.name)
+            self.p = {prm.name: prm.default for prm in self._params}
+            self.p.update(kept)
         for key, value in values.items():
             g = self._param_groups.get(key)
             if (g is not None and g.type_name == "String"
@@ -547,7 +702,9 @@ class FmuSlave(Slave):
 
     def _fail(self, what: str, status: int, since: int, t: float | None = None):
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        raise SlaveError(
+        if status >= 3:
+            self._fmi_state = "fatal" if status == 4 else "error"
+        raise FmuCallError(
             f"{self._where(t)}: {what} returned {label}" + self._messages(since)
         )
 
@@ -562,8 +719,8 @@ class FmuSlave(Slave):
         except SlaveError:
             raise
         except Exception as e:
-            raise SlaveError(f"{self._where(t)}: {what} failed: {e}"
-                             + self._messages(since)) from None
+            raise FmuCallError(f"{self._where(t)}: {what} failed: {e}"
+                               + self._messages(since)) from None
 
     def _record(self, status: int, category: bytes | None, message: bytes | None) -> None:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
@@ -595,7 +752,10 @@ class FmuSlave(Slave):
                 def log3(env, status, category, message):
                     self._record(status, category, message)
 
-                fmu.instantiate(logMessage=log3, loggingOn=False)
+                # no Event Mode (the instance is in Step Mode after initialisation) and no
+                # early return: this master steps to the communication points it asks for
+                fmu.instantiate(logMessage=log3, loggingOn=False, eventModeUsed=False,
+                                earlyReturnAllowed=False)
             else:
                 from fmpy import calloc, free
                 from fmpy.fmi2 import (
@@ -624,9 +784,10 @@ class FmuSlave(Slave):
                 self._callbacks = cb
                 fmu.instantiate(callbacks=cb, loggingOn=False)
         except Exception as e:
-            raise SlaveError(f"{self._where()}: cannot instantiate: {e}"
-                             + self._messages(since)) from None
+            raise FmuCallError(f"{self._where()}: cannot instantiate: {e}"
+                               + self._messages(since)) from None
         self._fmu = fmu
+        self._fmi_state = "instantiated"
         self._enable_error_logging()
         self._lib = fmu.dll
         _guard_process_exit(fmu.dll)
@@ -655,12 +816,25 @@ class FmuSlave(Slave):
                        self.start_time, self.stop_time, t=self.start_time)
         self._setup_done = True
 
-    def _write_parameters(self) -> None:
+    def _write_parameters(self, structural: bool = False) -> None:
+        """Write the parameters set by the user (``structural``: only the structural ones,
+        in Configuration Mode; else the others)."""
         for key in sorted(self._user_params):
+            if (key in self._structural) != structural:
+                continue
             g = self._param_groups[key]
             value = self.p[key]
-            if g.type_name == "String":
+            if g.type_name in ("String", "Binary"):
+                if g.type_name == "Binary":
+                    try:
+                        value = bytes.fromhex(str(value))
+                    except ValueError:
+                        raise SlaveError(f"{self._where()}: parameter {key!r} is Binary: "
+                                         f"expected a hex string, got {value!r}") from None
                 self._set_variables(g, [value])
+            elif g.type_name in ("Int64", "UInt64"):
+                vals = np.ravel(np.asarray(value, dtype=object))
+                self._set_variables(g, [int(x) for x in vals])
             else:
                 vals = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
                 self._set_variables(g, list(vals))
@@ -670,8 +844,10 @@ class FmuSlave(Slave):
         suffix = _fn_suffix(self.fmi3, g.type_name)
         setter = getattr(fmu, "set" + suffix)
         kind = _CTYPES.get(g.type_name, (None, "string"))[1]
-        conv = {"float": float, "int": lambda x: int(round(x)), "bool": bool,
-                "string": str}[kind]
+        if g.type_name == "Binary":
+            kind = "binary"
+        conv = {"float": float, "int": lambda x: x if isinstance(x, int) else int(round(x)),
+                "bool": bool, "string": str, "binary": bytes}[kind]
         i = 0
         for e in g.elements:
             chunk = [conv(x) for x in values[i:i + e.count]]
@@ -682,6 +858,11 @@ class FmuSlave(Slave):
     def enter_initialization_mode(self) -> None:
         if self._fmu is None or not getattr(self, "_setup_done", False):
             self.setup_experiment(self.start_time, self.stop_time, self.tolerance)
+        if self.fmi3 and self._structural & self._user_params:
+            t0 = self.start_time
+            self._call("fmi3EnterConfigurationMode", self._fmu.enterConfigurationMode, t=t0)
+            self._write_parameters(structural=True)
+            self._call("fmi3ExitConfigurationMode", self._fmu.exitConfigurationMode, t=t0)
         self._write_parameters()
         if self.fmi3:
             self._call("fmi3EnterInitializationMode", self._fmu.enterInitializationMode,
@@ -689,6 +870,7 @@ class FmuSlave(Slave):
         else:
             self._call("fmi2EnterInitializationMode", self._fmu.enterInitializationMode,
                        t=self.start_time)
+        self._fmi_state = "initialization"
         self._build_buffers()
 
     def _build_buffers(self) -> None:
@@ -716,6 +898,9 @@ class FmuSlave(Slave):
                 start = p.start_array()
                 if start is not None:
                     self.u[p.name][:] = start
+        for p in self.outputs():  # strings / bytes before the first get
+            if p.type in ("string", "binary"):
+                self.y[p.name][:] = "" if p.type == "string" else b""
         self._has_der = False
         if self.can_interpolate_inputs:
             real_in = [self._port_groups[p.name] for p in self.inputs()
@@ -766,12 +951,16 @@ class FmuSlave(Slave):
     def exit_initialization_mode(self) -> None:
         t0 = self.start_time
         self._push_inputs(t0)
-        self._call("exitInitializationMode", self._fmu.exitInitializationMode, t=t0)
-        if self.fmi3:
-            self._call("fmi3EnterStepMode", self._fmu.enterStepMode, t=t0)
+        # FMI 3: instantiated with eventModeUsed = false, the instance is now in Step Mode
+        # (fmi3EnterStepMode is only allowed from Event Mode)
+        self._call("fmi3ExitInitializationMode" if self.fmi3 else "fmi2ExitInitializationMode",
+                   self._fmu.exitInitializationMode, t=t0)
+        self._fmi_state = "step"
         self._pull_outputs(t0)
         self._time = t0
         self._initialized = True
+        self.terminate_requested = False
+        self.terminated_at = None
 
     def do_step(self, t: float, h: float) -> bool:
         """``fmi?DoStep(t, h)`` after writing ``self.u`` (and ``self.du`` when the FMU can
@@ -787,25 +976,65 @@ class FmuSlave(Slave):
             st = self._der_fn(*self._der_args)
             if st > 1:
                 self._fail("fmi2SetRealInputDerivatives", st, since, t)
+        # noSetFMUStatePriorToCurrentPoint: true unless the master may restore an earlier
+        # state (rollback, adaptive step doubling)
+        no_prior = not self.may_restore_state
+        t_end = t + h
         if self.fmi3:
-            st = self._do_step_fn(self._component, t, h, True, *self._step_ptrs)
+            st = self._do_step_fn(self._component, t, h, no_prior, *self._step_ptrs)
         else:
-            st = self._do_step_fn(self._component, t, h, 1)
+            st = self._do_step_fn(self._component, t, h, int(no_prior))
         if st > 1:
-            if st == 2:  # discard: step rejected, the master rolls back or shortens h
-                return False
-            self._fail(f"doStep(h = {h!r})", st, since, t)
-        if self.fmi3 and self._terminate_flag.value:
-            raise SlaveError(f"{self._where(t)}: the FMU requested termination in doStep"
-                             + self._messages(since))
+            if st == 2:
+                # FMI 2: fmi2Discard + fmi2Terminated asks to end the simulation at
+                # fmi2LastSuccessfulTime. A "terminated" discard that did not advance (as
+                # pythonfmu 0.7 reports for every discard) stays a rejected step.
+                last = None
+                if not self.fmi3 and self._fmi2_terminated(t, since):
+                    last = self._fmi2_last_successful_time(t, since)
+                if last is None or not last > t:
+                    self.terminate_requested = False
+                    return False  # discard: step rejected, the master rolls back or shortens h
+                self.terminate_requested = True
+                t_end = last
+            else:
+                self._fail(f"{'fmi3' if self.fmi3 else 'fmi2'}DoStep(t = {t!r}, h = {h!r})",
+                           st, since, t)
+        if self.fmi3:
+            if self._flags[2].value:  # earlyReturn although earlyReturnAllowed = false
+                self._fmi_state = "error"
+                raise FmuCallError(
+                    f"{self._where(t)}: fmi3DoStep(h = {h!r}) returned early at "
+                    f"lastSuccessfulTime = {self._last_time.value!r} although the instance "
+                    "was created with earlyReturnAllowed = false" + self._messages(since))
+            if self._terminate_flag.value:
+                self.terminate_requested = True
+        if self.terminate_requested:
+            self.terminated_at = t_end
         for fn, args, conv in self._pull_calls:
             st = fn(*args)
             if st > 1:
                 self._fail(fn.__name__, st, since, t + h)
             if conv is not None:
                 conv()
-        self._time = t + h
+        self._time = t_end
         return True
+
+    def _fmi2_terminated(self, t: float, since: int) -> bool:
+        """After fmi2Discard: did the slave ask to end the simulation (fmi2Terminated)?"""
+        from fmpy.fmi2 import fmi2Terminated
+
+        self._fmi_state = "stepFailed"
+        try:
+            return bool(self._fmu.getBooleanStatus(fmi2Terminated))
+        except Exception:  # an FMU without fmi2GetBooleanStatus support: a plain discard
+            return False
+
+    def _fmi2_last_successful_time(self, t: float, since: int) -> float:
+        from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+        return float(self._call("fmi2GetRealStatus(fmi2LastSuccessfulTime)",
+                                self._fmu.getRealStatus, fmi2LastSuccessfulTime, t=t))
 
     def update_outputs(self, t: float) -> None:
         """Push the inputs and read the outputs again (direct feedthrough at ``t``; valid
@@ -814,8 +1043,12 @@ class FmuSlave(Slave):
         self._pull_outputs(t)
 
     def terminate(self) -> None:
-        if self._fmu is not None and self._initialized:
-            self._call("terminate", self._fmu.terminate, t=self._time)
+        """``fmi?Terminate``, from the states that allow it only (FMI 2: stepComplete,
+        stepFailed; FMI 3: Step Mode): not after an FMU error, not twice."""
+        if self._fmu is not None and self._fmi_state in ("step", "stepFailed"):
+            self._call("fmi3Terminate" if self.fmi3 else "fmi2Terminate", self._fmu.terminate,
+                       t=self._time)
+            self._fmi_state = "terminated"
 
     def free(self) -> None:
         """``fmi?FreeInstance``. The shared library stays loaded: it is shared by every
@@ -823,6 +1056,7 @@ class FmuSlave(Slave):
         with static state is a classic source of crashes)."""
         if self._fmu is not None:
             fmu, self._fmu = self._fmu, None
+            self._fmi_state = "none"
             try:
                 if self.fmi3:
                     fmu.fmi3FreeInstance(fmu.component)
@@ -850,6 +1084,10 @@ class FmuSlave(Slave):
         for k, v in state.y.items():
             self.y[k][:] = v
         self._time = state.time
+        if self._fmi_state in ("stepFailed", "error"):  # a restored state ends these
+            self._fmi_state = "step"
+        self.terminate_requested = False
+        self.terminated_at = None
 
     @staticmethod
     def _free_state(slave_ref, handle) -> None:

@@ -153,6 +153,12 @@ class ConnectionGraph:
                     f"elements ({c.dst}.{c.dst_port}, size {dp.size}); use index ranges "
                     "such as a.y[0:3] -> b.u"
                 )
+            if sp.type != dp.type:
+                raise GraphError(
+                    f"connection '{c}': type mismatch: {c.src}.{c.src_port} is a "
+                    f"{sp.type} port, {c.dst}.{c.dst_port} a {dp.type} port; connections "
+                    "join ports of the same type"
+                )
             if not units_compatible(sp.unit, dp.unit):
                 raise GraphError(
                     f"connection '{c}': unit mismatch: {c.src}.{c.src_port} is in "

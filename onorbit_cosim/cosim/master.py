@@ -33,6 +33,16 @@ difference of all connected outputs is the error estimate; the step is accepted 
 two half steps are kept) if it is below 1, and H is halved or doubled in powers of two
 of the base step between ``min_step`` and ``max_step``. Rollback and adaptive stepping
 need every slave to save its state and all slaves on one rate.
+
+A slave that asks to end the simulation (FMI ``terminateSimulation`` / ``fmi2Terminated``:
+``Slave.terminate_requested`` after its ``do_step``) ends the run normally after the
+communication interval in which it asked: every slave's point at the end of that interval
+is recorded (the terminating slave's at the time it reached), ``RunStats.ended_by`` and
+``ended_at`` name the slave and the time, and the status is ``ok``.
+
+Ports that are not ``float64`` (``int64``, ``uint64``, ``string``, ``binary``) are carried
+exactly: their histories keep their type and their inputs are always held (order 0), never
+inter-/extrapolated.
 """
 
 from __future__ import annotations
@@ -102,6 +112,8 @@ class RunStats:
     simulated_time: float = 0.0
     status: str = "ok"
     message: str = ""
+    ended_by: str | None = None  # slave that asked to end the simulation
+    ended_at: float | None = None  # the time it reached
 
     @property
     def real_time_factor(self) -> float:
@@ -121,7 +133,7 @@ class _History:
     def __init__(self, arr: np.ndarray, depth: int = 3):
         self.arr = arr
         self.depth = depth
-        self.buf = np.zeros((depth, arr.size))
+        self.buf = np.zeros((depth, arr.size), dtype=arr.dtype)
         self.rows = list(self.buf)
         self.times = [-math.inf] * depth
         self.head = 0
@@ -167,7 +179,7 @@ class _Link:
     fixed views (the source slice of every history row, the destination slices)."""
 
     __slots__ = ("conn", "src", "dst", "hist", "src_rows", "src_now", "du_dst", "dd_dst",
-                 "dd_zero")
+                 "dd_zero", "held")
 
     def __init__(self, conn: Connection, slaves: Mapping[str, Slave], hist: _History):
         self.conn = conn
@@ -183,6 +195,7 @@ class _Link:
         self.du_dst = dst.u[conn.dst_port][d0:d1]
         self.dd_dst = dst.du[conn.dst_port][d0:d1]
         self.dd_zero = False  # whether dd_dst is known to be all zero
+        self.held = hist.buf.dtype != np.float64  # typed values: always order 0
 
     def set_value(self, row: int) -> None:
         """Destination = the source slice of history row ``row``, derivative 0."""
@@ -236,6 +249,8 @@ class Master:
             raise MasterError(str(e)) from None
         self._setup_time()
         self.stats = RunStats(steps={n: 0 for n in self.slaves})
+        # recording interval in ticks (set by the runner): adaptive steps end on its grid
+        self.record_ticks: int | None = None
 
     # --------------------------------------------------------------------- setup
     def _setup_time(self) -> None:
@@ -312,6 +327,7 @@ class Master:
         t0 = float(self.t0)
         t1 = self.time(self.n_stop)
         for name, s in self.slaves.items():
+            s.may_restore_state = bool(opt.rollback or opt.adaptive)
             try:
                 s.setup_experiment(t0, t1, opt.tolerance)
                 s.enter_initialization_mode()
@@ -421,7 +437,9 @@ class Master:
                     before = [y.copy() for y in s.y.values()]
                     s.update_outputs(t)
                     for b, y in zip(before, s.y.values(), strict=True):
-                        if y.size:
+                        if y.dtype != np.float64:  # typed values: equal or not
+                            change = max(change, 0.0 if np.array_equal(b, y) else 1.0)
+                        elif y.size:
                             d = np.max(np.abs(y - b) / (1.0 + np.abs(y)))
                             change = max(change, float(d))
                 self.stats.loop_iterations += 1
@@ -447,7 +465,7 @@ class Master:
         order = opt.extrapolation
         interp = self.slaves[name].can_interpolate_inputs
         for lk in self.links_into[name]:
-            a, b = lk.hist.locate(limit, order)
+            a, b = lk.hist.locate(limit, 0 if lk.held else order)
             if b is None:
                 lk.set_value(a)
                 continue
@@ -465,7 +483,7 @@ class Master:
         others extrapolated to ``t`` (order 0 or 1)."""
         order = self.options.extrapolation
         for lk in self.links_into[name]:
-            a, b = lk.hist.locate(t, order)
+            a, b = lk.hist.locate(t, 0 if lk.held else order)
             if b is None:
                 lk.set_value(a)
                 continue
@@ -535,8 +553,12 @@ class Master:
             h.discard_after(t)
 
     def _monitored(self) -> np.ndarray:
-        parts = [h.arr for h in self.history.values()]
-        parts += [y for s in self.slaves.values() for y in s.y.values()] if not parts else []
+        """The float outputs the adaptive error estimate compares (connected ones, or all
+        if nothing is connected); typed (integer, string, binary) values are not."""
+        parts = [h.arr for h in self.history.values() if h.arr.dtype == np.float64]
+        if not parts:
+            parts = [y for s in self.slaves.values() for y in s.y.values()
+                     if y.dtype == np.float64]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def run(
@@ -588,11 +610,16 @@ class Master:
                 if not self.single_rate:
                     due.sort(key=rank.__getitem__)
                 if opt.adaptive:
-                    nticks = self._adaptive_interval(tick, min(h_adapt, n_stop - tick), h_min)
-                    h_adapt = nticks[1]
-                    step_ticks = nticks[0]
+                    trial = min(h_adapt, n_stop - tick)
+                    # recorded points on the record.interval grid: a step ends at the next
+                    # grid point at the latest
+                    rec = self.record_ticks
+                    cap = rec - tick % rec if rec else trial
+                    step_ticks, nxt = self._adaptive_interval(tick, min(trial, cap), h_min)
+                    if cap < trial and step_ticks == cap:
+                        nxt = max(nxt, h_adapt)  # the grid shortened the step, not the error
                     nt = {n: step_ticks for n in due}
-                    h_adapt = max(h_min, min(h_max, h_adapt))
+                    h_adapt = max(h_min, min(h_max, nxt))
                 else:
                     nt = {n: min(self.period[n], n_stop - tick) for n in due}
                     if opt.rollback:
@@ -606,14 +633,29 @@ class Master:
                                 "smaller steps",
                                 time=self.time(tick),
                             )
+                ending = [n for n in due if self.slaves[n].terminate_requested]
                 for n in due:
                     next_due[n] = tick + nt[n]
                     stats.steps[n] += 1
                     if n in deferred:
                         pending.setdefault(next_due[n], []).append(n)
                     elif recorder is not None:
-                        recorder.sample(n, next_due[n], self.time(next_due[n]))
+                        s = self.slaves[n]
+                        t_rec = (s.terminated_at if s.terminate_requested
+                                 and s.terminated_at is not None else self.time(next_due[n]))
+                        recorder.sample(n, next_due[n], t_rec)
                 tick = min(next_due.values())
+                if ending:
+                    # a slave asked to end the simulation: finish this interval's records
+                    # and stop (FMI: terminateSimulation / fmi2Terminated)
+                    for at in sorted(pending):
+                        settle(at)
+                    first = ending[0]
+                    stats.ended_by = first
+                    t_end = self.slaves[first].terminated_at
+                    stats.ended_at = t_end if t_end is not None else self.time(next_due[first])
+                    tick = max(next_due[n] for n in due)
+                    break
                 if tick >= n_stop:
                     settle(tick)
                 if progress is not None:
@@ -630,6 +672,8 @@ class Master:
         finally:
             stats.wall_time = _time.perf_counter() - wall0
             stats.simulated_time = self.time(tick) - float(self.t0)
+            if stats.ended_at is not None:
+                stats.simulated_time = stats.ended_at - float(self.t0)
         if progress is not None:
             progress(self.time(tick), stats)
         return stats

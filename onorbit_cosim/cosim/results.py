@@ -48,7 +48,12 @@ class _Group:
 
     def __init__(self, path: Path, slave: Slave, ports: Sequence[str], meta: dict[bytes, bytes]):
         self.path = path
-        self.ports = list(ports)
+        every = list(ports)
+        typed = [p for p in every if slave.port(p).type != "float64"]
+        # float64 ports go through the row buffer; typed ports (int64, uint64, string,
+        # binary: Port.type) are kept exactly, as row copies, and written as typed columns
+        self.ports = [p for p in every if p not in typed]
+        self.typed = _TypedColumns(slave, typed)
         self.arrays = [slave.y[p] if p in slave.y else slave.u[p] for p in self.ports]
         self.sizes = [a.size for a in self.arrays]
         self.width = sum(self.sizes)
@@ -63,6 +68,7 @@ class _Group:
             md = {"unit": port.unit, "description": port.description, "frame": port.frame,
                   "causality": port.causality}
             fields.append(pa.field(p, pa.list_(pa.float64(), size), metadata=md))
+        fields += self.typed.fields()
         self.schema = pa.schema(fields, metadata=meta)
         self.writer: pq.ParquetWriter | None = None
 
@@ -72,6 +78,7 @@ class _Group:
         for a, s in zip(self.arrays, self.sizes, strict=True):
             row[k:k + s] = a
             k += s
+        self.typed.sample()
         self.times[self.n] = t
         self.n += 1
         if self.n == CHUNK_ROWS:
@@ -88,6 +95,7 @@ class _Group:
             flat = pa.array(self.buf[: self.n, k:k + s].reshape(-1).copy())
             cols.append(pa.FixedSizeListArray.from_arrays(flat, s))
             k += s
+        cols += self.typed.take()
         self.writer.write_table(pa.Table.from_arrays(cols, schema=self.schema))
         self.rows += self.n
         self.n = 0
@@ -97,6 +105,39 @@ class _Group:
         if self.writer is not None:
             self.writer.close()
             self.writer = None
+
+
+class _TypedColumns:
+    """Recorded rows of the ports whose values are not float64 (``Port.type`` int64,
+    uint64, string, binary): fixed-size list columns of the Arrow type of the port."""
+
+    ARROW = {"int64": pa.int64(), "uint64": pa.uint64(), "string": pa.string(),
+             "binary": pa.binary()}
+
+    def __init__(self, slave: Slave, ports: Sequence[str]):
+        self.ports = list(ports)
+        self.meta = [slave.port(p) for p in self.ports]
+        self.arrays = [slave.y[p] if p in slave.y else slave.u[p] for p in self.ports]
+        self.rows: list[list] = [[] for _ in self.ports]
+
+    def fields(self) -> list:
+        return [pa.field(p.name, pa.list_(self.ARROW[p.type], p.size),
+                         metadata={"unit": p.unit, "description": p.description,
+                                   "frame": p.frame, "causality": p.causality,
+                                   "type": p.type})
+                for p in self.meta]
+
+    def sample(self) -> None:
+        for rows, a in zip(self.rows, self.arrays, strict=True):
+            rows.append(a.tolist())
+
+    def take(self) -> list:
+        cols = []
+        for i, p in enumerate(self.meta):
+            flat = pa.array([x for row in self.rows[i] for x in row], type=self.ARROW[p.type])
+            cols.append(pa.FixedSizeListArray.from_arrays(flat, p.size))
+            self.rows[i] = []
+        return cols
 
 
 class Recorder:
@@ -200,7 +241,8 @@ class Result:
         s, p = self._split(name)
         col = self.tables[s].column(p).combine_chunks()
         size = col.type.list_size
-        arr = col.flatten().to_numpy().reshape(-1, size)
+        # int64 / uint64 exact; string / binary columns as object arrays of str / bytes
+        arr = col.flatten().to_numpy(zero_copy_only=False).reshape(-1, size)
         return arr[:, 0] if size == 1 else arr
 
     def signal(self, name: str) -> tuple[np.ndarray, np.ndarray]:

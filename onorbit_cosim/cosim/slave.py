@@ -62,6 +62,12 @@ class Port:
     (direct feedthrough, FMI ``ModelStructure/Outputs/Unknown@dependencies``). An empty
     tuple means the output is a function of the slave's state only. ``None`` means "all
     inputs" (FMI's meaning of a missing dependency list).
+
+    ``type`` is the value type of the port's array (``slave.u`` / ``slave.y``): ``float64``
+    (every real, and integer and boolean values a double holds exactly), ``int64``,
+    ``uint64`` (FMI 3 Int64/UInt64, carried exactly), ``string`` (Python ``str`` objects) or
+    ``binary`` (``bytes`` objects). Connections join ports of the same type; only
+    ``float64`` ports are inter-/extrapolated.
     """
 
     name: str
@@ -72,14 +78,25 @@ class Port:
     start: Any = None
     depends_on: tuple[str, ...] | None = ()
     frame: str = ""
+    type: str = "float64"
 
     def __post_init__(self):
         if self.size < 1:
             raise ValueError(f"port {self.name!r}: size must be >= 1, got {self.size}")
+        if self.type not in PORT_DTYPES:
+            raise ValueError(f"port {self.name!r}: type {self.type!r} is not one of "
+                             f"{sorted(PORT_DTYPES)}")
+
+    @property
+    def dtype(self):
+        """The numpy dtype of the port's array."""
+        return PORT_DTYPES[self.type]
 
     def start_array(self) -> np.ndarray | None:
         if self.start is None:
             return None
+        if self.type != "float64":
+            return self.coerce_values(self.start)
         a = np.asarray(self.start, dtype=float).reshape(-1)
         if a.size == 1 and self.size > 1:
             a = np.full(self.size, float(a[0]))
@@ -88,6 +105,42 @@ class Port:
                 f"port {self.name!r}: start value has {a.size} elements, port size is {self.size}"
             )
         return a
+
+    def coerce_values(self, value: Any, owner: str = "") -> np.ndarray:
+        """``value`` (a scalar or a list of ``size``) as an array of this port's type; raises
+        ValueError naming the port and the expected type."""
+        where = f"{owner}.{self.name}" if owner else self.name
+        items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+        if len(items) == 1 and self.size > 1:
+            items = items * self.size
+        if len(items) != self.size:
+            raise ValueError(f"{where}: expected {self.size} values, got {len(items)}")
+        try:
+            if self.type == "string":
+                if not all(isinstance(x, str) for x in items):
+                    raise TypeError
+                return np.array(items, dtype=object)
+            if self.type == "binary":
+                out = [bytes.fromhex(x) if isinstance(x, str) else bytes(x) for x in items]
+                return np.array(out + [b""], dtype=object)[:-1]
+            if self.type in ("int64", "uint64"):
+                ints = []
+                for x in items:
+                    if isinstance(x, bool) or not float(x).is_integer():
+                        raise TypeError
+                    ints.append(int(x))
+                return np.array(ints, dtype=self.dtype)  # OverflowError if out of range
+            return np.asarray(items, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            what = {"string": "strings", "binary": "bytes (or hex strings)",
+                    "int64": "integers in [-2^63, 2^63)", "uint64": "integers in [0, 2^64)",
+                    }.get(self.type, "numbers")
+            raise ValueError(f"{where}: expected {what}, got {value!r}") from None
+
+
+PORT_DTYPES = {"float64": np.dtype(float), "int64": np.dtype(np.int64),
+               "uint64": np.dtype(np.uint64), "string": np.dtype(object),
+               "binary": np.dtype(object)}
 
 
 @dataclass(frozen=True)
@@ -227,6 +280,13 @@ class Slave:
         self.tolerance: float | None = None
         self._ports: list[Port] | None = None
         self._initialized = False
+        # set by the slave when it asks to end the simulation (FMI terminateSimulation /
+        # fmi2Terminated) in its last do_step, with the time it reached
+        self.terminate_requested = False
+        self.terminated_at: float | None = None
+        # set by the master before initialisation: it may restore a state saved before the
+        # current communication point (rollback, adaptive stepping)
+        self.may_restore_state = False
         if params:
             self.set_parameters(params)
 
@@ -293,7 +353,7 @@ class Slave:
     def enter_initialization_mode(self) -> None:
         for p in self.port_list():
             start = p.start_array()
-            buf = np.zeros(p.size) if start is None else start.copy()
+            buf = (np.zeros(p.size, dtype=p.dtype) if start is None else start.copy())
             if p.causality == "input":
                 self.u[p.name] = buf
                 self.du[p.name] = np.zeros(p.size)
@@ -303,6 +363,13 @@ class Slave:
     def set_start_values(self, values: Mapping[str, Any]) -> None:
         for key, value in values.items():
             port = self.port(key)
+            if port.type != "float64":
+                try:
+                    a = port.coerce_values(value, self.name)
+                except ValueError as e:
+                    raise SlaveError(f"start value of {e}") from None
+                (self.u if port.causality == "input" else self.y)[key][:] = a
+                continue
             a = np.asarray(value, dtype=float).reshape(-1)
             if a.size == 1 and port.size > 1:
                 a = np.full(port.size, float(a[0]))

@@ -148,9 +148,15 @@ def test_rejecting_returns_false_and_keeps_state(fmus, v):
     s = start(FmuSlave("r", fmus("Rejecting", v), h_max=0.1, k=-1.0))
     run(s, 0.1, 3)
     x = s.y["x"][0]
+    saved = s.get_state()
     assert s.do_step(0.3, 0.2) is False
     assert any("rejected" in m for m in s.log_messages)
-    assert s.do_step(0.3, 0.1)  # the FMU kept its state: the retry continues exactly
+    # FMI 2.0 4.2.4 / FMI 3.0 4.2: after a discarded step doStep is not allowed until a
+    # saved state is restored (the strict wrappers refuse it, as the reference FMUs do)
+    with pytest.raises(SlaveError, match="illegal call sequence"):
+        s.do_step(0.3, 0.1)
+    s.set_state(saved)
+    assert s.do_step(0.3, 0.1)  # the retry from the restored state continues exactly
     assert s.y["x"][0] == pytest.approx(x * rk4_amplification(-0.1), rel=1e-15)
 
 

@@ -1,23 +1,69 @@
 /* FMI 3.0 co-simulation wrapper of a test model (see model.h). Written for this project.
- * Only Float64, Int32 and Boolean variables exist; every other FMI 3 function is present
- * (importers load them all) and returns fmi3Error. */
+ *
+ * The instance follows the life cycle of the FMI 3.0 standard (section 4.2, "State Machine
+ * for Co-Simulation"): Instantiated -> [Configuration Mode ->] Instantiated -> Initialization
+ * Mode -> Step Mode (Event Mode only when the importer instantiated with eventModeUsed; the
+ * FMUs declare hasEventMode="false" and have no events) -> Terminated. A function called in
+ * a state the standard does not allow returns fmi3Error and logs "<function>: illegal call
+ * sequence in state <state>"; so does setting a variable whose causality may not be set in
+ * the current state (structural parameters only in Configuration Mode; parameters only
+ * before the end of Initialization Mode; outputs never). Scheduled Execution, clocks, Model
+ * Exchange and derivatives are not provided and return fmi3Error with a message. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmi3Functions.h"
 #include "model.h"
+
+enum {
+    S_INSTANTIATED = 1, S_CONFIGURATION = 2, S_INIT = 4, S_STEP = 8, S_EVENT = 16,
+    S_DISCARDED = 32, S_TERMINATED = 64, S_ERROR = 128
+};
 
 typedef struct {
     ModelData m; /* first member: an Inst* is a ModelData* */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logger;
     int dirty;
+    int mode;
+    int event_mode_used;
 } Inst;
 
-static void log3(ModelData *m, int status, const char *message) {
+static const char *mode_name(int mode) {
+    switch (mode) {
+    case S_INSTANTIATED: return "Instantiated";
+    case S_CONFIGURATION: return "Configuration Mode";
+    case S_INIT: return "Initialization Mode";
+    case S_STEP: return "Step Mode";
+    case S_EVENT: return "Event Mode";
+    case S_DISCARDED: return "Step Mode after a discarded step";
+    case S_TERMINATED: return "Terminated";
+    default: return "an error state";
+    }
+}
+
+static void log_fmi3(ModelData *m, int status, const char *message) {
     Inst *c = (Inst *)m;
     if (c->logger)
         c->logger(c->env, (fmi3Status)status,
                   status >= MODEL_ERROR ? "logStatusError" : "logAll", message);
+}
+
+static int allowed(Inst *k, int mask, const char *fn) {
+    if (!k) return 0;
+    if (k->mode & mask) return 1;
+    model_log(&k->m, MODEL_ERROR, "%s: illegal call sequence in state %s", fn, mode_name(k->mode));
+    return 0;
+}
+
+#define REQUIRE(MASK)                                                                        \
+    Inst *k = (Inst *)c;                                                                     \
+    if (!allowed(k, (MASK), __func__)) return fmi3Error
+
+/* a model status ends the instance in the error state from fmiError on */
+static fmi3Status finish(Inst *k, int st) {
+    if (st >= MODEL_ERROR) k->mode = S_ERROR;
+    return (fmi3Status)st;
 }
 
 static void refresh(Inst *c) {
@@ -32,23 +78,61 @@ static fmi3Status unsupported(fmi3Instance instance, const char *what) {
     return fmi3Error;
 }
 
-/* Walk the value references, checking types and the total number of values. */
-#define FOR_VALUES(TYPECH)                                                                   \
+#define GET_MODES (S_INIT | S_CONFIGURATION | S_STEP | S_EVENT | S_DISCARDED | S_TERMINATED)
+
+/* may variable r be set now (FMI 3.0 section 2.3: which variables can be set in which state) */
+static int settable(Inst *k, fmi3ValueReference r, const char *fn) {
+    int mask;
+    switch (VR_CAUS[r]) {
+    case 'S': mask = S_CONFIGURATION; break;
+    case 'p': mask = S_INSTANTIATED | S_INIT; break;
+    case 'i': mask = S_INSTANTIATED | S_INIT | S_STEP | S_EVENT; break;
+    default: mask = 0; break;
+    }
+    if (k->mode & mask) return 1;
+    model_log(&k->m, MODEL_ERROR, "%s: value reference %u (causality %s) cannot be set in state %s",
+              fn, r, VR_CAUS[r] == 'S' ? "structuralParameter" : VR_CAUS[r] == 'p' ? "parameter"
+              : VR_CAUS[r] == 'i' ? "input" : "output/independent", mode_name(k->mode));
+    return 0;
+}
+
+/* Walk the value references of a get (GET 1) or set (GET 0) of type TYPECH, checking types,
+ * states and the total number of values; BODY sees r (value reference), idx (index into
+ * values[]) and o (index into the variable's storage). */
+#define ACCESS(GET, TYPECH, BODY)                                                            \
+    Inst *k = (Inst *)c;                                                                     \
+    if (!allowed(k, (GET) ? GET_MODES : (S_INSTANTIATED | S_CONFIGURATION | S_INIT | S_STEP  \
+                                         | S_EVENT), __func__))                              \
+        return fmi3Error;                                                                    \
+    if (GET) refresh(k);                                                                     \
     size_t idx = 0;                                                                          \
     for (size_t i = 0; i < nvr; ++i) {                                                       \
         fmi3ValueReference r = vr[i];                                                        \
-        if (r >= N_VARS || (VR_TYPE[r] != TYPECH && !(TYPECH == 'r' && VR_TYPE[r] == 't'))) { \
-            model_log(&k->m, MODEL_ERROR, "invalid value reference %u for type %c", r, TYPECH); \
+        if (r >= N_VARS || (VR_TYPE[r] != TYPECH && !((GET) && TYPECH == 'r'                 \
+                                                      && VR_TYPE[r] == 't'))) {              \
+            model_log(&k->m, MODEL_ERROR, "%s: invalid value reference %u", __func__, r);   \
             return fmi3Error;                                                                \
         }                                                                                    \
-        for (int j = 0; j < VR_SIZE[r]; ++j, ++idx) {                                        \
+        if (!(GET) && !settable(k, r, __func__)) return fmi3Error;                           \
+        size_t n = VR_TYPE[r] == 't' ? 1 : model_var_size(&k->m, r);                         \
+        for (size_t j = 0; j < n; ++j, ++idx) {                                              \
             if (idx >= nValues) {                                                            \
-                model_log(&k->m, MODEL_ERROR, "nValues too small");                          \
+                model_log(&k->m, MODEL_ERROR, "%s: nValues = %zu is too small", __func__,   \
+                          nValues);                                                          \
                 return fmi3Error;                                                            \
             }                                                                                \
-            double *slot = VR_TYPE[r] == 't' ? &k->m.s.time : &k->m.s.v[VR_OFFSET[r] + j];
-
-#define END_FOR_VALUES }}
+            size_t o = (size_t)VR_OFFSET[r] + j;                                             \
+            (void)o;                                                                         \
+            BODY;                                                                            \
+        }                                                                                    \
+    }                                                                                        \
+    if (idx != nValues) {                                                                    \
+        model_log(&k->m, MODEL_ERROR, "%s: nValues = %zu, the variables have %zu values",   \
+                  __func__, nValues, idx);                                                   \
+        return fmi3Error;                                                                    \
+    }                                                                                        \
+    if (!(GET)) k->dirty = 1;                                                                \
+    return fmi3OK;
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -71,8 +155,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          const fmi3ValueReference req[], size_t nreq,
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback upd) {
-    (void)res; (void)visible; (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed;
-    (void)req; (void)nreq; (void)upd;
+    (void)res; (void)visible; (void)loggingOn; (void)req; (void)nreq; (void)upd;
     if (!token || strcmp(token, MODEL_GUID) != 0) {
         if (log) log(env, fmi3Error, "logStatusError", "wrong instantiation token");
         return NULL;
@@ -82,9 +165,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     c->env = env;
     c->logger = log;
     strncpy(c->m.instance_name, name ? name : MODEL_NAME, sizeof(c->m.instance_name) - 1);
-    c->m.log = log3;
-    memcpy(c->m.s.v, START_VALUES, sizeof(START_VALUES));
+    c->m.log = log_fmi3;
+    c->m.early_return_allowed = earlyReturnAllowed ? 1 : 0;
+    c->event_mode_used = eventModeUsed ? 1 : 0;
+    model_reset_values(&c->m);
     c->dirty = 1;
+    c->mode = S_INSTANTIATED;
     return c;
 }
 
@@ -107,117 +193,119 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDefined, f
                                        fmi3Float64 start, fmi3Boolean stopDefined,
                                        fmi3Float64 stop) {
     (void)tolDefined; (void)tol; (void)stopDefined; (void)stop;
-    ((Inst *)c)->m.s.time = start;
+    REQUIRE(S_INSTANTIATED);
+    k->m.s.time = start;
+    k->mode = S_INIT;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    Inst *k = (Inst *)c;
+    REQUIRE(S_INIT);
     int st = model_initialize(&k->m);
     k->dirty = 1;
-    return (fmi3Status)st;
+    k->mode = k->event_mode_used ? S_EVENT : S_STEP;
+    return finish(k, st);
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance c) { return unsupported(c, "event mode"); }
-fmi3Status fmi3Terminate(fmi3Instance c) { (void)c; return fmi3OK; }
+fmi3Status fmi3EnterEventMode(fmi3Instance c) {
+    REQUIRE(S_STEP);
+    if (!k->event_mode_used) {
+        model_log(&k->m, MODEL_ERROR, "fmi3EnterEventMode: illegal call sequence: the instance "
+                  "was created with eventModeUsed = false");
+        return fmi3Error;
+    }
+    k->mode = S_EVENT;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance c) {
+    REQUIRE(S_EVENT);
+    k->mode = S_STEP;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance c) {
+    REQUIRE(S_STEP | S_EVENT | S_DISCARDED);
+    k->mode = S_TERMINATED;
+    return fmi3OK;
+}
 
 fmi3Status fmi3Reset(fmi3Instance c) {
     Inst *k = (Inst *)c;
-    memset(&k->m.s, 0, sizeof(ModelState));
-    memcpy(k->m.s.v, START_VALUES, sizeof(START_VALUES));
+    if (!k) return fmi3Error;
+    model_reset_values(&k->m);
     k->dirty = 1;
+    k->mode = S_INSTANTIATED;
     return fmi3OK;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Float64 values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    refresh(k);
-    FOR_VALUES('r') values[idx] = *slot; END_FOR_VALUES
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    FOR_VALUES('r') *slot = values[idx]; END_FOR_VALUES
-    k->dirty = 1;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int32 values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    refresh(k);
-    FOR_VALUES('i') values[idx] = (fmi3Int32)*slot; END_FOR_VALUES
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    FOR_VALUES('i') *slot = (double)values[idx]; END_FOR_VALUES
-    k->dirty = 1;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Boolean values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    refresh(k);
-    FOR_VALUES('b') values[idx] = *slot != 0.0; END_FOR_VALUES
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Boolean values[], size_t nValues) {
-    Inst *k = (Inst *)c;
-    FOR_VALUES('b') *slot = values[idx] ? 1.0 : 0.0; END_FOR_VALUES
-    k->dirty = 1;
-    return fmi3OK;
-}
-
-#define NO_GET(NAME, T)                                                                      \
+#define GETTER(NAME, T, TYPECH, EXPR)                                                        \
     fmi3Status NAME(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, T values[],    \
                     size_t nValues) {                                                        \
-        (void)vr; (void)values; (void)nValues;                                               \
-        return nvr == 0 ? fmi3OK : unsupported(c, #NAME);                                    \
+        ACCESS(1, TYPECH, values[idx] = (EXPR))                                              \
     }
-#define NO_SET(NAME, T)                                                                      \
+#define SETTER(NAME, T, TYPECH, LHS, EXPR)                                                   \
     fmi3Status NAME(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,               \
                     const T values[], size_t nValues) {                                      \
-        (void)vr; (void)values; (void)nValues;                                               \
-        return nvr == 0 ? fmi3OK : unsupported(c, #NAME);                                    \
+        ACCESS(0, TYPECH, LHS = (EXPR))                                                      \
     }
-NO_GET(fmi3GetFloat32, fmi3Float32)
-NO_GET(fmi3GetInt8, fmi3Int8)
-NO_GET(fmi3GetUInt8, fmi3UInt8)
-NO_GET(fmi3GetInt16, fmi3Int16)
-NO_GET(fmi3GetUInt16, fmi3UInt16)
-NO_GET(fmi3GetUInt32, fmi3UInt32)
-NO_GET(fmi3GetInt64, fmi3Int64)
-NO_GET(fmi3GetUInt64, fmi3UInt64)
-NO_GET(fmi3GetString, fmi3String)
-NO_SET(fmi3SetFloat32, fmi3Float32)
-NO_SET(fmi3SetInt8, fmi3Int8)
-NO_SET(fmi3SetUInt8, fmi3UInt8)
-NO_SET(fmi3SetInt16, fmi3Int16)
-NO_SET(fmi3SetUInt16, fmi3UInt16)
-NO_SET(fmi3SetUInt32, fmi3UInt32)
-NO_SET(fmi3SetInt64, fmi3Int64)
-NO_SET(fmi3SetUInt64, fmi3UInt64)
-NO_SET(fmi3SetString, fmi3String)
+
+GETTER(fmi3GetFloat64, fmi3Float64, 'r', VR_TYPE[r] == 't' ? k->m.s.time : k->m.s.v[o])
+GETTER(fmi3GetFloat32, fmi3Float32, 'f', (fmi3Float32)k->m.s.v[o])
+GETTER(fmi3GetInt8, fmi3Int8, 'a', (fmi3Int8)k->m.s.v[o])
+GETTER(fmi3GetUInt8, fmi3UInt8, 'A', (fmi3UInt8)k->m.s.v[o])
+GETTER(fmi3GetInt16, fmi3Int16, 'h', (fmi3Int16)k->m.s.v[o])
+GETTER(fmi3GetUInt16, fmi3UInt16, 'H', (fmi3UInt16)k->m.s.v[o])
+GETTER(fmi3GetInt32, fmi3Int32, 'i', (fmi3Int32)k->m.s.v[o])
+GETTER(fmi3GetUInt32, fmi3UInt32, 'I', (fmi3UInt32)k->m.s.v[o])
+GETTER(fmi3GetInt64, fmi3Int64, 'l', k->m.s.i64[o])
+GETTER(fmi3GetUInt64, fmi3UInt64, 'L', k->m.s.u64[o])
+GETTER(fmi3GetBoolean, fmi3Boolean, 'b', k->m.s.v[o] != 0.0)
+GETTER(fmi3GetString, fmi3String, 's', k->m.s.str[o])
+
+SETTER(fmi3SetFloat64, fmi3Float64, 'r', k->m.s.v[o], values[idx])
+SETTER(fmi3SetFloat32, fmi3Float32, 'f', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt8, fmi3Int8, 'a', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt8, fmi3UInt8, 'A', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt16, fmi3Int16, 'h', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt16, fmi3UInt16, 'H', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt32, fmi3Int32, 'i', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt32, fmi3UInt32, 'I', k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt64, fmi3Int64, 'l', k->m.s.i64[o], values[idx])
+SETTER(fmi3SetUInt64, fmi3UInt64, 'L', k->m.s.u64[o], values[idx])
+SETTER(fmi3SetBoolean, fmi3Boolean, 'b', k->m.s.v[o], values[idx] ? 1.0 : 0.0)
+
+fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues) {
+    ACCESS(0, 's', {
+        const char *s = values[idx] ? values[idx] : "";
+        if (strlen(s) >= MODEL_STR_CAP) {
+            model_log(&k->m, MODEL_ERROR, "fmi3SetString: value reference %u: a String of %zu "
+                      "bytes is longer than this FMU's %d", r, strlen(s), MODEL_STR_CAP - 1);
+            return fmi3Error;
+        }
+        strcpy(k->m.s.str[o], s);
+    })
+}
 
 fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                          size_t sizes[], fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)nvr; (void)sizes; (void)values; (void)nValues;
-    return unsupported(c, "Binary");
+    ACCESS(1, 'x', { sizes[idx] = k->m.s.bin_len[o]; values[idx] = k->m.s.bin[o]; })
 }
+
 fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                          const size_t sizes[], const fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)nvr; (void)sizes; (void)values; (void)nValues;
-    return unsupported(c, "Binary");
+    ACCESS(0, 'x', {
+        if (sizes[idx] > MODEL_BIN_CAP) {
+            model_log(&k->m, MODEL_ERROR, "fmi3SetBinary: value reference %u: %zu bytes exceed "
+                      "this FMU's %d", r, sizes[idx], MODEL_BIN_CAP);
+            return fmi3Error;
+        }
+        if (sizes[idx]) memcpy(k->m.s.bin[o], values[idx], sizes[idx]);
+        k->m.s.bin_len[o] = sizes[idx];
+    })
 }
+
 fmi3Status fmi3GetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Clock values[]) {
     (void)vr; (void)nvr; (void)values;
@@ -241,14 +329,16 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dep, s
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
+    REQUIRE(S_INSTANTIATED | S_INIT | S_STEP | S_EVENT | S_DISCARDED | S_TERMINATED | S_ERROR);
     if (!*state) *state = malloc(sizeof(ModelState));
     if (!*state) return fmi3Error;
-    memcpy(*state, &((Inst *)c)->m.s, sizeof(ModelState));
+    memcpy(*state, &k->m.s, sizeof(ModelState));
     return fmi3OK;
 }
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
-    Inst *k = (Inst *)c;
+    REQUIRE(S_INSTANTIATED | S_INIT | S_STEP | S_EVENT | S_DISCARDED | S_TERMINATED | S_ERROR);
     memcpy(&k->m.s, state, sizeof(ModelState));
+    if (k->mode & (S_DISCARDED | S_ERROR)) k->mode = S_STEP; /* the FMI 3 way back */
     k->dirty = 1;
     return fmi3OK;
 }
@@ -293,8 +383,27 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[]
     return unsupported(c, "fmi3GetAdjointDerivative");
 }
 
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return unsupported(c, "configuration"); }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return unsupported(c, "configuration"); }
+/* Configuration Mode from Instantiated only (no Reconfiguration Mode: the structural
+ * parameters are fixed). Leaving it checks every array against its capacity. */
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) {
+    REQUIRE(S_INSTANTIATED);
+    k->mode = S_CONFIGURATION;
+    return fmi3OK;
+}
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
+    REQUIRE(S_CONFIGURATION);
+    for (unsigned r = 0; r < N_VARS; ++r) {
+        if (VR_SIZE_REF[r] < 0) continue;
+        size_t n = model_var_size(&k->m, r);
+        if (n < 1 || n > (size_t)VR_SIZE[r]) {
+            model_log(&k->m, MODEL_ERROR, "fmi3ExitConfigurationMode: a structural parameter "
+                      "sizes value reference %u to %zu elements; allowed 1..%d", r, n, VR_SIZE[r]);
+            return fmi3Error;
+        }
+    }
+    k->mode = S_INSTANTIATED;
+    return fmi3OK;
+}
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                                   fmi3Float64 iv[], fmi3IntervalQualifier q[]) {
@@ -338,12 +447,23 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], s
     return unsupported(c, "clocks");
 }
 
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { return unsupported(c, "event mode"); }
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *a, fmi3Boolean *b,
-                                    fmi3Boolean *d, fmi3Boolean *e, fmi3Boolean *f,
-                                    fmi3Float64 *g) {
-    (void)a; (void)b; (void)d; (void)e; (void)f; (void)g;
-    return unsupported(c, "event mode");
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) {
+    REQUIRE(S_EVENT);
+    return fmi3OK;
+}
+/* no discrete states and no events: one call settles Event Mode */
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate,
+                                    fmi3Boolean *terminate, fmi3Boolean *nominalsChanged,
+                                    fmi3Boolean *valuesChanged, fmi3Boolean *nextDefined,
+                                    fmi3Float64 *next) {
+    REQUIRE(S_EVENT);
+    if (needUpdate) *needUpdate = fmi3False;
+    if (terminate) *terminate = fmi3False;
+    if (nominalsChanged) *nominalsChanged = fmi3False;
+    if (valuesChanged) *valuesChanged = fmi3False;
+    if (nextDefined) *nextDefined = fmi3False;
+    if (next) *next = 0.0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { return unsupported(c, "Model Exchange"); }
@@ -387,31 +507,46 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance c) { (void)c; return fmi3OK; }
-
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                     const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {
     (void)vr; (void)orders; (void)values; (void)nValues;
+    REQUIRE(S_STEP | S_DISCARDED | S_TERMINATED);
     return nvr == 0 ? fmi3OK : unsupported(c, "output derivatives");
 }
 
+/* Step Mode only; currentCommunicationPoint must be the instance's time (FMI 3.0 4.2.1). */
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     (void)noSetPrior;
-    Inst *k = (Inst *)c;
-    int st = model_do_step(&k->m, t, h);
-    if (st <= MODEL_WARNING) {
-        k->m.s.time = t + h;
-        k->m.s.n_steps += 1;
-    }
-    k->dirty = 1;
+    REQUIRE(S_STEP);
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
     if (lastSuccessfulTime) *lastSuccessfulTime = k->m.s.time;
-    return (fmi3Status)st;
+    if (fabs(t - k->m.s.time) > 1e-9 * fmax(1.0, fabs(t)) || !(h > 0.0)) {
+        model_log(&k->m, MODEL_ERROR, "fmi3DoStep: currentCommunicationPoint = %.17g, "
+                  "communicationStepSize = %.17g: expected the current time %.17g and a step > 0",
+                  t, h, k->m.s.time);
+        return fmi3Error;
+    }
+    k->m.terminate_requested = 0;
+    k->m.early_return_time = -INFINITY;
+    int st = model_do_step(&k->m, t, h);
+    if (st <= MODEL_WARNING) {
+        int early = k->m.early_return_allowed && k->m.early_return_time > t
+                    && k->m.early_return_time < t + h;
+        k->m.s.time = early ? k->m.early_return_time : t + h;
+        k->m.s.n_steps += 1;
+        if (earlyReturn) *earlyReturn = early ? fmi3True : fmi3False;
+        if (terminateSimulation && k->m.terminate_requested) *terminateSimulation = fmi3True;
+    } else if (st == MODEL_DISCARD) {
+        k->mode = S_DISCARDED;
+    }
+    k->dirty = 1;
+    if (lastSuccessfulTime) *lastSuccessfulTime = k->m.s.time;
+    return finish(k, st);
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference r, fmi3Float64 t) {
