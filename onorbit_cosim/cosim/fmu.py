@@ -626,7 +626,8 @@ class FmuSlave(Slave):
         for e in g.elements:
             s = _parse_start(e.variable, e.count)
             start += s if s is not None else [0.0] * e.count
-        if g.size > 1 or g.elements[0].index != () or g.elements[0].count > 1:
+        if (g.size > 1 or g.elements[0].index != () or g.elements[0].count > 1
+                or getattr(v, "dimensions", None)):  # an array (of one element, maybe)
             return Param(g.name, np.array(start), _unit(v), desc, kind="array", size=g.size)
         kind = _CTYPES[g.type_name][1]
         if kind == "bool":
