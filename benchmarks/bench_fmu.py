@@ -78,8 +78,7 @@ def bench_fmpy(path: Path, n: int, v: str, output: str) -> float:
         fmu = FMU3Slave(**kw)
         fmu.instantiate()
         fmu.enterInitializationMode(startTime=0.0)
-        fmu.exitInitializationMode()
-        fmu.enterStepMode()
+        fmu.exitInitializationMode()  # eventModeUsed = false: now in Step Mode (FMI 3.0 4.2)
         set_, get_ = fmu.setFloat64, fmu.getFloat64
     vin, vout = [vr["u"]], [vr[output]]
     t0 = time.perf_counter()
