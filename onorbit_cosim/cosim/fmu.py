@@ -573,6 +573,7 @@ class FmuSlave(Slave):
     def __init__(self, name: str = "fmu", path: str | os.PathLike | None = None, **params: Any):
         if path is None:
             raise SlaveError(f"slave {name!r}: an FMU slave needs the path of a .fmu file")
+        self.name = name  # (set again by Slave.__init__) for the messages of _describe
         self.path = Path(path)
         self.model_description = md = _read_description(self.path, name)
         self.fmi3 = md.fmiVersion.startswith("3")

@@ -69,6 +69,7 @@ def _one(path, parameters=None, start=None, stop=1.0, step=0.1, record=None, **m
     ("Dahlquist", {"k": -2.0, "x0": 1.5}, "x"),
     ("MassSpring", {"k": 4.0, "c": 0.2, "x0": 1.0}, "x"),
     ("Terminator", {"t_end": 0.6}, "y"),
+    ("Rejecting", {"h_max": 1.0, "k": -0.5}, "x"),
 ])
 def test_single_fmu_equals_fmpy_at_every_output_point(tmp_path, fmus, v, name, params, out):
     path = fmus(name, v)
@@ -79,6 +80,25 @@ def test_single_fmu_equals_fmpy_at_every_output_point(tmp_path, fmus, v, name, p
     t, y = res.signal(f"m.{out}")
     assert np.array_equal(t, ref["time"])
     assert np.array_equal(y, ref[out])  # 0.0 difference at every output point
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_coupled_pass_through_chain_equals_fmpy_on_the_source(tmp_path, fmus, algorithm):
+    """Dahlquist (FMI 3) -> Feedthrough (FMI 2) -> Feedthrough (FMI 3): the chain's end
+    equals fmpy's run of the source alone at every output point, under both algorithms
+    (pass-through outputs are refreshed at each communication point)."""
+    dq = fmus("Dahlquist", "3.0")
+    scen = {"name": "chain",
+            "slaves": {"d": {"fmu": str(dq), "parameters": {"k": -1.5}},
+                       "f2": {"fmu": str(fmus("Feedthrough", "2.0"))},
+                       "f3": {"fmu": str(fmus("Feedthrough", "3.0"))}},
+            "connections": ["d.x -> f2.real_in", "f2.real_out -> f3.real_in"],
+            "master": {"algorithm": algorithm, "step": 0.125, "stop_time": 2.0},
+            "record": {"signals": ["f3.real_out"]}}
+    res = _run(tmp_path, scen)
+    ref = _fmpy(dq, 2.0, 0.125, {"k": -1.5}, ["x"])
+    assert np.array_equal(res.time("f3.real_out"), ref["time"])
+    assert np.array_equal(res["f3.real_out"], ref["x"])
 
 
 @pytest.mark.parametrize("v", VERSIONS)
