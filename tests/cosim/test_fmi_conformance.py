@@ -124,6 +124,23 @@ def test_terminating_fmu_ends_the_run_with_exit_0_and_its_last_point(tmp_path, f
     assert np.array_equal(y, ref["y"])
 
 
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_termination_in_a_coupled_run_stops_every_slave_at_that_point(tmp_path, fmus,
+                                                                       algorithm):
+    scen = {"name": "coupled-stop",
+            "slaves": {"d": {"fmu": str(fmus("Dahlquist", "2.0")), "parameters": {"k": -1.0}},
+                       "stop": {"fmu": str(fmus("Terminator", "3.0")),
+                                "parameters": {"t_end": 0.625}}},
+            "master": {"algorithm": algorithm, "step": 0.125, "stop_time": 2.0},
+            "record": {"signals": ["d.x", "stop.y"]}}
+    res = _run(tmp_path, scen)
+    assert res.summary["ended_by"] == {"slave": "stop", "time": 0.625}
+    ref = _fmpy(fmus("Dahlquist", "2.0"), 0.625, 0.125, {"k": -1.0}, ["x"])
+    assert np.array_equal(res.time("d.x"), ref["time"])  # 0 .. 0.625, the last point kept
+    assert np.array_equal(res["d.x"], ref["x"])
+    assert res["stop.y"][-1] == 0.625
+
+
 @pytest.mark.parametrize("v", VERSIONS)
 def test_feedthrough_of_every_type_equals_fmpy(tmp_path, fmus, v):
     path = fmus("Feedthrough", v)
