@@ -203,6 +203,8 @@ def _fmt(value: Any, ssc: str) -> str:
     if ssc == "Real":
         return repr(float(value))
     if ssc == "Integer":
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            return str(int(value))  # exact (Int64 / UInt64 beyond 2^53)
         return str(int(round(float(value))))
     if ssc == "Boolean":
         return "true" if bool(value) else "false"
@@ -408,9 +410,23 @@ def _binding_values(name: str, spec_slave, slave, fm: _FmuMap) -> list[tuple[str
             )
         ssc = _ssc_type(fm.types[key])
         n = len(fm.names[key])
-        vals = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
-        if vals.size == 1 and n > 1:
-            vals = np.full(n, vals[0])
+        if fm.types[key] == "Binary":
+            raise ScenarioError(
+                f"slave {name!r}: start value for {key!r}, a Binary input: an SSP 1.0 "
+                "parameter set has no Binary values"
+            )
+        if ssc == "String" or fm.types[key] in ("Int64", "UInt64"):  # exact, not floats
+            vals = list(value) if isinstance(value, (list, tuple)) else [value]
+            big = [v for v in vals if ssc == "Integer" and not -2**31 <= int(v) < 2**31]
+            if big:
+                raise ScenarioError(
+                    f"slave {name!r}: start value {big[0]} for {key!r} ({fm.types[key]}) "
+                    "is outside the 32-bit range of an SSP 1.0 Integer"
+                )
+        else:
+            vals = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+        if len(vals) == 1 and n > 1:
+            vals = [vals[0]] * n
         for var, v in zip(fm.names[key], vals, strict=True):
             out.append((var, ssc, _fmt(v, ssc)))
     return out

@@ -357,3 +357,26 @@ def test_adaptive_stepping_records_at_the_record_interval(tmp_path, fmus):
     assert np.array_equal(t, np.arange(21) / 20)  # every 0.05 s, as asked
     x = res["m.x"]
     np.testing.assert_allclose(x, np.exp(-t), rtol=1e-3)
+
+
+def test_ssp_carries_string_and_integer_start_values_or_refuses_by_name(tmp_path, fmus):
+    from onorbit_cosim.cosim.ssp import export_ssp
+
+    path = str(fmus("Feedthrough", "3.0"))
+    scen = {"name": "ssp-typed",
+            "slaves": {"a": {"fmu": path, "start": {"string_in": "hi", "uint64_in": 2**31 - 1}},
+                       "b": {"fmu": path}},
+            "connections": ["a.string_out -> b.string_in", "a.uint64_out -> b.uint64_in"],
+            "master": {"step": 0.125, "stop_time": 0.25},
+            "record": {"signals": ["b.string_out", "b.uint64_out"]}}
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(scen))
+    ssp = export_ssp(f, tmp_path / "s.ssp")
+    assert cli_main(["run", str(ssp), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    res = onorbit_cosim.open_result(tmp_path / "o")
+    assert list(res["b.string_out"]) == ["hi"] * 3
+    assert int(res["b.uint64_out"][-1]) == 2**31 - 1
+    scen["slaves"]["a"]["start"]["uint64_in"] = 2**64 - 1  # SSP 1.0 Integer is 32-bit
+    f.write_text(yaml.safe_dump(scen))
+    with pytest.raises(Exception, match="uint64_in.*32-bit range of an SSP 1.0 Integer"):
+        export_ssp(f, tmp_path / "t.ssp")
