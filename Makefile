@@ -27,6 +27,7 @@ fmus: $(STAMP)
 
 demo: fmus
 	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot
+	$(BIN)/onorbit-cosim replay $(DEMO_OUT) --out $(DEMO_OUT)/replay.html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,4 +1,4 @@
-"""`onorbit-cosim`: run, list, describe, plot, book, ssp.
+"""`onorbit-cosim`: run, list, describe, plot, replay, export, book, ssp.
 
 Exit codes: 0 ok, 2 bad input (scenario, parameters, files), 1 failure during a run.
 User errors print one message, no traceback (set ONORBIT_DEBUG=1 for tracebacks).
@@ -137,6 +137,22 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+def cmd_replay(args) -> int:
+    from .replay import ReplayError, write_replay
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    try:
+        out = write_replay(args.results, args.out, max_frames=args.max_frames)
+    except ReplayError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); open it in a browser "
+          f"(file://{out.resolve()})")
+    return EXIT_OK
+
+
 def cmd_book(args) -> int:
     book = Path(__file__).resolve().parent.parent / "book"
     if not (book / "_config.yml").is_file():
@@ -192,6 +208,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="figures of a results folder")
     pl.add_argument("results", help="results folder written by `run`")
     pl.set_defaults(func=cmd_plot)
+
+    rp = sub.add_parser("replay", help="3-D replay of a results folder as one HTML file "
+                        "(offline, self-contained)")
+    rp.add_argument("results", help="results folder written by `run`")
+    rp.add_argument("--out", help="HTML file to write (default <results>/replay.html)")
+    rp.add_argument("--max-frames", type=int, default=2000,
+                    help="at most this many keyframes, evenly thinned (default 2000)")
+    rp.set_defaults(func=cmd_replay)
 
     b = sub.add_parser("book", help="build the validation book (HTML, offline)")
     b.add_argument("--builder", help="jupyter-book builder (default html)")

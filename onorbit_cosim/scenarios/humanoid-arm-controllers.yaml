@@ -112,7 +112,9 @@ master:
   stop_time: 10.2
   extrapolation: 0
 record:
-  signals: [traj.pose_desired, robot.frame_pose_left_grasp, robot.q, robot.qd,
+  # link poses and the LVLH attitude: what `onorbit-cosim replay` animates
+  signals: [robot.link_com_position, robot.link_quaternion, orbit.q_lvlh,
+            traj.pose_desired, robot.frame_pose_left_grasp, robot.q, robot.qd,
             robot.base_position, robot.base_quaternion, robot.linear_momentum,
             robot.angular_momentum, ctrl.joint_torque, ctrl.task_error,
             err.position_error, err.position_error_norm, err.orientation_error_norm,

@@ -111,7 +111,10 @@ master:
   stop_time: 10.0
   extrapolation: 0
 record:
-  signals: [robot.q, robot.base_position, robot.base_quaternion, robot.target_base_position,
+  # link poses and the LVLH attitude: what `onorbit-cosim replay` animates
+  signals: [robot.link_com_position, robot.link_quaternion, robot.target_link_com_position,
+            robot.target_link_quaternion, orbit.q_lvlh, robot.q, robot.base_position,
+            robot.base_quaternion, robot.target_base_position,
             robot.target_base_quaternion, robot.frame_pose_left_grasp,
             robot.target_frame_pose_grasp, robot.target_frame_pose_marker, cam.*, goal.*,
             planner.pose_desired, ctrl.joint_torque, ctrl.task_error, ctrl.qd_ref, monitor.*]

@@ -1,0 +1,183 @@
+"""The 3-D replay (``onorbit-cosim replay``): one self-contained HTML file, checked in
+headless Chromium with the network blocked.
+
+Truth: the recorded link poses (DART's), the links counted straight from the URDF files
+with ElementTree (not through our parser), and a forward-kinematics pass of the recorded
+base pose and joint angles (numpy, ``render.link_transforms``: no DART, not the replay's
+code path, which reads the recorded link poses).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+from html import unescape
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import onorbit_cosim
+from onorbit_cosim.cli import main as cli_main
+from onorbit_cosim.multibody.render import link_transforms
+from onorbit_cosim.multibody.urdf import load_urdf, resolve_model_path
+from onorbit_cosim.rotations import quat_to_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+HUMANOID = ROOT / "models/humanoid/humanoid.urdf"
+ISS = ROOT / "models/iss_handrail/iss_handrail.urdf"
+
+# A cheap run with what the replay draws: the humanoid (moving joints and base) and the ISS
+# (a second free body with the handrail and marker), an orbit (LVLH), the head camera wired
+# to a camera slave (frustum) and a planner (desired hand path).
+SCENARIO = {
+    "name": "replay-test",
+    "slaves": {
+        "orbit": {"type": "simple_orbit", "parameters": {"a_km": 6878.0, "i_deg": 51.6},
+                  "step": 0.05},
+        "robot": {"type": "dart_multibody", "step": 0.01, "parameters": {
+            "model": str(HUMANOID), "target_model": str(ISS), "internal_step": 0.01,
+            "qd0": [0.4, -0.3, 0.2, 0.5, -0.2, 0.3, 0.1, 0.2, -0.1, 0.3, 0.2, -0.2, 0.1, 0.0],
+            "base_omega0": [0.05, -0.1, 0.08], "base_velocity0": [0.02, 0.0, -0.01],
+            "target_base_position0": [2.669105, 0.0, -0.956],
+            "target_base_quaternion0": [-0.416746077, 0.276265646, 0.721825379, -0.478506135],
+            "target_base_omega0": [0.0, 0.0, 0.2]},
+            "start": {"base_force": [0] * 3, "base_torque": [0] * 3, "link_force": [0] * 45,
+                      "link_torque": [0] * 45, "joint_torque": [0] * 14,
+                      "target_base_force": [0] * 3, "target_base_torque": [0] * 3,
+                      "target_link_force": [0] * 3, "target_link_torque": [0] * 3}},
+        "cam": {"type": "camera", "step": 0.01,
+                "parameters": {"width": 64, "height": 48, "supersampling": 1,
+                               "frame_rate": 10.0, "hfov_deg": 50.0},
+                "start": {"robot_pose": [0, 0, 0, 0, 0, 0, 1]}},
+        "planner": {"type": "cartesian_planner", "step": 0.01,
+                    "parameters": {"duration": 0.5},
+                    "start": {"pose_goal": [0.4, 0.35, -0.1, 0.0, 0.0, 0.0, 1.0]}},
+    },
+    "connections": [
+        "robot.frame_pose_head_camera -> cam.camera_pose",
+        "robot.target_frame_pose_marker -> cam.marker_pose",
+        "robot.frame_pose_left_grasp -> planner.pose_current",
+    ],
+    "master": {"step": 0.01, "stop_time": 0.5},
+    "record": {"signals": ["robot.link_com_position", "robot.link_quaternion",
+                           "robot.target_link_com_position", "robot.target_link_quaternion",
+                           "robot.base_position", "robot.base_quaternion", "robot.q",
+                           "orbit.q_lvlh", "planner.pose_desired"], "interval": 0.01},
+}
+
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    # WebGL without a GPU
+    "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+    # the network blocked: no name resolves, every connection goes to a closed local port
+    "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=http://127.0.0.1:1",
+    "--window-size=800,600", "--virtual-time-budget=4000",
+]
+
+
+def chromium(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, "headless Chromium is needed (Debian package 'chromium'; .ci/run installs it)"
+    profile = tmp / f"profile-{len(list(tmp.glob('profile-*')))}"
+    return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
+                          capture_output=True, text=True, timeout=120, check=False)
+
+
+def urdf_body_count(path: Path) -> int:
+    """Links with an <inertial> (massless fixed leaves are frames, not bodies)."""
+    return sum(1 for lk in ET.parse(path).getroot().findall("link")
+               if lk.find("inertial") is not None)
+
+
+@pytest.fixture(scope="module")
+def replay(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("replay")
+    result = onorbit_cosim.run(SCENARIO, out=tmp / "run")
+    out = tmp / "replay.html"
+    assert cli_main(["replay", str(result.folder), "--out", str(out)]) == 0
+    return result, out, tmp
+
+
+def page_state(tmp: Path, html_file: Path, t: float) -> dict:
+    r = chromium(tmp, "--dump-dom", f"{html_file.as_uri()}#t={t}")
+    m = re.search(r'<pre id="replay-state">(.*?)</pre>', r.stdout, re.S)
+    assert m and m.group(1), f"no replay state in the page (chromium: {r.stderr[-2000:]})"
+    return json.loads(unescape(m.group(1)))
+
+
+def test_self_contained(replay):
+    _, out, _ = replay
+    text = out.read_text()
+    # no URL at all except XML namespace names (identifiers passed to createElementNS by
+    # the bundled libraries, never fetched)
+    urls = set(re.findall(r"https?://[^\s\"'<>)]*", text))
+    assert urls <= {"http://www.w3.org/1999/xhtml", "http://www.w3.org/2000/svg"}, urls
+    assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=", text)
+
+
+def test_canvas_rendered_offline(replay):
+    """A screenshot with the network blocked: the WebGL canvas is drawn (not a blank
+    background): many distinct colours and a large pixel variance."""
+    from PIL import Image
+
+    _, out, tmp = replay
+    shot = tmp / "shot.png"
+    r = chromium(tmp, f"--screenshot={shot}", out.as_uri())
+    assert shot.is_file(), r.stderr[-2000:]
+    img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    body = img[60:-60]  # without the title and the control bar
+    assert body.std() > 20.0
+    assert len(np.unique(body.reshape(-1, 3), axis=0)) > 200
+
+
+def test_scene_poses_match_the_record(replay):
+    """At a recorded time the page puts every link where the recorded pose says
+    (float32 keyframes: within 1e-5 m / 1e-5), and holds one node per URDF body."""
+    result, out, tmp = replay
+    t_rec, com = result.signal("robot.link_com_position")
+    k = 37
+    state = page_state(tmp, out, float(t_rec[k]))
+    assert state["time"] == pytest.approx(t_rec[k], abs=1e-9)
+    assert state["count"] == urdf_body_count(HUMANOID) + urdf_body_count(ISS) == 16
+    assert state["resources"] == []  # nothing loaded, not even a data: URL fetch
+
+    tree = load_urdf(resolve_model_path(HUMANOID))
+    base = np.eye(4)
+    base[:3, :3] = quat_to_matrix(result.values("robot.base_quaternion")[k])
+    base[:3, 3] = result.values("robot.base_position")[k]
+    fk = link_transforms(tree, result.values("robot.q")[k], base)
+    quats = result.values("robot.link_quaternion")[k].reshape(-1, 4)
+    moved = 0.0
+    for i, lk in enumerate(tree.links):
+        got = state["bodies"][f"/meshcat/bodies/robot/humanoid/{lk.name}"]
+        np.testing.assert_allclose(got["position"], fk[i][:3, 3], atol=1e-5)
+        q = np.array(got["quaternion"])
+        assert min(np.abs(q - quats[i]).max(), np.abs(q + quats[i]).max()) < 1e-5
+        # ... the CoM too (the recorded position)
+        np.testing.assert_allclose(
+            quat_to_matrix(q) @ lk.inertial.com + got["position"],
+            com[k].reshape(-1, 3)[i], atol=1e-5)
+        moved = max(moved, float(np.linalg.norm(fk[i][:3, 3] - state_zero(tree, i))))
+    assert moved > 0.01  # the test means something: the links did move
+    iss = state["bodies"]["/meshcat/bodies/robot/iss_handrail/iss"]
+    q_iss = result.values("robot.target_link_quaternion")[k]
+    c_iss = result.values("robot.target_link_com_position")[k]
+    iss_com = load_urdf(ISS).links[0].inertial.com
+    np.testing.assert_allclose(quat_to_matrix(iss["quaternion"]) @ iss_com + iss["position"],
+                               c_iss, atol=1e-5)
+    assert min(np.abs(np.array(iss["quaternion"]) - q_iss).max(),
+               np.abs(np.array(iss["quaternion"]) + q_iss).max()) < 1e-5
+
+
+def state_zero(tree, i):
+    return link_transforms(tree, None, None)[i][:3, 3]
+
+
+def test_replay_bad_input(tmp_path, capsys):
+    assert cli_main(["replay", str(tmp_path)]) == 2
+    assert "not a results folder" in capsys.readouterr().err
