@@ -49,8 +49,11 @@ def cmd_run(args) -> int:
     if args.plot:
         from .plotting import plot_result
 
-        files = plot_result(result, built.scenario)
+        notes: list[str] = []
+        files = plot_result(result, built.scenario, notes)
         print(f"  {len(files)} figure(s) in {out / 'figures'}")
+        for n in notes:
+            print(f"  note: {n}")
     return EXIT_OK
 
 
@@ -119,21 +122,19 @@ def cmd_describe(args) -> int:
 def cmd_plot(args) -> int:
     from .cosim.results import Result
     from .plotting import plot_result
-    from .scenario import load_scenario
+    from .result_meta import load_run_scenario
 
     try:
         result = Result.open(args.results)
     except FileNotFoundError as e:
         _err(str(e))
         return EXIT_INPUT
-    scen = None
-    if (Path(args.results) / "scenario.yaml").is_file():
-        try:
-            scen = load_scenario(Path(args.results) / "scenario.yaml")
-        except Exception:  # noqa: BLE001 - plots without the scenario's plot list
-            scen = None
-    files = plot_result(result, scen)
+    scen = load_run_scenario(args.results)  # None: plots without the scenario's list
+    notes: list[str] = []
+    files = plot_result(result, scen, notes)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
+    for n in notes:
+        print(f"note: {n}")
     return EXIT_OK
 
 

@@ -226,12 +226,25 @@ def _lines(points, rgb, opacity=1.0):
                                               transparent=opacity < 1.0))
 
 
-def _polyline(points, rgb):
+def _tube(scene: _Scene, path: str, points, radius: float, rgba) -> None:
+    """A polyline as thin cylinders (WebGL draws lines one pixel wide)."""
     g = _meshcat()
-
-    color, _ = _color((*rgb, 1.0))
-    return g.Line(g.PointsGeometry(np.asarray(points, dtype=np.float32).T),
-                  g.LineBasicMaterial(color=color))
+    pts = np.asarray(points, dtype=float)
+    k = 0
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        d = b - a
+        n = float(np.linalg.norm(d))
+        if n < 1e-6:
+            continue
+        y = d / n  # the three.js cylinder axis
+        x = np.cross(y, [0.0, 0.0, 1.0] if abs(y[2]) < 0.9 else [1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        T = np.eye(4)
+        T[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+        T[:3, 3] = 0.5 * (a + b)
+        scene.set_object(f"{path}/{k}", g.Mesh(g.Cylinder(n, radius), _material(rgba)))
+        scene.set_transform(f"{path}/{k}", T)
+        k += 1
 
 
 def _axes(scene: _Scene, path: str, length: float, radius: float, pale: bool) -> None:
@@ -386,7 +399,8 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
                 continue
             idx = _thin(len(td), max_frames)
             path = f"/meshcat/paths/{name.replace('.', '_')}"
-            scene.set_object(f"{path}/line", _polyline(xd[idx, :3], (1.0, 0.55, 0.1)))
+            _tube(scene, f"{path}/line", xd[_thin(len(td), 200), :3], 0.003,
+                  (1.0, 0.55, 0.1, 0.9))
             scene.set_object(f"{path}/point", g.Mesh(g.Sphere(0.015),
                                                      _material((1.0, 0.55, 0.1, 1.0))))
             scene.animate(f"{path}/point", td[idx] - t0, xd[idx, :3], None)

@@ -134,7 +134,7 @@ plots:
   - title: Hand trajectory, desired and measured (paper Fig. 15b)
     signals: [planner.pose_desired, robot.frame_pose_left_grasp]
     file: fig15b_hand_trajectory.png
-    ylabel: pose [m, -]
+    ylabel: position [m] / quaternion [-]
   - title: Joint torques (paper Fig. 15c)
     signals: [ctrl.joint_torque]
     file: fig15c_joint_torques.png
