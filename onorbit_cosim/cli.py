@@ -154,6 +154,26 @@ def cmd_replay(args) -> int:
     return EXIT_OK
 
 
+def cmd_export(args) -> int:
+    from .export_mcap import ExportError, export_mcap
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    if not args.mcap:
+        _err("export: say what to write, e.g. --mcap out.mcap")
+        return EXIT_INPUT
+    try:
+        counts = export_mcap(args.results, args.mcap)
+    except ExportError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {args.mcap}: {sum(counts.values())} messages on {len(counts)} topics")
+    for topic, n in sorted(counts.items()):
+        print(f"  {topic:40s} {n}")
+    return EXIT_OK
+
+
 def cmd_book(args) -> int:
     book = Path(__file__).resolve().parent.parent / "book"
     if not (book / "_config.yml").is_file():
@@ -217,6 +237,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--max-frames", type=int, default=2000,
                     help="at most this many keyframes, evenly thinned (default 2000)")
     rp.set_defaults(func=cmd_replay)
+
+    ex = sub.add_parser("export", help="a results folder in another format (MCAP with ROS 2 "
+                        "messages)")
+    ex.add_argument("results", help="results folder written by `run`")
+    ex.add_argument("--mcap", metavar="FILE", help="MCAP file to write (ROS 2 JointState, "
+                    "TFMessage, PoseStamped, Image)")
+    ex.set_defaults(func=cmd_export)
 
     b = sub.add_parser("book", help="build the validation book (HTML, offline)")
     b.add_argument("--builder", help="jupyter-book builder (default html)")
