@@ -100,13 +100,26 @@ def cmd_describe(args) -> int:
         except Exception as e:  # noqa: BLE001 - ports may need parameters
             print(f"(ports depend on parameters: {e})")
         return EXIT_OK
-    fmu = resolve_fmu(target, Path.cwd())
+    # a scenario file is not an FMU (resolve_fmu returns any existing file)
+    is_yaml = Path(target).suffix.lower() in (".yaml", ".yml")
+    fmu = None if is_yaml else resolve_fmu(target, Path.cwd())
     if fmu is not None:
         from .cosim.fmu import describe_fmu
 
         print(describe_fmu(fmu))
         return EXIT_OK
     scen = load_scenario(target, args.set or [])
+    if args.graph:
+        from .wiring import GraphError, write_graph
+
+        try:
+            out = write_graph(scen, args.graph)
+        except GraphError as e:
+            _err(str(e))
+            return EXIT_INPUT if "format" in str(e) else EXIT_FAIL
+        print(f"wrote {out}: {len(scen.spec.slaves)} slaves, "
+              f"{len(scen.spec.connections)} connections")
+        return EXIT_OK
     built = build(scen)
     print(f"scenario {scen.name}: {scen.spec.description.strip()}")
     for name, s in built.slaves.items():
@@ -224,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("describe", help="ports of a scenario's slaves, a slave type or an FMU")
     d.add_argument("target", help="scenario, slave type or FMU file")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
+    d.add_argument("--graph", metavar="FILE", help="draw the slaves and connections with "
+                   "their rates (Graphviz; .svg, .png, .pdf or .dot)")
     d.set_defaults(func=cmd_describe)
 
     pl = sub.add_parser("plot", help="figures of a results folder")
