@@ -15,8 +15,9 @@ What is drawn (all in the world frame F_g; the viewer's z axis is up):
   ArUco marker are visuals of the target model;
 - the camera frustum on the named frame wired to a ``camera`` slave's ``camera_pose``
   (OpenCV optical frame, the slave's ``hfov_deg``, ``width``, ``height``);
-- the F_g axes at the origin (x red, y green, z blue, 0.5 m) and the LVLH axes (paler,
-  0.35 m, from a recorded ``<orbit>.q_lvlh``, LVLH -> ECI = F_g axes);
+- the F_g axes at the origin (x red, y green, z blue; a quarter of the robot's size, at
+  least 0.5 m) and the LVLH axes (paler, 0.7 of that, from a recorded ``<orbit>.q_lvlh``,
+  LVLH -> ECI = F_g axes);
 - the desired hand path: every recorded ``*.pose_desired`` (positions as a line, the
   current desired point as a sphere).
 
@@ -288,6 +289,27 @@ def _frustum_points(hfov_deg: float, width: float, height: float, depth: float):
 # -------------------------------------------------------------------------- build
 
 
+def _extent(tree, pos, quat) -> tuple[np.ndarray, float]:
+    """Centre and diameter of the box around the bounding spheres of a body's visuals."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for k, lk in enumerate(tree.links):
+        R = quat_to_matrix(quat[k])
+        for vis in lk.visuals:
+            c = pos[k] + R @ vis.transform[:3, 3]
+            if vis.shape == "box":
+                r = 0.5 * float(np.linalg.norm(vis.size))
+            elif vis.shape == "cylinder":
+                r = float(np.hypot(vis.size[0], 0.5 * vis.size[1]))
+            elif vis.shape == "sphere":
+                r = float(vis.size[0])
+            else:
+                r = 0.1
+            lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
+    if not np.all(np.isfinite(lo)):
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+    return 0.5 * (lo + hi), float(max(np.linalg.norm(hi - lo), 0.5))
+
+
 def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
     """The replay of a :class:`~onorbit_cosim.cosim.results.Result` as meshcat commands
     plus what the page needs (times, body paths, view). Raises ReplayError."""
@@ -336,7 +358,7 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
                 and p.startswith(("frame_pose_", "target_frame_pose_")):
             pre = "target_" if p.startswith("target_") else ""
             cams[(s, pre, p.split("frame_pose_", 1)[1])] = dspec.parameters or {}
-    center = None
+    center = target_c = None
     for (sname, pre), (tree, t, pos, quat) in link_world.items():
         idx = _thin(len(t), max_frames)
         quat = _continuous(quat[idx])
@@ -370,19 +392,22 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
             scene.set_transform(fpath, fr.transform)
             notes.append(f"camera frustum on {sname}.{fname} ({hfov:g} deg, {w:g}x{h:g})")
         if pre == "":
-            # view: the robot's extent at the start
-            lo, hi = pos[0].min(axis=0), pos[0].max(axis=0)
-            center = center if center is not None else (0.5 * (lo + hi), float(
-                max(np.linalg.norm(hi - lo), 0.5)))
+            # view: the robot's extent at the start (its visuals' bounding spheres)
+            if center is None:
+                center = _extent(tree, pos[0], quat[0])
+        elif target_c is None:
+            target_c = _extent(tree, pos[0], quat[0])[0]
 
-    # world axes and LVLH
-    _axes(scene, "/meshcat/frames/F_g", 0.5, 0.008, pale=False)
+    # world axes and LVLH, scaled with the robot (0.5 m and 0.35 m for a 2 m robot)
+    c, size = center if center is not None else (np.zeros(3), 2.0)
+    ax_len = float(np.clip(round(0.25 * size, 1), 0.5, 5.0))
+    _axes(scene, "/meshcat/frames/F_g", ax_len, 0.016 * ax_len, pale=False)
     for name in result.signals:
         if name.endswith(".q_lvlh"):
             tq, ql = result.signal(name)
             idx = _thin(len(tq), max_frames)
             ql = _continuous(np.asarray(ql, float).reshape(len(tq), 4)[idx])
-            _axes(scene, "/meshcat/frames/LVLH", 0.35, 0.012, pale=True)
+            _axes(scene, "/meshcat/frames/LVLH", 0.7 * ax_len, 0.024 * ax_len, pale=True)
             T = np.eye(4)
             T[:3, :3] = quat_to_matrix(ql[0])
             scene.set_transform("/meshcat/frames/LVLH", T)
@@ -414,17 +439,23 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
     scene.set_property("/Axes", "visible", False)
     scene.set_property("/Background", "top_color", [0.05, 0.07, 0.15])
     scene.set_property("/Background", "bottom_color", [0.0, 0.0, 0.02])
-    c, size = center if center is not None else (np.zeros(3), 2.0)
     Tc = np.eye(4)
     Tc[:3, 3] = c
     scene.set_transform("/Cameras/default", Tc)
-    d = 1.6 * size + 0.5
-    offset = d * np.array([0.2, 1.0, 0.3])  # looking from +y, a little above
+    d = 0.9 * size + 0.5
+    # from the side of the robot -> target line (both in view), else from +x -y, above
+    direction = np.array([0.8, -0.6, 0.5])
+    if target_c is not None and np.linalg.norm((target_c - c)[:2]) > 1e-6:
+        v = (target_c - c) / np.linalg.norm(target_c - c)
+        side = np.cross([0.0, 0.0, 1.0], v)
+        direction = side / np.linalg.norm(side) + 0.2 * v + np.array([0.0, 0.0, 0.3])
+    offset = d * direction / np.linalg.norm(direction)
     # the camera node is rotated (y up): world (x, y, z) -> local (x, z, -y)
     scene.set_property("/Cameras/default/rotated/<object>", "position",
                        [float(offset[0]), float(offset[2]), float(-offset[1])])
     scene.finish()
     return {"scene": scene, "bodies": bodies, "t0": t0, "t1": t1, "notes": notes,
+            "axes_length": ax_len,
             "frames": int(max(len(_thin(len(t), max_frames)) for t in t_all))}
 
 
@@ -584,9 +615,15 @@ def replay_html(result, scenario=None, max_frames: int = MAX_FRAMES, title: str 
     scene = built["scene"]
     duration = built["t1"] - built["t0"]
     name = title or (result.summary or {}).get("scenario") or Path(result.folder).name
-    legend = ("F_g axes: x red, y green, z blue (0.5 m); LVLH: pale (0.35 m); "
-              "orange: desired hand path; yellow: camera frustum. Drag to turn, "
-              "scroll to zoom, right-drag to pan.")
+    L, notes = built["axes_length"], " ".join(built["notes"])
+    parts = [f"F_g axes: x red, y green, z blue ({L:g} m)"]
+    if "LVLH axes" in notes:
+        parts.append(f"LVLH: pale ({0.7 * L:g} m)")
+    if "desired hand path" in notes:
+        parts.append("orange: desired hand path")
+    if "camera frustum" in notes:
+        parts.append("yellow lines: camera frustum")
+    legend = "; ".join(parts) + ". Drag to turn, scroll to zoom, right-drag to pan."
     speeds, default = _speeds(duration)
     meta = {"t0": built["t0"], "duration": duration, "bodies": built["bodies"],
             "notes": built["notes"], "frames": built["frames"], "speed": default}
@@ -597,6 +634,16 @@ def replay_html(result, scenario=None, max_frames: int = MAX_FRAMES, title: str 
         duration=f"{duration:.6f}", step=f"{max(duration / 2000.0, 1e-4):.6g}",
         t0=built["t0"], speeds=speeds, meshcat_js=js, meta=json.dumps(meta),
         commands=json.dumps(cmds))
+
+
+def replay_iframe(result, height: int = 480, max_frames: int = 1000, title: str = "") -> str:
+    """The replay as an ``<iframe srcdoc=...>`` (for a notebook or a book page: the page
+    carries the whole replay, nothing to copy next to it)."""
+    page = replay_html(result, max_frames=max_frames, title=title)
+    doc = page.replace("&", "&amp;").replace('"', "&quot;")
+    return (f'<iframe class="onorbit-replay" srcdoc="{doc}" style="width: 100%; '
+            f'height: {int(height)}px; border: 1px solid #888;" '
+            'title="3-D replay" loading="lazy"></iframe>')
 
 
 def write_replay(folder, out=None, max_frames: int = MAX_FRAMES) -> Path:
