@@ -642,7 +642,7 @@ def replay_iframe(result, height: int = 480, max_frames: int = 1000, title: str 
     page = replay_html(result, max_frames=max_frames, title=title)
     doc = page.replace("&", "&amp;").replace('"', "&quot;")
     return (f'<iframe class="onorbit-replay" srcdoc="{doc}" style="width: 100%; '
-            f'height: {int(height)}px; border: 1px solid #888;" '
+            f'height: {int(height)}px; border: 1px solid #888; box-sizing: border-box;" '
             'title="3-D replay" loading="lazy"></iframe>')
 
 

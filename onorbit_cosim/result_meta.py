@@ -9,8 +9,9 @@ Element names (the legend of a plot, the columns of an export):
 - 7-element pose ports (unit ``m, 1``): ``x, y, z, qx, qy, qz, qw``;
 - 4-element quaternions: ``qx, qy, qz, qw``; 3-vectors: ``x, y, z``; 6-element twists or
   wrenches with two units: ``x, y, z, rx, ry, rz`` (linear part, then angular);
-- joint vectors (size n of the model of the slave, or of the slave the port is wired to):
-  the model's joint names in q order (``KinematicTree.joint_names``);
+- joint vectors (size n of the model of the slave, of the slave the port is wired to, or
+  of a slave this slave is wired to): the model's joint names in q order
+  (``KinematicTree.joint_names``);
 - per-link vectors (3 or 4 per link of the model): ``<link>.x`` ... / ``<link>.qx`` ...;
 - anything else: ``[0]``, ``[1]``, ...
 """
@@ -124,10 +125,16 @@ def element_names(result, name: str, scenario=None) -> list[str]:
     if n == 4 and ("quaternion" in desc or "quaternion" in port):
         return list(QUAT_ELEMENTS)
     trees = [model_of(scenario, slave, port)]
-    for s, p, d, q in connections(scenario):
+    conns = connections(scenario)
+    for s, p, d, q in conns:  # the port's own connections first
         if (s, p) == (slave, port):
             trees.append(model_of(scenario, d, q))
         elif (d, q) == (slave, port):
+            trees.append(model_of(scenario, s, p))
+    for s, p, d, q in conns:  # then the models of the slaves this slave talks to
+        if s == slave:
+            trees.append(model_of(scenario, d, q))
+        elif d == slave:
             trees.append(model_of(scenario, s, p))
     for tree in trees:
         if tree is None:

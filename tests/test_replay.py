@@ -136,6 +136,24 @@ def state_zero(tree, i):
     return link_transforms(tree, None, None)[i][:3, 3]
 
 
+def test_iframe_for_book_pages(replay):
+    """The book embeds the replay as an <iframe srcdoc>: it renders inside a page too."""
+    from PIL import Image
+
+    from onorbit_cosim.replay import replay_iframe
+
+    result, _, tmp = replay
+    page = tmp / "page.html"
+    page.write_text("<html><body style='margin:0;background:#fff'>"
+                    + replay_iframe(result, height=500) + "</body></html>")
+    shot = tmp / "page.png"
+    chromium(tmp, f"--screenshot={shot}", page.as_uri())
+    img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    frame = img[60:440, 20:780]  # inside the iframe, without its title and control bar
+    assert frame.std() > 20.0 and len(np.unique(frame.reshape(-1, 3), axis=0)) > 200
+    assert img[520:].std() < 1.0  # below the iframe: the white page (no scroll bar)
+
+
 def test_replay_bad_input(tmp_path, capsys):
     assert cli_main(["replay", str(tmp_path)]) == 2
     assert "not a results folder" in capsys.readouterr().err
