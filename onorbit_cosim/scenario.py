@@ -132,7 +132,9 @@ class PlotSpec(_Strict):
     title: str = Field("", description="figure title")
     signals: list[str] = Field(..., description="recorded signals to draw (`slave.port`)")
     file: str | None = Field(None, description="file name in the figures folder")
-    ylabel: str | None = Field(None, description="label of the y axis")
+    ylabel: str | None = Field(
+        None, description="label of the y axis; `a / b` labels the panels in order when the "
+        "signals have several units (a pose: position, quaternion)")
 
 
 class ScenarioSpec(_Strict):

@@ -157,3 +157,24 @@ def test_iframe_for_book_pages(replay):
 def test_replay_bad_input(tmp_path, capsys):
     assert cli_main(["replay", str(tmp_path)]) == 2
     assert "not a results folder" in capsys.readouterr().err
+
+
+def test_forward_kinematics_fallback(replay):
+    """Without recorded link poses the replay animates forward kinematics of the recorded
+    base pose and q: the same poses as DART's recorded ones (to round-off)."""
+    from onorbit_cosim.replay import _body_tracks
+
+    result, _, _ = replay
+
+    class WithoutLinkPoses:
+        signals = [s for s in result.signals if "link_" not in s]
+        signal, time, values = result.signal, result.time, result.values
+
+    tree = load_urdf(resolve_model_path(HUMANOID))
+    t1, p1, q1, how1 = _body_tracks(result, "robot", "", tree)
+    t2, p2, q2, how2 = _body_tracks(WithoutLinkPoses(), "robot", "", tree)
+    assert (how1, how2) == ("link poses", "forward kinematics of base pose and q")
+    np.testing.assert_array_equal(t1, t2)
+    np.testing.assert_allclose(p2, p1, atol=1e-12)
+    dots = np.abs(np.sum(q1 * q2, axis=-1))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-12)
