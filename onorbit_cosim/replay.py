@@ -14,7 +14,9 @@ What is drawn (all in the world frame F_g; the viewer's z axis is up):
   (:func:`onorbit_cosim.multibody.render.link_transforms`); the ISS handrail and the
   ArUco marker are visuals of the target model;
 - the camera frustum on the named frame wired to a ``camera`` slave's ``camera_pose``
-  (OpenCV optical frame, the slave's ``hfov_deg``, ``width``, ``height``);
+  (OpenCV optical frame, the slave's ``hfov_deg``, ``width``, ``height``), and that
+  slave's ArUco marker (``dictionary``, ``marker_id``, ``marker_length``) printed on the
+  frame wired to its ``marker_pose``;
 - the F_g axes at the origin (x red, y green, z blue; a quarter of the robot's size, at
   least 0.5 m) and the LVLH axes (paler, 0.7 of that, from a recorded ``<orbit>.q_lvlh``,
   LVLH -> ECI = F_g axes);
@@ -27,7 +29,8 @@ choice in a bar at the bottom (and meshcat's own controls, top right).
 
 The page writes its state for tests into ``<pre id="replay-state">`` when opened with
 ``#t=<seconds>``: the scene is paused at that simulation time and the pose of every body
-(position, quaternion [x, y, z, w] in F_g) is written as JSON.
+(position, quaternion [x, y, z, w] in F_g) is written as JSON. ``#eye=x,y,z&target=x,y,z``
+(F_g, metres) opens it with another view.
 """
 
 from __future__ import annotations
@@ -273,6 +276,31 @@ def _axes(scene: _Scene, path: str, length: float, radius: float, pale: bool) ->
         scene.set_transform(f"{path}/{name}_tip", Tc)
 
 
+def _aruco_object(params: dict):
+    """The camera slave's ArUco marker (dictionary, id, side) as a textured square in the
+    marker frame (x right, y up on the printed image, z out of it), or None."""
+    import cv2
+
+    from onorbit_cosim.vision.camera import aruco_dictionary
+    from onorbit_cosim.vision.slave import CameraSlave
+
+    g = _meshcat()
+    defaults = {prm.name: prm.default for prm in CameraSlave.parameters}
+    try:
+        dic = aruco_dictionary(str(params.get("dictionary", defaults["dictionary"])))
+        img = cv2.aruco.generateImageMarker(
+            dic, int(params.get("marker_id", defaults["marker_id"])), 120)
+    except (ValueError, cv2.error):
+        return None
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        return None
+    side = float(params.get("marker_length", defaults["marker_length"]))
+    tex = g.ImageTexture(g.PngImage(png.tobytes()), magFilter=1003, minFilter=1003)
+    mat = g.MeshBasicMaterial(color=0xFFFFFF, map=tex)
+    return g.Mesh(g.Box([side, side, 0.0004]), mat)
+
+
 def _frustum_points(hfov_deg: float, width: float, height: float, depth: float):
     """Line-segment endpoints of a camera pyramid in the OpenCV optical frame (z forward,
     x right, y down)."""
@@ -287,6 +315,12 @@ def _frustum_points(hfov_deg: float, width: float, height: float, depth: float):
 
 
 # -------------------------------------------------------------------------- build
+
+
+def _three(p) -> list[float]:
+    """F_g (z up) -> three.js world coordinates (y up; meshcat turns its scene by -90 deg
+    about x): (x, y, z) -> (x, z, -y)."""
+    return [float(p[0]), float(p[2]), float(-p[1])]
 
 
 def _extent(tree, pos, quat) -> tuple[np.ndarray, float]:
@@ -351,13 +385,14 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
     t1 = max(float(t[-1]) for t in t_all)
 
     # bodies, their visuals and named frames
-    cams = {}
+    cams, markers = {}, {}
     for s, p, d, q in connections(scenario):
         dspec = scenario.spec.slaves.get(d)
-        if q == "camera_pose" and dspec is not None and dspec.type == "camera" \
-                and p.startswith(("frame_pose_", "target_frame_pose_")):
+        if q in ("camera_pose", "marker_pose") and dspec is not None \
+                and dspec.type == "camera" and p.startswith(("frame_pose_", "target_frame_pose_")):
             pre = "target_" if p.startswith("target_") else ""
-            cams[(s, pre, p.split("frame_pose_", 1)[1])] = dspec.parameters or {}
+            key = (s, pre, p.split("frame_pose_", 1)[1])
+            (cams if q == "camera_pose" else markers)[key] = dspec.parameters or {}
     center = target_c = None
     for (sname, pre), (tree, t, pos, quat) in link_world.items():
         idx = _thin(len(t), max_frames)
@@ -378,6 +413,15 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
             scene.set_transform(path, T0)
             scene.animate(path, t[idx] - t0, pos[:, k], quat[:, k])
         for fname, fr in tree.frames.items():
+            if (sname, pre, fname) in markers:
+                mpath = f"{root}/{tree.links[fr.link].name}/aruco_{fname}"
+                obj = _aruco_object(markers[(sname, pre, fname)])
+                if obj is not None:
+                    scene.set_object(mpath, obj)
+                    T = fr.transform.copy()
+                    T[:3, 3] += T[:3, 2] * 0.0003  # just above the printed face
+                    scene.set_transform(mpath, T)
+                    notes.append(f"ArUco marker on {sname}.{fname}")
             if (sname, pre, fname) not in cams:
                 continue
             cp = cams[(sname, pre, fname)]
@@ -439,9 +483,6 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
     scene.set_property("/Axes", "visible", False)
     scene.set_property("/Background", "top_color", [0.05, 0.07, 0.15])
     scene.set_property("/Background", "bottom_color", [0.0, 0.0, 0.02])
-    Tc = np.eye(4)
-    Tc[:3, 3] = c
-    scene.set_transform("/Cameras/default", Tc)
     d = 0.9 * size + 0.5
     # from the side of the robot -> target line (both in view), else from +x -y, above
     direction = np.array([0.8, -0.6, 0.5])
@@ -449,13 +490,10 @@ def build_scene(result, scenario=None, max_frames: int = MAX_FRAMES) -> dict:
         v = (target_c - c) / np.linalg.norm(target_c - c)
         side = np.cross([0.0, 0.0, 1.0], v)
         direction = side / np.linalg.norm(side) + 0.2 * v + np.array([0.0, 0.0, 0.3])
-    offset = d * direction / np.linalg.norm(direction)
-    # the camera node is rotated (y up): world (x, y, z) -> local (x, z, -y)
-    scene.set_property("/Cameras/default/rotated/<object>", "position",
-                       [float(offset[0]), float(offset[2]), float(-offset[1])])
+    eye = c + d * direction / np.linalg.norm(direction)
     scene.finish()
     return {"scene": scene, "bodies": bodies, "t0": t0, "t1": t1, "notes": notes,
-            "axes_length": ax_len,
+            "axes_length": ax_len, "view": {"target": _three(c), "eye": _three(eye)},
             "frames": int(max(len(_thin(len(t), max_frames)) for t in t_all))}
 
 
@@ -500,6 +538,18 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   }}
   var cmds = {commands};
   for (var i = 0; i < cmds.length; i++) viewer.handle_command_bytearray(bytes(cmds[i]));
+  // the view: the orbit controls turn about the robot's centre (three.js world, y up;
+  // the default camera's parents cancel, so its position is in world coordinates)
+  // #eye=x,y,z&target=x,y,z (F_g, metres) chooses another view
+  function fg(key) {{
+    var m = new RegExp("[#&]" + key + "=([-0-9.eE+]+),([-0-9.eE+]+),([-0-9.eE+]+)")
+      .exec(location.hash);
+    return m ? [parseFloat(m[1]), parseFloat(m[3]), -parseFloat(m[2])] : null;
+  }}
+  var eye = fg("eye") || REPLAY.view.eye, target = fg("target") || REPLAY.view.target;
+  viewer.camera.position.set(eye[0], eye[1], eye[2]);
+  viewer.controls.target.set(target[0], target[1], target[2]);
+  viewer.controls.update();
   var an = viewer.animator, slider = document.getElementById("replay-slider");
   var label = document.getElementById("replay-time"), btn = document.getElementById("replay-play");
   var speed = document.getElementById("replay-speed");
@@ -626,7 +676,8 @@ def replay_html(result, scenario=None, max_frames: int = MAX_FRAMES, title: str 
     legend = "; ".join(parts) + ". Drag to turn, scroll to zoom, right-drag to pan."
     speeds, default = _speeds(duration)
     meta = {"t0": built["t0"], "duration": duration, "bodies": built["bodies"],
-            "notes": built["notes"], "frames": built["frames"], "speed": default}
+            "notes": built["notes"], "frames": built["frames"], "speed": default,
+            "view": built["view"]}
     cmds = [base64.b64encode(c).decode("ascii") for c in scene.commands]
     js = meshcat_js().replace("</script", "<\\/script")
     return _PAGE.format(

@@ -136,6 +136,30 @@ def state_zero(tree, i):
     return link_transforms(tree, None, None)[i][:3, 3]
 
 
+def test_aruco_marker_drawn(replay):
+    """The camera slave's marker is printed on the ISS: OpenCV's own ArUco detector finds
+    its id (238, DICT_4X4_250, the slave's defaults) in a screenshot taken in front of it
+    (a mirrored or wrong pattern would not decode to that id)."""
+    import cv2
+
+    result, out, tmp = replay
+    x = result.values("robot.target_link_quaternion")[0]
+    p = result.values("robot.target_link_com_position")[0]
+    iss = load_urdf(ISS)
+    R = quat_to_matrix(x)
+    origin = p - R @ iss.links[0].inertial.com
+    Tm = iss.frames["marker"].transform
+    m = origin + R @ Tm[:3, 3]
+    eye = m + 0.3 * (R @ Tm[:3, 2])
+    shot = tmp / "marker.png"
+    fmt = lambda v: ",".join(f"{c:.6f}" for c in v)
+    chromium(tmp, f"--screenshot={shot}", f"{out.as_uri()}#eye={fmt(eye)}&target={fmt(m)}")
+    img = cv2.imread(str(shot), cv2.IMREAD_GRAYSCALE)
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_250))
+    _, ids, _ = det.detectMarkers(img)
+    assert ids is not None and ids.ravel().tolist() == [238]
+
+
 def test_iframe_for_book_pages(replay):
     """The book embeds the replay as an <iframe srcdoc>: it renders inside a page too."""
     from PIL import Image
