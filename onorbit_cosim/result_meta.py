@@ -32,18 +32,24 @@ _CONN = re.compile(r"^\s*([\w-]+)\.(\w+)(\[[^\]]*\])?\s*->\s*([\w-]+)\.(\w+)(\[[
 
 def port_metadata(result, name: str) -> dict[str, str]:
     """``{'unit', 'frame', 'description', 'causality'}`` of a recorded signal (empty strings
-    where the file has none). KeyError naming the signal if it was not recorded."""
-    result.values(name)  # KeyError with the list of recorded signals
+    where the file has none). KeyError naming the signal if it was not recorded.
+
+    The unit comes from ``Result.unit``; the other fields from the Arrow field metadata of
+    the port's column (``Result.tables``), when the table has a column of that name."""
+    out = {"unit": result.unit(name), "frame": "", "description": "", "causality": ""}
     slave, port = name.split(".", 1)
-    md = result.tables[slave].schema.field(port).metadata or {}
-    return {k: md.get(k.encode(), b"").decode()
-            for k in ("unit", "frame", "description", "causality")}
+    table = getattr(result, "tables", {}).get(slave)
+    if table is not None and port in table.schema.names:
+        md = table.schema.field(port).metadata or {}
+        for k in ("frame", "description", "causality"):
+            out[k] = md.get(k.encode(), b"").decode()
+    return out
 
 
 def signal_size(result, name: str) -> int:
-    slave, port = name.split(".", 1)
-    t = result.tables[slave].schema.field(port).type
-    return int(getattr(t, "list_size", 1))
+    """Number of elements of a recorded signal (``Result.values`` is (N,) or (N, size))."""
+    v = result.values(name)
+    return 1 if v.ndim == 1 else int(v.shape[1])
 
 
 def load_run_scenario(folder):
