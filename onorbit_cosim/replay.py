@@ -688,13 +688,14 @@ def replay_html(result, scenario=None, max_frames: int = MAX_FRAMES, title: str 
 
 
 def replay_iframe(result, height: int = 480, max_frames: int = 1000, title: str = "") -> str:
-    """The replay as an ``<iframe srcdoc=...>`` (for a notebook or a book page: the page
-    carries the whole replay, nothing to copy next to it)."""
+    """The replay as an ``<iframe srcdoc=...>`` in a ``<div>`` (for a notebook or a book
+    page: the page carries the whole replay, nothing to copy next to it; the ``<div>``
+    keeps IPython's HTML from suggesting its IFrame, which would need a file)."""
     page = replay_html(result, max_frames=max_frames, title=title)
     doc = page.replace("&", "&amp;").replace('"', "&quot;")
-    return (f'<iframe class="onorbit-replay" srcdoc="{doc}" style="width: 100%; '
+    return (f'<div class="onorbit-replay"><iframe srcdoc="{doc}" style="width: 100%; '
             f'height: {int(height)}px; border: 1px solid #888; box-sizing: border-box;" '
-            'title="3-D replay" loading="lazy"></iframe>')
+            'title="3-D replay" loading="lazy"></iframe></div>')
 
 
 def write_replay(folder, out=None, max_frames: int = MAX_FRAMES) -> Path:
