@@ -1,4 +1,4 @@
-"""`onorbit-cosim`: run, list, describe, plot, book, ssp, campaign.
+"""`onorbit-cosim`: run, list, describe, plot, replay, export, book, ssp, campaign.
 
 Exit codes: 0 ok, 2 bad input (scenario, parameters, files), 1 failure during a run.
 User errors print one message, no traceback (set ONORBIT_DEBUG=1 for tracebacks).
@@ -49,8 +49,11 @@ def cmd_run(args) -> int:
     if args.plot:
         from .plotting import plot_result
 
-        files = plot_result(result, built.scenario)
+        notes: list[str] = []
+        files = plot_result(result, built.scenario, notes)
         print(f"  {len(files)} figure(s) in {out / 'figures'}")
+        for n in notes:
+            print(f"  note: {n}")
     return EXIT_OK
 
 
@@ -97,13 +100,26 @@ def cmd_describe(args) -> int:
         except Exception as e:  # noqa: BLE001 - ports may need parameters
             print(f"(ports depend on parameters: {e})")
         return EXIT_OK
-    fmu = resolve_fmu(target, Path.cwd())
+    # a scenario file is not an FMU (resolve_fmu returns any existing file)
+    is_yaml = Path(target).suffix.lower() in (".yaml", ".yml")
+    fmu = None if is_yaml else resolve_fmu(target, Path.cwd())
     if fmu is not None:
         from .cosim.fmu import describe_fmu
 
         print(describe_fmu(fmu))
         return EXIT_OK
     scen = load_scenario(target, args.set or [])
+    if args.graph:
+        from .wiring import GraphError, write_graph
+
+        try:
+            out = write_graph(scen, args.graph)
+        except GraphError as e:
+            _err(str(e))
+            return EXIT_INPUT if "format" in str(e) else EXIT_FAIL
+        print(f"wrote {out}: {len(scen.spec.slaves)} slaves, "
+              f"{len(scen.spec.connections)} connections")
+        return EXIT_OK
     built = build(scen)
     print(f"scenario {scen.name}: {scen.spec.description.strip()}")
     for name, s in built.slaves.items():
@@ -119,21 +135,55 @@ def cmd_describe(args) -> int:
 def cmd_plot(args) -> int:
     from .cosim.results import Result
     from .plotting import plot_result
-    from .scenario import load_scenario
+    from .result_meta import load_run_scenario
 
     try:
         result = Result.open(args.results)
     except FileNotFoundError as e:
         _err(str(e))
         return EXIT_INPUT
-    scen = None
-    if (Path(args.results) / "scenario.yaml").is_file():
-        try:
-            scen = load_scenario(Path(args.results) / "scenario.yaml")
-        except Exception:  # noqa: BLE001 - plots without the scenario's plot list
-            scen = None
-    files = plot_result(result, scen)
+    scen = load_run_scenario(args.results)  # None: plots without the scenario's list
+    notes: list[str] = []
+    files = plot_result(result, scen, notes)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
+    for n in notes:
+        print(f"note: {n}")
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from .replay import ReplayError, write_replay
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    try:
+        out = write_replay(args.results, args.out, max_frames=args.max_frames)
+    except ReplayError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); open it in a browser "
+          f"(file://{out.resolve()})")
+    return EXIT_OK
+
+
+def cmd_export(args) -> int:
+    from .export_mcap import ExportError, export_mcap
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    if not args.mcap:
+        _err("export: say what to write, e.g. --mcap out.mcap")
+        return EXIT_INPUT
+    try:
+        counts = export_mcap(args.results, args.mcap)
+    except ExportError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {args.mcap}: {sum(counts.values())} messages on {len(counts)} topics")
+    for topic, n in sorted(counts.items()):
+        print(f"  {topic:40s} {n}")
     return EXIT_OK
 
 
@@ -233,11 +283,28 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("describe", help="ports of a scenario's slaves, a slave type or an FMU")
     d.add_argument("target", help="scenario, slave type or FMU file")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
+    d.add_argument("--graph", metavar="FILE", help="draw the slaves and connections with "
+                   "their rates (Graphviz; .svg, .png, .pdf or .dot)")
     d.set_defaults(func=cmd_describe)
 
     pl = sub.add_parser("plot", help="figures of a results folder")
     pl.add_argument("results", help="results folder written by `run`")
     pl.set_defaults(func=cmd_plot)
+
+    rp = sub.add_parser("replay", help="3-D replay of a results folder as one HTML file "
+                        "(offline, self-contained)")
+    rp.add_argument("results", help="results folder written by `run`")
+    rp.add_argument("--out", help="HTML file to write (default <results>/replay.html)")
+    rp.add_argument("--max-frames", type=int, default=2000,
+                    help="at most this many keyframes, evenly thinned (default 2000)")
+    rp.set_defaults(func=cmd_replay)
+
+    ex = sub.add_parser("export", help="a results folder in another format (MCAP with ROS 2 "
+                        "messages)")
+    ex.add_argument("results", help="results folder written by `run`")
+    ex.add_argument("--mcap", metavar="FILE", help="MCAP file to write (ROS 2 JointState, "
+                    "TFMessage, PoseStamped, Image)")
+    ex.set_defaults(func=cmd_export)
 
     b = sub.add_parser("book", help="build the validation book (HTML, offline)")
     b.add_argument("--builder", help="jupyter-book builder (default html)")
