@@ -56,13 +56,16 @@ def _time_step(kind: str, path: str, n: int) -> float:
         def step(t):
             s.do_step(t, 1e-3)
 
-    for i in range(50):
-        step(i * 1e-3)
+    k = 0  # communication points k * 1 ms, continuous (the FMUs check the step's start)
+    for _ in range(50):
+        step(k * 1e-3)
+        k += 1
     best = float("inf")
     for _ in range(5):
         t0 = time.process_time()  # CPU time: waiting for a busy machine's cores not counted
-        for i in range(n):
-            step(0.05 + i * 1e-3)
+        for _ in range(n):
+            step(k * 1e-3)
+            k += 1
         best = min(best, (time.process_time() - t0) / n)
     s.terminate()
     return best * 1e6
