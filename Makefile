@@ -26,7 +26,7 @@ fmus: $(STAMP)
 	$(BIN)/python fmus/build.py --out $(FMUDIR)
 
 demo: fmus
-	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot
+	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

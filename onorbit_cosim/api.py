@@ -2,18 +2,40 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
+import shutil
+import signal
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-from .cosim.master import Master, MasterError, MasterOptions, RunError, as_fraction
-from .cosim.results import Recorder, Result, compute_metrics, package_versions
+from .cosim.master import (
+    Master,
+    MasterError,
+    MasterOptions,
+    RunError,
+    RunInterrupted,
+    as_fraction,
+)
+from .cosim.results import (
+    FLUSH_SECONDS,
+    RESULT_ENTRIES,
+    Recorder,
+    Result,
+    ResultsError,
+    compute_metrics,
+    os_error_text,
+    package_versions,
+    write_json_atomic,
+)
 from .cosim.slave import SlaveError
 from .scenario import Built, Scenario, ScenarioError, build, load_scenario
 
@@ -28,7 +50,7 @@ def master_options(scen: Scenario) -> MasterOptions:
         loop_max_iterations=m.loop_max_iterations, order=list(scen.spec.slaves),
         rollback=m.rollback, adaptive=m.adaptive.enabled, rtol=m.adaptive.rtol,
         atol=m.adaptive.atol, min_step=m.adaptive.min_step, max_step=m.adaptive.max_step,
-        tolerance=m.tolerance,
+        tolerance=m.tolerance, nonfinite=m.nonfinite,
     )
 
 
@@ -59,79 +81,225 @@ def run(
     until: float | None = None,
     set: Sequence[str] = (),  # noqa: A002 - mirrors the CLI's --set
     progress: bool | Callable = False,
+    overwrite: bool = False,
     **overrides: Any,
 ) -> Result:
     """Run a scenario and return its :class:`Result`.
 
     ``scenario``: a bundled scenario name, a YAML path, a dict, or a loaded Scenario.
-    ``out``: results folder (default: a new temporary folder). ``until``: stop earlier.
-    ``set``: overrides as on the CLI (``"robot.integrator=dart"``); keyword overrides use
-    ``__`` for the dot (``robot__integrator="dart"``, ``master__stop_time=5``).
-    Raises ScenarioError (bad input) or RunError (failure during the run; the records so
-    far are in ``out``).
+    ``out``: results folder (default: a new temporary folder); a folder that already holds
+    a result is refused unless ``overwrite=True``, which removes the old result first
+    (signals, figures, summary). ``until``: stop earlier. ``set``: overrides as on the CLI
+    (``"robot.integrator=dart"``); keyword overrides use ``__`` for the dot
+    (``robot__integrator="dart"``, ``master__stop_time=5``).
+    Raises ScenarioError (bad input), ResultsError (the folder cannot be written, holds a
+    result, or another run is writing it) or RunError (failure during the run, or
+    RunInterrupted after SIGINT/SIGTERM; the records so far are in ``out``).
     """
     ov = list(set) + _kw_overrides(overrides)
     built, master = prepare(scenario, ov)
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="onorbit-"))
-    return execute(built, master, out_dir, until=until, progress=progress)
+    return execute(built, master, out_dir, until=until, progress=progress,
+                   overwrite=overwrite)
 
 
-def execute(built: Built, master: Master, out_dir: Path, until=None, progress=False) -> Result:
+def _claim_folder(out_dir: Path, overwrite: bool) -> tuple[int, list[str]]:
+    """Create ``out_dir``, take its run lock and clear an old result (``overwrite``).
+    Returns the lock's file descriptor and the entries that were there before."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ResultsError(f"{out_dir}: cannot write results: it exists and is not a folder",
+                           out_dir) from None
+    except OSError as e:
+        raise ResultsError(f"cannot write results: {os_error_text(e)}", out_dir) from None
+    if not out_dir.is_dir():
+        raise ResultsError(f"{out_dir}: cannot write results: it is not a folder", out_dir)
+    lock = out_dir / ".lock"
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise ResultsError(f"cannot write results: {os_error_text(e, lock)}", out_dir) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ResultsError(f"{out_dir}: another run is writing into this folder (it holds "
+                           f"the lock {lock}); choose another --out", out_dir) from None
+    before = [e for e in RESULT_ENTRIES if (out_dir / e).exists() or (out_dir / e).is_symlink()]
+    if before and not overwrite:
+        os.close(fd)
+        raise ResultsError(
+            f"{out_dir}: already holds a result ({', '.join(before)}); pass --overwrite "
+            "(API: overwrite=True) to replace it, or choose another --out", out_dir)
+    try:
+        _remove_entries(out_dir)
+    except OSError as e:
+        os.close(fd)
+        raise ResultsError(f"cannot replace the old result: {os_error_text(e)}",
+                           out_dir) from None
+    return fd, before
+
+
+def _remove_entries(out_dir: Path) -> None:
+    for e in RESULT_ENTRIES:
+        p = out_dir / e
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+
+
+class _StopOnSignal:
+    """SIGINT and SIGTERM during a run (main thread only): the first one asks the master to
+    stop at the next communication point (status ``interrupted``); a second one interrupts
+    the step in progress (KeyboardInterrupt). While the results are being finished, signals
+    are noted and otherwise ignored, so that summary.json is always written."""
+
+    def __init__(self, master: Master):
+        self.master = master
+        self.finishing = False
+        self.received: list[str] = []
+        self.old: dict[int, Any] = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        name = signal.Signals(signum).name
+        self.received.append(name)
+        if self.finishing:
+            return
+        if self.master.stop_reason is None:
+            self.master.request_stop(f"interrupted by {name}")
+            return
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
+        return False
+
+
+def execute(built: Built, master: Master, out_dir: Path, until=None, progress=False,
+            overwrite: bool = False) -> Result:
+    """Run a prepared scenario into ``out_dir`` (see :func:`run`)."""
+    out_dir = Path(out_dir)
+    lock_fd, _ = _claim_folder(out_dir, overwrite)
+    try:
+        return _execute(built, master, out_dir, until, progress)
+    finally:
+        os.close(lock_fd)
+
+
+def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Result:
     scen = built.scenario
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scenario.yaml").write_text(scen.text)
     interval = None
     if scen.spec.record.interval is not None:
         q = as_fraction(scen.spec.record.interval) / master.tick
         interval = max(1, math.floor(q)) if q.denominator != 1 else int(q)
     meta = {"scenario": scen.text, "scenario_name": scen.name,
             "overrides": json.dumps(scen.overrides), "versions": json.dumps(package_versions())}
-    recorder = Recorder(out_dir, built.slaves, built.record, interval, meta)
     summary: dict[str, Any] = {
+        "status": "running", "error": None,
         "scenario": scen.name, "scenario_file": str(scen.path) if scen.path else None,
         "overrides": scen.overrides, "results": str(out_dir),
         "start_time": float(master.t0), "stop_time": master.time(master.n_stop),
         "base_step": float(master.tick), "algorithm": master.options.algorithm,
         "steps_per_slave": {n: float(Fraction(p) * master.tick) for n, p in master.period.items()},
         "versions": package_versions(),
+        "pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "flush_seconds": FLUSH_SECONDS,
     }
+    try:
+        write_json_atomic(out_dir / "summary.json", summary)
+        (out_dir / "scenario.yaml").write_text(scen.text)
+        recorder = Recorder(out_dir, built.slaves, built.record, interval, meta)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            _remove_entries(out_dir)
+        raise ResultsError(f"cannot write results: {os_error_text(e)}", out_dir) from None
+    except ResultsError:
+        with contextlib.suppress(OSError):
+            _remove_entries(out_dir)
+        raise
     wall0 = time.perf_counter()
     error: Exception | None = None
+    status = "ok"
     bar = _progress_bar(progress, master)
-    try:
+    with _StopOnSignal(master) as sig:
         try:
-            master.initialize()
-        except (SlaveError, MasterError) as e:
-            raise ScenarioError(f"{scen.path or '<scenario>'}: {e}") from None
-        recorder.open()
-        master.run(recorder, progress=bar, until=until)
-    except (RunError, ScenarioError, KeyboardInterrupt) as e:
-        error = e
-    finally:
-        recorder.close()
+            try:
+                master.initialize()
+            except (SlaveError, MasterError) as e:
+                raise ScenarioError(f"{scen.path or '<scenario>'}: {e}") from None
+            recorder.open()
+            master.run(recorder, progress=bar, until=until)
+        except RunInterrupted as e:
+            error, status = e, "interrupted"
+        except KeyboardInterrupt:  # a second signal, or Ctrl-C outside a handler
+            t = float(master.t0) + master.stats.simulated_time
+            what = sig.received[-1] if sig.received else "SIGINT"
+            error = RunInterrupted(f"interrupted by {what} at t = {t:g} s (in a step)", time=t)
+            status = "interrupted"
+        except (RunError, ResultsError) as e:
+            error, status = e, "failed"
+        except ScenarioError as e:  # bad input found at initialisation: leave no result
+            sig.finishing = True
+            recorder.groups.clear()
+            master.terminate()
+            with contextlib.suppress(OSError):
+                _remove_entries(out_dir)
+            raise e from None
+        finally:
+            sig.finishing = True
+            if bar is not None and hasattr(bar, "close"):
+                bar.close()
+        t_reached = float(master.t0) + master.stats.simulated_time
+        if isinstance(error, ResultsError):
+            error = RunError(f"{error} (at t = {t_reached:g} s)", time=t_reached)
+        try:
+            recorder.close(final=error is None or status == "interrupted")
+        except ResultsError as e:
+            if error is None:
+                error, status = RunError(f"{e} (at the end, t = {t_reached:g} s)",
+                                         time=t_reached), "failed"
         master.terminate()
-        if bar is not None and hasattr(bar, "close"):
-            bar.close()
-    st = master.stats
-    summary.update({
-        "status": "ok" if error is None else "failed",
-        "error": None if error is None else str(error),
-        "failed_at": getattr(error, "time", None),
-        "simulated_time": st.simulated_time,
-        "wall_time": time.perf_counter() - wall0,
-        "run_wall_time": st.wall_time,
-        "real_time_factor": st.real_time_factor if st.wall_time > 0 else None,
-        "steps": st.steps, "rejected_steps": st.rejected,
-        "loop_iterations": st.loop_iterations,
-        "recorded_rows": {n: g.rows for n, g in recorder.groups.items()},
-    })
-    result = Result.open(out_dir)
-    if error is None and scen.spec.metrics:
+        st = master.stats
+        summary.update({
+            "status": status,
+            "error": None if error is None else str(error),
+            "failed_at": getattr(error, "time", None) if status == "failed" else None,
+            "failed_slave": getattr(error, "slave", None) if status == "failed" else None,
+            "time_reached": t_reached,
+            "simulated_time": st.simulated_time,
+            "wall_time": time.perf_counter() - wall0,
+            "run_wall_time": st.wall_time,
+            "real_time_factor": st.real_time_factor if st.wall_time > 0 else None,
+            "steps": st.steps, "rejected_steps": st.rejected,
+            "loop_iterations": st.loop_iterations,
+            "recorded_rows": recorder.rows,
+            "nonfinite": st.nonfinite,
+            "signals_received": sig.received,
+        })
+        result = Result.open(out_dir)
+        if error is None and scen.spec.metrics:
+            try:
+                summary["metrics"] = compute_metrics(result, scen.spec.metrics)
+            except (KeyError, IndexError) as e:
+                summary["metrics_error"] = str(e)
         try:
-            summary["metrics"] = compute_metrics(result, scen.spec.metrics)
-        except KeyError as e:
-            summary["metrics_error"] = str(e)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+            write_json_atomic(out_dir / "summary.json", summary)
+        except OSError as e:
+            msg = f"summary.json could not be written: {os_error_text(e)}"
+            if error is None:
+                error = RunError(msg, time=t_reached)
+            else:
+                error = type(error)(f"{error}; {msg}", time=getattr(error, "time", None))
+            summary["status"] = "failed" if status == "ok" else status
     result.summary = summary
     if error is not None:
         raise error

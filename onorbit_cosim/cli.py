@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
+import threading
+import warnings
 from pathlib import Path
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
@@ -19,10 +22,24 @@ def _err(msg: str) -> None:
     sys.stderr.write(f"onorbit-cosim: error: {msg}\n")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(f"onorbit-cosim: warning: {message}\n")
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def cmd_run(args) -> int:
     from .api import execute, prepare
-    from .cosim.master import RunError
+    from .cosim.master import NonFiniteWarning, RunError, RunInterrupted
+    from .cosim.results import ResultsError
     from .scenario import ScenarioError
+
+    # SIGTERM outside the run loop (loading, building) ends like Ctrl-C: exit handlers run
+    # (extracted FMU folders are removed); during the run execute() handles both signals
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
 
     if str(args.scenario).endswith(".ssp"):
         from .cosim.ssp import scenario_from_ssp
@@ -34,12 +51,20 @@ def cmd_run(args) -> int:
     name = built.scenario.name
     out = Path(args.out) if args.out else Path("results") / name
     show = not args.quiet and sys.stderr.isatty() or args.progress
-    try:
-        result = execute(built, master, out, until=args.until, progress=bool(show))
-    except (RunError, ScenarioError) as e:
-        _err(str(e))
-        sys.stderr.write(f"records up to the failure are in {out}\n")
-        return EXIT_FAIL if isinstance(e, RunError) else EXIT_INPUT
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", NonFiniteWarning)
+        warnings.showwarning = _show_warning
+        try:
+            result = execute(built, master, out, until=args.until, progress=bool(show),
+                             overwrite=args.overwrite)
+        except RunError as e:  # during the run: what was recorded is kept
+            _err(str(e))
+            what = "the interruption" if isinstance(e, RunInterrupted) else "the failure"
+            sys.stderr.write(f"records up to {what} are in {out}\n")
+            return EXIT_FAIL
+        except (ScenarioError, ResultsError) as e:  # bad input or folder: nothing was run
+            _err(str(e))
+            return EXIT_INPUT
     s = result.summary
     rtf = s.get("real_time_factor")
     print(f"{name}: {s['simulated_time']:.6g} s simulated in {s['wall_time']:.3g} s wall"
@@ -179,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plot", action="store_true", help="write figures into <out>/figures")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the result already in the --out folder (signals, figures, "
+                   "summary)")
     r.set_defaults(func=cmd_run)
 
     ls = sub.add_parser("list", help="bundled scenarios, slave types and built FMUs")
@@ -213,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_INPUT
     from .cosim.master import MasterError, RunError
+    from .cosim.results import ResultsError, os_error_text
     from .cosim.slave import SlaveError
     from .scenario import ScenarioError
 
@@ -228,6 +257,16 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(str(e))
         return EXIT_FAIL
+    except ResultsError as e:
+        if os.environ.get("ONORBIT_DEBUG"):
+            raise
+        _err(str(e))
+        return EXIT_INPUT
+    except OSError as e:  # a file or folder that cannot be read or written: name it
+        if os.environ.get("ONORBIT_DEBUG"):
+            raise
+        _err(os_error_text(e))
+        return EXIT_INPUT
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_FAIL

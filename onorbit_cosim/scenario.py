@@ -102,6 +102,10 @@ class MasterSpec(_Strict):
     tolerance: float | None = Field(
         None, description="tolerance passed to every slave's setup_experiment", gt=0
     )
+    nonfinite: Literal["error", "warn"] = Field(
+        "error", description="a NaN or inf in a slave output stops the run (`error`, exit 1, "
+        "naming slave, port and time) or is reported once per slave (`warn`)"
+    )
 
 
 class RecordSpec(_Strict):

@@ -33,12 +33,22 @@ difference of all connected outputs is the error estimate; the step is accepted 
 two half steps are kept) if it is below 1, and H is halved or doubled in powers of two
 of the base step between ``min_step`` and ``max_step``. Rollback and adaptive stepping
 need every slave to save its state and all slaves on one rate.
+
+Non-finite outputs: after every communication step the outputs of the slaves that stepped
+are checked for NaN and inf (one dot product over each contiguous output buffer). With
+``nonfinite='error'`` (the default) the run stops with a :class:`RunError` naming the
+slave, the port, the element and the time; with ``'warn'`` a :class:`NonFiniteWarning`
+is issued once per slave and the run goes on.
+
+Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
+run end at the next communication point with :class:`RunInterrupted`.
 """
 
 from __future__ import annotations
 
 import math
 import time as _time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -60,6 +70,49 @@ class RunError(Exception):
         super().__init__(message)
         self.time = time
         self.slave = slave
+
+
+class RunInterrupted(RunError):
+    """The run was asked to stop (SIGINT, SIGTERM) and ended at a communication point."""
+
+
+class NonFiniteWarning(UserWarning):
+    """A slave output became NaN or inf (``master.nonfinite: warn``)."""
+
+
+class _FiniteCheck:
+    """NaN/inf test of all float outputs of one slave in as few numpy calls as possible:
+    the outputs of Python slaves (and the Real outputs of an FMU) are views into one
+    contiguous buffer, tested with one dot product against zeros (``0 * x`` is NaN exactly
+    when ``x`` is NaN or inf)."""
+
+    __slots__ = ("slave", "checks")
+
+    def __init__(self, slave: Slave):
+        self.slave = slave
+        bases: dict[int, np.ndarray] = {}
+        for a in slave.y.values():
+            if a.dtype.kind != "f" or a.size == 0:
+                continue
+            b = a.base if isinstance(a.base, np.ndarray) else None
+            use = b if (b is not None and b.ndim == 1 and b.dtype == np.float64
+                        and b.flags.c_contiguous) else a
+            bases[id(use)] = use
+        self.checks = [(b.dot, np.zeros(b.size)) for b in bases.values()]
+
+    def ok(self) -> bool:
+        for dot, zeros in self.checks:
+            if dot(zeros) != 0.0:
+                return False
+        return True
+
+    def find(self) -> tuple[str, int, float] | None:
+        for name, a in self.slave.y.items():
+            if a.dtype.kind == "f":
+                bad = np.flatnonzero(~np.isfinite(a))
+                if bad.size:
+                    return name, int(bad[0]), float(a[bad[0]])
+        return None
 
 
 def as_fraction(x: float | str | Fraction) -> Fraction:
@@ -91,6 +144,7 @@ class MasterOptions:
     min_step: float | Fraction | None = None
     max_step: float | Fraction | None = None
     tolerance: float | None = None  # passed to each slave's setup_experiment
+    nonfinite: str = "error"  # NaN/inf in an output: 'error' (stop) or 'warn' (go on)
 
 
 @dataclass
@@ -102,6 +156,7 @@ class RunStats:
     simulated_time: float = 0.0
     status: str = "ok"
     message: str = ""
+    nonfinite: list = field(default_factory=list)  # warnings: {slave, port, index, time}
 
     @property
     def real_time_factor(self) -> float:
@@ -226,6 +281,8 @@ class Master:
             )
         if opt.extrapolation not in (0, 1):
             raise MasterError(f"master.extrapolation: must be 0 or 1, got {opt.extrapolation!r}")
+        if opt.nonfinite not in ("error", "warn"):
+            raise MasterError(f"master.nonfinite: {opt.nonfinite!r} is not 'error' or 'warn'")
         if opt.algebraic_loops not in ("error", "iterate"):
             raise MasterError(
                 f"master.algebraic_loops: {opt.algebraic_loops!r} is not 'error' or 'iterate'"
@@ -236,6 +293,12 @@ class Master:
             raise MasterError(str(e)) from None
         self._setup_time()
         self.stats = RunStats(steps={n: 0 for n in self.slaves})
+        self.stop_reason: str | None = None
+
+    def request_stop(self, reason: str = "interrupted") -> None:
+        """End the run at the next communication point (:class:`RunInterrupted`); safe
+        to call from a signal handler."""
+        self.stop_reason = reason
 
     # --------------------------------------------------------------------- setup
     def _setup_time(self) -> None:
@@ -408,7 +471,7 @@ class Master:
                 self._gather_at(n, t)
             else:
                 self._gather_exact(n)
-            self.slaves[n].update_outputs(t)
+            self._update_outputs(n, t)
             for hist in self.hist_of[n]:  # the next feedthrough slave reads this sample
                 hist.push(t)
         if loop:
@@ -419,7 +482,7 @@ class Master:
                     self._gather_exact(n)
                     s = self.slaves[n]
                     before = [y.copy() for y in s.y.values()]
-                    s.update_outputs(t)
+                    self._update_outputs(n, t)
                     for b, y in zip(before, s.y.values(), strict=True):
                         if y.size:
                             d = np.max(np.abs(y - b) / (1.0 + np.abs(y)))
@@ -473,6 +536,41 @@ class Master:
             np.copyto(lk.du_dst, va + (t - ta) * slope)
             lk.zero_derivative()
 
+    def _update_outputs(self, name: str, t: float) -> None:
+        """Direct-feedthrough outputs of ``name`` at ``t``; a failure is a RunError naming
+        the slave and the time (as for ``do_step``)."""
+        try:
+            self.slaves[name].update_outputs(t)
+        except Exception as e:
+            what = str(e) if isinstance(e, SlaveError) else f"{type(e).__name__}: {e}"
+            raise RunError(f"slave {name!r} failed computing its outputs at t = {t:g} s: "
+                           f"{what}", time=t, slave=name) from e
+
+    def _check_finite(self, names, tick: int) -> None:
+        """Stop (or warn) if an output of the ``names`` slaves is NaN or inf."""
+        checks = self._finite
+        for n in names:
+            chk = checks.get(n)
+            if chk is None or chk.ok():
+                continue
+            bad = chk.find()
+            if bad is None:
+                continue
+            port, i, value = bad
+            t = self.time(tick)
+            size = self.slaves[n].y[port].size
+            where = f"{n}.{port}" + (f"[{i}]" if size > 1 else "")
+            if self.options.nonfinite == "warn":
+                del checks[n]  # once per slave
+                self.stats.nonfinite.append({"slave": n, "port": port, "index": i, "time": t})
+                warnings.warn(f"output {where} is {value} at t = {t:g} s (slave {n!r}); "
+                              "going on (master.nonfinite: warn)", NonFiniteWarning,
+                              stacklevel=2)
+                continue
+            raise RunError(f"slave {n!r}: output {where} is {value} at t = {t:g} s "
+                           "(non-finite; master.nonfinite: warn lets the run go on)",
+                           time=t, slave=n)
+
     def _step_slave(self, name: str, t: float, h: float) -> bool:
         s = self.slaves[name]
         try:
@@ -509,7 +607,7 @@ class Master:
                     # outputs at t + h from the inputs at t + h (not from the held or
                     # midpoint input of the step): the slaves after n read them now
                     self._gather_at(n, t + h)
-                    self.slaves[n].update_outputs(t + h)
+                    self._update_outputs(n, t + h)
                 for hist in self.hist_of[n]:
                     hist.push(t + h)
         if jacobi and ok:
@@ -556,9 +654,13 @@ class Master:
         if until is not None:
             n_until = (as_fraction(until) - self.t0) / self.tick
             n_stop = min(n_stop, math.floor(n_until))
+        self._finite = {n: _FiniteCheck(s) for n, s in self.slaves.items()}
+        self._finite = {n: c for n, c in self._finite.items() if c.checks}
         if recorder is not None:
             for n in self.slaves:
                 recorder.sample(n, 0, self.time(0))
+        self._check_finite(list(self.slaves), 0)
+        finite = self._finite
         next_due = {n: 0 for n in self.slaves}
         tick = 0
         self._running = True
@@ -580,9 +682,13 @@ class Master:
                 if recorder is not None:
                     for n in names:
                         recorder.sample(n, at, self.time(at))
+                self._check_finite(names, at)
 
         try:
             while tick < n_stop:
+                if self.stop_reason is not None:
+                    raise RunInterrupted(
+                        f"{self.stop_reason} at t = {self.time(tick):g} s", time=self.time(tick))
                 settle(tick)
                 due = [n for n in self.order if next_due[n] == tick]
                 if not self.single_rate:
@@ -611,8 +717,12 @@ class Master:
                     stats.steps[n] += 1
                     if n in deferred:
                         pending.setdefault(next_due[n], []).append(n)
-                    elif recorder is not None:
-                        recorder.sample(n, next_due[n], self.time(next_due[n]))
+                    else:
+                        if recorder is not None:
+                            recorder.sample(n, next_due[n], self.time(next_due[n]))
+                    chk = finite.get(n)
+                    if chk is not None and not chk.ok():
+                        self._check_finite((n,), next_due[n])
                 tick = min(next_due.values())
                 if tick >= n_stop:
                     settle(tick)

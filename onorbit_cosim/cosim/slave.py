@@ -61,7 +61,10 @@ class Port:
     ``depends_on`` (outputs only) lists the inputs this output depends on *directly*
     (direct feedthrough, FMI ``ModelStructure/Outputs/Unknown@dependencies``). An empty
     tuple means the output is a function of the slave's state only. ``None`` means "all
-    inputs" (FMI's meaning of a missing dependency list).
+    inputs" (FMI's meaning of a missing dependency list). ``elements`` (optional) labels
+    the elements of a vector port (e.g. joint names) in the results; by default a
+    7-element pose (unit ``POSE_UNIT``) is ``x y z qx qy qz qw`` and other vectors are
+    ``[0]``, ``[1]`` ...
     """
 
     name: str
@@ -72,10 +75,14 @@ class Port:
     start: Any = None
     depends_on: tuple[str, ...] | None = ()
     frame: str = ""
+    elements: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if self.size < 1:
             raise ValueError(f"port {self.name!r}: size must be >= 1, got {self.size}")
+        if self.elements is not None and len(self.elements) != self.size:
+            raise ValueError(f"port {self.name!r}: {len(self.elements)} element labels for "
+                             f"{self.size} elements")
 
     def start_array(self) -> np.ndarray | None:
         if self.start is None:
@@ -291,13 +298,21 @@ class Slave:
         self.tolerance = tolerance
 
     def enter_initialization_mode(self) -> None:
+        # outputs are views into one contiguous buffer (the master checks it for NaN/inf in
+        # one call per step)
+        outs = self.outputs()
+        self._y_all = np.zeros(sum(p.size for p in outs))
+        k = 0
         for p in self.port_list():
             start = p.start_array()
-            buf = np.zeros(p.size) if start is None else start.copy()
             if p.causality == "input":
-                self.u[p.name] = buf
+                self.u[p.name] = np.zeros(p.size) if start is None else start.copy()
                 self.du[p.name] = np.zeros(p.size)
             else:
+                buf = self._y_all[k:k + p.size]
+                k += p.size
+                if start is not None:
+                    buf[:] = start
                 self.y[p.name] = buf
 
     def set_start_values(self, values: Mapping[str, Any]) -> None:
@@ -347,7 +362,7 @@ class Slave:
         minus the port buffers (which are restored in place)."""
         if not self.can_get_set_state:
             raise SlaveError(f"slave {self.name!r} cannot save its state")
-        skip = {"u", "du", "y", "_ports"}
+        skip = {"u", "du", "y", "_ports", "_y_all"}
         data = {k: copy.deepcopy(v) for k, v in self.__dict__.items() if k not in skip}
         return (data, {k: v.copy() for k, v in self.y.items()})
 

@@ -158,7 +158,7 @@ def test_result_reopens_with_metadata(tmp_path):
     onorbit_cosim.run(write(tmp_path, BASE), out=out)
     import pyarrow.parquet as pq
 
-    md = pq.read_schema(out / "signals" / "acc.parquet").metadata
+    md = pq.read_schema(next((out / "signals" / "acc").glob("part-*.parquet"))).metadata
     assert b"scenario" in md and b"versions" in md
     res = onorbit_cosim.open_result(out)
     assert res.summary["steps"]["acc"] == 50 and res.summary["real_time_factor"] > 0
@@ -217,7 +217,7 @@ def test_mutated_scenarios_fail_only_with_scenario_errors(tmp_path, mutations):
         built, master = prepare(load_scenario(p))
         # at most 200 base steps: a mutated step can be tiny (1e-300 s), which is valid
         until = master.time(min(master.n_stop, 200))
-        execute(built, master, tmp_path / "out", until=until)
+        execute(built, master, tmp_path / "out", until=until, overwrite=True)
     except ScenarioError as e:
         assert str(e).strip(), "empty message"
         assert str(p) in str(e) or "--set" in str(e) or "scenario" in str(e)

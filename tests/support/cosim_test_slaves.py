@@ -79,3 +79,78 @@ class NoStart(Slave):
 
     def step(self, t, h):
         self.y["y"][:] = self.u["u"]
+
+
+class NaNAt(Slave):
+    """y = t, and y[1] becomes NaN (or inf) from t_bad on (a slave that goes non-finite)."""
+
+    type_name = "test_nan_at"
+    parameters = (Param("t_bad", 0.3, unit="s"), Param("value", "nan"))
+
+    def ports(self):
+        return [Port("y", "output", 2, "s", "time, twice")]
+
+    def initialize(self, t0):
+        self.y["y"][:] = t0
+
+    def step(self, t, h):
+        self.y["y"][:] = t + h
+        if t + h >= self.p["t_bad"] - 1e-12:
+            self.y["y"][1] = float(self.p["value"])
+
+
+class OutputFailAt(Slave):
+    """Direct feedthrough y = 2 u whose output computation raises from t_fail on."""
+
+    type_name = "test_output_fail_at"
+    parameters = (Param("t_fail", 0.3, unit="s"),)
+
+    def ports(self):
+        return [Port("u", "input", 1, "1", "input", start=0.0),
+                Port("y", "output", 1, "1", "2 u", depends_on=("u",))]
+
+    def output(self, t):
+        if t >= self.p["t_fail"] - 1e-12:
+            raise ValueError(f"cannot compute at t = {t:g}")
+        self.y["y"][0] = 2.0 * self.u["u"][0]
+
+    def initialize(self, t0):
+        self.output(t0)
+
+    def step(self, t, h):
+        return True
+
+
+class InitFails(Slave):
+    """Refuses its parameters at initialisation (a user mistake found late)."""
+
+    type_name = "test_init_fails"
+
+    def ports(self):
+        return [Port("y", "output", 1)]
+
+    def initialize(self, t0):
+        raise SlaveError(f"slave {self.name!r}: parameter 'x' must be positive")
+
+
+class SummaryProbe(Slave):
+    """Outputs 1 while the summary.json of ``folder`` says ``running`` (read every step)."""
+
+    type_name = "test_summary_probe"
+    parameters = (Param("folder", ""),)
+
+    def ports(self):
+        return [Port("running", "output", 1, "1", "1 if summary.json says running")]
+
+    def _read(self):
+        import json
+        from pathlib import Path
+
+        status = json.loads((Path(self.p["folder"]) / "summary.json").read_text())["status"]
+        self.y["running"][0] = 1.0 if status == "running" else 0.0
+
+    def initialize(self, t0):
+        self._read()
+
+    def step(self, t, h):
+        self._read()
