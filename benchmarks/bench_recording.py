@@ -1,7 +1,8 @@
 """Recording cost per recorded row, in microseconds (Recorder.sample + its share of the
 part-file writes), for a few slave widths.
 
-Each configuration is one slave with ``ports`` output ports of ``size`` elements, sampled
+Times are process CPU time (time.process_time), steadier than wall time on a shared
+machine. Each configuration is one slave with ``ports`` output ports of ``size`` elements, sampled
 ``rows`` times (every call records: no interval). The figure is the wall time of all the
 ``sample`` calls plus ``close`` divided by the number of rows, so it includes the Parquet
 writes. Also printed: the cost of the master's non-finite check of that slave's outputs
@@ -43,11 +44,11 @@ def one(ports: int, size: int, rows: int) -> float:
         rec = Recorder(folder, {"w": s}, [("w", f"p{i}") for i in range(ports)])
         rec.open()
         sample = rec.sample
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(rows):
             sample("w", k, k * 1e-3)
         rec.close()
-        return (time.perf_counter() - t0) / rows * 1e6
+        return (time.process_time() - t0) / rows * 1e6
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -61,10 +62,10 @@ def check_cost(ports: int, size: int, n: int = 20000) -> float | None:
     s.setup_experiment(0.0, 1.0)
     s.enter_initialization_mode()
     chk = _FiniteCheck(s)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(n):
         chk.ok()
-    return (time.perf_counter() - t0) / n * 1e6
+    return (time.process_time() - t0) / n * 1e6
 
 
 def main() -> None:

@@ -229,6 +229,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
     wall0 = time.perf_counter()
     error: Exception | None = None
     status = "ok"
+    in_step = False  # interrupted inside a step: the outputs may be half updated
     bar = _progress_bar(progress, master)
     with _StopOnSignal(master) as sig:
         try:
@@ -244,7 +245,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
             t = float(master.t0) + master.stats.simulated_time
             what = sig.received[-1] if sig.received else "SIGINT"
             error = RunInterrupted(f"interrupted by {what} at t = {t:g} s (in a step)", time=t)
-            status = "interrupted"
+            status, in_step = "interrupted", True
         except (RunError, ResultsError) as e:
             error, status = e, "failed"
         except ScenarioError as e:  # bad input found at initialisation: leave no result
@@ -262,7 +263,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
         if isinstance(error, ResultsError):
             error = RunError(f"{error} (at t = {t_reached:g} s)", time=t_reached)
         try:
-            recorder.close(final=error is None or status == "interrupted")
+            recorder.close(final=not in_step)
         except ResultsError as e:
             if error is None:
                 error, status = RunError(f"{e} (at the end, t = {t_reached:g} s)",

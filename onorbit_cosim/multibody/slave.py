@@ -250,36 +250,53 @@ class DartSlave(Slave):
 
     def ports(self) -> list[Port]:
         out: list[Port] = []
+        xyz, quat = ("x", "y", "z"), ("qx", "qy", "qz", "qw")  # element labels
         for i, tree in enumerate(self._trees()):
             pre = "" if i == 0 else "target_"
             L, n = tree.n_links, tree.n_dof
             who = "" if i == 0 else "target "
 
-            def P(name, causality, size, unit, desc, frame="F_g", _pre=pre, _who=who):
+            joints = tuple(tree.joint_names)
+            links = tree.link_names
+            per_link3 = tuple(f"{lk}.{c}" for lk in links for c in xyz)
+            per_link4 = tuple(f"{lk}.{c}" for lk in links for c in quat)
+
+            def P(name, causality, size, unit, desc, frame="F_g", elements=None, _pre=pre,
+                  _who=who):
                 if size > 0:
+                    if elements is None and size == 3:
+                        elements = xyz
                     out.append(Port(_pre + name, causality, size, unit, _who + desc,
-                                    frame=frame))
+                                    frame=frame, elements=elements))
 
             P("link_force", "input", 3 * L, "N", "force at each link CoM, link order, "
-              "3 per link")
-            P("link_torque", "input", 3 * L, "N m", "torque about each link CoM, link order")
-            P("joint_torque", "input", n, "N m", "joint torques (q order)", frame="joint")
+              "3 per link", elements=per_link3)
+            P("link_torque", "input", 3 * L, "N m", "torque about each link CoM, link order",
+              elements=per_link3)
+            P("joint_torque", "input", n, "N m", "joint torques (q order)", frame="joint",
+              elements=joints)
             if i == 0 and self.p["joint_actuation"] == "acceleration":
                 P("joint_acceleration", "input", n, "rad/s^2",
-                  "prescribed joint accelerations (q order)", frame="joint")
+                  "prescribed joint accelerations (q order)", frame="joint", elements=joints)
             P("base_force", "input", 3, "N", "force at the base CoM (thrusters)")
             P("base_torque", "input", 3, "N m", "torque on the base (thrusters)")
-            P("link_com_position", "output", 3 * L, "m", "CoM of each link, link order")
+            P("link_com_position", "output", 3 * L, "m", "CoM of each link, link order",
+              elements=per_link3)
             P("link_quaternion", "output", 4 * L, "1", "attitude [x,y,z,w] link -> F_g, "
-              "link order")
-            P("link_com_velocity", "output", 3 * L, "m/s", "CoM velocity of each link")
-            P("link_omega", "output", 3 * L, "rad/s", "angular velocity of each link")
+              "link order", elements=per_link4)
+            P("link_com_velocity", "output", 3 * L, "m/s", "CoM velocity of each link",
+              elements=per_link3)
+            P("link_omega", "output", 3 * L, "rad/s", "angular velocity of each link",
+              elements=per_link3)
             P("base_position", "output", 3, "m", "base link frame origin")
-            P("base_quaternion", "output", 4, "1", "base attitude [x,y,z,w] base -> F_g")
+            P("base_quaternion", "output", 4, "1", "base attitude [x,y,z,w] base -> F_g",
+              elements=quat)
             P("base_velocity", "output", 3, "m/s", "velocity of the base link frame origin")
             P("base_omega", "output", 3, "rad/s", "base angular velocity")
-            P("q", "output", n, "rad", "joint coordinates (q order)", frame="joint")
-            P("qd", "output", n, "rad/s", "joint velocities (q order)", frame="joint")
+            P("q", "output", n, "rad", "joint coordinates (q order)", frame="joint",
+              elements=joints)
+            P("qd", "output", n, "rad/s", "joint velocities (q order)", frame="joint",
+              elements=joints)
             P("linear_momentum", "output", 3, "kg m/s", "system linear momentum")
             P("angular_momentum", "output", 3, "kg m^2/s", "system angular momentum about "
               "the system CoM")
