@@ -42,10 +42,12 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import fcntl
 import os
 import pickle
 import re
 import shutil
+import tempfile
 import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -284,21 +286,55 @@ def _port_dependencies(md, port_of_variable: Mapping[str, str]) -> dict[str, tup
 
 
 _EXTRACTED: dict[tuple[str, int, int], str] = {}
+#: prefix of the temporary folders FMUs are unzipped into: <tmp>/onorbit-fmu-XXXX/{.lock,fmu/}
+EXTRACT_PREFIX = "onorbit-fmu-"
+_EXTRACT_LOCKS: list[int] = []  # held (flock) for the life of the process
+_swept = False
+
+
+def sweep_stale_extractions() -> list[Path]:
+    """Remove the temporary FMU folders of processes that ended without their exit
+    handlers (SIGKILL, a crash): a folder whose ``.lock`` no process holds. Returns the
+    folders removed."""
+    removed = []
+    for d in Path(tempfile.gettempdir()).glob(EXTRACT_PREFIX + "*"):
+        try:
+            fd = os.open(d / ".lock", os.O_RDONLY)
+        except OSError:
+            continue  # not one of ours, or not readable
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # a live process uses it
+        finally:
+            os.close(fd)
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
 
 
 def _extracted(path: Path) -> str:
     """The folder an FMU file is unzipped to, shared by all instances of that file in this
     process: every instance then uses the same loaded shared library, as in other FMI
-    importers, and the file is unzipped once."""
+    importers, and the file is unzipped once. The folder is removed at exit; one left by a
+    killed process is removed by the next process that unzips an FMU."""
     import fmpy
 
+    global _swept
+    if not _swept:
+        _swept = True
+        sweep_stale_extractions()
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     folder = _EXTRACTED.get(key)
     if folder is None or not os.path.isdir(folder):
-        folder = fmpy.extract(str(path))
+        base = tempfile.mkdtemp(prefix=EXTRACT_PREFIX)
+        fd = os.open(os.path.join(base, ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        _EXTRACT_LOCKS.append(fd)
+        atexit.register(shutil.rmtree, base, True)
+        folder = str(fmpy.extract(str(path), unzipdir=os.path.join(base, "fmu")))
         _EXTRACTED[key] = folder
-        atexit.register(shutil.rmtree, folder, True)
     return folder
 
 

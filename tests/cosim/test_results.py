@@ -421,3 +421,25 @@ def test_results_of_the_first_format_still_open(tmp_path):
     res = onorbit_cosim.open_result(tmp_path / "old")
     np.testing.assert_array_equal(res["s.v"], vals.reshape(4, 3))
     assert res.unit("s.pose") == "m, 1" and res.columns("s.pose")[-1] == "s.pose.qw"
+
+
+def test_fmu_folders_left_by_a_killed_run_are_swept(tmp_path, monkeypatch):
+    import tempfile
+
+    from onorbit_cosim.cosim import fmu
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    stale = tmp_path / f"{fmu.EXTRACT_PREFIX}dead"
+    (stale / "fmu").mkdir(parents=True)
+    (stale / ".lock").touch()  # nobody holds it: its process was killed
+    live = tmp_path / f"{fmu.EXTRACT_PREFIX}live"
+    live.mkdir()
+    fd = os.open(live / ".lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # as another running process holds it
+    other = tmp_path / f"{fmu.EXTRACT_PREFIX}nolock"  # not ours: left alone
+    other.mkdir()
+    try:
+        assert fmu.sweep_stale_extractions() == [stale]
+    finally:
+        os.close(fd)
+    assert not stale.exists() and live.is_dir() and other.is_dir()
