@@ -80,6 +80,11 @@ class NonFiniteWarning(UserWarning):
     """A slave output became NaN or inf (``master.nonfinite: warn``)."""
 
 
+# 0 * inf in the check below sets the FP "invalid" flag; the check reports it itself
+warnings.filterwarnings("ignore", "invalid value encountered in dot", RuntimeWarning,
+                        __name__)
+
+
 class _FiniteCheck:
     """NaN/inf test of all float outputs of one slave in as few numpy calls as possible:
     the outputs of Python slaves (and the Real outputs of an FMU) are views into one
@@ -558,8 +563,12 @@ class Master:
                 continue
             port, i, value = bad
             t = self.time(tick)
-            size = self.slaves[n].y[port].size
-            where = f"{n}.{port}" + (f"[{i}]" if size > 1 else "")
+            from .results import element_names
+
+            labels = element_names(self.slaves[n].port(port))
+            where = f"{n}.{port}" + (f"[{i}]" if labels else "")
+            if labels and labels[i] != f"[{i}]":
+                where += f" ({labels[i]})"
             if self.options.nonfinite == "warn":
                 del checks[n]  # once per slave
                 self.stats.nonfinite.append({"slave": n, "port": port, "index": i, "time": t})
