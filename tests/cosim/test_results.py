@@ -443,3 +443,25 @@ def test_fmu_folders_left_by_a_killed_run_are_swept(tmp_path, monkeypatch):
     finally:
         os.close(fd)
     assert not stale.exists() and live.is_dir() and other.is_dir()
+
+
+def test_multibody_ports_label_their_elements_from_the_model():
+    """Joint vectors carry the URDF's joint names, per-link vectors the link names (read
+    here from the URDF file itself)."""
+    import xml.etree.ElementTree as ET
+
+    from onorbit_cosim.cosim.results import column_name, element_names
+    from onorbit_cosim.multibody.slave import DartSlave
+
+    urdf = REPO / "models" / "ets7" / "ets7.urdf"
+    root = ET.parse(urdf).getroot()
+    moving = {j.get("name") for j in root.iter("joint") if j.get("type") != "fixed"}
+    links = {lk.get("name") for lk in root.iter("link")}
+    s = DartSlave("robot", model=str(urdf))
+    q = element_names(s.port("q"))
+    assert len(q) == len(moving) and set(q) == moving
+    com = element_names(s.port("link_com_position"))
+    assert {e.rsplit(".", 1)[0] for e in com} <= links and com[:3] == [
+        f"{com[0].rsplit('.', 1)[0]}.{c}" for c in "xyz"]
+    assert column_name("q", q[0]) == f"q.{q[0]}"
+    assert element_names(s.port("base_quaternion")) == ["qx", "qy", "qz", "qw"]
