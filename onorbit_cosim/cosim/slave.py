@@ -61,7 +61,10 @@ class Port:
     ``depends_on`` (outputs only) lists the inputs this output depends on *directly*
     (direct feedthrough, FMI ``ModelStructure/Outputs/Unknown@dependencies``). An empty
     tuple means the output is a function of the slave's state only. ``None`` means "all
-    inputs" (FMI's meaning of a missing dependency list).
+    inputs" (FMI's meaning of a missing dependency list). ``elements`` (optional) labels
+    the elements of a vector port (e.g. joint names) in the results; by default a
+    7-element pose (unit ``POSE_UNIT``) is ``x y z qx qy qz qw`` and other vectors are
+    ``[0]``, ``[1]`` ...
 
     ``type`` is the value type of the port's array (``slave.u`` / ``slave.y``): ``float64``
     (every real, and integer and boolean values a double holds exactly), ``int64``,
@@ -79,10 +82,14 @@ class Port:
     depends_on: tuple[str, ...] | None = ()
     frame: str = ""
     type: str = "float64"
+    elements: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if self.size < 1:
             raise ValueError(f"port {self.name!r}: size must be >= 1, got {self.size}")
+        if self.elements is not None and len(self.elements) != self.size:
+            raise ValueError(f"port {self.name!r}: {len(self.elements)} element labels for "
+                             f"{self.size} elements")
         if self.type not in PORT_DTYPES:
             raise ValueError(f"port {self.name!r}: type {self.type!r} is not one of "
                              f"{sorted(PORT_DTYPES)}")
@@ -351,13 +358,27 @@ class Slave:
         self.tolerance = tolerance
 
     def enter_initialization_mode(self) -> None:
+        # outputs are views into one contiguous buffer (the master checks it for NaN/inf in
+        # one call per step)
+        # (float64 outputs only: typed ports, FMI 3 integers, strings, binaries, have arrays
+        # of their own and are never non-finite)
+        outs = self.outputs()
+        self._y_all = np.zeros(sum(p.size for p in outs if p.type == "float64"))
+        k = 0
         for p in self.port_list():
             start = p.start_array()
-            buf = (np.zeros(p.size, dtype=p.dtype) if start is None else start.copy())
             if p.causality == "input":
-                self.u[p.name] = buf
+                self.u[p.name] = (np.zeros(p.size, dtype=p.dtype) if start is None
+                                  else start.copy())
                 self.du[p.name] = np.zeros(p.size)
+            elif p.type != "float64":
+                self.y[p.name] = (np.zeros(p.size, dtype=p.dtype) if start is None
+                                  else start.copy())
             else:
+                buf = self._y_all[k:k + p.size]
+                k += p.size
+                if start is not None:
+                    buf[:] = start
                 self.y[p.name] = buf
 
     def set_start_values(self, values: Mapping[str, Any]) -> None:
@@ -414,7 +435,7 @@ class Slave:
         minus the port buffers (which are restored in place)."""
         if not self.can_get_set_state:
             raise SlaveError(f"slave {self.name!r} cannot save its state")
-        skip = {"u", "du", "y", "_ports"}
+        skip = {"u", "du", "y", "_ports", "_y_all"}
         data = {k: copy.deepcopy(v) for k, v in self.__dict__.items() if k not in skip}
         return (data, {k: v.copy() for k, v in self.y.items()})
 
