@@ -15,7 +15,7 @@ from typing import Any
 from .cosim.master import Master, MasterError, MasterOptions, RunError, as_fraction
 from .cosim.results import Recorder, Result, compute_metrics, package_versions
 from .cosim.slave import SlaveError
-from .scenario import Built, Scenario, ScenarioError, build, load_scenario
+from .scenario import Built, Scenario, ScenarioError, build, check_run, load_scenario
 
 
 def master_options(scen: Scenario) -> MasterOptions:
@@ -32,8 +32,11 @@ def master_options(scen: Scenario) -> MasterOptions:
     )
 
 
-def prepare(scenario, overrides: Sequence[str] = ()) -> tuple[Built, Master]:
-    """Load, build and wire a scenario; every user mistake is a ScenarioError."""
+def prepare(scenario, overrides: Sequence[str] = (), until: float | None = None
+            ) -> tuple[Built, Master]:
+    """Load, build and wire a scenario; every user mistake is a ScenarioError (including
+    ``until`` not after the start, and a run above ``master.max_steps`` or
+    ``record.max_bytes``: :func:`onorbit_cosim.scenario.check_run`)."""
     scen = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
     built = build(scen)
     start = {n: s.start for n, s in scen.spec.slaves.items() if s.start}
@@ -41,6 +44,7 @@ def prepare(scenario, overrides: Sequence[str] = ()) -> tuple[Built, Master]:
         master = Master(built.slaves, built.connections, master_options(scen), start)
     except MasterError as e:
         raise ScenarioError(f"{scen.where('master')}: {e}") from None
+    check_run(built, master, until)
     return built, master
 
 
@@ -71,7 +75,7 @@ def run(
     far are in ``out``).
     """
     ov = list(set) + _kw_overrides(overrides)
-    built, master = prepare(scenario, ov)
+    built, master = prepare(scenario, ov, until=until)
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="onorbit-"))
     return execute(built, master, out_dir, until=until, progress=progress)
 

@@ -24,15 +24,15 @@ def cmd_run(args) -> int:
     from .cosim.master import RunError
     from .scenario import ScenarioError
 
-    if str(args.scenario).endswith(".ssp"):
+    if Path(args.scenario).suffix.lower() == ".ssp":
         from .cosim.ssp import scenario_from_ssp
 
         scen_ref = scenario_from_ssp(args.scenario, Path(args.out or "results") / "_ssp")
     else:
         scen_ref = args.scenario
-    built, master = prepare(scen_ref, args.set or [])
+    built, master = prepare(scen_ref, args.set or [], until=args.until)
     name = built.scenario.name
-    out = Path(args.out) if args.out else Path("results") / name
+    out = Path(args.out) if args.out else Path("results") / built.scenario.folder_name
     show = not args.quiet and sys.stderr.isatty() or args.progress
     try:
         result = execute(built, master, out, until=args.until, progress=bool(show))
@@ -77,7 +77,9 @@ def cmd_list(args) -> int:
 
 def cmd_describe(args) -> int:
     target = args.target
-    if target.endswith(".fmu") or Path(target).suffix == ".fmu":
+    if Path(target).suffix.lower() in (".yaml", ".yml"):
+        return _describe_scenario(args, target)
+    if Path(target).suffix.lower() == ".fmu":
         from .cosim.fmu import describe_fmu
 
         if not Path(target).is_file():
@@ -86,7 +88,7 @@ def cmd_describe(args) -> int:
         print(describe_fmu(target))
         return EXIT_OK
     from .registry import BUILTIN_SLAVES, load_slave_class
-    from .scenario import build, load_scenario, resolve_fmu
+    from .scenario import resolve_fmu
 
     if target in BUILTIN_SLAVES:
         cls = load_slave_class(target)
@@ -98,11 +100,17 @@ def cmd_describe(args) -> int:
             print(f"(ports depend on parameters: {e})")
         return EXIT_OK
     fmu = resolve_fmu(target, Path.cwd())
-    if fmu is not None:
+    if fmu is not None and fmu.suffix.lower() == ".fmu":
         from .cosim.fmu import describe_fmu
 
         print(describe_fmu(fmu))
         return EXIT_OK
+    return _describe_scenario(args, target)
+
+
+def _describe_scenario(args, target: str) -> int:
+    from .scenario import build, load_scenario
+
     scen = load_scenario(target, args.set or [])
     built = build(scen)
     print(f"scenario {scen.name}: {scen.spec.description.strip()}")
@@ -132,6 +140,10 @@ def cmd_plot(args) -> int:
             scen = load_scenario(Path(args.results) / "scenario.yaml")
         except Exception:  # noqa: BLE001 - plots without the scenario's plot list
             scen = None
+    if not result.tables:
+        _err(f"{Path(args.results) / 'signals'}: no readable signal file (none recorded, or "
+             "all cut short); nothing to plot")
+        return EXIT_INPUT
     files = plot_result(result, scen)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
     return EXIT_OK
@@ -217,7 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     from .scenario import ScenarioError
 
     try:
-        return args.func(args)
+        rc = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return rc
     except (ScenarioError, SlaveError, MasterError, FileNotFoundError) as e:
         if os.environ.get("ONORBIT_DEBUG"):
             raise
@@ -231,6 +245,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_FAIL
+    except BrokenPipeError:  # `onorbit-cosim describe ... | head`: the reader left
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_OK
 
 
 if __name__ == "__main__":

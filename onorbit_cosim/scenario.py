@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -36,9 +37,27 @@ class ScenarioError(Exception):
     """A mistake in a scenario file or its overrides (exit code 2 in the CLI)."""
 
 
+# ------------------------------------------------------------------------ limits
+#: A scenario file's YAML, after expanding anchors and aliases, may hold at most this many
+#: nodes (mappings, lists and scalars; a bundled scenario has fewer than 1,000) ...
+MAX_YAML_NODES = 100_000
+#: ... nested at most this deep (a bundled scenario: 6).
+MAX_YAML_DEPTH = 64
+#: Largest vector port, in elements (a port buffer of 8 * this many bytes).
+MAX_PORT_SIZE = 10_000_000
+#: Default of ``master.max_steps``: slave steps over the run (all slaves together).
+DEFAULT_MAX_STEPS = 100_000_000
+#: Default of ``record.max_bytes``: recorded values (8 bytes each) over the run.
+DEFAULT_MAX_RECORD_BYTES = 10 * 2**30
+#: File extensions ``plots[].file`` may use.
+IMAGE_EXTENSIONS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
+
+
 # ------------------------------------------------------------------------ schema
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # allow_inf_nan=False: every float key must be a finite number (``.nan``, ``.inf`` or
+    # ``1e400`` are refused with the key's name)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class SlaveSpec(_Strict):
@@ -102,6 +121,10 @@ class MasterSpec(_Strict):
     tolerance: float | None = Field(
         None, description="tolerance passed to every slave's setup_experiment", gt=0
     )
+    max_steps: int | None = Field(
+        DEFAULT_MAX_STEPS, description="refuse a run of more slave steps than this (all "
+        "slaves together) before it starts; `null`: no limit", ge=1,
+    )
 
 
 class RecordSpec(_Strict):
@@ -115,13 +138,17 @@ class RecordSpec(_Strict):
         None, description="recording interval [s] (a multiple of each recorded slave's step); "
         "default: every step", gt=0,
     )
+    max_bytes: int | None = Field(
+        DEFAULT_MAX_RECORD_BYTES, description="refuse a run that would record more than this "
+        "many bytes of values (8 per number) before it starts; `null`: no limit", ge=1,
+    )
 
 
 class MetricSpec(_Strict):
     """A derived figure written to summary.json."""
 
     signal: str = Field(..., description="recorded signal `slave.port`")
-    index: int | None = Field(None, description="element of a vector signal (0-based)")
+    index: int | None = Field(None, description="element of a vector signal (0-based)", ge=0)
     reduce: Literal["final", "initial", "max", "min", "mean", "rms", "maxabs", "norm_final",
                     "max_norm"] = Field("final", description="how to reduce the time series")
 
@@ -131,8 +158,54 @@ class PlotSpec(_Strict):
 
     title: str = Field("", description="figure title")
     signals: list[str] = Field(..., description="recorded signals to draw (`slave.port`)")
-    file: str | None = Field(None, description="file name in the figures folder")
+    file: str | None = Field(
+        None, description="file name in the figures folder (no directory; extension "
+        + ", ".join(f"`{e}`" for e in IMAGE_EXTENSIONS) + ")"
+    )
     ylabel: str | None = Field(None, description="label of the y axis")
+
+    @field_validator("file")
+    @classmethod
+    def _file(cls, v):
+        if v is None:
+            return v
+        if "/" in v or "\\" in v or "\0" in v or v.startswith(".") or v != v.strip():
+            raise ValueError(
+                f"{v!r} must be a plain file name in the figures folder, without a directory "
+                f"(e.g. {_plain_name(v)!r})"
+            )
+        if Path(v).suffix.lower() not in IMAGE_EXTENSIONS:
+            raise ValueError(
+                f"{v!r}: the figure format must be one of {list(IMAGE_EXTENSIONS)}"
+            )
+        return v
+
+
+def _plain_name(v: str) -> str:
+    base = re.split(r"[\\/]", v)[-1].lstrip(".") or "figure"
+    return base if Path(base).suffix.lower() in IMAGE_EXTENSIONS else f"{Path(base).stem}.png"
+
+
+def check_name(name: str) -> str:
+    """A scenario name, which names the default results folder: not absolute, no ``..``."""
+    from pathlib import PurePosixPath, PureWindowsPath
+
+    if "\0" in name:
+        raise ValueError(f"scenario name {name!r} contains a NUL character")
+    for pure in (PurePosixPath(name), PureWindowsPath(name)):
+        if pure.is_absolute() or pure.drive or pure.anchor or ".." in pure.parts:
+            raise ValueError(
+                f"scenario name {name!r} would be a path outside the results folder; use a "
+                f"plain name such as {folder_name(name)!r}"
+            )
+    return name
+
+
+def folder_name(name: str) -> str:
+    """The results folder a scenario name gives (``results/<this>``): letters, digits,
+    ``_ . -`` only, other characters replaced by ``_``, at most 100 characters."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._")[:100]
+    return safe or "scenario"
 
 
 class ScenarioSpec(_Strict):
@@ -151,6 +224,11 @@ class ScenarioSpec(_Strict):
     )
     plots: list[PlotSpec] = Field(default_factory=list, description="figures for `--plot`")
 
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        return check_name(v)
+
     @field_validator("slaves")
     @classmethod
     def _names(cls, v):
@@ -165,32 +243,141 @@ class ScenarioSpec(_Strict):
 
 
 # -------------------------------------------------------------- YAML with lines
-class _LineLoader(yaml.SafeLoader):
-    pass
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 booleans: only ``true``/``false`` (any case
+    style) are booleans, so a slave named ``on``, ``off``, ``yes``, ``no``, ``y`` or ``n``
+    keeps its name (YAML 1.1 made them booleans). Boolean parameters still accept
+    ``yes``/``on`` as strings."""
+
+
+_BOOL = "tag:yaml.org,2002:bool"
+_Loader.yaml_implicit_resolvers = {
+    k: [r for r in v if r[0] != _BOOL] for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(
+    _BOOL, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+)
+
+
+def _yaml_fail(source: str, e: yaml.YAMLError) -> ScenarioError:
+    mark = getattr(e, "problem_mark", None)
+    line = f":{mark.line + 1}" if mark else ""
+    problem = getattr(e, "problem", None) or str(e)
+    return ScenarioError(f"{source}{line}: not valid YAML: {problem}")
+
+
+def _check_nodes(root, source: str) -> dict[tuple, int]:
+    """Refuse alias bombs, recursive aliases, deep nesting and duplicate keys in a
+    composed YAML node tree; return key paths -> 1-based lines.
+
+    Every node is visited once (an alias is a second reference to a node already seen:
+    its size is reused, its subtree is not walked again), so this costs time in the size
+    of the text, not of the expanded document."""
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    active: set[int] = set()
+    lines: dict[tuple, int] = {}
+
+    def line_of(node) -> int:
+        return node.start_mark.line + 1
+
+    def visit(node, path, level) -> tuple[int, int]:
+        key = id(node)
+        if key in active:
+            raise ScenarioError(f"{source}:{line_of(node)}: a YAML alias refers to a node "
+                                "that contains it (a recursive structure)")
+        if key in size:  # an alias: counted again, walked once
+            if level + depth[key] > MAX_YAML_DEPTH:
+                raise ScenarioError(f"{source}:{line_of(node)}: YAML nested deeper than "
+                                    f"{MAX_YAML_DEPTH} levels")
+            return size[key], depth[key]
+        if level > MAX_YAML_DEPTH:
+            raise ScenarioError(f"{source}:{line_of(node)}: YAML nested deeper than "
+                                f"{MAX_YAML_DEPTH} levels")
+        lines.setdefault(path, line_of(node))
+        n, d = 1, 0
+        active.add(key)
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[tuple[str, str], int] = {}
+            for k, v in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.tag != "tag:yaml.org,2002:merge":
+                    kv = k.value
+                    if (k.tag, kv) in seen:
+                        raise ScenarioError(
+                            f"{source}:{line_of(k)}: duplicate key {kv!r} (first at line "
+                            f"{seen[k.tag, kv]}); YAML would silently keep only the last one"
+                        )
+                    seen[k.tag, kv] = line_of(k)
+                    lines[path + (kv,)] = line_of(k)
+                    sub = path + (kv,)
+                else:
+                    sub = path + ("?",)
+                for child, cpath in ((k, path + ("?",)), (v, sub)):
+                    cn, cd = visit(child, cpath, level + 1)
+                    n += cn
+                    d = max(d, cd + 1)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                cn, cd = visit(v, path + (i,), level + 1)
+                n += cn
+                d = max(d, cd + 1)
+        active.discard(key)
+        if n > MAX_YAML_NODES:
+            raise ScenarioError(
+                f"{source}:{line_of(node)}: the YAML expands to more than {MAX_YAML_NODES:,} "
+                "values (anchors and aliases counted where they are used); a scenario is "
+                "far smaller, so this looks like an alias bomb"
+            )
+        size[key], depth[key] = n, d
+        return n, d
+
+    visit(root, (), 0)
+    return lines
+
+
+def _unshare(obj):
+    """A copy in which no two places share one dict or list (YAML aliases construct one
+    object for all uses of an anchor: ``--set a.x=1`` would also change ``b``)."""
+    if isinstance(obj, dict):
+        return {k: _unshare(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_unshare(v) for v in obj]
+    return obj
+
+
+def load_yaml(text: str, source: str = "<scenario>") -> tuple[Any, dict[tuple, int]]:
+    """Parse scenario YAML safely: (data, key path -> line). Raises ScenarioError for bad
+    YAML, an alias bomb, recursive aliases, nesting deeper than MAX_YAML_DEPTH and
+    duplicate keys."""
+    loader = _Loader(text)
+    try:
+        try:
+            root = loader.get_single_node()
+        except RecursionError:
+            raise ScenarioError(f"{source}: YAML nested too deeply (more than "
+                                f"{MAX_YAML_DEPTH} levels are refused)") from None
+        except yaml.YAMLError as e:
+            raise _yaml_fail(source, e) from None
+        if root is None:
+            return None, {}
+        lines = _check_nodes(root, source)
+        try:
+            data = loader.construct_document(root)
+        except yaml.YAMLError as e:
+            raise _yaml_fail(source, e) from None
+        except (RecursionError, TypeError, ValueError, OverflowError) as e:
+            raise ScenarioError(f"{source}: cannot read a YAML value: {e}") from None
+    finally:
+        loader.dispose()
+    return _unshare(data), lines
 
 
 def _compose_lines(text: str) -> dict[tuple, int]:
     """Map key paths (tuples of keys / list indices) to 1-based line numbers."""
     try:
-        root = yaml.compose(text, Loader=_LineLoader)
-    except yaml.YAMLError:
+        return load_yaml(text)[1]
+    except ScenarioError:
         return {}
-    lines: dict[tuple, int] = {}
-
-    def walk(node, path):
-        lines.setdefault(path, node.start_mark.line + 1)
-        if isinstance(node, yaml.MappingNode):
-            for k, v in node.value:
-                key = k.value
-                lines[path + (key,)] = k.start_mark.line + 1
-                walk(v, path + (key,))
-        elif isinstance(node, yaml.SequenceNode):
-            for i, v in enumerate(node.value):
-                walk(v, path + (i,))
-
-    if root is not None:
-        walk(root, ())
-    return lines
 
 
 # ------------------------------------------------------------------ the scenario
@@ -205,6 +392,11 @@ class Scenario:
     @property
     def name(self) -> str:
         return self.spec.name or (self.path.stem if self.path else "scenario")
+
+    @property
+    def folder_name(self) -> str:
+        """The default results folder's name, ``results/<this>`` (see :func:`folder_name`)."""
+        return folder_name(self.name)
 
     def where(self, *keypath) -> str:
         """'file:line: key' for messages."""
@@ -251,9 +443,11 @@ def bundled_scenarios() -> dict[str, str]:
 
 def _parse_value(text: str) -> Any:
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+        return load_yaml(text, f"--set value {text!r}")[0]
+    except ScenarioError as e:
+        if "not valid YAML" in str(e):
+            return text
+        raise
 
 
 def apply_overrides(data: dict, overrides: Sequence[str], source: str) -> dict:
@@ -305,20 +499,28 @@ def load_scenario(
     """Read, override and validate a scenario (path, bundled name, or a dict)."""
     if isinstance(ref, Mapping):
         path, text = None, yaml.safe_dump(dict(ref), sort_keys=False)
-        data = copy.deepcopy(dict(ref))
+        data = _unshare(copy.deepcopy(dict(ref)))
     else:
         path = resolve_scenario_path(ref)
         try:
-            text = path.read_text()
+            raw = path.read_bytes()
         except OSError as e:
             raise ScenarioError(f"{path}: cannot read: {e.strerror}") from None
+        if path.suffix.lower() in (".fmu", ".ssp", ".zip") or raw[:4] == b"PK\x03\x04":
+            raise ScenarioError(
+                f"{path}: a zip archive, not a scenario (YAML); to run an FMU, name it in a "
+                "scenario ('slaves: {a: {fmu: path/to/x.fmu}}'); an .ssp is run as "
+                "'onorbit-cosim run x.ssp'"
+            )
         try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            line = f":{mark.line + 1}" if mark else ""
-            problem = getattr(e, "problem", None) or str(e)
-            raise ScenarioError(f"{path}{line}: not valid YAML: {problem}") from None
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            line = raw[: e.start].count(b"\n") + 1
+            raise ScenarioError(
+                f"{path}:{line}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
+                f"{e.start}); a scenario file is YAML in UTF-8"
+            ) from None
+        data, lines = load_yaml(text, str(path))
     if not isinstance(data, dict):
         raise ScenarioError(
             f"{path or '<scenario>'}: a scenario is a mapping with the keys 'slaves', "
@@ -326,7 +528,9 @@ def load_scenario(
         )
     source = str(path) if path else "the scenario"
     data = apply_overrides(data, overrides, source)
-    scen = Scenario(spec=None, path=path, text=text, lines=_compose_lines(text),  # type: ignore[arg-type]
+    if path is None:
+        lines = _compose_lines(text)
+    scen = Scenario(spec=None, path=path, text=text, lines=lines,  # type: ignore[arg-type]
                     overrides=list(overrides))
     try:
         scen.spec = ScenarioSpec.model_validate(data)
@@ -414,14 +618,22 @@ def parse_connection(text: str, where: str) -> Connection:
 
 # ------------------------------------------------------------------ slave making
 def fmu_search_path() -> list[Path]:
+    """Folders where ``fmu: NAME`` is looked up: those in ``ONORBIT_FMU_PATH`` (an explicit
+    opt-in, e.g. ``ONORBIT_FMU_PATH=build/fmus`` for the current directory's), then the
+    project's own ``build/fmus``. The current directory is not searched by default: a
+    bundled scenario run inside an untrusted folder must not load native code from it."""
     env = os.environ.get("ONORBIT_FMU_PATH")
-    dirs = [Path(p) for p in env.split(os.pathsep)] if env else []
-    dirs += [Path.cwd() / "build" / "fmus", REPO_DIR / "build" / "fmus"]
+    dirs = [Path(p) for p in env.split(os.pathsep) if p] if env else []
+    dirs += [REPO_DIR / "build" / "fmus"]
     return dirs
 
 
 def resolve_fmu(ref: str, base: Path) -> Path | None:
-    cands = [base / ref, Path(ref)]
+    """An FMU file: ``ref`` relative to ``base`` (the scenario's folder), an absolute path,
+    or a name in :func:`fmu_search_path`."""
+    cands = [base / ref]
+    if Path(ref).is_absolute():
+        cands.append(Path(ref))
     for d in fmu_search_path():
         # a bare name means the FMI 2.0 build, then the FMI 3.0 one (`fmi3/NAME` to choose)
         cands += [d / ref, d / f"{ref}.fmu", d / "fmi2" / f"{ref}.fmu", d / "fmi3" / f"{ref}.fmu"]
@@ -452,7 +664,7 @@ def make_slave(scen: Scenario, name: str) -> Slave:
         )
     if spec.type is not None and ":" in spec.type:
         cls = _import_user_class(scen, name, spec.type)
-        slave = cls(name)
+        slave = _guarded(scen, name, "type", "cannot be created", lambda: cls(name))
     elif spec.type is not None:
         if spec.type not in BUILTIN_SLAVES:
             raise ScenarioError(
@@ -484,18 +696,68 @@ def make_slave(scen: Scenario, name: str) -> Slave:
             slave = FmuSlave(name, path)
         except SlaveError as e:
             raise ScenarioError(f"{scen.where('slaves', name, 'fmu')}: {e}") from None
+    params = _resolve_paths(spec.parameters, scen.base_dir())
     try:
-        slave.set_parameters(_resolve_paths(spec.parameters, scen.base_dir()))
-    except SlaveError as e:
-        key = _first_key_in(str(e), spec.parameters)
-        raise ScenarioError(
-            f"{scen.where('slaves', name, 'parameters', *( [key] if key else []))}: {e}"
-        ) from None
-    try:
-        slave.port_list()
-    except SlaveError as e:
-        raise ScenarioError(f"{scen.where('slaves', name)}: {e}") from None
+        slave.set_parameters(params)
+    except Exception as e:  # noqa: BLE001 - SlaveError, or a user slave's own exception
+        if isinstance(e, KeyboardInterrupt):
+            raise
+        key = _failed_key(slave, name, str(e), params)
+        where = scen.where("slaves", name, "parameters", *([key] if key else []))
+        text = str(e) if isinstance(e, SlaveError) else (
+            f"slave {name!r} rejects {f'parameter {key!r}' if key else 'its parameters'}: "
+            f"{type(e).__name__}: {e}")
+        raise ScenarioError(f"{where}: {text}") from None
+    ports = _guarded(scen, name, None, "cannot list its ports", slave.port_list)
+    for p in ports:
+        if not isinstance(p.size, (int, np.integer)) or p.size > MAX_PORT_SIZE:
+            raise ScenarioError(
+                f"{scen.where('slaves', name)}: port {name}.{p.name} has {p.size} elements; "
+                f"at most {MAX_PORT_SIZE:,} are allowed (its buffer would take "
+                f"{_bytes(8 * float(p.size))})"
+            )
     return slave
+
+
+def _guarded(scen: Scenario, name: str, key, what: str, fn):
+    """Call ``fn`` (user or slave code acting on scenario input); any exception becomes a
+    ScenarioError at the slave's (or its key's) line."""
+    keys = () if key is None else (key,) if isinstance(key, str) else tuple(key)
+    where = scen.where("slaves", name, *keys)
+    try:
+        return fn()
+    except SlaveError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+    except (ScenarioError, KeyboardInterrupt):
+        raise
+    except Exception as e:  # noqa: BLE001 - a user's slave class: report, do not crash
+        raise ScenarioError(f"{where}: slave {name!r} {what}: {type(e).__name__}: {e}") from None
+
+
+def _failed_key(slave: Slave, name: str, msg: str, params: Mapping) -> str | None:
+    """The parameter a set_parameters error is about: an undeclared key first (the message
+    then lists every declared name), else the key the message quotes."""
+    try:
+        declared = {p.name for p in slave.parameter_list()}
+    except Exception:  # noqa: BLE001
+        declared = set()
+    for k in params:
+        if declared and k not in declared:
+            return k
+    for k in params:
+        if f"'{name}.{k}'" in msg:
+            return k
+    for k in params:
+        if repr(k) in msg:
+            return k
+    return None
+
+
+def _bytes(n: float) -> str:
+    for unit, k in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= k:
+            return f"{n / k:.3g} {unit}"
+    return f"{n:.0f} bytes"
 
 
 def _import_user_class(scen: Scenario, name: str, target: str):
@@ -512,13 +774,6 @@ def _import_user_class(scen: Scenario, name: str, target: str):
     if not (isinstance(cls, type) and issubclass(cls, Slave)):
         raise ScenarioError(f"{where}: {target!r} is not a Slave subclass")
     return cls
-
-
-def _first_key_in(msg: str, params: Mapping) -> str | None:
-    for k in params:
-        if repr(k) in msg or f".{k}'" in msg:
-            return k
-    return None
 
 
 def _resolve_paths(params: Mapping[str, Any], base: Path) -> dict[str, Any]:
@@ -559,7 +814,15 @@ def build(scen: Scenario) -> Built:
     try:
         graph = ConnectionGraph(slaves, conns)
     except GraphError as e:
-        idx = next((i for i, c in enumerate(conns) if f"'{c}'" in str(e)), None)
+        # the connection the check stopped at: the shortest failing prefix (a duplicate is
+        # the second of two equal lines, not the first, valid one)
+        idx = None
+        for i in range(len(conns)):
+            try:
+                ConnectionGraph(slaves, conns[: i + 1])
+            except GraphError:
+                idx = i
+                break
         where = scen.where("connections", idx) if idx is not None else scen.where("connections")
         raise ScenarioError(f"{where}: {e}") from None
     for sname, pname in graph.unconnected_inputs():
@@ -571,15 +834,139 @@ def build(scen: Scenario) -> Built:
                 f"connect it or give 'start: {{{pname}: ...}}'"
             )
     for sname, sp in spec.slaves.items():
-        for key in sp.start:
-            names = [p.name for p in slaves[sname].port_list()]
-            if key not in names:
-                raise ScenarioError(
-                    f"{scen.where('slaves', sname, 'start', key)}: slave {sname!r} has no port "
-                    f"{key!r}" + suggest(key, names)
-                )
+        for key, value in sp.start.items():
+            _check_start(scen, slaves[sname], sname, key, value)
     record = expand_record(scen, slaves)
+    _check_outputs_used(scen, slaves, record)
     return Built(scen, slaves, conns, record)
+
+
+def _check_start(scen: Scenario, slave: Slave, sname: str, key: str, value) -> None:
+    """A start value: of an input, numbers only, finite, of the port's size (or one)."""
+    where = scen.where("slaves", sname, "start", key)
+    ports = {p.name: p for p in slave.port_list()}
+    if key not in ports:
+        raise ScenarioError(f"{where}: slave {sname!r} has no port {key!r}"
+                            + suggest(key, ports))
+    port = ports[key]
+    if port.causality != "input":
+        inputs = [p.name for p in slave.inputs()]
+        raise ScenarioError(
+            f"{where}: {sname}.{key} is an output; start values are for inputs (the slave "
+            f"computes its outputs itself); its inputs are {inputs}"
+        )
+    try:
+        if isinstance(value, (str, bytes)) or value is None:
+            raise ValueError
+        a = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise ScenarioError(
+            f"{where}: expected a number or a list of {port.size} numbers, got {value!r}"
+        ) from None
+    if not np.all(np.isfinite(a)):
+        raise ScenarioError(f"{where}: start values must be finite numbers, got {value!r}")
+    if a.size not in (1, port.size):
+        raise ScenarioError(
+            f"{where}: {sname}.{key} has {port.size} elements, the start value {a.size}"
+        )
+
+
+def _check_outputs_used(scen: Scenario, slaves: Mapping[str, Slave],
+                        record: Sequence[tuple[str, str]]) -> None:
+    """Metrics and plots name recorded signals; a metric's index is inside the signal."""
+    recorded = {f"{s}.{p}": slaves[s].port(p) for s, p in record}
+    names = sorted(recorded)
+
+    def unknown(where: str, sig: str) -> ScenarioError:
+        return ScenarioError(
+            f"{where}: {sig!r} is not a recorded signal" + suggest(sig, names)
+            + "; add it to record.signals" + (f" (recorded: {names[:20]}"
+                                              + (" ...)" if len(names) > 20 else ")")
+                                              if names else "")
+        )
+
+    for mname, m in scen.spec.metrics.items():
+        if m.signal not in recorded:
+            raise unknown(scen.where("metrics", mname, "signal"), m.signal)
+        size = recorded[m.signal].size
+        if m.index is not None and m.index >= size:
+            raise ScenarioError(
+                f"{scen.where('metrics', mname, 'index')}: index {m.index} is outside "
+                f"{m.signal}, which has {size} element{'s' if size > 1 else ''} "
+                f"(0-based: 0 to {size - 1})"
+            )
+    for i, p in enumerate(scen.spec.plots):
+        for j, sig in enumerate(p.signals):
+            if sig not in recorded:
+                raise unknown(scen.where("plots", i, "signals", j), sig)
+
+
+def check_run(built: Built, master, until: float | None = None) -> dict[str, float]:
+    """Checks of a prepared run before it starts; returns its size (``steps``: slave steps,
+    ``bytes``: recorded values x 8). Raises ScenarioError for ``until`` not a finite time
+    after the start, a ``record.interval`` that is not a multiple of the base step and of
+    each recorded slave's step, and a run above ``master.max_steps`` or
+    ``record.max_bytes``."""
+    import math
+    from fractions import Fraction
+
+    scen = built.scenario
+    spec = scen.spec
+    t0 = float(master.t0)
+    n_run = master.n_stop
+    if until is not None:
+        if isinstance(until, bool) or not isinstance(until, (int, float)) or not math.isfinite(
+                until):
+            raise ScenarioError(f"--until {until!r}: expected a finite time in seconds")
+        if until <= t0:
+            raise ScenarioError(
+                f"--until {until!r}: must be after the start time {t0!r} s "
+                f"(master.start_time); the stop time is {master.time(master.n_stop)!r} s"
+            )
+        n_until = (Fraction(repr(float(until))) - master.t0) / master.tick
+        n_run = min(n_run, max(1, math.floor(n_until)))
+    interval = None
+    if spec.record.interval is not None:
+        from .cosim.master import as_fraction
+
+        q = as_fraction(spec.record.interval) / master.tick
+        recorded = sorted({s for s, _ in built.record})
+        bad = [s for s in recorded if q.denominator != 1 or int(q) % master.period[s]]
+        if bad:
+            steps = ", ".join(f"{s}: {float(master.period[s] * master.tick)!r} s" for s in bad)
+            raise ScenarioError(
+                f"{scen.where('record', 'interval')}: {spec.record.interval!r} s is not a "
+                f"multiple of the step of every recorded slave ({steps}; base step "
+                f"{float(master.tick)!r} s); choose a multiple, or leave it out to record "
+                "every step"
+            )
+        interval = int(q)
+    steps = sum(-(-n_run // per) for per in master.period.values())
+    width: dict[str, int] = {}
+    for sname, pname in built.record:
+        width[sname] = width.get(sname, 1) + built.slaves[sname].port(pname).size
+    n_bytes = 0
+    for sname, w in width.items():
+        rows = -(-n_run // max(interval or 1, master.period[sname])) + 1
+        n_bytes += 8 * rows * w
+    size = {"steps": float(steps), "bytes": float(n_bytes)}
+    span = master.time(n_run) - t0
+    text = (f"{span:.6g} s in steps of {float(master.tick):.3g} s: {steps:,} slave steps "
+            f"and about {_bytes(n_bytes)} of recorded values")
+    if spec.master.max_steps is not None and steps > spec.master.max_steps:
+        raise ScenarioError(
+            f"{scen.where('master')}: the run is {text}; more than master.max_steps = "
+            f"{spec.master.max_steps:,}. Shorten it, use a larger step, or raise the limit "
+            "(--set master.max_steps=N, or null for none) to go on"
+        )
+    if spec.record.max_bytes is not None and n_bytes > spec.record.max_bytes:
+        raise ScenarioError(
+            f"{scen.where('record')}: the run is {text}; more than record.max_bytes = "
+            f"{_bytes(spec.record.max_bytes)}. Record fewer signals, a longer "
+            "record.interval, or raise the limit (--set record.max_bytes=N, or null for "
+            "none) to go on"
+        )
+    return size
 
 
 def expand_record(scen: Scenario, slaves: Mapping[str, Slave]) -> list[tuple[str, str]]:
@@ -610,6 +997,13 @@ def expand_record(scen: Scenario, slaves: Mapping[str, Slave]) -> list[tuple[str
                 + suggest(pname, names) + f"; its ports are {names}"
             )
         out += [(sname, n) for n in matched]
+    for sname, pname in out:
+        if pname == "time":
+            raise ScenarioError(
+                f"{scen.where('record', 'signals')}: port {sname}.time cannot be recorded: "
+                "'time' is the name of the time column of every signals file; record the "
+                "slave's other ports by name"
+            )
     seen = set()
     uniq = []
     for item in out:

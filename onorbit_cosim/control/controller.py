@@ -21,6 +21,8 @@ ranking to such errors, errata "Results").
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -104,6 +106,14 @@ class Mismatch:
     relative_std: float = 0.0
     seed: int = 0
     links: tuple[str, ...] = field(default=())  # restrict to these links (default all)
+
+    def __post_init__(self):
+        for key in ("mass_scale", "inertia_scale"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"parameter {key!r}: must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.relative_std) and self.relative_std >= 0):
+            raise ValueError(f"mismatch relative_std must be >= 0, got {self.relative_std!r}")
 
     @property
     def is_exact(self) -> bool:

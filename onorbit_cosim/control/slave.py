@@ -129,6 +129,35 @@ class ControllerSlave(Slave):
         Param("mismatch_seed", 0, "", "model mismatch: random seed"),
     )
 
+    #: parameter -> (smallest allowed value, whether it is allowed itself, why)
+    _LOWER_BOUNDS = {
+        "kp": (0.0, True, "a negative stiffness drives the task error away (unstable)"),
+        "kd": (0.0, True, "a negative damping feeds energy in (unstable)"),
+        "kps": (0.0, True, "a negative null-space stiffness is unstable"),
+        "kds": (0.0, True, "a negative null-space damping is unstable"),
+        "lambda_max": (0.0, True, "a damping factor is >= 0"),
+        "w0": (0.0, True, "a manipulability threshold is >= 0"),
+        "mass_scale": (0.0, False, "masses must stay positive"),
+        "inertia_scale": (0.0, False, "inertias must stay positive definite"),
+        "mismatch_std": (0.0, True, "a standard deviation is >= 0"),
+    }
+
+    def set_parameters(self, values) -> None:
+        """As :meth:`Slave.set_parameters`, and refuses gains and model-mismatch factors
+        the laws cannot use (negative gains, ``mass_scale <= 0``, ...)."""
+        super().set_parameters(values)
+        for key in values:
+            if key not in self._LOWER_BOUNDS:
+                continue
+            lo, inclusive, why = self._LOWER_BOUNDS[key]
+            a = np.asarray(self.p[key], dtype=float).ravel()
+            bad = a[(a < lo) if inclusive else (a <= lo)]
+            if bad.size:
+                raise SlaveError(
+                    f"parameter '{self.name}.{key}': {bad[0]!r} is not allowed; it must be "
+                    f"{'>=' if inclusive else '>'} {lo:g} ({why})"
+                )
+
     def _setup(self):
         if getattr(self, "_tree", None) is None:
             self._tree = _load_tree(self, self.p["model"])

@@ -78,6 +78,49 @@ _CTYPES: dict[str, tuple[Any, str]] = {
 }
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
+#: Largest unpacked size of an FMU or SSP archive (all members together) that is read or
+#: extracted: 256 MiB, or ``ONORBIT_MAX_ARCHIVE_MB`` (in MiB) from the environment. Our
+#: own FMUs unpack to at most 1.6 MB.
+DEFAULT_MAX_ARCHIVE_MB = 256
+#: Most members an archive may hold.
+MAX_ARCHIVE_MEMBERS = 10_000
+
+
+def max_archive_bytes() -> int:
+    env = os.environ.get("ONORBIT_MAX_ARCHIVE_MB")
+    try:
+        mb = float(env) if env else DEFAULT_MAX_ARCHIVE_MB
+    except ValueError:
+        mb = DEFAULT_MAX_ARCHIVE_MB
+    return int(mb * 2**20)
+
+
+def check_archive(path: str | os.PathLike, what: str = "FMU") -> None:
+    """Refuse a zip archive (FMU, SSP) that is not a zip, holds more than
+    MAX_ARCHIVE_MEMBERS members, or unpacks to more than :func:`max_archive_bytes`
+    (a zip bomb); raises :class:`SlaveError`. The declared sizes bound what Python's
+    zipfile (and so fmpy) will ever write: it stops a member at its declared size."""
+    import zipfile
+
+    limit = max_archive_bytes()
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        raise SlaveError(f"{what} {str(path)!r} is not a readable zip archive ({e}); an "
+                         f"{what} is a zip file") from None
+    if len(infos) > MAX_ARCHIVE_MEMBERS:
+        raise SlaveError(f"{what} {str(path)!r} holds {len(infos):,} files; at most "
+                         f"{MAX_ARCHIVE_MEMBERS:,} are accepted")
+    total = sum(i.file_size for i in infos)
+    if total > limit:
+        packed = sum(i.compress_size for i in infos)
+        raise SlaveError(
+            f"{what} {str(path)!r} unpacks to {total / 2**20:,.0f} MiB ({packed / 2**20:.3g} "
+            f"MiB packed), more than the limit of {limit / 2**20:,.0f} MiB; refused (a zip "
+            "bomb?). Set ONORBIT_MAX_ARCHIVE_MB to raise the limit for an archive you trust"
+        )
+
 
 def _ctype(fmi3: bool, type_name: str):
     if type_name == "Boolean" and fmi3:
@@ -149,7 +192,11 @@ def _parse_start(v, count: int) -> list[float] | None:
         if isinstance(p, str) and p.lower() in ("true", "false"):
             out.append(1.0 if p.lower() == "true" else 0.0)
         else:
-            out.append(float(p))
+            try:
+                out.append(float(p))
+            except (TypeError, ValueError):
+                raise ValueError(f"variable {v.name!r}: start value {s!r} is not a "
+                                 "number") from None
     if len(out) == 1 and count > 1:
         out = out * count
     return out
@@ -188,6 +235,10 @@ def _read_description(path: Path, owner: str):
 
     if not path.is_file():
         raise SlaveError(f"slave {owner!r}: FMU file {str(path)!r} does not exist")
+    try:
+        check_archive(path, "FMU")
+    except SlaveError as e:
+        raise SlaveError(f"slave {owner!r}: {e}") from None
     version = _fmi_version(path)
     if version is not None and version != "2.0" and not version.startswith("3."):
         raise SlaveError(
@@ -195,11 +246,21 @@ def _read_description(path: Path, owner: str):
             "FMI 2.0 and FMI 3.0 co-simulation FMUs are supported"
         )
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
+        # validate: the FMI XML schema (e.g. a start value that is not a number) and fmpy's
+        # own checks (unique variable names, references), as in other FMI importers
+        md = fmpy.read_model_description(str(path), validate=True)
     except Exception as e:  # fmpy raises plain Exceptions for bad zips or XML
+        text = str(e).strip()
+        if len(text) > 1500:
+            text = text[:1500] + " ..."
         raise SlaveError(
-            f"slave {owner!r}: cannot read the model description of FMU {str(path)!r}: {e}"
+            f"slave {owner!r}: cannot read the model description of FMU {str(path)!r}: {text}"
         ) from None
+    names = [v.name for v in md.modelVariables]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise SlaveError(f"slave {owner!r}: FMU {str(path)!r} declares the variable names "
+                         f"{dup[:10]} more than once; variable names must be unique")
     if md.fmiVersion not in ("2.0",) and not str(md.fmiVersion).startswith("3."):
         raise SlaveError(
             f"slave {owner!r}: FMU {str(path)!r} is FMI {md.fmiVersion}; "
@@ -296,6 +357,7 @@ def _extracted(path: Path) -> str:
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     folder = _EXTRACTED.get(key)
     if folder is None or not os.path.isdir(folder):
+        check_archive(path, "FMU")
         folder = fmpy.extract(str(path))
         _EXTRACTED[key] = folder
         atexit.register(shutil.rmtree, folder, True)
@@ -465,8 +527,11 @@ class FmuSlave(Slave):
         port_groups, param_groups = _groups(md, name, self.path)
         self._port_groups = {g.name: g for g in port_groups}
         self._param_groups = {g.name: g for g in param_groups}
-        self._params = tuple(self._make_param(g) for g in param_groups)
-        self._fixed_ports = self._make_ports(md, port_groups)
+        try:
+            self._params = tuple(self._make_param(g) for g in param_groups)
+            self._fixed_ports = self._make_ports(md, port_groups)
+        except ValueError as e:  # a start value that is not a number, a bad port size
+            raise SlaveError(f"slave {name!r}: FMU {str(self.path)!r}: {e}") from None
         self._user_params: set[str] = set()
         self._fmu = None
         self._unzipdir: str | None = None

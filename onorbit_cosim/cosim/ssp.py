@@ -82,6 +82,7 @@ FMU_MIME = "application/x-fmu-sharedlibrary"
 PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
 MASTER_ANNOTATION = "org.onorbit-cosim.master"
 SCENARIO_ANNOTATION = "org.onorbit-cosim.scenario"
+SCENARIO_ANNOTATION_KEYS = ("record", "metrics", "plots")
 SSD_NAME = "SystemStructure.ssd"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed: the same scenario gives the same bytes
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<idx>\s*\d+(?:\s*,\s*\d+)*\s*)\]$")
@@ -436,6 +437,12 @@ def read_ssd_root(ssp_path: str | os.PathLike) -> tuple[etree._Element, zipfile.
         raise ScenarioError(f"{str(p)!r}: no such SSP file")
     if not zipfile.is_zipfile(p):
         raise ScenarioError(f"{p}: not an SSP package (an .ssp is a zip archive)")
+    from .fmu import check_archive
+
+    try:
+        check_archive(p, "SSP")
+    except SlaveError as e:
+        raise ScenarioError(str(e)) from None
     zf = zipfile.ZipFile(p)
     if SSD_NAME not in zf.namelist():
         zf.close()
@@ -594,9 +601,20 @@ def _import(p: Path, root, zf: zipfile.ZipFile, folder: Path) -> Path:
     extras = _annotation(root, SCENARIO_ANNOTATION, "Scenario")
     if extras is not None:
         try:
-            scenario.update(json.loads(extras.text or "{}"))
+            more = json.loads(extras.text or "{}")
         except ValueError as e:
             raise ScenarioError(f"{p}: annotation {SCENARIO_ANNOTATION}: bad JSON: {e}") from None
+        # Only what export_ssp writes there: the slaves (FMUs only), the wiring, the name
+        # and the master settings come from the SSD itself, so a package cannot turn into
+        # Python slaves (`type: module:Class`, an arbitrary import) or rename its results.
+        if not isinstance(more, dict) or set(more) - set(SCENARIO_ANNOTATION_KEYS):
+            keys = sorted(more) if isinstance(more, dict) else type(more).__name__
+            raise ScenarioError(
+                f"{p}: annotation {SCENARIO_ANNOTATION} may hold only the keys "
+                f"{list(SCENARIO_ANNOTATION_KEYS)} (a JSON object); got {keys}. Slaves, "
+                "connections and master settings come from the SSD"
+            )
+        scenario.update(more)
     else:
         scenario["record"] = {"signals": ["*"]}
     stem = re.sub(r"[^\w.-]", "_", scenario["name"]).strip(".") or "scenario"
@@ -744,5 +762,9 @@ def _master(p: Path, root, maps: Mapping[str, _FmuMap], slaves: dict,
         if el not in names:
             raise ScenarioError(f"{p}: annotation {MASTER_ANNOTATION}: step for unknown "
                                 f"component {el!r}" + suggest(el, names))
-        slaves[names[el]]["step"] = float(st.get("step"))
+        try:
+            slaves[names[el]]["step"] = float(st.get("step"))
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{p}: annotation {MASTER_ANNOTATION}: step of component "
+                                f"{el!r} is {st.get('step')!r}, not a number") from None
     return master

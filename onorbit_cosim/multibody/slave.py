@@ -405,6 +405,29 @@ class DartSlave(Slave):
         nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
         dt = h / nsub
         self._interp = any(np.count_nonzero(d) for d in self._du_list)
+        try:
+            self._substeps(nsub, dt)
+        except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
+            raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
+                             f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
+                             "finite; the inputs are too large for the model" + self._sizes()
+                             + f" (internal_step = {self.p['internal_step']} s)") from None
+        for b in self._bodies:
+            if not np.isfinite(b.skel.getVelocities()).all():
+                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                 f"non-finite at t = {t + h} s (inputs too large for "
+                                 f"internal_step = {self.p['internal_step']} s?)" + self._sizes())
+        self._write_outputs()
+        return True
+
+    def _sizes(self) -> str:
+        big = sorted(((float(np.max(np.abs(v))), k) for k, v in self.u.items() if v.size),
+                     reverse=True)[:3]
+        units = {p.name: p.unit for p in self.inputs()}
+        return "; largest inputs: " + ", ".join(f"|{k}| = {m:.3g} {units.get(k, '')}".rstrip()
+                                                for m, k in big) if big else ""
+
+    def _substeps(self, nsub: int, dt: float) -> None:
         rk4 = isinstance(self._integrator, RK4Lie)
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
@@ -424,13 +447,6 @@ class DartSlave(Slave):
                                             dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
-        for b in self._bodies:
-            if not np.isfinite(b.skel.getVelocities()).all():
-                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                 f"non-finite at t = {t + h} s (inputs too large for "
-                                 f"internal_step = {self.p['internal_step']} s?)")
-        self._write_outputs()
-        return True
 
     @staticmethod
     def _set_joint_accelerations(skel, qdd):
