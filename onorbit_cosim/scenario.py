@@ -211,7 +211,9 @@ def folder_name(name: str) -> str:
 class ScenarioSpec(_Strict):
     """A co-simulation scenario."""
 
-    name: str = Field("", description="scenario name")
+    name: str = Field("", description="scenario name; the default results folder is "
+                      "`results/<name>` (characters other than letters, digits, `_.-` become "
+                      "`_`); an absolute path or `..` is refused")
     description: str = Field("", description="what the scenario shows")
     slaves: dict[str, SlaveSpec] = Field(..., description="slave name -> slave")
     connections: list[str] = Field(
@@ -345,10 +347,28 @@ def _unshare(obj):
     return obj
 
 
+def _check_flow_depth(text: str, source: str) -> None:
+    """Refuse ``[[[[...`` / ``{{{{...`` nested deeper than MAX_YAML_DEPTH before PyYAML
+    scans it: its scanner looks up to 1024 characters ahead at every open level, so 20,000
+    brackets take it seconds before the composer's recursion limit is even reached.
+    (Brackets inside quoted strings count too: no scenario has 64 of them in a row.)"""
+    depth = 0
+    for m in re.finditer(r"[\[\]{}]", text):
+        if m.group() in "[{":
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                line = text.count("\n", 0, m.start()) + 1
+                raise ScenarioError(f"{source}:{line}: YAML nested deeper than "
+                                    f"{MAX_YAML_DEPTH} levels")
+        elif depth:
+            depth -= 1
+
+
 def load_yaml(text: str, source: str = "<scenario>") -> tuple[Any, dict[tuple, int]]:
     """Parse scenario YAML safely: (data, key path -> line). Raises ScenarioError for bad
     YAML, an alias bomb, recursive aliases, nesting deeper than MAX_YAML_DEPTH and
     duplicate keys."""
+    _check_flow_depth(text, source)
     loader = _Loader(text)
     try:
         try:

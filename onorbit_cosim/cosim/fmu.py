@@ -235,10 +235,13 @@ def _read_description(path: Path, owner: str):
 
     if not path.is_file():
         raise SlaveError(f"slave {owner!r}: FMU file {str(path)!r} does not exist")
-    try:
-        check_archive(path, "FMU")
-    except SlaveError as e:
-        raise SlaveError(f"slave {owner!r}: {e}") from None
+    import zipfile
+
+    if zipfile.is_zipfile(path):  # not a zip: fmpy's "cannot read" message below
+        try:
+            check_archive(path, "FMU")
+        except SlaveError as e:
+            raise SlaveError(f"slave {owner!r}: {e}") from None
     version = _fmi_version(path)
     if version is not None and version != "2.0" and not version.startswith("3."):
         raise SlaveError(
@@ -246,9 +249,10 @@ def _read_description(path: Path, owner: str):
             "FMI 2.0 and FMI 3.0 co-simulation FMUs are supported"
         )
     try:
-        # validate: the FMI XML schema (e.g. a start value that is not a number) and fmpy's
-        # own checks (unique variable names, references), as in other FMI importers
-        md = fmpy.read_model_description(str(path), validate=True)
+        # not schema-validated (many working third-party FMUs deviate in details); what
+        # the importer relies on is checked here and in _groups/_parse_start: unique
+        # variable names, numeric start values
+        md = fmpy.read_model_description(str(path), validate=False)
     except Exception as e:  # fmpy raises plain Exceptions for bad zips or XML
         text = str(e).strip()
         if len(text) > 1500:

@@ -495,11 +495,13 @@ class Master:
             for n in names:
                 self._gather(n, t, self.time(tick + nt[n]) - t)
         ok = True
+        self.rejected_by: list[str] = []
         for n in names:
             h = self.time(tick + nt[n]) - t
             if not jacobi:
                 self._gather(n, t, h)
             if not self._step_slave(n, t, h):
+                self.rejected_by.append(n)
                 ok = False
                 if jacobi:
                     continue
@@ -599,12 +601,14 @@ class Master:
                         self._interval_with_rollback(due, tick, nt)
                     else:
                         if not self._interval(due, tick, nt):
-                            bad = [n for n in due]
+                            bad = self.rejected_by
+                            who = (f"slave {bad[0]!r}" if len(bad) == 1
+                                   else f"slaves {bad}")
                             raise RunError(
-                                f"a slave rejected the step at t = {self.time(tick):g} s "
-                                f"(one of {bad}); enable master.rollback to retry with "
-                                "smaller steps",
-                                time=self.time(tick),
+                                f"{who} rejected the step from t = {self.time(tick):g} s "
+                                f"(h = {self.time(tick + nt[bad[0]]) - self.time(tick):g} s); "
+                                "enable master.rollback to retry with smaller steps",
+                                time=self.time(tick), slave=bad[0],
                             )
                 for n in due:
                     next_due[n] = tick + nt[n]

@@ -79,3 +79,24 @@ class NoStart(Slave):
 
     def step(self, t, h):
         self.y["y"][:] = self.u["u"]
+
+
+class BadPorts(Slave):
+    """A user slave whose ``ports()`` raises a plain exception (a bug in user code)."""
+
+    type_name = "test_bad_ports"
+
+    def ports(self):
+        raise TypeError("unsupported operand type(s) for +: 'int' and 'str'")
+
+
+class TimePort(Slave):
+    """A slave with an output port named ``time`` (the recorder's time column name)."""
+
+    type_name = "test_time_port"
+
+    def ports(self):
+        return [Port("time", "output", 1, "s", "own clock"), Port("y", "output", 1)]
+
+    def step(self, t, h):
+        self.y["time"][0] = t + h
