@@ -369,7 +369,10 @@ def load_yaml(text: str, source: str = "<scenario>") -> tuple[Any, dict[tuple, i
     YAML, an alias bomb, recursive aliases, nesting deeper than MAX_YAML_DEPTH and
     duplicate keys."""
     _check_flow_depth(text, source)
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)  # the reader refuses control characters here
+    except yaml.YAMLError as e:
+        raise _yaml_fail(source, e) from None
     try:
         try:
             root = loader.get_single_node()

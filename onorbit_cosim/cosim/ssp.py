@@ -506,12 +506,15 @@ def _parameter_sets(p: Path, zf: zipfile.ZipFile, element, where: str):
 
 
 def _value(kind: str, text: str | None, where: str) -> Any:
-    if kind == "Real":
-        return float(text)
-    if kind in ("Integer", "Enumeration"):
-        return int(text)
-    if kind == "Boolean":
-        return text.strip() in ("true", "1")
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind in ("Integer", "Enumeration"):
+            return int(text)
+        if kind == "Boolean":
+            return text.strip() in ("true", "1")
+    except (TypeError, ValueError, AttributeError):
+        raise ScenarioError(f"{where}: value {text!r} is not an ssv:{kind}") from None
     if kind == "String":
         return text
     raise ScenarioError(f"{where}: parameter values of type {kind} are not supported")
@@ -647,6 +650,11 @@ def _assign(p, entry: dict, fm: _FmuMap, var: str, kind: str, text, where: str,
             f"of {fmu_path.name}" + suggest(var, cands)
         )
     value = _value(kind, text, f"{p}: {where}: {var}")
+    if (kind == "String") != (_ssc_type(slot.type_name) == "String"):
+        raise ScenarioError(
+            f"{p}: {where}: parameter binding for {var!r} is an ssv:{kind}, but the FMU "
+            f"variable is of type {slot.type_name}"
+        )
     key = "start" if slot.causality == "input" else "parameters"
     target = entry.setdefault(key, {})
     n = len(fm.names[slot.group])
