@@ -54,6 +54,18 @@ IMAGE_EXTENSIONS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
 
 # ------------------------------------------------------------------------ schema
+def _count(v):
+    """A count written as ``1e9`` (YAML reads that as a string) or ``1.0e+9``: an int."""
+    if isinstance(v, str):
+        try:
+            v = float(v)
+        except ValueError:
+            return v
+    if isinstance(v, float) and v.is_integer():
+        return int(v)
+    return v
+
+
 class _Strict(BaseModel):
     # allow_inf_nan=False: every float key must be a finite number (``.nan``, ``.inf`` or
     # ``1e400`` are refused with the key's name)
@@ -126,6 +138,8 @@ class MasterSpec(_Strict):
         "slaves together) before it starts; `null`: no limit", ge=1,
     )
 
+    _max_steps = field_validator("max_steps", mode="before")(lambda v: _count(v))
+
 
 class RecordSpec(_Strict):
     """What to record."""
@@ -142,6 +156,8 @@ class RecordSpec(_Strict):
         DEFAULT_MAX_RECORD_BYTES, description="refuse a run that would record more than this "
         "many bytes of values (8 per number) before it starts; `null`: no limit", ge=1,
     )
+
+    _max_bytes = field_validator("max_bytes", mode="before")(lambda v: _count(v))
 
 
 class MetricSpec(_Strict):

@@ -22,7 +22,6 @@ ranking to such errors, errata "Results").
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field, replace
 
 import numpy as np

@@ -222,9 +222,9 @@ def test_archive_limit_is_configurable(tmp_path, monkeypatch):
 @pytest.mark.parametrize("key, value", [
     ("master__stop_time", float("nan")), ("master__stop_time", float("inf")),
     ("master__start_time", float("nan")), ("master__step", float("inf")),
-    ("master__base_step", float("nan")), ("record__interval", float("inf")),
-    ("master__tolerance", float("nan")), ("master__loop_tolerance", float("inf")),
-    ("master__adaptive__rtol", float("nan")),
+    ("master__base_step", float("inf")), ("record__interval", float("inf")),
+    ("master__tolerance", float("inf")), ("master__loop_tolerance", float("inf")),
+    ("master__adaptive__rtol", float("inf")), ("master__adaptive__max_step", float("inf")),
 ])
 def test_non_finite_settings_are_refused(tmp_path, key, value):
     refused(tmp_path, with_(BASE, **{key: value}), key.replace("__", "."), "finite")
