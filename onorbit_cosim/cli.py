@@ -13,6 +13,9 @@ import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
+#: `run` says how many steps and how much data a run will take, before it starts, from
+#: this size on (runs above master.max_steps / record.max_bytes are refused instead)
+LARGE_RUN_STEPS, LARGE_RUN_BYTES = 10_000_000, 10**9
 
 
 def _err(msg: str) -> None:
@@ -22,7 +25,7 @@ def _err(msg: str) -> None:
 def cmd_run(args) -> int:
     from .api import execute, prepare
     from .cosim.master import RunError
-    from .scenario import ScenarioError
+    from .scenario import ScenarioError, check_run
 
     if Path(args.scenario).suffix.lower() == ".ssp":
         from .cosim.ssp import scenario_from_ssp
@@ -31,6 +34,9 @@ def cmd_run(args) -> int:
     else:
         scen_ref = args.scenario
     built, master = prepare(scen_ref, args.set or [], until=args.until)
+    size = check_run(built, master, args.until)  # checked in prepare; here for the figures
+    if size["steps"] >= LARGE_RUN_STEPS or size["bytes"] >= LARGE_RUN_BYTES:
+        sys.stderr.write(f"onorbit-cosim: this run is {size['text']}\n")
     name = built.scenario.name
     out = Path(args.out) if args.out else Path("results") / built.scenario.folder_name
     show = not args.quiet and sys.stderr.isatty() or args.progress

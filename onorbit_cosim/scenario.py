@@ -940,11 +940,12 @@ def _check_outputs_used(scen: Scenario, slaves: Mapping[str, Slave],
                 raise unknown(scen.where("plots", i, "signals", j), sig)
 
 
-def check_run(built: Built, master, until: float | None = None) -> dict[str, float]:
+def check_run(built: Built, master, until: float | None = None) -> dict[str, Any]:
     """Checks of a prepared run before it starts; returns its size (``steps``: slave steps,
-    ``bytes``: recorded values x 8). Raises ScenarioError for ``until`` not a finite time
-    after the start, a ``record.interval`` that is not a multiple of the base step and of
-    each recorded slave's step, and a run above ``master.max_steps`` or
+    ``bytes``: recorded values x 8, ``text``: both in words). Raises ScenarioError for
+    ``until`` not a finite time after the start, a ``record.interval`` that is not a
+    multiple of the base step and of each recorded slave's step, and a run above
+    ``master.max_steps`` or
     ``record.max_bytes``."""
     import math
     from fractions import Fraction
@@ -988,10 +989,10 @@ def check_run(built: Built, master, until: float | None = None) -> dict[str, flo
     for sname, w in width.items():
         rows = -(-n_run // max(interval or 1, master.period[sname])) + 1
         n_bytes += 8 * rows * w
-    size = {"steps": float(steps), "bytes": float(n_bytes)}
     span = master.time(n_run) - t0
     text = (f"{span:.6g} s in steps of {float(master.tick):.3g} s: {steps:,} slave steps "
             f"and about {_bytes(n_bytes)} of recorded values")
+    size = {"steps": steps, "bytes": n_bytes, "text": text}
     if spec.master.max_steps is not None and steps > spec.master.max_steps:
         raise ScenarioError(
             f"{scen.where('master')}: the run is {text}; more than master.max_steps = "

@@ -454,3 +454,16 @@ def test_recorded_data_limit(tmp_path):
     refused(tmp_path, data, "record.max_bytes", "32 MB", overrides=["record.max_bytes=10000000"])
     built, master = prepare(load_scenario(write(tmp_path, data)))  # default 10 GiB: fine
     master.terminate()
+
+
+def test_run_size_estimate_matches_a_run(tmp_path):
+    import onorbit_cosim
+    from onorbit_cosim.scenario import check_run
+
+    built, master = prepare("coupled-oscillators", ["master.stop_time=1.0"])
+    size = check_run(built, master)
+    # 2 slaves at 0.01 s over 1 s: 200 steps; records every 0.01 s, both ends: 101 rows of
+    # time + a 2-vector for each slave, 8 bytes a number
+    assert size["steps"] == 200 and size["bytes"] == 2 * 101 * 3 * 8
+    res = onorbit_cosim.run("coupled-oscillators", out=tmp_path / "o", master__stop_time=1.0)
+    assert res.summary["recorded_rows"] == {"mass1": 101, "mass2": 101}
