@@ -150,6 +150,11 @@ def cmd_plot(args) -> int:
         _err(f"{Path(args.results) / 'signals'}: no readable signal file (none recorded, or "
              "all cut short); nothing to plot")
         return EXIT_INPUT
+    skipped = sorted(f.name for f in (Path(args.results) / "signals").glob("*.parquet")
+                     if f.stem not in result.tables)
+    if skipped:
+        sys.stderr.write(f"onorbit-cosim: warning: unreadable signal files skipped (cut short?): "
+                         f"{', '.join(skipped)}\n")
     files = plot_result(result, scen)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
     return EXIT_OK
