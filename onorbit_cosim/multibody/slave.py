@@ -221,6 +221,9 @@ class DartSlave(Slave):
               kind="array"),
         Param("contacts", False, "", "contacts between the bodies, collision shapes = the "
               "URDF visual primitives (dart integrator only)", kind="boolean"),
+        Param("allow_triangle_violation", False, "", "accept link inertias whose principal "
+              "moments break I1 + I2 >= I3 (a warning instead of an error; published models "
+              "that do exist)", kind="boolean"),
         Param("output_kinematics", "compiled", "", "compiled (one generated C function per "
               "body for the per-link outputs and CoM Jacobians, compiled_outputs.py; DART's "
               "own path when no C compiler is found) | dart (getWorldJacobian, getCOM, "
@@ -238,9 +241,18 @@ class DartSlave(Slave):
             if not self.p[key]:
                 continue
             try:
-                trees.append(load_urdf(resolve_model_path(self.p[key])))
+                path = resolve_model_path(self.p[key])
+                trees.append(load_urdf(path))
             except ModelError as e:
                 raise SlaveError(f"slave {self.name!r}, parameter {key!r}: {e}") from None
+            # physical inertias (the same check as the perturbation slave's): DART would
+            # integrate a body no mass distribution has
+            from onorbit_cosim.perturbations.slave import check_inertia
+
+            for lk in trees[-1].links:
+                check_inertia(lk.inertial.inertia, f"slave {self.name!r}, parameter {key!r}: "
+                              f"model file {str(path)!r}, link {lk.name!r}",
+                              self.p["allow_triangle_violation"])
         self._tree_cache = trees
         return trees
 

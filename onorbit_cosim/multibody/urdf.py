@@ -28,8 +28,7 @@ Conventions (in addition to those of :mod:`onorbit_cosim.multibody.tree`):
 Bad models raise :class:`ModelError` (a :class:`~onorbit_cosim.cosim.slave.SlaveError`)
 whose message names the file and the link or joint: a missing file, malformed XML, a link
 on a moving joint without ``<inertial>``, an ``<inertial>`` without ``<mass>`` or
-``<inertia>``, a non-positive mass, an inertia tensor that is not positive definite or
-violates the triangle inequality of principal moments (I1 + I2 >= I3), an
+``<inertia>``, a non-positive mass, an inertia tensor that is not positive definite, an
 unknown or unsupported joint type, a missing mesh file, several roots, a cycle.
 """
 
@@ -130,16 +129,9 @@ def _parse_inertial(ctx: _Ctx, lname: str, el) -> Inertial:
         [vals["ixy"], vals["iyy"], vals["iyz"]],
         [vals["ixz"], vals["iyz"], vals["izz"]],
     ])
-    ev = np.linalg.eigvalsh(Iu)  # ascending
-    if ev.min() <= 0.0:
+    if np.linalg.eigvalsh(Iu).min() <= 0.0:
         raise ctx.fail(f"{where}: inertia tensor is not positive definite "
-                       f"(eigenvalues {ev})")
-    # A rigid body's principal moments obey the triangle inequality I1 + I2 >= I3 (each is
-    # an integral of r^2 - x_k^2 >= 0); a relative 1e-9 allows the rounding of a thin rod
-    if ev[0] + ev[1] < ev[2] * (1.0 - 1e-9):
-        raise ctx.fail(f"{where}: inertia tensor violates the triangle inequality of a rigid "
-                       f"body: principal moments {ev[0]:.6g} + {ev[1]:.6g} < {ev[2]:.6g} kg m^2 "
-                       "(no mass distribution has them)")
+                       f"(eigenvalues {np.linalg.eigvalsh(Iu)})")
     T = ctx.origin(el, f"{where} <inertial>")
     R = T[:3, :3]
     inertia = R @ Iu @ R.T

@@ -387,19 +387,22 @@ def test_rejected_step_names_the_slave(tmp_path):
 
 # ------------------------------------------------------------- 14. physically invalid
 def test_inertia_violating_the_triangle_inequality(tmp_path):
-    from onorbit_cosim.multibody.urdf import ModelError, load_urdf
+    from onorbit_cosim.multibody.slave import DartSlave
 
     p = tmp_path / "flat.urdf"
     p.write_text('<robot name="r"><link name="plate"><inertial><mass value="1"/>'
                  '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="3"/></inertial>'
                  '</link></robot>')
-    with pytest.raises(ModelError) as ei:
-        load_urdf(p)
+    with pytest.raises(SlaveError) as ei:
+        DartSlave("robot", model=str(p)).port_list()
     msg = str(ei.value)
     assert "flat.urdf" in msg and "link 'plate'" in msg and "triangle inequality" in msg
-    # the limiting case of a thin disc (I1 + I2 = I3) is physical and still accepted
+    assert "allow_triangle_violation" in msg
+    with pytest.warns(UserWarning, match="triangle inequality"):  # the explicit opt-in
+        DartSlave("robot", model=str(p), allow_triangle_violation=True).port_list()
+    # the limiting case of a thin disc (I1 + I2 = I3) is physical and accepted
     p.write_text(p.read_text().replace('izz="3"', 'izz="2"'))
-    load_urdf(p)
+    DartSlave("robot", model=str(p)).port_list()
 
 
 @pytest.mark.parametrize("key, value", [
