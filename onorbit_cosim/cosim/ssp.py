@@ -370,6 +370,8 @@ def _ssd_tree(scen: Scenario, built) -> tuple[etree._Element, dict[str, Path]]:
     for key, value in m.model_dump(mode="json").items():
         if key in ("start_time", "stop_time", "adaptive") or value is None:
             continue
+        if key == "max_steps" and value == MasterSpec.model_fields[key].default:
+            continue  # a local safety limit: written only when the scenario changed it
         mel.set(key, _attr(value))
     ad = m.adaptive.model_dump(mode="json")
     ael = etree.SubElement(mel, _q("oc", "Adaptive"))
