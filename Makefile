@@ -26,7 +26,8 @@ fmus: $(STAMP)
 	$(BIN)/python fmus/build.py --out $(FMUDIR)
 
 demo: fmus
-	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot
+	$(BIN)/onorbit-cosim run $(DEMO_SCENARIO) --out $(DEMO_OUT) --plot --overwrite
+	$(BIN)/onorbit-cosim replay $(DEMO_OUT) --out $(DEMO_OUT)/replay.html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

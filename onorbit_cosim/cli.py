@@ -1,4 +1,4 @@
-"""`onorbit-cosim`: run, list, describe, plot, book, ssp.
+"""`onorbit-cosim`: run, list, describe, plot, replay, export, book, ssp, campaign.
 
 Exit codes: 0 ok, 2 bad input (scenario, parameters, files), 1 failure during a run.
 User errors print one message, no traceback (set ONORBIT_DEBUG=1 for tracebacks).
@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
+import threading
+import warnings
 from pathlib import Path
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
@@ -22,10 +25,24 @@ def _err(msg: str) -> None:
     sys.stderr.write(f"onorbit-cosim: error: {msg}\n")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(f"onorbit-cosim: warning: {message}\n")
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def cmd_run(args) -> int:
     from .api import execute, prepare
-    from .cosim.master import RunError
+    from .cosim.master import NonFiniteWarning, RunError, RunInterrupted
+    from .cosim.results import ResultsError
     from .scenario import ScenarioError, check_run
+
+    # SIGTERM outside the run loop (loading, building) ends like Ctrl-C: exit handlers run
+    # (extracted FMU folders are removed); during the run execute() handles both signals
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
 
     if Path(args.scenario).suffix.lower() == ".ssp":
         from .cosim.ssp import scenario_from_ssp
@@ -40,12 +57,20 @@ def cmd_run(args) -> int:
     name = built.scenario.name
     out = Path(args.out) if args.out else Path("results") / built.scenario.folder_name
     show = not args.quiet and sys.stderr.isatty() or args.progress
-    try:
-        result = execute(built, master, out, until=args.until, progress=bool(show))
-    except (RunError, ScenarioError) as e:
-        _err(str(e))
-        sys.stderr.write(f"records up to the failure are in {out}\n")
-        return EXIT_FAIL if isinstance(e, RunError) else EXIT_INPUT
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", NonFiniteWarning)
+        warnings.showwarning = _show_warning
+        try:
+            result = execute(built, master, out, until=args.until, progress=bool(show),
+                             overwrite=args.overwrite)
+        except RunError as e:  # during the run: what was recorded is kept
+            _err(str(e))
+            what = "the interruption" if isinstance(e, RunInterrupted) else "the failure"
+            sys.stderr.write(f"records up to {what} are in {out}\n")
+            return EXIT_FAIL
+        except (ScenarioError, ResultsError) as e:  # bad input or folder: nothing was run
+            _err(str(e))
+            return EXIT_INPUT
     s = result.summary
     rtf = s.get("real_time_factor")
     print(f"{name}: {s['simulated_time']:.6g} s simulated in {s['wall_time']:.3g} s wall"
@@ -55,8 +80,11 @@ def cmd_run(args) -> int:
     if args.plot:
         from .plotting import plot_result
 
-        files = plot_result(result, built.scenario)
+        notes: list[str] = []
+        files = plot_result(result, built.scenario, notes)
         print(f"  {len(files)} figure(s) in {out / 'figures'}")
+        for n in notes:
+            print(f"  note: {n}")
     return EXIT_OK
 
 
@@ -105,7 +133,9 @@ def cmd_describe(args) -> int:
         except Exception as e:  # noqa: BLE001 - ports may need parameters
             print(f"(ports depend on parameters: {e})")
         return EXIT_OK
-    fmu = resolve_fmu(target, Path.cwd())
+    # a scenario file is not an FMU (resolve_fmu returns any existing file)
+    is_yaml = Path(target).suffix.lower() in (".yaml", ".yml")
+    fmu = None if is_yaml else resolve_fmu(target, Path.cwd())
     if fmu is not None and fmu.suffix.lower() == ".fmu":
         from .cosim.fmu import describe_fmu
 
@@ -118,6 +148,17 @@ def _describe_scenario(args, target: str) -> int:
     from .scenario import build, load_scenario
 
     scen = load_scenario(target, args.set or [])
+    if args.graph:
+        from .wiring import GraphError, write_graph
+
+        try:
+            out = write_graph(scen, args.graph)
+        except GraphError as e:
+            _err(str(e))
+            return EXIT_INPUT if "format" in str(e) else EXIT_FAIL
+        print(f"wrote {out}: {len(scen.spec.slaves)} slaves, "
+              f"{len(scen.spec.connections)} connections")
+        return EXIT_OK
     built = build(scen)
     print(f"scenario {scen.name}: {scen.spec.description.strip()}")
     for name, s in built.slaves.items():
@@ -133,30 +174,64 @@ def _describe_scenario(args, target: str) -> int:
 def cmd_plot(args) -> int:
     from .cosim.results import Result
     from .plotting import plot_result
-    from .scenario import load_scenario
+    from .result_meta import load_run_scenario
 
     try:
-        result = Result.open(args.results)
+        with warnings.catch_warnings():  # its problems are reported below, on one line
+            warnings.simplefilter("ignore")
+            result = Result.open(args.results)
     except FileNotFoundError as e:
         _err(str(e))
         return EXIT_INPUT
-    scen = None
-    if (Path(args.results) / "scenario.yaml").is_file():
-        try:
-            scen = load_scenario(Path(args.results) / "scenario.yaml")
-        except Exception:  # noqa: BLE001 - plots without the scenario's plot list
-            scen = None
+    scen = load_run_scenario(args.results)  # None: plots without the scenario's list
+    if result.problems:
+        sys.stderr.write("onorbit-cosim: warning: unreadable result files skipped: "
+                         + "; ".join(result.problems) + "\n")
     if not result.tables:
         _err(f"{Path(args.results) / 'signals'}: no readable signal file (none recorded, or "
              "all cut short); nothing to plot")
         return EXIT_INPUT
-    skipped = sorted(f.name for f in (Path(args.results) / "signals").glob("*.parquet")
-                     if f.stem not in result.tables)
-    if skipped:
-        sys.stderr.write(f"onorbit-cosim: warning: unreadable signal files skipped (cut short?): "
-                         f"{', '.join(skipped)}\n")
-    files = plot_result(result, scen)
+    notes: list[str] = []
+    files = plot_result(result, scen, notes)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
+    for n in notes:
+        print(f"note: {n}")
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from .replay import ReplayError, write_replay
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    try:
+        out = write_replay(args.results, args.out, max_frames=args.max_frames)
+    except ReplayError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); open it in a browser "
+          f"(file://{out.resolve()})")
+    return EXIT_OK
+
+
+def cmd_export(args) -> int:
+    from .export_mcap import ExportError, export_mcap
+
+    if not (Path(args.results) / "signals").is_dir():
+        _err(f"{args.results}: not a results folder (no signals/ inside)")
+        return EXIT_INPUT
+    if not args.mcap:
+        _err("export: say what to write, e.g. --mcap out.mcap")
+        return EXIT_INPUT
+    try:
+        counts = export_mcap(args.results, args.mcap)
+    except ExportError as e:
+        _err(str(e))
+        return EXIT_INPUT
+    print(f"wrote {args.mcap}: {sum(counts.values())} messages on {len(counts)} topics")
+    for topic, n in sorted(counts.items()):
+        print(f"  {topic:40s} {n}")
     return EXIT_OK
 
 
@@ -185,6 +260,52 @@ def cmd_ssp(args) -> int:
     return EXIT_OK
 
 
+def cmd_campaign(args) -> int:
+    from .campaign import CampaignError, campaign, load_campaign, read_table
+    from .campaign.report import format_stats, metric_columns, plot_metrics, summarize
+
+    try:
+        if args.action == "run":
+            res = campaign(args.file, out=args.out, scheduler=args.scheduler,
+                           workers=args.workers,
+                           progress=not args.quiet and (sys.stderr.isatty() or args.progress))
+            t = res.table
+            n_ok = int((t["status"] == "ok").sum()) if len(t) else 0
+            print(f"{res.folder}: {len(t)} runs ({n_ok} ok, {len(t) - n_ok} failed); ran "
+                  f"{res.ran} now in {res.wall_time_s:.3g} s, {res.skipped} finished before; "
+                  f"table in {res.folder / 'metrics.parquet'}")
+            if res.status == "interrupted":
+                _err("interrupted: the finished runs are kept; run again to resume")
+                return EXIT_FAIL
+            return EXIT_OK
+        folder = Path(args.file)
+        if folder.is_file():  # the campaign file: its default folder
+            from .campaign.run import safe_folder_name
+
+            camp = load_campaign(folder)
+            folder = Path(args.out) if args.out else (
+                Path("results") / "campaigns" / safe_folder_name(camp.name))
+        table = read_table(folder)
+        camp = load_campaign(folder / "campaign.yaml")
+        keys = list(camp.spec.grid) + list(camp.spec.dispersions) + list(camp.spec.seeds)
+        by = args.by if args.by is not None else list(camp.spec.grid)
+        for b in by:
+            if b not in table.columns:
+                raise CampaignError(f"--by {b}: not a column of {folder / 'metrics.parquet'}; "
+                                    f"the grid keys are {list(camp.spec.grid)}")
+        metrics = metric_columns(table, keys)
+        stats = summarize(table, by, metrics)
+        print(format_stats(stats, by))
+        files = plot_metrics(table, stats, by, metrics, folder / "figures")
+        stats.to_csv(folder / "report.csv", index=False)
+        print(f"{len(files)} figure(s) in {folder / 'figures'}; statistics in "
+              f"{folder / 'report.csv'}")
+        return EXIT_OK
+    except CampaignError as e:
+        _err(str(e))
+        return EXIT_INPUT
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="onorbit-cosim",
@@ -202,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plot", action="store_true", help="write figures into <out>/figures")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the result already in the --out folder (signals, figures, "
+                   "summary)")
     r.set_defaults(func=cmd_run)
 
     ls = sub.add_parser("list", help="bundled scenarios, slave types and built FMUs")
@@ -210,11 +334,28 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("describe", help="ports of a scenario's slaves, a slave type or an FMU")
     d.add_argument("target", help="scenario, slave type or FMU file")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
+    d.add_argument("--graph", metavar="FILE", help="draw the slaves and connections with "
+                   "their rates (Graphviz; .svg, .png, .pdf or .dot)")
     d.set_defaults(func=cmd_describe)
 
     pl = sub.add_parser("plot", help="figures of a results folder")
     pl.add_argument("results", help="results folder written by `run`")
     pl.set_defaults(func=cmd_plot)
+
+    rp = sub.add_parser("replay", help="3-D replay of a results folder as one HTML file "
+                        "(offline, self-contained)")
+    rp.add_argument("results", help="results folder written by `run`")
+    rp.add_argument("--out", help="HTML file to write (default <results>/replay.html)")
+    rp.add_argument("--max-frames", type=int, default=2000,
+                    help="at most this many keyframes, evenly thinned (default 2000)")
+    rp.set_defaults(func=cmd_replay)
+
+    ex = sub.add_parser("export", help="a results folder in another format (MCAP with ROS 2 "
+                        "messages)")
+    ex.add_argument("results", help="results folder written by `run`")
+    ex.add_argument("--mcap", metavar="FILE", help="MCAP file to write (ROS 2 JointState, "
+                    "TFMessage, PoseStamped, Image)")
+    ex.set_defaults(func=cmd_export)
 
     b = sub.add_parser("book", help="build the validation book (HTML, offline)")
     b.add_argument("--builder", help="jupyter-book builder (default html)")
@@ -226,6 +367,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("output", help="export: .ssp file to write; import: folder for the scenario")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario override")
     s.set_defaults(func=cmd_ssp)
+
+    c = sub.add_parser(
+        "campaign", help="dispersed runs and sweeps of a scenario on Dask; their statistics",
+        description="campaign run FILE: run (or resume) every member of a campaign; campaign "
+        "report FILE|FOLDER: per-group statistics (mean, 95%% interval) and figures.",
+        epilog="example: onorbit-cosim campaign run my-campaign.yaml --workers 2 && "
+        "onorbit-cosim campaign report my-campaign.yaml")
+    c.add_argument("action", choices=["run", "report"])
+    c.add_argument("file", help="campaign file (YAML); report: also a campaign folder")
+    c.add_argument("--out", help="campaign folder (default results/campaigns/<name>)")
+    c.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster (e.g. tcp://host:8786)")
+    c.add_argument("--workers", type=int,
+                   help="local cluster size (default: the cores; 0 = in this process)")
+    c.add_argument("--by", action="append", metavar="KEY",
+                   help="report: group by this column (default: the grid keys)")
+    c.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_campaign)
     return p
 
 
@@ -236,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_INPUT
     from .cosim.master import MasterError, RunError
+    from .cosim.results import ResultsError, os_error_text
     from .cosim.slave import SlaveError
     from .scenario import ScenarioError
 
@@ -253,9 +414,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(str(e))
         return EXIT_FAIL
-    except KeyboardInterrupt:
-        _err("interrupted")
-        return EXIT_FAIL
+    except ResultsError as e:
+        if os.environ.get("ONORBIT_DEBUG"):
+            raise
+        _err(str(e))
+        return EXIT_INPUT
     except BrokenPipeError:  # `onorbit-cosim describe ... | head`: the reader left
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)
@@ -263,6 +426,14 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             pass
         return EXIT_OK
+    except OSError as e:  # a file or folder that cannot be read or written: name it
+        if os.environ.get("ONORBIT_DEBUG"):
+            raise
+        _err(os_error_text(e))
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return EXIT_FAIL
 
 
 if __name__ == "__main__":

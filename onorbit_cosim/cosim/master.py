@@ -33,12 +33,32 @@ difference of all connected outputs is the error estimate; the step is accepted 
 two half steps are kept) if it is below 1, and H is halved or doubled in powers of two
 of the base step between ``min_step`` and ``max_step``. Rollback and adaptive stepping
 need every slave to save its state and all slaves on one rate.
+
+A slave that asks to end the simulation (FMI ``terminateSimulation`` / ``fmi2Terminated``:
+``Slave.terminate_requested`` after its ``do_step``) ends the run normally after the
+communication interval in which it asked: every slave's point at the end of that interval
+is recorded (the terminating slave's at the time it reached), ``RunStats.ended_by`` and
+``ended_at`` name the slave and the time, and the status is ``ok``.
+
+Ports that are not ``float64`` (``int64``, ``uint64``, ``string``, ``binary``) are carried
+exactly: their histories keep their type and their inputs are always held (order 0), never
+inter-/extrapolated.
+
+Non-finite outputs: after every communication step the outputs of the slaves that stepped
+are checked for NaN and inf (one dot product over each contiguous output buffer). With
+``nonfinite='error'`` (the default) the run stops with a :class:`RunError` naming the
+slave, the port, the element and the time; with ``'warn'`` a :class:`NonFiniteWarning`
+is issued once per slave and the run goes on.
+
+Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
+run end at the next communication point with :class:`RunInterrupted`.
 """
 
 from __future__ import annotations
 
 import math
 import time as _time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -60,6 +80,54 @@ class RunError(Exception):
         super().__init__(message)
         self.time = time
         self.slave = slave
+
+
+class RunInterrupted(RunError):
+    """The run was asked to stop (SIGINT, SIGTERM) and ended at a communication point."""
+
+
+class NonFiniteWarning(UserWarning):
+    """A slave output became NaN or inf (``master.nonfinite: warn``)."""
+
+
+# 0 * inf in the check below sets the FP "invalid" flag; the check reports it itself
+warnings.filterwarnings("ignore", "invalid value encountered in dot", RuntimeWarning,
+                        __name__)
+
+
+class _FiniteCheck:
+    """NaN/inf test of all float outputs of one slave in as few numpy calls as possible:
+    the outputs of Python slaves (and the Real outputs of an FMU) are views into one
+    contiguous buffer, tested with one dot product against zeros (``0 * x`` is NaN exactly
+    when ``x`` is NaN or inf)."""
+
+    __slots__ = ("slave", "checks")
+
+    def __init__(self, slave: Slave):
+        self.slave = slave
+        bases: dict[int, np.ndarray] = {}
+        for a in slave.y.values():
+            if a.dtype.kind != "f" or a.size == 0:
+                continue
+            b = a.base if isinstance(a.base, np.ndarray) else None
+            use = b if (b is not None and b.ndim == 1 and b.dtype == np.float64
+                        and b.flags.c_contiguous) else a
+            bases[id(use)] = use
+        self.checks = [(b.dot, np.zeros(b.size)) for b in bases.values()]
+
+    def ok(self) -> bool:
+        for dot, zeros in self.checks:
+            if dot(zeros) != 0.0:
+                return False
+        return True
+
+    def find(self) -> tuple[str, int, float] | None:
+        for name, a in self.slave.y.items():
+            if a.dtype.kind == "f":
+                bad = np.flatnonzero(~np.isfinite(a))
+                if bad.size:
+                    return name, int(bad[0]), float(a[bad[0]])
+        return None
 
 
 def as_fraction(x: float | str | Fraction) -> Fraction:
@@ -91,6 +159,7 @@ class MasterOptions:
     min_step: float | Fraction | None = None
     max_step: float | Fraction | None = None
     tolerance: float | None = None  # passed to each slave's setup_experiment
+    nonfinite: str = "error"  # NaN/inf in an output: 'error' (stop) or 'warn' (go on)
 
 
 @dataclass
@@ -102,6 +171,9 @@ class RunStats:
     simulated_time: float = 0.0
     status: str = "ok"
     message: str = ""
+    ended_by: str | None = None  # slave that asked to end the simulation
+    ended_at: float | None = None  # the time it reached
+    nonfinite: list = field(default_factory=list)  # warnings: {slave, port, index, time}
 
     @property
     def real_time_factor(self) -> float:
@@ -121,7 +193,7 @@ class _History:
     def __init__(self, arr: np.ndarray, depth: int = 3):
         self.arr = arr
         self.depth = depth
-        self.buf = np.zeros((depth, arr.size))
+        self.buf = np.zeros((depth, arr.size), dtype=arr.dtype)
         self.rows = list(self.buf)
         self.times = [-math.inf] * depth
         self.head = 0
@@ -167,7 +239,7 @@ class _Link:
     fixed views (the source slice of every history row, the destination slices)."""
 
     __slots__ = ("conn", "src", "dst", "hist", "src_rows", "src_now", "du_dst", "dd_dst",
-                 "dd_zero")
+                 "dd_zero", "held")
 
     def __init__(self, conn: Connection, slaves: Mapping[str, Slave], hist: _History):
         self.conn = conn
@@ -183,6 +255,7 @@ class _Link:
         self.du_dst = dst.u[conn.dst_port][d0:d1]
         self.dd_dst = dst.du[conn.dst_port][d0:d1]
         self.dd_zero = False  # whether dd_dst is known to be all zero
+        self.held = hist.buf.dtype != np.float64  # typed values: always order 0
 
     def set_value(self, row: int) -> None:
         """Destination = the source slice of history row ``row``, derivative 0."""
@@ -226,6 +299,8 @@ class Master:
             )
         if opt.extrapolation not in (0, 1):
             raise MasterError(f"master.extrapolation: must be 0 or 1, got {opt.extrapolation!r}")
+        if opt.nonfinite not in ("error", "warn"):
+            raise MasterError(f"master.nonfinite: {opt.nonfinite!r} is not 'error' or 'warn'")
         if opt.algebraic_loops not in ("error", "iterate"):
             raise MasterError(
                 f"master.algebraic_loops: {opt.algebraic_loops!r} is not 'error' or 'iterate'"
@@ -236,6 +311,14 @@ class Master:
             raise MasterError(str(e)) from None
         self._setup_time()
         self.stats = RunStats(steps={n: 0 for n in self.slaves})
+        # recording interval in ticks (set by the runner): adaptive steps end on its grid
+        self.record_ticks: int | None = None
+        self.stop_reason: str | None = None
+
+    def request_stop(self, reason: str = "interrupted") -> None:
+        """End the run at the next communication point (:class:`RunInterrupted`); safe
+        to call from a signal handler."""
+        self.stop_reason = reason
 
     # --------------------------------------------------------------------- setup
     def _setup_time(self) -> None:
@@ -312,6 +395,7 @@ class Master:
         t0 = float(self.t0)
         t1 = self.time(self.n_stop)
         for name, s in self.slaves.items():
+            s.may_restore_state = bool(opt.rollback or opt.adaptive)
             try:
                 s.setup_experiment(t0, t1, opt.tolerance)
                 s.enter_initialization_mode()
@@ -408,7 +492,7 @@ class Master:
                 self._gather_at(n, t)
             else:
                 self._gather_exact(n)
-            self.slaves[n].update_outputs(t)
+            self._update_outputs(n, t)
             for hist in self.hist_of[n]:  # the next feedthrough slave reads this sample
                 hist.push(t)
         if loop:
@@ -419,9 +503,11 @@ class Master:
                     self._gather_exact(n)
                     s = self.slaves[n]
                     before = [y.copy() for y in s.y.values()]
-                    s.update_outputs(t)
+                    self._update_outputs(n, t)
                     for b, y in zip(before, s.y.values(), strict=True):
-                        if y.size:
+                        if y.dtype != np.float64:  # typed values: equal or not
+                            change = max(change, 0.0 if np.array_equal(b, y) else 1.0)
+                        elif y.size:
                             d = np.max(np.abs(y - b) / (1.0 + np.abs(y)))
                             change = max(change, float(d))
                 self.stats.loop_iterations += 1
@@ -447,7 +533,7 @@ class Master:
         order = opt.extrapolation
         interp = self.slaves[name].can_interpolate_inputs
         for lk in self.links_into[name]:
-            a, b = lk.hist.locate(limit, order)
+            a, b = lk.hist.locate(limit, 0 if lk.held else order)
             if b is None:
                 lk.set_value(a)
                 continue
@@ -465,13 +551,52 @@ class Master:
         others extrapolated to ``t`` (order 0 or 1)."""
         order = self.options.extrapolation
         for lk in self.links_into[name]:
-            a, b = lk.hist.locate(t, order)
+            a, b = lk.hist.locate(t, 0 if lk.held else order)
             if b is None:
                 lk.set_value(a)
                 continue
             ta, va, slope = lk.line(a, b)
             np.copyto(lk.du_dst, va + (t - ta) * slope)
             lk.zero_derivative()
+
+    def _update_outputs(self, name: str, t: float) -> None:
+        """Direct-feedthrough outputs of ``name`` at ``t``; a failure is a RunError naming
+        the slave and the time (as for ``do_step``)."""
+        try:
+            self.slaves[name].update_outputs(t)
+        except Exception as e:
+            what = str(e) if isinstance(e, SlaveError) else f"{type(e).__name__}: {e}"
+            raise RunError(f"slave {name!r} failed computing its outputs at t = {t:g} s: "
+                           f"{what}", time=t, slave=name) from e
+
+    def _check_finite(self, names, tick: int) -> None:
+        """Stop (or warn) if an output of the ``names`` slaves is NaN or inf."""
+        checks = self._finite
+        for n in names:
+            chk = checks.get(n)
+            if chk is None or chk.ok():
+                continue
+            bad = chk.find()
+            if bad is None:
+                continue
+            port, i, value = bad
+            t = self.time(tick)
+            from .results import element_names
+
+            labels = element_names(self.slaves[n].port(port))
+            where = f"{n}.{port}" + (f"[{i}]" if labels else "")
+            if labels and labels[i] != f"[{i}]":
+                where += f" ({labels[i]})"
+            if self.options.nonfinite == "warn":
+                del checks[n]  # once per slave
+                self.stats.nonfinite.append({"slave": n, "port": port, "index": i, "time": t})
+                warnings.warn(f"output {where} is {value} at t = {t:g} s (slave {n!r}); "
+                              "going on (master.nonfinite: warn)", NonFiniteWarning,
+                              stacklevel=2)
+                continue
+            raise RunError(f"slave {n!r}: output {where} is {value} at t = {t:g} s "
+                           "(non-finite; master.nonfinite: warn lets the run go on)",
+                           time=t, slave=n)
 
     def _step_slave(self, name: str, t: float, h: float) -> bool:
         s = self.slaves[name]
@@ -511,7 +636,7 @@ class Master:
                     # outputs at t + h from the inputs at t + h (not from the held or
                     # midpoint input of the step): the slaves after n read them now
                     self._gather_at(n, t + h)
-                    self.slaves[n].update_outputs(t + h)
+                    self._update_outputs(n, t + h)
                 for hist in self.hist_of[n]:
                     hist.push(t + h)
         if jacobi and ok:
@@ -537,8 +662,12 @@ class Master:
             h.discard_after(t)
 
     def _monitored(self) -> np.ndarray:
-        parts = [h.arr for h in self.history.values()]
-        parts += [y for s in self.slaves.values() for y in s.y.values()] if not parts else []
+        """The float outputs the adaptive error estimate compares (connected ones, or all
+        if nothing is connected); typed (integer, string, binary) values are not."""
+        parts = [h.arr for h in self.history.values() if h.arr.dtype == np.float64]
+        if not parts:
+            parts = [y for s in self.slaves.values() for y in s.y.values()
+                     if y.dtype == np.float64]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def run(
@@ -558,9 +687,13 @@ class Master:
         if until is not None:
             n_until = (as_fraction(until) - self.t0) / self.tick
             n_stop = min(n_stop, math.floor(n_until))
+        self._finite = {n: _FiniteCheck(s) for n, s in self.slaves.items()}
+        self._finite = {n: c for n, c in self._finite.items() if c.checks}
         if recorder is not None:
             for n in self.slaves:
                 recorder.sample(n, 0, self.time(0))
+        self._check_finite(list(self.slaves), 0)
+        finite = self._finite
         next_due = {n: 0 for n in self.slaves}
         tick = 0
         self._running = True
@@ -582,19 +715,28 @@ class Master:
                 if recorder is not None:
                     for n in names:
                         recorder.sample(n, at, self.time(at))
+                self._check_finite(names, at)
 
         try:
             while tick < n_stop:
+                if self.stop_reason is not None:
+                    raise RunInterrupted(
+                        f"{self.stop_reason} at t = {self.time(tick):g} s", time=self.time(tick))
                 settle(tick)
                 due = [n for n in self.order if next_due[n] == tick]
                 if not self.single_rate:
                     due.sort(key=rank.__getitem__)
                 if opt.adaptive:
-                    nticks = self._adaptive_interval(tick, min(h_adapt, n_stop - tick), h_min)
-                    h_adapt = nticks[1]
-                    step_ticks = nticks[0]
+                    trial = min(h_adapt, n_stop - tick)
+                    # recorded points on the record.interval grid: a step ends at the next
+                    # grid point at the latest
+                    rec = self.record_ticks
+                    cap = rec - tick % rec if rec else trial
+                    step_ticks, nxt = self._adaptive_interval(tick, min(trial, cap), h_min)
+                    if cap < trial and step_ticks == cap:
+                        nxt = max(nxt, h_adapt)  # the grid shortened the step, not the error
                     nt = {n: step_ticks for n in due}
-                    h_adapt = max(h_min, min(h_max, h_adapt))
+                    h_adapt = max(h_min, min(h_max, nxt))
                 else:
                     nt = {n: min(self.period[n], n_stop - tick) for n in due}
                     if opt.rollback:
@@ -610,14 +752,34 @@ class Master:
                                 "enable master.rollback to retry with smaller steps",
                                 time=self.time(tick), slave=bad[0],
                             )
+                ending = [n for n in due if self.slaves[n].terminate_requested]
                 for n in due:
                     next_due[n] = tick + nt[n]
                     stats.steps[n] += 1
                     if n in deferred:
                         pending.setdefault(next_due[n], []).append(n)
-                    elif recorder is not None:
-                        recorder.sample(n, next_due[n], self.time(next_due[n]))
+                    else:
+                        if recorder is not None:
+                            s = self.slaves[n]
+                            t_rec = (s.terminated_at if s.terminate_requested
+                                     and s.terminated_at is not None
+                                     else self.time(next_due[n]))
+                            recorder.sample(n, next_due[n], t_rec)
+                    chk = finite.get(n)
+                    if chk is not None and not chk.ok():
+                        self._check_finite((n,), next_due[n])
                 tick = min(next_due.values())
+                if ending:
+                    # a slave asked to end the simulation: finish this interval's records
+                    # and stop (FMI: terminateSimulation / fmi2Terminated)
+                    for at in sorted(pending):
+                        settle(at)
+                    first = ending[0]
+                    stats.ended_by = first
+                    t_end = self.slaves[first].terminated_at
+                    stats.ended_at = t_end if t_end is not None else self.time(next_due[first])
+                    tick = max(next_due[n] for n in due)
+                    break
                 if tick >= n_stop:
                     settle(tick)
                 if progress is not None:
@@ -634,6 +796,8 @@ class Master:
         finally:
             stats.wall_time = _time.perf_counter() - wall0
             stats.simulated_time = self.time(tick) - float(self.t0)
+            if stats.ended_at is not None:
+                stats.simulated_time = stats.ended_at - float(self.t0)
         if progress is not None:
             progress(self.time(tick), stats)
         return stats
