@@ -220,10 +220,10 @@ def test_plot_of_unreadable_results_exits_2(capsys):
         rc, out, err = cli(capsys, "plot", "r")
         assert rc == 2 and "no readable signal file" in err, (out, err)
         f = write_scenario(cwd / "s.yaml", SMALL)
-        assert cli(capsys, "run", f, "--quiet", "--out", "r")[0] == 0
-        (cwd / "r" / "signals" / "b.parquet").write_bytes(b"PAR1 cut short")
-        rc, out, err = cli(capsys, "plot", "r")
-        assert rc == 0 and "unreadable signal files skipped" in err and "b.parquet" in err
+        assert cli(capsys, "run", f, "--quiet", "--out", "r2")[0] == 0
+        (cwd / "r2" / "signals" / "b.parquet").write_bytes(b"PAR1 cut short")
+        rc, out, err = cli(capsys, "plot", "r2")
+        assert rc == 0 and "unreadable result files skipped" in err and "b.parquet" in err
 
 
 # ------------------------------------------------------------------ 15. run size
