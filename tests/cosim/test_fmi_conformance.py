@@ -116,11 +116,11 @@ def test_terminating_fmu_ends_the_run_with_exit_0_and_its_last_point(tmp_path, f
     assert summary["status"] == "ok" and summary["error"] is None
     assert summary["ended_by"]["slave"] == "m"
     assert summary["ended_by"]["time"] == 0.375
-    table = pq.read_table(out / "signals" / "m.parquet")
+    table = pq.read_table(out / "signals" / "m")  # the slave's part files, as one table
     t = table.column("time").to_numpy()
     ref = _fmpy(path, 1.0, 0.125, {"t_end": 0.375}, ["y"])
     assert np.array_equal(t, ref["time"]) and list(t) == [0.0, 0.125, 0.25, 0.375]
-    y = np.array([r[0] for r in table.column("y").to_pylist()])
+    y = table.column("y").to_numpy()
     assert np.array_equal(y, ref["y"])
 
 
@@ -168,8 +168,8 @@ def test_binary_input_reaches_the_output(tmp_path, fmus):
     res = _run(tmp_path, _one(fmus("Feedthrough", "3.0"), start={"binary_in": blob.hex()},
                               stop=0.2, step=0.1, record=["m.binary_out", "m.binary_in"]))
     assert list(res["m.binary_out"]) == [blob] * 3
-    table = pq.read_table(tmp_path / "run" / "signals" / "m.parquet")
-    assert table.schema.field("binary_out").type.value_type == pa.binary()
+    table = pq.read_table(tmp_path / "run" / "signals" / "m")
+    assert table.schema.field("binary_out").type == pa.binary()  # a scalar port: one column
 
 
 @pytest.mark.parametrize("v", VERSIONS)
