@@ -906,6 +906,12 @@ def _check_start(scen: Scenario, slave: Slave, sname: str, key: str, value) -> N
             f"{where}: {sname}.{key} is an output; start values are for inputs (the slave "
             f"computes its outputs itself); its inputs are {inputs}"
         )
+    if getattr(port, "type", "float64") != "float64":  # string, binary, exact integers
+        try:
+            port.coerce_values(value, owner=sname)
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
+        return
     try:
         if isinstance(value, (str, bytes)) or value is None:
             raise ValueError

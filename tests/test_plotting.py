@@ -7,15 +7,18 @@ quaternion).
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+import yaml
 
 import onorbit_cosim
 from onorbit_cosim.cli import main as cli_main
 from onorbit_cosim.plotting import figure, plot_result
 from onorbit_cosim.result_meta import element_names, load_run_scenario
+from onorbit_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 HUMANOID = ROOT / "models/humanoid/humanoid.urdf"
@@ -51,7 +54,10 @@ def urdf_joint_names(path: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
-    return onorbit_cosim.run(SCENARIO, out=tmp_path_factory.mktemp("plots") / "run")
+    # a run refuses a plot of an unrecorded signal (issue 12): run without 'planner.nope'
+    ran = copy.deepcopy(SCENARIO)
+    ran["plots"][0]["signals"].remove("planner.nope")
+    return onorbit_cosim.run(ran, out=tmp_path_factory.mktemp("plots") / "run")
 
 
 def test_pose_two_panels_with_units(result):
@@ -90,7 +96,9 @@ def test_joint_names_every_element_and_ylabel(result):
 
 
 def test_scenario_plots_and_messages(result, capsys):
-    scen = load_run_scenario(result.folder)
+    # plots of a scenario that names a signal this result lacks (another scenario's plot
+    # list, or a results folder from before the check): left out with a note
+    scen = load_scenario(SCENARIO)
     notes: list[str] = []
     files = plot_result(result, scen, notes)
     assert sorted(f.name for f in files) == ["hand.png", "q.png"]
@@ -99,5 +107,7 @@ def test_scenario_plots_and_messages(result, capsys):
                          "x", "position [m] / quaternion [-]", scen)
     assert [ax.get_ylabel() for ax in fig.axes] == ["position [m]", "quaternion [-]"]
     assert len(fig.axes[0].lines) == 6 and len(fig.axes[1].lines) == 8  # both overlaid
+    # the same through `plot` on a folder whose scenario.yaml has that plot list
+    (result.folder / "scenario.yaml").write_text(yaml.safe_dump(SCENARIO, sort_keys=False))
     assert cli_main(["plot", str(result.folder)]) == 0
     assert "note: hand.png: not recorded" in capsys.readouterr().out

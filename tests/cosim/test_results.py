@@ -62,7 +62,8 @@ def small(**master):
 
 
 def long_scenario(tmp_path, fmu=False) -> Path:
-    data = small(step=H, stop_time=1.0e6)
+    data = small(step=H, stop_time=1.0e6, max_steps=None)  # killed long before the end
+    data["record"]["max_bytes"] = None  # (no run-size limits: issue 12's master.max_steps)
     if fmu:
         data["slaves"]["decay"] = {"fmu": str(DAHLQUIST)}
     return write(tmp_path, data, "long.yaml")
