@@ -153,8 +153,9 @@ class RecordSpec(_Strict):
         description="ports to record: `slave.port`, `slave.*` (all outputs) or `*` (everything)",
     )
     interval: float | None = Field(
-        None, description="recording interval [s] (a multiple of each recorded slave's step); "
-        "default: every step", gt=0,
+        None, description="recording interval [s] (a multiple of the step of each recorded "
+        "slave with a shorter step; slaves with a longer one record every step); default: "
+        "every step", gt=0,
     )
     max_bytes: int | None = Field(
         DEFAULT_MAX_RECORD_BYTES, description="refuse a run that would record more than this "
@@ -989,14 +990,17 @@ def check_run(built: Built, master, until: float | None = None) -> dict[str, Any
 
         q = as_fraction(spec.record.interval) / master.tick
         recorded = sorted({s for s, _ in built.record})
-        bad = [s for s in recorded if q.denominator != 1 or int(q) % master.period[s]]
+        # an interval below a slave's step records each of its steps; above, it must be a
+        # multiple of the step, or the samples would be irregular
+        bad = [s for s in recorded if q.denominator != 1
+               or (int(q) > master.period[s] and int(q) % master.period[s])]
         if bad:
             steps = ", ".join(f"{s}: {float(master.period[s] * master.tick)!r} s" for s in bad)
             raise ScenarioError(
                 f"{scen.where('record', 'interval')}: {spec.record.interval!r} s is not a "
-                f"multiple of the step of every recorded slave ({steps}; base step "
-                f"{float(master.tick)!r} s); choose a multiple, or leave it out to record "
-                "every step"
+                f"multiple of the base step {float(master.tick)!r} s and of the step of "
+                f"every recorded slave with a shorter step ({steps}); choose a multiple, or "
+                "leave it out to record every step"
             )
         interval = int(q)
     steps = sum(-(-n_run // per) for per in master.period.values())
