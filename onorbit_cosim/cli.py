@@ -16,6 +16,9 @@ import warnings
 from pathlib import Path
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
+#: `run` says how many steps and how much data a run will take, before it starts, from
+#: this size on (runs above master.max_steps / record.max_bytes are refused instead)
+LARGE_RUN_STEPS, LARGE_RUN_BYTES = 10_000_000, 10**9
 
 
 def _err(msg: str) -> None:
@@ -34,22 +37,25 @@ def cmd_run(args) -> int:
     from .api import execute, prepare
     from .cosim.master import NonFiniteWarning, RunError, RunInterrupted
     from .cosim.results import ResultsError
-    from .scenario import ScenarioError
+    from .scenario import ScenarioError, check_run
 
     # SIGTERM outside the run loop (loading, building) ends like Ctrl-C: exit handlers run
     # (extracted FMU folders are removed); during the run execute() handles both signals
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
 
-    if str(args.scenario).endswith(".ssp"):
+    if Path(args.scenario).suffix.lower() == ".ssp":
         from .cosim.ssp import scenario_from_ssp
 
         scen_ref = scenario_from_ssp(args.scenario, Path(args.out or "results") / "_ssp")
     else:
         scen_ref = args.scenario
-    built, master = prepare(scen_ref, args.set or [])
+    built, master = prepare(scen_ref, args.set or [], until=args.until)
+    size = check_run(built, master, args.until)  # checked in prepare; here for the figures
+    if size["steps"] >= LARGE_RUN_STEPS or size["bytes"] >= LARGE_RUN_BYTES:
+        sys.stderr.write(f"onorbit-cosim: this run is {size['text']}\n")
     name = built.scenario.name
-    out = Path(args.out) if args.out else Path("results") / name
+    out = Path(args.out) if args.out else Path("results") / built.scenario.folder_name
     show = not args.quiet and sys.stderr.isatty() or args.progress
     with warnings.catch_warnings():
         warnings.simplefilter("always", NonFiniteWarning)
@@ -105,7 +111,9 @@ def cmd_list(args) -> int:
 
 def cmd_describe(args) -> int:
     target = args.target
-    if target.endswith(".fmu") or Path(target).suffix == ".fmu":
+    if Path(target).suffix.lower() in (".yaml", ".yml"):
+        return _describe_scenario(args, target)
+    if Path(target).suffix.lower() == ".fmu":
         from .cosim.fmu import describe_fmu
 
         if not Path(target).is_file():
@@ -114,7 +122,7 @@ def cmd_describe(args) -> int:
         print(describe_fmu(target))
         return EXIT_OK
     from .registry import BUILTIN_SLAVES, load_slave_class
-    from .scenario import build, load_scenario, resolve_fmu
+    from .scenario import resolve_fmu
 
     if target in BUILTIN_SLAVES:
         cls = load_slave_class(target)
@@ -128,11 +136,17 @@ def cmd_describe(args) -> int:
     # a scenario file is not an FMU (resolve_fmu returns any existing file)
     is_yaml = Path(target).suffix.lower() in (".yaml", ".yml")
     fmu = None if is_yaml else resolve_fmu(target, Path.cwd())
-    if fmu is not None:
+    if fmu is not None and fmu.suffix.lower() == ".fmu":
         from .cosim.fmu import describe_fmu
 
         print(describe_fmu(fmu))
         return EXIT_OK
+    return _describe_scenario(args, target)
+
+
+def _describe_scenario(args, target: str) -> int:
+    from .scenario import build, load_scenario
+
     scen = load_scenario(target, args.set or [])
     if args.graph:
         from .wiring import GraphError, write_graph
@@ -163,11 +177,20 @@ def cmd_plot(args) -> int:
     from .result_meta import load_run_scenario
 
     try:
-        result = Result.open(args.results)
+        with warnings.catch_warnings():  # its problems are reported below, on one line
+            warnings.simplefilter("ignore")
+            result = Result.open(args.results)
     except FileNotFoundError as e:
         _err(str(e))
         return EXIT_INPUT
     scen = load_run_scenario(args.results)  # None: plots without the scenario's list
+    if result.problems:
+        sys.stderr.write("onorbit-cosim: warning: unreadable result files skipped: "
+                         + "; ".join(result.problems) + "\n")
+    if not result.tables:
+        _err(f"{Path(args.results) / 'signals'}: no readable signal file (none recorded, or "
+             "all cut short); nothing to plot")
+        return EXIT_INPUT
     notes: list[str] = []
     files = plot_result(result, scen, notes)
     print(f"{len(files)} figure(s) in {Path(args.results) / 'figures'}")
@@ -378,7 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     from .scenario import ScenarioError
 
     try:
-        return args.func(args)
+        rc = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return rc
     except (ScenarioError, SlaveError, MasterError, FileNotFoundError) as e:
         if os.environ.get("ONORBIT_DEBUG"):
             raise
@@ -394,6 +419,13 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(str(e))
         return EXIT_INPUT
+    except BrokenPipeError:  # `onorbit-cosim describe ... | head`: the reader left
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_OK
     except OSError as e:  # a file or folder that cannot be read or written: name it
         if os.environ.get("ONORBIT_DEBUG"):
             raise

@@ -221,6 +221,9 @@ class DartSlave(Slave):
               kind="array"),
         Param("contacts", False, "", "contacts between the bodies, collision shapes = the "
               "URDF visual primitives (dart integrator only)", kind="boolean"),
+        Param("allow_triangle_violation", False, "", "accept link inertias whose principal "
+              "moments break I1 + I2 >= I3 (a warning instead of an error; published models "
+              "that do exist)", kind="boolean"),
         Param("output_kinematics", "compiled", "", "compiled (one generated C function per "
               "body for the per-link outputs and CoM Jacobians, compiled_outputs.py; DART's "
               "own path when no C compiler is found) | dart (getWorldJacobian, getCOM, "
@@ -238,9 +241,18 @@ class DartSlave(Slave):
             if not self.p[key]:
                 continue
             try:
-                trees.append(load_urdf(resolve_model_path(self.p[key])))
+                path = resolve_model_path(self.p[key])
+                trees.append(load_urdf(path))
             except ModelError as e:
                 raise SlaveError(f"slave {self.name!r}, parameter {key!r}: {e}") from None
+            # physical inertias (the same check as the perturbation slave's): DART would
+            # integrate a body no mass distribution has
+            from onorbit_cosim.perturbations.slave import check_inertia
+
+            for lk in trees[-1].links:
+                check_inertia(lk.inertial.inertia, f"slave {self.name!r}, parameter {key!r}: "
+                              f"model file {str(path)!r}, link {lk.name!r}",
+                              self.p["allow_triangle_violation"])
         self._tree_cache = trees
         return trees
 
@@ -422,6 +434,29 @@ class DartSlave(Slave):
         nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
         dt = h / nsub
         self._interp = any(np.count_nonzero(d) for d in self._du_list)
+        try:
+            self._substeps(nsub, dt)
+        except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
+            raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
+                             f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
+                             "finite; the inputs are too large for the model" + self._sizes()
+                             + f" (internal_step = {self.p['internal_step']} s)") from None
+        for b in self._bodies:
+            if not np.isfinite(b.skel.getVelocities()).all():
+                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                 f"non-finite at t = {t + h} s (inputs too large for "
+                                 f"internal_step = {self.p['internal_step']} s?)" + self._sizes())
+        self._write_outputs()
+        return True
+
+    def _sizes(self) -> str:
+        big = sorted(((float(np.max(np.abs(v))), k) for k, v in self.u.items() if v.size),
+                     reverse=True)[:3]
+        units = {p.name: p.unit for p in self.inputs()}
+        return "; largest inputs: " + ", ".join(f"|{k}| = {m:.3g} {units.get(k, '')}".rstrip()
+                                                for m, k in big) if big else ""
+
+    def _substeps(self, nsub: int, dt: float) -> None:
         rk4 = isinstance(self._integrator, RK4Lie)
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
@@ -441,13 +476,6 @@ class DartSlave(Slave):
                                             dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
-        for b in self._bodies:
-            if not np.isfinite(b.skel.getVelocities()).all():
-                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                 f"non-finite at t = {t + h} s (inputs too large for "
-                                 f"internal_step = {self.p['internal_step']} s?)")
-        self._write_outputs()
-        return True
 
     @staticmethod
     def _set_joint_accelerations(skel, qdd):
