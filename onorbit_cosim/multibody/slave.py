@@ -540,7 +540,8 @@ class JointTrajectorySlave(Slave):
     per time, rad; a flat list of N*n numbers is read row by row), ``interpolation``:
 
     - ``linear``: piecewise-linear q(t); qd is the slope of the current segment (right
-      derivative at a knot), qdd = 0 (the velocity jumps at the knots are not represented);
+      derivative at every knot, the first included), qdd = 0 (the velocity jumps at the
+      knots are not represented);
     - ``quintic`` (default): each segment is a rest-to-rest quintic blend,
       ``q = q_i + (q_{i+1} - q_i) s(tau)``, ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``,
       ``tau = (t - t_i) / (t_{i+1} - t_i)``: the same knots, continuous q, qd and qdd, zero
@@ -603,7 +604,9 @@ class JointTrajectorySlave(Slave):
         """``(q, qd, qdd)`` at time ``t``."""
         tk, Q = self._t, self._Q
         n = Q.shape[1]
-        if tk.size == 1 or t <= tk[0]:
+        # before the first knot the trajectory holds; at the first knot itself it is on
+        # segment 0 (linear: that segment's slope, the right derivative as at every knot)
+        if tk.size == 1 or t < tk[0]:
             return Q[0].copy(), np.zeros(n), np.zeros(n)
         if t >= tk[-1]:
             return Q[-1].copy(), np.zeros(n), np.zeros(n)

@@ -204,6 +204,19 @@ def test_trajectory_linear_closed_form():
     np.testing.assert_allclose(s.y["q_d"], [1.0, 1.0])
 
 
+def test_trajectory_linear_right_derivative_at_every_knot_the_first_included():
+    # issue 17, point 8: qd at a knot is the next segment's slope (right derivative),
+    # also at the first knot (it was 0 there); before the first knot the table holds
+    s = _make(JointTrajectorySlave, times=[1.0, 3.0, 4.0], positions=[[0.0], [4.0], [1.0]],
+              interpolation="linear")
+    assert s.evaluate(1.0)[1][0] == pytest.approx(2.0)   # (4 - 0) / (3 - 1)
+    assert s.evaluate(3.0)[1][0] == pytest.approx(-3.0)  # (1 - 4) / (4 - 3)
+    assert s.evaluate(0.5)[1][0] == 0.0 and s.evaluate(4.0)[1][0] == 0.0
+    assert s.evaluate(1.0)[0][0] == 0.0
+    s.initialize(1.0)
+    assert s.y["qd_d"][0] == pytest.approx(2.0)
+
+
 def test_trajectory_quintic_derivatives():
     s = _make(JointTrajectorySlave, times=[0.0, 4.0], positions=[0.0, 2.0])
     q, qd, qdd = s.evaluate(2.0)
