@@ -111,3 +111,121 @@ def kepler_acceleration_jerk(r, v, mu: float):
     a = -mu * r / rn**3
     j = -mu * (v / rn**3 - 3.0 * (r @ v) * r / rn**5)
     return a, j
+
+
+# ----------------------------------------------------------------- TEME -> GCRS
+# Both TEME and GCRS are quasi-inertial: the rotation between them is precession-nutation
+# only (no Earth rotation), a few 1e-3 rad, changing by ~1e-11 rad/s.
+
+_AS2R = math.pi / 648000.0  # arcsec -> rad
+
+
+def teme_to_gcrs_matrix(jd_tt: tuple[float, float], jd_ut1: tuple[float, float]) -> np.ndarray:
+    """``M`` with ``r_GCRS = M r_TEME`` (3x3), IAU 2006/2000A, via pyerfa (ERFA = SOFA).
+
+    The chain astropy's ``TEME -> ITRS -> GCRS`` transformation takes: TEME -> pseudo
+    Earth-fixed by GMST (IAU 1982, ``erfa.gmst82``, the angle SGP4 itself uses), then
+    Earth-fixed -> CIRS by the Earth rotation angle (``erfa.era00``) and CIRS -> GCRS by
+    the IAU 2006/2000A CIP/CIO matrix (``erfa.c2i06a``)::
+
+        M = C(TT)^T R3(-ERA(UT1)) R3(GMST82(UT1))
+
+    Polar motion cancels between the two halves; the result depends on UT1 only through
+    ``GMST82 - ERA`` (1e-12 rad per second of UT1 error). Equal to astropy's own
+    transformation to 1e-10 relative; within 4 mm of Vallado et al. (2006)'s published
+    GCRF for the 2004-04-06 example (which uses IAU-76/FK5 with EOP corrections, see
+    :func:`teme_to_gcrs_matrix_fk5`).
+    """
+    import erfa
+
+    c2i = erfa.c2i06a(*jd_tt)
+    era = erfa.era00(*jd_ut1)
+    gst = erfa.gmst82(*jd_ut1)
+    return c2i.T @ _rz(gst - era)
+
+
+def teme_to_gcrs_matrix_fk5(jd_tt: tuple[float, float], ddpsi: float = 0.0,
+                            ddeps: float = 0.0) -> np.ndarray:
+    """``M`` with ``r_GCRF = M r_TEME`` by the IAU-76/FK5 reduction of Vallado et al. (2006),
+    "Revisiting Spacetrack Report #3", AIAA 2006-6753, Sect. "TEME" and App. C (ERFA's
+    ``pmat76``, ``nut80``, ``obl80``, ``numat``)::
+
+        r_TOD  = R3(-Eq_equinox) r_TEME,   Eq_equinox = dpsi cos(eps_bar)
+                                            + 0.00264" sin(Omega_moon) + 0.000063" sin 2 Omega
+        r_GCRF = P(IAU-76)^T N(IAU-80)^T r_TOD
+
+    ``ddpsi``, ``ddeps`` [arcsec]: the IERS EOP corrections to the 1980 nutation (they make
+    the FK5 result agree with IAU 2000, i.e. GCRF, to ~0.1 mas); 0 gives FK5 J2000.
+    """
+    import erfa
+
+    dpsi, deps = erfa.nut80(*jd_tt)
+    dpsi += ddpsi * _AS2R
+    deps += ddeps * _AS2R
+    eps = erfa.obl80(*jd_tt)
+    T = ((jd_tt[0] - 2451545.0) + jd_tt[1]) / 36525.0
+    om = erfa.faom03(T)
+    eqe = dpsi * math.cos(eps) + (0.00264 * math.sin(om) + 0.000063 * math.sin(2.0 * om)) * _AS2R
+    N = erfa.numat(eps, dpsi, deps)
+    P = erfa.pmat76(*jd_tt)
+    return P.T @ N.T @ _rz(-eqe)
+
+
+def gcrs_to_itrs_matrix(jd_tt: tuple[float, float], jd_ut1: tuple[float, float],
+                        xp: float = 0.0, yp: float = 0.0) -> np.ndarray:
+    """``r_ITRS = M r_GCRS`` (IAU 2006/2000A, ``erfa.c2t06a``); polar motion ``xp``, ``yp``
+    [rad] (0 by default: < 1.6e-6 rad, 10 m at the surface)."""
+    import erfa
+
+    return erfa.c2t06a(jd_tt[0], jd_tt[1], jd_ut1[0], jd_ut1[1], xp, yp)
+
+
+def _rz(angle: float) -> np.ndarray:
+    """Passive rotation about z by ``angle`` (ERFA's ``rz``: components in axes rotated by
+    +angle)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class TemeToGcrs:
+    """TEME -> GCRS matrix along a run, ``t`` seconds after ``epoch``
+    (:class:`~onorbit_cosim.orbit.epoch.Epoch`).
+
+    The matrix is computed exactly (:func:`teme_to_gcrs_matrix`, ~0.2 ms) at nodes every
+    :attr:`NODE_S` seconds and interpolated linearly between them (~3 us): the largest
+    second derivative of the matrix (the 13.7-day nutation term, 0.2") gives an
+    interpolation error below 1e-12 rad, 1e-5 m at LEO radius. Velocity, acceleration and
+    jerk are rotated with the same matrix; the terms of its rate (<1e-11 rad/s: 7e-5 m/s
+    at 7000 km) are left out, as in Vallado et al. (2006).
+    """
+
+    NODE_S = 600.0
+
+    def __init__(self, epoch, model: str = "iau2006", ddpsi: float = 0.0, ddeps: float = 0.0):
+        if model not in ("iau2006", "fk5"):
+            raise ValueError(f"TEME -> GCRS model {model!r}: expected 'iau2006' or 'fk5'")
+        self.epoch, self.model = epoch, model
+        self.ddpsi, self.ddeps = ddpsi, ddeps
+        self._nodes: dict[int, np.ndarray] = {}
+
+    def exact(self, t: float) -> np.ndarray:
+        if self.model == "fk5":
+            return teme_to_gcrs_matrix_fk5(self.epoch.tt(t), self.ddpsi, self.ddeps)
+        return teme_to_gcrs_matrix(self.epoch.tt(t), self.epoch.ut1(t))
+
+    def _node(self, k: int) -> np.ndarray:
+        m = self._nodes.get(k)
+        if m is None:
+            if len(self._nodes) > 4096:
+                self._nodes.clear()
+            m = self._nodes[k] = self.exact(k * self.NODE_S)
+        return m
+
+    def __call__(self, t: float) -> np.ndarray:
+        x = t / self.NODE_S
+        k = math.floor(x)
+        f = x - k
+        m0 = self._node(k)
+        if f == 0.0:
+            return m0
+        return m0 + f * (self._node(k + 1) - m0)

@@ -3,9 +3,10 @@
 - Gravity model WGS-72 and opsmode ``'i'`` ("improved"), the settings of Vallado's
   verification set (``SGP4-VER.TLE`` / ``tcppver.out`` shipped with the ``sgp4`` package;
   ``Satrec.twoline2rv`` uses opsmode 'i').
-- Output frame: **TEME** (True Equator, Mean Equinox of date), SGP4's native frame; no
-  conversion is applied. TEME differs from J2000/GCRS by precession-nutation (about
-  0.3 deg in 2020): state it when comparing with a J2000 model.
+- Output frame of :class:`Sgp4Propagator`: **TEME** (True Equator, Mean Equinox of date),
+  SGP4's native frame. TEME differs from GCRS by precession-nutation (about 0.3 deg in
+  2020); the SGP4 slave rotates it to GCRS by default
+  (:class:`onorbit_cosim.orbit.frames.TemeToGcrs`).
 - Time: ``t`` [s] since a UTC start epoch (default: the TLE epoch).
 - The ``sgp4`` package works in km and km/s; this module returns m and m/s.
 - Acceleration and jerk (needed for the LVLH angular velocity and acceleration) are the
@@ -20,7 +21,7 @@ message and the time.
 from __future__ import annotations
 
 import json
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -163,6 +164,13 @@ class Sgp4Propagator:
         err, r, _ = sat.sgp4_tsince(self.offset_min)
         if err:
             raise Sgp4Error(self._message(err, 0.0))
+
+    @property
+    def start_epoch_iso(self) -> str:
+        """UTC of simulation time 0 (ISO 8601, microseconds)."""
+        days = (self.jd0 - 2440587.5) + self.fr0  # Julian date -> days since 1970 (UTC)
+        dt = datetime(1970, 1, 1, tzinfo=UTC) + timedelta(microseconds=round(days * 864e8))
+        return dt.isoformat().replace("+00:00", "Z")
 
     @property
     def element_epoch_utc(self) -> datetime:

@@ -35,7 +35,7 @@ from ..cosim.slave import Param, Port, Slave, SlaveError
 from .constants import MU_EARTH, R_EARTH
 from .custom_path import CustomPath, WaypointError
 from .elements import mean_motion
-from .frames import DegenerateFrameError, lvlh_kinematics, lvlh_quaternion
+from .frames import DegenerateFrameError, TemeToGcrs, lvlh_kinematics, lvlh_quaternion
 from .sgp4_adaptor import Sgp4Error, Sgp4Propagator, load_omm
 from .simple_orbit import SimpleOrbit, validate_elements
 
@@ -221,9 +221,13 @@ class Sgp4OrbitSlave(_OrbitSlave):
     """SGP4 adaptor: TLE (or OMM) mean elements propagated by the ``sgp4`` package.
 
     WGS-72 constants and opsmode 'i' (Vallado's verification settings). Outputs in
-    **TEME**, the native SGP4 frame (not converted). Simulation time t [s] counts from
-    ``start_epoch_utc`` (ISO 8601 UTC; empty: the element epoch). Acceleration and jerk
-    are finite differences of the SGP4 trajectory (see ``sgp4_adaptor``).
+    **GCRS** by default (``frame: GCRS``): SGP4's native TEME rotated by
+    :class:`~onorbit_cosim.orbit.frames.TemeToGcrs` (IAU 2006/2000A through pyerfa, the
+    chain astropy uses); ``frame: TEME`` outputs SGP4's frame unconverted (for an ISS TLE
+    of 2008 the two differ by 0.3 deg, about 33 km). Simulation time t [s] counts from
+    ``start_epoch_utc`` (ISO 8601 UTC; empty: the scenario's ``master.epoch``, else the
+    element epoch). Acceleration and jerk are finite differences of the SGP4 trajectory
+    (see ``sgp4_adaptor``), rotated with the same matrix.
 
     Parameters: ``source`` ('tle' or 'omm'); ``tle_line1``, ``tle_line2`` (default: an
     ISS TLE of 2008-09-20); ``omm``: an OMM record as JSON text or a path to a .json file
@@ -234,11 +238,15 @@ class Sgp4OrbitSlave(_OrbitSlave):
     error mid-run (decay, eccentricity out of range) raises SlaveError with the library's
     message and the time; the outputs of the steps before are kept.
 
-    Ports: see :mod:`onorbit_cosim.orbit.slave` (all outputs, frame TEME).
+    Ports: see :mod:`onorbit_cosim.orbit.slave` (all outputs, frame GCRS or TEME as the
+    ``frame`` parameter says).
     """
 
     type_name = "sgp4_orbit"
-    frame = "TEME"
+
+    @property
+    def frame(self) -> str:  # type: ignore[override]
+        return self.p["frame"]
     parameters = (
         Param("source", "tle", "1", "element source: 'tle' or 'omm'", kind="string",
               choices=("tle", "omm")),
@@ -250,6 +258,9 @@ class Sgp4OrbitSlave(_OrbitSlave):
               "UTC epoch of simulation time 0, ISO 8601 (empty: the element epoch)",
               kind="string"),
         Param("check_checksum", True, "1", "reject TLE lines whose column-69 checksum is wrong"),
+        Param("frame", "GCRS", "1", "output frame: 'GCRS' (TEME rotated by IAU 2006/2000A "
+              "precession-nutation) or 'TEME' (SGP4's own, unconverted)", kind="string",
+              choices=("GCRS", "TEME")),
     )
 
     def initialize(self, t0: float) -> None:
@@ -274,6 +285,12 @@ class Sgp4OrbitSlave(_OrbitSlave):
                     "start_epoch_utc" if "epoch" in msg else
                     "omm" if p["source"] == "omm" else "tle_line1/tle_line2")
             raise self._err(name, msg) from None
+        self._to_gcrs = None
+        if p["frame"] == "GCRS":
+            from .epoch import Epoch
+
+            start = p["start_epoch_utc"] or self.prop.start_epoch_iso
+            self._to_gcrs = TemeToGcrs(Epoch.from_utc(start))
         self._evaluate(t0)
 
     def _evaluate(self, t: float) -> None:
@@ -281,6 +298,9 @@ class Sgp4OrbitSlave(_OrbitSlave):
             r, v, a, jerk = self.prop.state(t)
         except Sgp4Error as exc:
             raise SlaveError(f"slave {self.name!r} (sgp4_orbit): {exc}") from None
+        if self._to_gcrs is not None:
+            m = self._to_gcrs(t)
+            r, v, a, jerk = m @ r, m @ v, m @ a, m @ jerk
         self._write_lvlh(t, r, v, a, jerk)
 
 

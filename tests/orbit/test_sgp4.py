@@ -176,7 +176,7 @@ def test_decay_mid_run_stops_with_message_and_time():
     kept, the failing step raises with sgp4's message and the time."""
     l1, l2, start, stop, step = next(t for t in TLES if t[0][2:7] == "33333")
     rows = next(r for n, r in REFERENCE if n == 33333)
-    s = Sgp4OrbitSlave("deb", tle_line1=l1, tle_line2=l2, check_checksum=False)
+    s = Sgp4OrbitSlave("deb", tle_line1=l1, tle_line2=l2, check_checksum=False, frame="TEME")
     s.setup_experiment(0.0, stop * 60.0)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
