@@ -21,13 +21,19 @@ PYTHON_FMUS = [
     dict(
         name="Sgp4Orbit", slave="onorbit_cosim.orbit.slave:Sgp4OrbitSlave",
         fmi_versions=("2.0", "3.0"),
-        description="SGP4 adaptor (sgp4 package, WGS-72, opsmode i), TEME",
+        description="SGP4 adaptor (sgp4 package, WGS-72, opsmode i), GCRS (TEME on request)",
     ),
     dict(
         name="CustomPath", slave="onorbit_cosim.orbit.slave:CustomPathSlave",
         fmi_versions=("2.0", "3.0"),
         description="Custom Path: C2 quintic Hermite splines through waypoints (inline JSON "
         "or file)",
+    ),
+    dict(
+        name="NumericalOrbit", slave="onorbit_cosim.orbit.slave:NumericalOrbitSlave",
+        fmi_versions=("2.0", "3.0"),
+        description="Numerical orbit (Cowell): two-body + J2..J6, optional drag and Sun/Moon "
+        "(ERFA ephemerides), DOP853 inside the step, GCRS",
     ),
     dict(
         name="Perturbation", slave="onorbit_cosim.perturbations.slave:PerturbationSlave",

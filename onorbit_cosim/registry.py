@@ -19,6 +19,7 @@ BUILTIN_SLAVES: dict[str, str] = {
     "simple_orbit": "onorbit_cosim.orbit.slave:SimpleOrbitSlave",
     "sgp4_orbit": "onorbit_cosim.orbit.slave:Sgp4OrbitSlave",
     "custom_path": "onorbit_cosim.orbit.slave:CustomPathSlave",
+    "numerical_orbit": "onorbit_cosim.orbit.slave:NumericalOrbitSlave",
     "perturbation": "onorbit_cosim.perturbations.slave:PerturbationSlave",
     "dart_multibody": "onorbit_cosim.multibody.slave:DartSlave",
     "joint_trajectory": "onorbit_cosim.multibody.slave:JointTrajectorySlave",

@@ -12,6 +12,15 @@ Sources:
   = 7.2921159e-5 rad/s; the two differ by 1.2e-7 relative (the IERS value is the
   conventional one used with EGM-96), which no result here can resolve.
 - SGP4 uses its own WGS-72 constants inside the `sgp4` package; they are not repeated here.
+- J3..J6 (numerical orbit model): EGM-96 (Lemoine et al. 1998, NASA/TP-1998-206861)
+  fully normalised zonal coefficients C20..C60 = -4.84165371736e-4, 9.57254173792e-7,
+  5.39873863789e-7, 6.85323475630e-8, -1.49957994714e-7, unnormalised by
+  ``J_n = -sqrt(2n + 1) C_n0`` (J2 from them is 1.08262668e-3, the J2 above to 8 digits).
+- MU_SUN, MU_MOON: IAU 2009 system of astronomical constants (GM_sun = 1.32712442099e20,
+  GM_moon = GM_earth / 81.30056907 = 4.902800e12 m^3/s^2); AU = 149597870700 m (IAU 2012
+  Resolution B2), the unit of ERFA's ephemerides.
+- Every slave takes mu, J2 and R_e as parameters (``mu``, ``j2_coef``, ``r_e``) with these
+  values as defaults, so a scenario can match another tool's constants exactly.
 """
 
 MU_EARTH = 3.986004418e14  # m^3 / s^2, Earth's gravitational parameter
@@ -21,3 +30,10 @@ OMEGA_EARTH = 7.2921150e-5  # rad / s, Earth's sidereal rotation rate
 SIDEREAL_DAY = 86164.0905  # s
 # Solar radiation pressure at 1 AU (solar flux 1367 W/m^2 / c), Vallado Sect. 8.6.4.
 SOLAR_RADIATION_PRESSURE_1AU = 4.56e-6  # N / m^2
+J3 = -2.53265649e-6  # EGM-96, see above
+J4 = -1.61962159e-6
+J5 = -2.27296082e-7
+J6 = 5.40681239e-7
+MU_SUN = 1.32712442099e20  # m^3 / s^2 (IAU 2009)
+MU_MOON = 4.9028e12  # m^3 / s^2 (IAU 2009)
+AU = 149597870700.0  # m (IAU 2012)

@@ -1,7 +1,10 @@
-"""The three orbit slaves: Simple Orbit, SGP4 and Custom Path, with one output interface.
+"""The four orbit slaves: Simple Orbit, SGP4, Custom Path and the numerical (Cowell) model,
+with one output interface.
 
-All three have no inputs and exactly the same outputs (``notes/ports.md``), so one line
-of a scenario (``type: simple_orbit`` / ``sgp4_orbit`` / ``custom_path``) swaps them:
+All four have no inputs and exactly the same outputs (``notes/ports.md``), so one line
+of a scenario (``type: simple_orbit`` / ``sgp4_orbit`` / ``custom_path`` /
+``numerical_orbit``) swaps them. F_i is GCRS (J2000-like ECI; SGP4 with ``frame: TEME``
+outputs TEME):
 
 =====================  =====  ====== =======  =================================================
 name                   dir    size   unit     meaning
@@ -19,8 +22,9 @@ name                   dir    size   unit     meaning
 ``acceleration``       out    3      m/s^2    d v_l / dt, F_i
 =====================  =====  ====== =======  =================================================
 
-Every output is a function of time only (no state, no inputs), so the slaves support
-get/set state trivially and any step size.
+Every output of the first three is a function of time only (no state, no inputs), so those
+slaves support get/set state trivially and any step size; the numerical model's state is
+its integrator's, saved and restored whole.
 """
 
 from __future__ import annotations
@@ -32,12 +36,21 @@ from typing import Any
 import numpy as np
 
 from ..cosim.slave import Param, Port, Slave, SlaveError
-from .constants import MU_EARTH, R_EARTH
+from .constants import J2, J3, J4, J5, J6, MU_EARTH, R_EARTH
 from .custom_path import CustomPath, WaypointError
 from .elements import mean_motion
 from .frames import DegenerateFrameError, TemeToGcrs, lvlh_kinematics, lvlh_quaternion
 from .sgp4_adaptor import Sgp4Error, Sgp4Propagator, load_omm
 from .simple_orbit import SimpleOrbit, validate_elements
+
+#: mu, J2 and R_e as parameters of every orbit slave (defaults: orbit.constants, EGM-96 /
+#: WGS-84 values of Vallado 2013 Table D-1), so a scenario can match another tool exactly.
+CONSTANT_PARAMS = (
+    Param("mu", MU_EARTH, "m3/s2", "Earth's gravitational parameter (default EGM-96, "
+          "Vallado 2013 Table D-1)"),
+    Param("j2_coef", J2, "1", "Earth's J2 zonal coefficient (default EGM-96)"),
+    Param("r_e", R_EARTH, "m", "Earth's equatorial radius of the gravity model (WGS-84)"),
+)
 
 ISS_TLE_LINE1 = "1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927"
 ISS_TLE_LINE2 = "2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537"
@@ -117,6 +130,15 @@ class _OrbitSlave(Slave):
     def _err(self, param: str, what: str) -> SlaveError:
         return SlaveError(f"slave {self.name!r} ({self.type_name}): parameter {param!r}: {what}")
 
+    def _constants(self) -> tuple[float, float, float]:
+        """(mu, J2, R_e) from the parameters, checked."""
+        p = self.p
+        if not p["mu"] > 0.0:
+            raise self._err("mu", f"must be > 0 m^3/s^2, got {p['mu']!r}")
+        if not p["r_e"] > 0.0:
+            raise self._err("r_e", f"must be > 0 m, got {p['r_e']!r}")
+        return float(p["mu"]), float(p["j2_coef"]), float(p["r_e"])
+
 
 class SimpleOrbitSlave(_OrbitSlave):
     """Simple Orbit: Kepler orbit with J2 secular drift of the node and perigee (Appendix A).
@@ -164,7 +186,7 @@ class SimpleOrbitSlave(_OrbitSlave):
         Param("j2_drift", True, "1", "J2 secular drift of RAAN and argument of perigee"),
         Param("j2_mean_motion", False, "1",
               "J2 correction of the mean motion (default off, as the paper's eq. 40)"),
-    )
+    ) + CONSTANT_PARAMS
 
     def initialize(self, t0: float) -> None:
         p = self.p
@@ -177,10 +199,11 @@ class SimpleOrbitSlave(_OrbitSlave):
             raise self._err("a_km", f"semi-major axis {p['a_km']!r} km must be positive")
         if not 0.0 <= p["i_deg"] <= 180.0:
             raise self._err("i_deg", f"inclination {p['i_deg']!r} deg must be in [0, 180]")
-        msg = validate_elements(a, e, i, R_EARTH)
+        mu, j2, r_e = self._constants()
+        msg = validate_elements(a, e, i, r_e)
         if msg:
             raise self._err("a_km", msg + f" (a_km = {p['a_km']!r}, e = {e!r})")
-        n = mean_motion(a, MU_EARTH)
+        n = mean_motion(a, mu)
         if p["timing"] == "mean_anomaly":
             for name in ("t_p", "t_0"):
                 if p[name] != 0.0:
@@ -193,7 +216,7 @@ class SimpleOrbitSlave(_OrbitSlave):
             M0 = n * (p["t_0"] - p["t_p"])
         self.orbit = SimpleOrbit(
             a, e, i, np.radians(p["raan_deg"]), np.radians(p["argp_deg"]), M0,
-            j2_drift=p["j2_drift"], j2_mean_motion=p["j2_mean_motion"],
+            j2_drift=p["j2_drift"], j2_mean_motion=p["j2_mean_motion"], mu=mu, j2=j2, r_e=r_e,
         )
         self._evaluate(t0)
 
@@ -369,5 +392,134 @@ class CustomPathSlave(_OrbitSlave):
             self._write_lvlh(t, r, v, a, jerk)
 
 
-__all__ = ["CustomPathSlave", "Sgp4OrbitSlave", "SimpleOrbitSlave", "orbit_ports",
-           "MU_EARTH"]
+class NumericalOrbitSlave(_OrbitSlave):
+    """Numerical orbit (Cowell): two-body + zonal harmonics J2..J6, optional drag and Sun /
+    Moon point masses, integrated by DOP853 inside the step
+    (:mod:`onorbit_cosim.orbit.numerical`).
+
+    Initial state (``initial_state``):
+
+    - ``"elements"`` (default): *osculating* elements ``a_km``, ``e``, ``i_deg``,
+      ``raan_deg``, ``argp_deg``, ``mean_anomaly_deg`` at simulation time 0 (GCRS; the same
+      names as Simple Orbit, whose elements are mean elements);
+    - ``"cartesian"``: ``position0`` [m] and ``velocity0`` [m/s], GCRS, at time 0.
+
+    Force model: ``zonal_degree`` (0 = two-body, 2..6; default 6) with ``j2_coef`` ..
+    ``j6_coef`` (EGM-96 defaults), ``mu``, ``r_e``; ``drag`` with ``drag_area`` [m^2],
+    ``drag_cd``, ``mass`` [kg], ``atmosphere_corotates`` (the exponential atmosphere of the
+    perturbation slave); ``sun`` / ``moon`` third bodies (ERFA's analytic ephemerides,
+    need ``epoch_utc``, which the scenario fills from ``master.epoch``). Integrator
+    tolerances ``rtol``, ``atol`` [m] (velocity: atol/1000 m/s).
+
+    Ports: see :mod:`onorbit_cosim.orbit.slave` (all outputs, F_i = GCRS). The
+    acceleration output is the model's total acceleration at the output state.
+    """
+
+    type_name = "numerical_orbit"
+    frame = "F_i (GCRS)"
+    parameters = (
+        Param("initial_state", "elements", "1", "'elements' (osculating) or 'cartesian'",
+              kind="string", choices=("elements", "cartesian")),
+        Param("a_km", 6778.137, "km", "osculating semi-major axis at t = 0"),
+        Param("e", 0.0005, "1", "osculating eccentricity, 0 <= e < 1"),
+        Param("i_deg", 51.64, "deg", "osculating inclination"),
+        Param("raan_deg", 0.0, "deg", "right ascension of the ascending node at t = 0"),
+        Param("argp_deg", 0.0, "deg", "argument of perigee at t = 0"),
+        Param("mean_anomaly_deg", 0.0, "deg", "mean anomaly at t = 0"),
+        Param("position0", [0.0, 0.0, 0.0], "m", "GCRS position at t = 0 "
+              "(initial_state='cartesian')", kind="array", size=3),
+        Param("velocity0", [0.0, 0.0, 0.0], "m/s", "GCRS velocity at t = 0 "
+              "(initial_state='cartesian')", kind="array", size=3),
+        Param("zonal_degree", 6, "1", "zonal harmonics up to this degree (0: two-body; 2..6)"),
+    ) + CONSTANT_PARAMS + (
+        Param("j3_coef", J3, "1", "J3 (EGM-96)"),
+        Param("j4_coef", J4, "1", "J4 (EGM-96)"),
+        Param("j5_coef", J5, "1", "J5 (EGM-96)"),
+        Param("j6_coef", J6, "1", "J6 (EGM-96)"),
+        Param("drag", False, "1", "atmospheric drag (exponential atmosphere, Vallado Table 8-4)"),
+        Param("drag_area", 1.0, "m2", "drag cross-section"),
+        Param("drag_cd", 2.2, "1", "drag coefficient"),
+        Param("mass", 1000.0, "kg", "spacecraft mass (drag only)"),
+        Param("atmosphere_corotates", True, "1", "atmosphere rotates with the Earth"),
+        Param("sun", False, "1", "Sun point mass (ERFA epv00; needs epoch_utc)"),
+        Param("moon", False, "1", "Moon point mass (ERFA moon98; needs epoch_utc)"),
+        Param("epoch_utc", "", "1", "UTC of simulation time 0, ISO 8601 (default: the "
+              "scenario's master.epoch)", kind="string"),
+        Param("rtol", 1e-13, "1", "DOP853 relative tolerance"),
+        Param("atol", 1e-7, "m", "DOP853 absolute tolerance on position (velocity: /1000)"),
+    )
+
+    def initialize(self, t0: float) -> None:
+        from .numerical import NumericalOrbit
+
+        p = self.p
+        mu, j2, r_e = self._constants()
+        if p["initial_state"] == "cartesian":
+            r0 = np.asarray(p["position0"], dtype=float)
+            v0 = np.asarray(p["velocity0"], dtype=float)
+            if not np.linalg.norm(r0) > r_e:
+                raise self._err("position0", f"|position0| = {np.linalg.norm(r0):.6g} m is "
+                                f"inside the Earth (r_e = {r_e:.6g} m); give a GCRS position")
+        else:
+            a, e = p["a_km"] * 1e3, p["e"]
+            msg = validate_elements(a, e, np.radians(p["i_deg"]), r_e)
+            if msg:
+                raise self._err("a_km" if "semi-major" in msg or "perigee" in msg else
+                                "e" if "eccentricity" in msg else "i_deg", msg)
+            from .elements import elements_to_state
+            from .kepler import solve_kepler, true_from_eccentric
+
+            nu = true_from_eccentric(solve_kepler(np.radians(p["mean_anomaly_deg"]), e), e)
+            r0, v0 = elements_to_state(a, e, np.radians(p["i_deg"]), np.radians(p["raan_deg"]),
+                                       np.radians(p["argp_deg"]), float(nu), mu)
+        deg = int(p["zonal_degree"])
+        if deg not in (0, 2, 3, 4, 5, 6):
+            raise self._err("zonal_degree", f"expected 0 or 2..6, got {deg}")
+        drag = None
+        if p["drag"]:
+            for key in ("drag_area", "drag_cd", "mass"):
+                if not p[key] > 0.0:
+                    raise self._err(key, f"must be > 0 with drag on, got {p[key]!r}")
+            drag = dict(area=p["drag_area"], cd=p["drag_cd"], mass=p["mass"],
+                        corotates=p["atmosphere_corotates"])
+        eph = None
+        if p["sun"] or p["moon"]:
+            if not p["epoch_utc"]:
+                raise self._err("epoch_utc", "sun/moon need the epoch: set master.epoch in "
+                                "the scenario or this parameter (ISO 8601 UTC)")
+            from .ephemeris import SunMoon
+            from .epoch import Epoch, EpochError
+
+            try:
+                eph = SunMoon(Epoch.from_utc(p["epoch_utc"]))
+            except EpochError as exc:
+                raise self._err("epoch_utc", str(exc)) from None
+        zonals = (j2, p["j3_coef"], p["j4_coef"], p["j5_coef"], p["j6_coef"])
+        try:
+            self.orbit = NumericalOrbit(r0, v0, t0, mu=mu, r_e=r_e, zonal_degree=deg,
+                                        zonals=zonals, drag=drag, ephemeris=eph,
+                                        sun=p["sun"], moon=p["moon"], rtol=p["rtol"],
+                                        atol=p["atol"])
+        except ValueError as exc:
+            raise self._err("rtol/atol", str(exc)) from None
+        self._evaluate(t0)
+
+    def _evaluate(self, t: float) -> None:
+        try:
+            r, v, a, jerk = self.orbit.state(t)
+        except (ValueError, RuntimeError) as exc:
+            raise SlaveError(f"slave {self.name!r} (numerical_orbit) at t = {t:g} s: "
+                             f"{exc}") from None
+        self._write_lvlh(t, r, v, a, jerk)
+
+    def get_state(self) -> Any:
+        return (self.orbit.copy(), super().get_state())
+
+    def set_state(self, state: Any) -> None:
+        orbit, outputs = state
+        self.orbit = orbit.copy()
+        super().set_state(outputs)
+
+
+__all__ = ["CustomPathSlave", "NumericalOrbitSlave", "Sgp4OrbitSlave", "SimpleOrbitSlave",
+           "orbit_ports", "MU_EARTH"]
