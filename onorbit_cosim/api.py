@@ -86,10 +86,17 @@ def execute(built: Built, master: Master, out_dir: Path, until=None, progress=Fa
         interval = max(1, math.floor(q)) if q.denominator != 1 else int(q)
     meta = {"scenario": scen.text, "scenario_name": scen.name,
             "overrides": json.dumps(scen.overrides), "versions": json.dumps(package_versions())}
+    epoch = None
+    if scen.spec.master.epoch is not None:
+        from .orbit.epoch import Epoch
+
+        epoch = Epoch.from_utc(scen.spec.master.epoch).metadata()
+        meta["epoch"] = json.dumps(epoch)
     recorder = Recorder(out_dir, built.slaves, built.record, interval, meta)
     summary: dict[str, Any] = {
         "scenario": scen.name, "scenario_file": str(scen.path) if scen.path else None,
         "overrides": scen.overrides, "results": str(out_dir),
+        "epoch": epoch,
         "start_time": float(master.t0), "stop_time": master.time(master.n_stop),
         "base_step": float(master.tick), "algorithm": master.options.algorithm,
         "steps_per_slave": {n: float(Fraction(p) * master.tick) for n, p in master.period.items()},

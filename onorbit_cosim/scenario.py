@@ -86,13 +86,30 @@ class MasterSpec(_Strict):
     base_step: float | None = Field(
         None, description="tick of the integer time base [s]; default: gcd of all steps", gt=0
     )
-    start_time: float = Field(0.0, description="simulation start time [s] (the scenario epoch)")
+    start_time: float = Field(0.0, description="simulation start time [s] (after the epoch)")
+    epoch: str | None = Field(
+        None, description="UTC of simulation time 0, ISO 8601 (`2004-04-06T07:51:28Z`); "
+        "given to every slave with an `epoch_utc` (SGP4: `start_epoch_utc`) parameter not "
+        "set, and written with its TAI, TT and UT1 to summary.json"
+    )
     stop_time: float = Field(1.0, description="stop time [s]; exact (integer ticks)")
     extrapolation: Literal[0, 1] = Field(0, description="input extrapolation order, 0 or 1")
     algebraic_loops: Literal["error", "iterate"] = Field(
         "error", description="a cycle of direct-feedthrough dependencies is an `error`, or "
         "`iterate`d to a fixed point at each communication point"
     )
+    @field_validator("epoch")
+    @classmethod
+    def _epoch(cls, v):
+        if v is not None:
+            from .orbit.epoch import Epoch, EpochError
+
+            try:
+                Epoch.from_utc(v)
+            except EpochError as e:
+                raise ValueError(str(e)) from None
+        return v
+
     loop_tolerance: float = Field(1e-10, description="fixed-point tolerance (relative)", gt=0)
     loop_max_iterations: int = Field(100, description="fixed-point iteration limit", ge=1)
     rollback: bool = Field(
@@ -484,8 +501,15 @@ def make_slave(scen: Scenario, name: str) -> Slave:
             slave = FmuSlave(name, path)
         except SlaveError as e:
             raise ScenarioError(f"{scen.where('slaves', name, 'fmu')}: {e}") from None
+    params = _resolve_paths(spec.parameters, scen.base_dir())
+    epoch = scen.spec.master.epoch
+    if epoch is not None:  # absolute time for the slaves that take it (orbit/epoch.py)
+        names = {p.name for p in slave.parameter_list()}
+        for key in EPOCH_PARAMETERS:
+            if key in names and not params.get(key):
+                params[key] = epoch
     try:
-        slave.set_parameters(_resolve_paths(spec.parameters, scen.base_dir()))
+        slave.set_parameters(params)
     except SlaveError as e:
         key = _first_key_in(str(e), spec.parameters)
         raise ScenarioError(
@@ -496,6 +520,10 @@ def make_slave(scen: Scenario, name: str) -> Slave:
     except SlaveError as e:
         raise ScenarioError(f"{scen.where('slaves', name)}: {e}") from None
     return slave
+
+
+#: parameter names through which a slave takes the scenario epoch (``master.epoch``)
+EPOCH_PARAMETERS = ("epoch_utc", "start_epoch_utc")
 
 
 def _import_user_class(scen: Scenario, name: str, target: str):
