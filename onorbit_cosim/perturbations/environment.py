@@ -25,10 +25,11 @@ Solar radiation pressure (cannonball, Vallado eq. 8-44)::
 
     F_k = -nu P_sun C_r A_k s_hat
 
-``s_hat`` the unit vector towards the Sun (F_i, a fixed direction over a proximity
-manoeuvre), ``P_sun`` the radiation pressure at 1 AU (about 4.56e-6 N/m^2), ``nu`` the
-shadow function: 1 in sunlight, 0 inside the cylindrical Earth shadow
-(``r . s_hat < 0`` and ``|r - (r . s_hat) s_hat| < R_EARTH``), when shadowing is on.
+``s_hat`` the unit vector towards the Sun (F_i; the perturbation slave takes it from the
+epoch's ephemeris or from a fixed parameter), ``P_sun`` the radiation pressure at 1 AU
+(about 4.56e-6 N/m^2), ``nu`` the shadow function: 1 in sunlight, 0 inside the
+cylindrical Earth shadow (``r . s_hat < 0`` and ``|r - (r . s_hat) s_hat| < R_EARTH``),
+when shadowing is on.
 """
 
 from __future__ import annotations

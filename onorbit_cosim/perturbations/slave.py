@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 
 from onorbit_cosim.cosim.slave import Param, Port, Slave, SlaveError
-from onorbit_cosim.orbit.constants import MU_EARTH, SOLAR_RADIATION_PRESSURE_1AU
+from onorbit_cosim.orbit.constants import J2, MU_EARTH, R_EARTH, SOLAR_RADIATION_PRESSURE_1AU
 from onorbit_cosim.rotations import quats_to_matrices
 
 from .environment import drag_force, srp_force
@@ -93,6 +93,12 @@ class PerturbationSlave(Slave):
     1.7e-3 m/s^2 at 7000 km (short-period J2 terms it does not model), which would push
     the robot kilometres away from F_g's origin per orbit.
 
+    Constants ``mu``, ``j2_coef``, ``r_e`` are parameters (defaults: EGM-96 / WGS-84 of
+    :mod:`onorbit_cosim.orbit.constants`). The Sun direction of SRP and shadow comes from
+    the epoch (``sun_from: auto`` with ``epoch_utc`` set, which ``master.epoch`` fills:
+    ERFA's ``epv00`` ephemeris at ``epoch + t``, seen from the reference point, GCRS) or
+    from the fixed ``sun_direction`` parameter (no epoch, or ``sun_from: parameter``).
+
     Link data have one source: ``model`` (a URDF, read with
     :func:`onorbit_cosim.multibody.urdf.load_urdf`; links in the model's link order,
     which the multibody slave's per-link ports use), or explicit ``n_links``, ``masses``
@@ -151,12 +157,23 @@ class PerturbationSlave(Slave):
         Param("srp_area", None, unit="m^2", description="SRP cross-section per link",
               kind="array"),
         Param("srp_cr", 1.3, description="SRP reflectivity coefficient (1 black ... 2 mirror)"),
-        Param("sun_direction", [1.0, 0.0, 0.0], description="direction towards the Sun, F_i",
-              kind="array", size=3),
+        Param("sun_direction", [1.0, 0.0, 0.0], description="direction towards the Sun, F_i "
+              "(used when the Sun is not taken from the epoch)", kind="array", size=3),
+        Param("sun_from", "auto", description="Sun direction for SRP and shadow: 'epoch' "
+              "(ERFA's epv00 ephemeris at epoch_utc + t, from the reference point), "
+              "'parameter' (sun_direction), 'auto' (epoch if epoch_utc is set)",
+              kind="string", choices=("auto", "epoch", "parameter")),
+        Param("epoch_utc", "", description="UTC of simulation time 0, ISO 8601 (default: the "
+              "scenario's master.epoch)", kind="string"),
         Param("srp_pressure", SOLAR_RADIATION_PRESSURE_1AU, unit="N/m^2",
               description="solar radiation pressure at the spacecraft "
               "(4.56e-6 at 1 AU, Vallado Sect. 8.6.4)"),
         Param("shadow", False, description="cylindrical Earth shadow switches SRP off"),
+        Param("mu", MU_EARTH, unit="m3/s2", description="Earth's gravitational parameter "
+              "(default EGM-96, Vallado 2013 Table D-1)"),
+        Param("j2_coef", J2, description="Earth's J2 coefficient (default EGM-96)"),
+        Param("r_e", R_EARTH, unit="m", description="Earth's equatorial radius of the J2 "
+              "term (WGS-84)"),
     )
 
     # per-link array parameters: (name, numbers per link)
@@ -356,9 +373,28 @@ class PerturbationSlave(Slave):
         if p["drag"] and not p["drag_cd"] > 0.0:
             raise SlaveError(f"slave {self.name!r}: parameter 'drag_cd' must be > 0")
         self._srp_area = self._per_link("srp_area", n, positive=False) if p["srp"] else None
-        if p["srp"]:
+        if not p["mu"] > 0.0 or not p["r_e"] > 0.0:
+            raise SlaveError(f"slave {self.name!r}: parameters 'mu' and 'r_e' must be > 0, "
+                             f"got mu = {p['mu']!r} m^3/s^2, r_e = {p['r_e']!r} m")
+        self._sun = None
+        self._t = t0
+        use_epoch = p["sun_from"] == "epoch" or (p["sun_from"] == "auto" and p["epoch_utc"])
+        if p["srp"] and use_epoch:
+            if not p["epoch_utc"]:
+                raise SlaveError(f"slave {self.name!r}: parameter 'epoch_utc': sun_from='epoch'"
+                                 " needs the epoch: set master.epoch in the scenario or this "
+                                 "parameter (ISO 8601 UTC)")
+            from onorbit_cosim.orbit.ephemeris import SunMoon
+            from onorbit_cosim.orbit.epoch import Epoch, EpochError
+
+            try:
+                self._sun = SunMoon(Epoch.from_utc(p["epoch_utc"]))
+            except EpochError as exc:
+                raise SlaveError(f"slave {self.name!r}: parameter 'epoch_utc': {exc}") from None
+        elif p["srp"]:
             if not np.linalg.norm(p["sun_direction"]) > 0.0:
                 raise SlaveError(f"slave {self.name!r}: parameter 'sun_direction' is zero")
+        if p["srp"]:
             if p["srp_cr"] < 0.0 or p["srp_pressure"] < 0.0:
                 raise SlaveError(
                     f"slave {self.name!r}: parameters 'srp_cr' and 'srp_pressure' must be >= 0"
@@ -382,19 +418,20 @@ class PerturbationSlave(Slave):
         force = self.y["link_force"][: 3 * n].reshape(n, 3)
         torque = self.y["link_torque"][: 3 * n].reshape(n, 3)
 
+        mu = p["mu"]
         mode = p["differential_gravity"]
         if mode == "exact":
-            acc = differential_gravity(t_l, rho)
+            acc = differential_gravity(t_l, rho, mu)
         elif mode == "linear":
-            acc = tidal_acceleration(t_l, rho)
+            acc = tidal_acceleration(t_l, rho, mu)
         else:
             acc = np.zeros((n, 3))
         if p["j2"]:
-            acc += differential_j2(t_l, rho)
+            acc += differential_j2(t_l, rho, mu, p["j2_coef"], p["r_e"])
         if p["reference_acceleration"]:
-            g_ref = point_mass_gravity(t_l, MU_EARTH)
+            g_ref = point_mass_gravity(t_l, mu)
             if p["j2"]:
-                g_ref = g_ref + j2_acceleration(t_l)
+                g_ref = g_ref + j2_acceleration(t_l, mu, p["j2_coef"], p["r_e"])
             acc += g_ref - u["acceleration"]
         np.multiply(self._masses[:, None], acc, out=force)
         if p["drag"] or p["srp"]:
@@ -404,13 +441,15 @@ class PerturbationSlave(Slave):
                 force += drag_force(r, v, self._drag_area, p["drag_cd"],
                                     p["atmosphere_corotates"])
             if p["srp"]:
-                force += srp_force(r, self._srp_area, p["srp_cr"], p["sun_direction"],
+                sun = (p["sun_direction"] if self._sun is None
+                       else self._sun.sun(self._t) - t_l)  # from the reference point, F_i
+                force += srp_force(r, self._srp_area, p["srp_cr"], sun,
                                    p["srp_pressure"], p["shadow"])
 
         if p["gravity_gradient"]:
             quat = u["link_quaternion"][: 4 * n].reshape(n, 4)
             rot = quats_to_matrices(quat)
-            torque[:] = gravity_gradient_torque(t_l, rho, rot, self._inertia)
+            torque[:] = gravity_gradient_torque(t_l, rho, rot, self._inertia, mu=mu)
             if not np.isfinite(torque).all():  # a zero quaternion gives NaN; find it
                 zero = np.flatnonzero(~np.any(quat, axis=1))
                 which = self._link_name(int(zero[0])) if zero.size else "a link"
@@ -422,9 +461,11 @@ class PerturbationSlave(Slave):
             torque[:] = 0.0
 
     def output(self, t: float) -> None:
+        self._t = t
         self._compute()
 
     def step(self, t: float, h: float) -> bool:
+        self._t = t  # the inputs held over the step are those of time t
         self._compute()
         return True
 
