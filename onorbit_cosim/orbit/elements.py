@@ -18,6 +18,7 @@ Perifocal state (paper eqs. 50-56, with the sign of eq. 55 corrected, errata)::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -209,12 +210,93 @@ def kepler_propagate(r0, v0, dt: float, mu: float = MU_EARTH) -> tuple[np.ndarra
     return r, fdot * r0 + gdot * v0
 
 
+# ------------------------------------------------- mean <-> osculating (J2, first order)
+def _j2_first_order_map(a, e, i, raan, argp, M, sign, j2, r_e):
+    """Brouwer-Lyddane first-order J2 map, Schaub & Junkins (2018), *Analytical Mechanics
+    of Space Systems*, 4th ed., App. F, eqs. F.1-F.22; ``sign`` +1: mean -> osculating,
+    -1: osculating -> mean (the first-order inverse: gamma_2 -> -gamma_2, F.2)."""
+    g2 = sign * 0.5 * j2 * (r_e / a) ** 2  # F.1 / F.2
+    eta2 = 1.0 - e * e
+    eta = math.sqrt(eta2)
+    g2p = g2 / (eta2 * eta2)  # F.3
+    E = float(solve_kepler(M, e))
+    f = float(true_from_eccentric(E, e))
+    ar = (1.0 + e * math.cos(f)) / eta2  # a / r, F.6
+    c = math.cos(i)
+    c2 = c * c
+    s2 = 1.0 - c2
+    k5 = 1.0 - 5.0 * c2  # vanishes at the critical inclination: long-period terms singular
+    cf = math.cos(f)
+    w2 = 2.0 * argp
+    # F.7
+    ap = a + a * g2 * ((3.0 * c2 - 1.0) * (ar**3 - 1.0 / eta**3)
+                       + 3.0 * s2 * ar**3 * math.cos(w2 + 2.0 * f))
+    lp = 1.0 - 11.0 * c2 - 40.0 * c2 * c2 / k5  # long-period factor
+    de1 = g2p / 8.0 * e * eta2 * lp * math.cos(w2)  # F.8
+    poly = 3.0 * cf + 3.0 * e * cf * cf + e * e * cf**3
+    de = de1 + 0.5 * eta2 * (  # F.9
+        g2 * ((3.0 * c2 - 1.0) / eta**6 * (e * eta + e / (1.0 + eta) + poly)
+              + 3.0 * s2 / eta**6 * (e + poly) * math.cos(w2 + 2.0 * f))
+        - g2p * s2 * (3.0 * math.cos(w2 + f) + math.cos(w2 + 3.0 * f)))
+    trig_c = (3.0 * math.cos(w2 + 2.0 * f) + 3.0 * e * math.cos(w2 + f)
+              + e * math.cos(w2 + 3.0 * f))
+    trig_s = (3.0 * math.sin(w2 + 2.0 * f) + 3.0 * e * math.sin(w2 + f)
+              + e * math.sin(w2 + 3.0 * f))
+    di = -e * de1 / (eta2 * math.tan(i)) + 0.5 * g2p * c * math.sqrt(s2) * trig_c  # F.10
+    eq_c = f - M + e * math.sin(f)  # equation of the centre plus e sin f
+    long_node = (11.0 + 80.0 * c2 / k5 + 200.0 * c2 * c2 / k5**2)
+    d_raan = (-g2p / 8.0 * e * e * c * long_node * math.sin(w2)  # F.13
+              - 0.5 * g2p * c * (6.0 * eq_c - trig_s))
+    d_lambda = (g2p / 8.0 * eta**3 * lp * math.sin(w2)  # F.11: M + omega + Omega
+                - g2p / 16.0 * (2.0 + e * e - 11.0 * (2.0 + 3.0 * e * e) * c2
+                                - 40.0 * (2.0 + 5.0 * e * e) * c2 * c2 / k5
+                                - 400.0 * e * e * c2**3 / k5**2) * math.sin(w2)
+                + 0.25 * g2p * (-6.0 * k5 * eq_c + (3.0 - 5.0 * c2) * trig_s)
+                + d_raan)
+    are = ar * eta
+    e_dM = (g2p / 8.0 * e * eta**3 * lp * math.sin(w2)  # F.12
+            - 0.25 * g2p * eta**3 * (
+                2.0 * (3.0 * c2 - 1.0) * (are * are + ar + 1.0) * math.sin(f)
+                + 3.0 * s2 * ((-are * are - ar + 1.0) * math.sin(w2 + f)
+                              + (are * are + ar + 1.0 / 3.0) * math.sin(w2 + 3.0 * f))))
+    # F.14-F.22: nonsingular recombination (Lyddane) of e, M and of i, Omega
+    d1 = (e + de) * math.sin(M) + e_dM * math.cos(M)
+    d2 = (e + de) * math.cos(M) - e_dM * math.sin(M)
+    Mp = math.atan2(d1, d2)
+    ep = math.hypot(d1, d2)
+    si2, ci2 = math.sin(0.5 * i), math.cos(0.5 * i)
+    d3 = (si2 + 0.5 * ci2 * di) * math.sin(raan) + si2 * d_raan * math.cos(raan)
+    d4 = (si2 + 0.5 * ci2 * di) * math.cos(raan) - si2 * d_raan * math.sin(raan)
+    raan_p = math.atan2(d3, d4)
+    ip = 2.0 * math.asin(min(1.0, math.hypot(d3, d4)))
+    argp_p = (M + argp + raan + d_lambda) - Mp - raan_p
+    two_pi = 2.0 * math.pi
+    return ap, ep, ip, raan_p % two_pi, argp_p % two_pi, Mp % two_pi
+
+
+def osculating_to_mean(a, e, i, raan, argp, M, j2: float = J2, r_e: float = R_EARTH):
+    """J2 mean elements ``(a, e, i, raan, argp, M)`` of osculating ones (SI, rad), by the
+    first-order Brouwer-Lyddane map of Schaub & Junkins App. F (Brouwer 1959, AJ 64,
+    378; Lyddane 1963, AJ 68, 555). Short-period terms removed at first order in J2
+    (residual O(J2^2), ~10 m in a at LEO); long-period terms singular at the critical
+    inclination 63.4 deg (1 - 5 cos^2 i = 0) and for e or i near 0 in argp/raan alone."""
+    return _j2_first_order_map(a, e, i, raan, argp, M, -1.0, j2, r_e)
+
+
+def mean_to_osculating(a, e, i, raan, argp, M, j2: float = J2, r_e: float = R_EARTH):
+    """Osculating elements of J2 mean elements (the forward map of
+    :func:`osculating_to_mean`)."""
+    return _j2_first_order_map(a, e, i, raan, argp, M, 1.0, j2, r_e)
+
+
 __all__ = [
     "Elements",
     "elements_to_state",
     "j2_secular_rates",
     "kepler_propagate",
     "mean_motion",
+    "mean_to_osculating",
+    "osculating_to_mean",
     "paper_j2_rates_as_printed",
     "perifocal_state",
     "perifocal_to_eci",

@@ -166,7 +166,19 @@ class SimpleOrbitSlave(_OrbitSlave):
       (2 - 3 sin^2 i)`` (Vallado 9-41), which keeps the along-track phase of a mean-element
       orbit right over many revolutions.
 
-    Ports: see :mod:`onorbit_cosim.orbit.slave` (all outputs, F_i = J2000-like ECI).
+    - ``initial_state`` (default ``"mean_elements"``: the parameters above are the model's
+      mean elements): ``"osculating_elements"`` (the same parameters, read as osculating
+      elements at t = 0, e.g. from another tool) or ``"cartesian"`` (``position0`` [m],
+      ``velocity0`` [m/s], GCRS, at t = 0). Both are exact for two-body (``j2_drift``
+      false: the osculating elements are the orbit); with ``j2_drift`` they are converted
+      to J2 mean elements by the first-order Brouwer-Lyddane map
+      (:func:`~onorbit_cosim.orbit.elements.osculating_to_mean`, Schaub & Junkins App. F),
+      so that the mean-element model starts in the right place. Use them with
+      ``j2_mean_motion: true`` (the along-track rate of a mean-element orbit) and
+      ``timing: mean_anomaly``.
+    - ``mu``, ``j2_coef``, ``r_e``: the constants (defaults EGM-96 / WGS-84).
+
+    Ports: see :mod:`onorbit_cosim.orbit.slave` (all outputs, F_i = GCRS).
     """
 
     type_name = "simple_orbit"
@@ -186,10 +198,61 @@ class SimpleOrbitSlave(_OrbitSlave):
         Param("j2_drift", True, "1", "J2 secular drift of RAAN and argument of perigee"),
         Param("j2_mean_motion", False, "1",
               "J2 correction of the mean motion (default off, as the paper's eq. 40)"),
+        Param("initial_state", "mean_elements", "1", "'mean_elements' (the element "
+              "parameters are mean elements), 'osculating_elements' or 'cartesian' "
+              "(position0/velocity0); the last two converted to mean elements (Brouwer-"
+              "Lyddane, first order in J2) when j2_drift is on", kind="string",
+              choices=("mean_elements", "osculating_elements", "cartesian")),
+        Param("position0", [0.0, 0.0, 0.0], "m", "GCRS position at t = 0 "
+              "(initial_state='cartesian')", kind="array", size=3),
+        Param("velocity0", [0.0, 0.0, 0.0], "m/s", "GCRS velocity at t = 0 "
+              "(initial_state='cartesian')", kind="array", size=3),
     ) + CONSTANT_PARAMS
+
+    def _start_elements(self, mu: float, j2: float, r_e: float):
+        """Mean elements (a, e, i, raan, argp, M0) from an osculating or Cartesian start."""
+        from .elements import osculating_to_mean, state_to_elements
+
+        p = self.p
+        if p["timing"] != "mean_anomaly":
+            raise self._err("timing", f"initial_state={p['initial_state']!r} needs "
+                            "timing='mean_anomaly'")
+        if p["initial_state"] == "cartesian":
+            r0 = np.asarray(p["position0"], dtype=float)
+            v0 = np.asarray(p["velocity0"], dtype=float)
+            if not np.linalg.norm(r0) > r_e:
+                raise self._err("position0", f"|position0| = {np.linalg.norm(r0):.6g} m is "
+                                f"inside the Earth (r_e = {r_e:.6g} m); give a GCRS position")
+            try:
+                el = state_to_elements(r0, v0, mu)
+            except ValueError as exc:
+                raise self._err("velocity0", str(exc)) from None
+            osc = (el.a, el.e, el.i, el.raan, el.argp, el.M)
+        else:
+            osc = (p["a_km"] * 1e3, p["e"], np.radians(p["i_deg"]), np.radians(p["raan_deg"]),
+                   np.radians(p["argp_deg"]), np.radians(p["mean_anomaly_deg"]))
+        if not p["j2_drift"]:
+            return osc
+        if abs(1.0 - 5.0 * math.cos(osc[2]) ** 2) < 0.02:
+            raise self._err("i_deg" if p["initial_state"] != "cartesian" else "position0",
+                            f"inclination {np.degrees(osc[2]):.3f} deg is within 0.6 deg of "
+                            "the critical 63.43 deg, where the Brouwer-Lyddane long-period "
+                            "terms are singular; use a numerical_orbit")
+        return osculating_to_mean(*osc, j2=j2, r_e=r_e)
 
     def initialize(self, t0: float) -> None:
         p = self.p
+        if p["initial_state"] != "mean_elements":
+            mu, j2, r_e = self._constants()
+            a, e, i, raan, argp, M0 = self._start_elements(mu, j2, r_e)
+            msg = validate_elements(a, e, i, r_e)
+            if msg:
+                raise self._err("initial_state", msg)
+            self.orbit = SimpleOrbit(a, e, i, raan, argp, M0, j2_drift=p["j2_drift"],
+                                     j2_mean_motion=p["j2_mean_motion"], mu=mu, j2=j2,
+                                     r_e=r_e)
+            self._evaluate(t0)
+            return
         a = p["a_km"] * 1e3
         e = p["e"]
         i = np.radians(p["i_deg"])
