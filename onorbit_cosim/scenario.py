@@ -93,7 +93,11 @@ class MasterSpec(_Strict):
         "set, and written with its TAI, TT and UT1 to summary.json"
     )
     stop_time: float = Field(1.0, description="stop time [s]; exact (integer ticks)")
-    extrapolation: Literal[0, 1] = Field(0, description="input extrapolation order, 0 or 1")
+    extrapolation: Literal[0, 1] = Field(
+        1, description="input extrapolation order, 0 or 1 (1: second-order coupling; the "
+        "orbit chapter measures 5e-2 m (0) against 1e-5 m (1) of relative-motion error per "
+        "orbit at 0.5 s steps)"
+    )
     algebraic_loops: Literal["error", "iterate"] = Field(
         "error", description="a cycle of direct-feedthrough dependencies is an `error`, or "
         "`iterate`d to a fixed point at each communication point"

@@ -7,7 +7,9 @@ description: >-
   deg) and mean motion (15.2 rev/day) chosen so that SGP4's osculating orbit, which carries
   the short-period J2 terms, starts on the Simple Orbit's radial direction and keeps its
   LVLH frame within 3.3e-4 rad of the Keplerian one over the 850 s (radius 6878.7-6882.9
-  km); frame TEME, taken as F_i. Without gravity gradient: --set gg.enabled=false.
+  km); the TLE is fictitious and built in TEME to match the Keplerian orbit, so this
+  scenario keeps SGP4's TEME as F_i (frame: TEME; GCRS, the default, rotates it by
+  3.6e-4 rad in 1998, the orbit chapter). Without gravity gradient: --set gg.enabled=false.
 # The one-line swap from ets7-gravity-gradient.yaml: the 'orbit' slave below.
 slaves:
   orbit:
@@ -15,6 +17,7 @@ slaves:
     parameters:
       tle_line1: "1 99999U 97074A   98200.00000000  .00000000  00000-0  00000-0 0  9991"
       tle_line2: "2 99999  35.0000   0.0000 0000001   0.0000   0.0712 15.20000000    15"
+      frame: TEME
     step: 0.05
   traj:
     type: joint_trajectory

@@ -1,4 +1,4 @@
-"""The orbit slaves exported as FMUs (FMI 2.0 and 3.0): fmpy validation, fmpy.simulate_fmu,
+"""The four orbit slaves exported as FMUs (FMI 2.0 and 3.0): fmpy validation, fmpy.simulate_fmu,
 the master's FmuSlave, and agreement with the Python slaves.
 
 Every FMU is *run* in a subprocess: a pythonfmu FMU executes inside the importing Python
@@ -23,6 +23,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from onorbit_cosim.cosim.fmu_export import build_fmu  # noqa: E402
 from onorbit_cosim.orbit.slave import (  # noqa: E402
     CustomPathSlave,
+    NumericalOrbitSlave,
     Sgp4OrbitSlave,
     SimpleOrbitSlave,
 )
@@ -40,6 +41,8 @@ CASES = [
     ("Sgp4Orbit", "onorbit_cosim.orbit.slave:Sgp4OrbitSlave", Sgp4OrbitSlave, {}),
     ("CustomPath", "onorbit_cosim.orbit.slave:CustomPathSlave", CustomPathSlave,
      {"waypoints": WAYPOINTS}),
+    ("NumericalOrbit", "onorbit_cosim.orbit.slave:NumericalOrbitSlave", NumericalOrbitSlave,
+     {"a_km": 7000.0, "e": 0.01, "i_deg": 98.0, "mean_anomaly_deg": 30.0}),
 ]
 OUTPUTS = ["position", "velocity", "q_lvlh", "radius", "angular_momentum", "omega_lvlh",
            "omega_dot_lvlh", "acceleration"]
@@ -131,6 +134,7 @@ def test_fmu_inside_the_master_slave_wrapper(fmus):
     ("SimpleOrbit", {"e": 1.5}, "'e'.*0 <= e < 1"),
     ("Sgp4Orbit", {"tle_line2": "2 25544  51.6416"}, "'tle_line2'"),
     ("CustomPath", {"waypoints": "[[0, 7e6, 0, 0], [0, 7e6, 1, 0]]"}, "strictly increasing"),
+    ("NumericalOrbit", {"sun": True}, "'epoch_utc'.*master.epoch"),
 ])
 def test_fmu_bad_parameter_fails_at_initialization(fmus, name, params, match):
     out = _run("master", fmus[name, "2.0"], params)
