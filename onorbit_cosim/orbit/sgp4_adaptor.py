@@ -27,10 +27,13 @@ from pathlib import Path
 import numpy as np
 from sgp4 import io as sgp4_io
 from sgp4 import omm as sgp4_omm
-from sgp4.api import SGP4_ERRORS, WGS72, Satrec
+from sgp4.api import SGP4_ERRORS, WGS72, WGS72OLD, WGS84, Satrec
 from sgp4.earth_gravity import wgs72
 
 DIFF_STEP_S = 10.0
+#: SGP4's gravity constants (mu, R_e, J2, J3, J4 of its theory), by name; TLEs are fitted
+#: with WGS-72, the default; another tool's choice can be matched exactly
+GRAVITY_MODELS = {"wgs72": WGS72, "wgs72old": WGS72OLD, "wgs84": WGS84}
 # first and second derivative weights of 5-point stencils (offsets in units of the step)
 _STENCILS = {
     "central": (np.array([-2.0, -1.0, 0.0, 1.0, 2.0]),
@@ -136,18 +139,22 @@ class Sgp4Propagator:
 
     def __init__(self, line1: str | None = None, line2: str | None = None,
                  omm: dict | None = None, start_epoch_utc: str | None = None,
-                 check_checksum: bool = True):
+                 check_checksum: bool = True, gravity_model: str = "wgs72"):
+        if gravity_model not in GRAVITY_MODELS:
+            raise Sgp4Error(f"gravity_model {gravity_model!r}: expected one of "
+                            f"{sorted(GRAVITY_MODELS)}")
+        grav = GRAVITY_MODELS[gravity_model]
         if omm is not None:
             sat = Satrec()
             try:
-                sgp4_omm.initialize(sat, omm)
+                sgp4_omm.initialize(sat, omm, grav)
             except (KeyError, ValueError, TypeError) as exc:
                 raise Sgp4Error(f"omm: bad or missing field {exc}") from None
         else:
             if line1 is None or line2 is None:
                 raise Sgp4Error("give both TLE lines (tle_line1, tle_line2) or an OMM record")
             _check_tle(line1, line2, check_checksum)
-            sat = Satrec.twoline2rv(line1, line2, WGS72)
+            sat = Satrec.twoline2rv(line1, line2, grav)
         if sat.error:
             raise Sgp4Error(
                 f"SGP4 initialisation failed (error {sat.error}): "

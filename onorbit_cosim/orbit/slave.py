@@ -306,7 +306,9 @@ class _AnyParam(Param):
 class Sgp4OrbitSlave(_OrbitSlave):
     """SGP4 adaptor: TLE (or OMM) mean elements propagated by the ``sgp4`` package.
 
-    WGS-72 constants and opsmode 'i' (Vallado's verification settings). Outputs in
+    WGS-72 constants (``gravity_model``: SGP4's own constants, the ones TLEs are fitted
+    with; 'wgs84' or 'wgs72old' to match another tool) and opsmode 'i' (Vallado's
+    verification settings). Outputs in
     **GCRS** by default (``frame: GCRS``): SGP4's native TEME rotated by
     :class:`~onorbit_cosim.orbit.frames.TemeToGcrs` (IAU 2006/2000A through pyerfa, the
     chain astropy uses); ``frame: TEME`` outputs SGP4's frame unconverted (for an ISS TLE
@@ -344,6 +346,9 @@ class Sgp4OrbitSlave(_OrbitSlave):
               "UTC epoch of simulation time 0, ISO 8601 (empty: the element epoch)",
               kind="string"),
         Param("check_checksum", True, "1", "reject TLE lines whose column-69 checksum is wrong"),
+        Param("gravity_model", "wgs72", "1", "SGP4's constants (mu, R_e, J2..J4 of the "
+              "theory): 'wgs72' (the one TLEs are fitted with), 'wgs72old' or 'wgs84'",
+              kind="string", choices=("wgs72", "wgs72old", "wgs84")),
         Param("frame", "GCRS", "1", "output frame: 'GCRS' (TEME rotated by IAU 2006/2000A "
               "precession-nutation) or 'TEME' (SGP4's own, unconverted)", kind="string",
               choices=("GCRS", "TEME")),
@@ -359,11 +364,13 @@ class Sgp4OrbitSlave(_OrbitSlave):
                     record = load_omm(p["omm"])
                 except Sgp4Error as exc:
                     raise self._err("omm", str(exc)) from None
-                self.prop = Sgp4Propagator(omm=record, start_epoch_utc=p["start_epoch_utc"])
+                self.prop = Sgp4Propagator(omm=record, start_epoch_utc=p["start_epoch_utc"],
+                                           gravity_model=p["gravity_model"])
             else:
                 self.prop = Sgp4Propagator(p["tle_line1"], p["tle_line2"],
                                            start_epoch_utc=p["start_epoch_utc"],
-                                           check_checksum=p["check_checksum"])
+                                           check_checksum=p["check_checksum"],
+                                           gravity_model=p["gravity_model"])
         except Sgp4Error as exc:
             msg = str(exc)
             name = ("tle_line1" if "line1" in msg or "line 1" in msg.lower() else

@@ -94,3 +94,20 @@ def test_sgp4_slave_outputs_gcrs_by_default_and_teme_on_request():
     # 2008.7: the rotation is ~8.7 years of precession (50.3"/yr in longitude, 0.12 deg)
     angle = np.degrees(np.arccos((np.trace(M) - 1.0) / 2.0))
     assert 0.10 < angle < 0.14
+
+
+def test_sgp4_gravity_model_is_a_parameter():
+    # the constants of the theory (sgp4.earth_gravity): with WGS-84 instead of WGS-72 the
+    # ISS TLE lands 30 m apart after an hour; the slave reproduces sgp4's own WGS-84 run
+    from sgp4.api import WGS84, Satrec
+
+    from onorbit_cosim.orbit.slave import ISS_TLE_LINE1, ISS_TLE_LINE2
+
+    s = Sgp4OrbitSlave("g", gravity_model="wgs84", frame="TEME")
+    s.setup_experiment(0.0, 4000.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    s.do_step(0.0, 3600.0)
+    sat = Satrec.twoline2rv(ISS_TLE_LINE1, ISS_TLE_LINE2, WGS84)
+    err, r, _ = sat.sgp4_tsince(60.0)
+    np.testing.assert_allclose(s.y["position"], np.array(r) * 1e3, rtol=0, atol=1e-6)
