@@ -22,9 +22,12 @@ Acceleration in GCRS (F_i), SI::
 
 Integrator: scipy's DOP853 (Dormand-Prince 8(5,3), adaptive step) runs ahead of the
 co-simulation on its own steps; a communication point inside its last step is read from
-its 7th-order dense output. Default tolerances rtol = 1e-13, atol = 1e-7 m (1e-10 m/s):
-against an independent integration of the same field the difference stays below 1e-6 m
-over a day (``tests/orbit/test_numerical.py``).
+its 7th-order dense output. Default tolerances rtol = 1e-13, atol = 1e-7 m (1e-10 m/s).
+Accuracy over a day of LEO (two-body + J2, measured against a fixed-step 8th-order
+integration in extended precision, ``numpy.longdouble``, converged to 3e-8 m): 9e-6 m at
+the default tolerances, 3e-6 m at rtol = 3e-14: the floor of a Cartesian Cowell
+integration in double precision (a round-off per step of 1e-9 m, amplified along-track);
+1e-6 m holds over the first 6 hours (``tests/orbit/test_numerical.py``).
 """
 
 from __future__ import annotations
