@@ -346,12 +346,12 @@ class Sgp4OrbitSlave(_OrbitSlave):
               "UTC epoch of simulation time 0, ISO 8601 (empty: the element epoch)",
               kind="string"),
         Param("check_checksum", True, "1", "reject TLE lines whose column-69 checksum is wrong"),
-        Param("gravity_model", "wgs72", "1", "SGP4's constants (mu, R_e, J2..J4 of the "
-              "theory): 'wgs72' (the one TLEs are fitted with), 'wgs72old' or 'wgs84'",
-              kind="string", choices=("wgs72", "wgs72old", "wgs84")),
         Param("frame", "GCRS", "1", "output frame: 'GCRS' (TEME rotated by IAU 2006/2000A "
               "precession-nutation) or 'TEME' (SGP4's own, unconverted)", kind="string",
               choices=("GCRS", "TEME")),
+        Param("gravity_model", "wgs72", "1", "SGP4's constants (mu, R_e, J2..J4 of the "
+              "theory): 'wgs72' (the one TLEs are fitted with), 'wgs72old' or 'wgs84'",
+              kind="string", choices=("wgs72", "wgs72old", "wgs84")),
     )
 
     def initialize(self, t0: float) -> None:
