@@ -79,9 +79,15 @@ def frames() -> None:
         from skyfield.sgp4lib import TEME as SF_TEME
 
         tsc = load.timescale(builtin=True)
-        tt = tsc.utc(2004, 4, 6, 7, 51, 28.386009)
-        cost = us(lambda: SF_TEME.rotation_at(tt), 50, 3)
-        print(f"  skyfield TEME.rotation_at (builtin)   {cost:9.1f}")
+        n_sf = [0]
+
+        def skyfield_call():  # a new Time each call: skyfield caches matrices per Time
+            n_sf[0] += 1
+            return SF_TEME.rotation_at(tsc.tt_jd(2453101.8281547455 + n_sf[0] * 1e-5))
+
+        cost = us(skyfield_call, 50, 3)
+        print(f"  skyfield TEME.rotation_at (builtin)   {cost:9.1f}  (its Sun/Moon need a "
+              "downloaded JPL ephemeris: not offline)")
     except ImportError:
         print("  skyfield not installed")
     print("ephemerides, one call [us]")
