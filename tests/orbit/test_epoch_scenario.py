@@ -33,7 +33,7 @@ def test_epoch_reaches_the_slaves_and_the_results(tmp_path):
     assert ep["tai_minus_utc_s"] == 33.0  # 2006-01-01 .. 2008-12-31 (IERS Bulletin C)
     assert ep["tt"] == "2008-09-21T00:01:05.184000"
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["epoch"] == ep
-    files = sorted((tmp_path / "r" / "signals").glob("*.parquet"))
+    files = sorted((tmp_path / "r" / "signals").rglob("*.parquet"))
     md = pq.read_schema(files[0]).metadata
     assert json.loads(md[b"epoch"])["utc"] == ep["utc"]
     t, _ = res.signal("sgp4.position")
