@@ -38,8 +38,9 @@ test: fmus lint
 test-fast: fmus
 	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "not slow"
 
+# The book, then read in headless Chromium with no network; screenshots: book/_build/screenshots.
 book: fmus
-	$(BIN)/onorbit-cosim book
+	$(BIN)/onorbit-cosim book --check
 
 bench: fmus
 	$(BIN)/python benchmarks/run_all.py

@@ -15,7 +15,12 @@ sphinx:
     nb_execution_raise_on_error: true
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
-  extra_extensions: []
+    # Markdown that a cell displays (the computed tables) is parsed as MyST, which has
+    # GFM tables and $math$; CommonMark (myst-nb's default) has no tables.
+    nb_render_markdown_format: myst
+  # MathJax 3 is copied into _static/mathjax and loaded from there: the book renders its
+  # math with no network (sphinx-mathjax-offline sets mathjax_path).
+  extra_extensions: ["sphinx-mathjax-offline"]
 
 parse:
   myst_enable_extensions:

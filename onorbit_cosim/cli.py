@@ -147,7 +147,19 @@ def cmd_book(args) -> int:
     if args.builder:
         cmd += ["--builder", args.builder]
     print(" ".join(cmd))
-    return subprocess.call(cmd)
+    # The chapters' kernels draw with the inline backend: an MPLBACKEND=Agg in the caller's
+    # environment (CI sets it) would otherwise leave every figure out of the book.
+    env = {**os.environ, "MPLBACKEND": "module://matplotlib_inline.backend_inline"}
+    rc = subprocess.call(cmd, env=env)
+    if rc != 0 or not args.check:
+        return EXIT_OK if rc == 0 else EXIT_FAIL
+    from .book_browser import check_built_book
+
+    problems = check_built_book(book)
+    for p in problems:
+        print(f"book check: {p}", file=sys.stderr)
+    print(f"screenshots in {book / '_build' / 'screenshots'}")
+    return EXIT_FAIL if problems else EXIT_OK
 
 
 def cmd_ssp(args) -> int:
@@ -195,6 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("book", help="build the validation book (HTML, offline)")
     b.add_argument("--builder", help="jupyter-book builder (default html)")
+    b.add_argument("--check", action="store_true",
+                   help="then read the HTML in headless Chromium with no network (tables, "
+                   "math, figures, no outside request) and write screenshots to "
+                   "book/_build/screenshots")
     b.set_defaults(func=cmd_book)
 
     s = sub.add_parser("ssp", help="SSP 1.0 interchange: export a scenario / import an .ssp")

@@ -27,17 +27,56 @@ def _axes_grid(n: int):
     return plt, fig, axes.ravel()[:n]
 
 
-def _draw(ax, result, name: str) -> None:
+def _panels(name: str, size: int, unit: str) -> list[tuple[str, slice, list, str]]:
+    """How a port is drawn: (title suffix, columns, legend entries, axis unit) per panel.
+
+    One unit per axis: a pose (7 numbers, unit "m, 1") becomes a position panel (x, y, z in
+    m) and an attitude panel (qx, qy, qz, qw); a 6-vector with two units (a twist, a
+    wrench: "m/s, rad/s") a linear and an angular panel. Components are named: x, y, z for
+    3-vectors, qx ... qw for quaternions, q1 ... qn for joint vectors.
+    """
+    units = [u.strip() for u in unit.split(",")] if unit else [""]
+    port = name.rsplit(".", 1)[-1]
+    xyz, quat = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
+    if size == 7 and len(units) == 2:
+        return [(" position", slice(0, 3), xyz, units[0]),
+                (" attitude", slice(3, 7), quat, units[1])]
+    if size == 6 and len(units) == 2:
+        return [(" linear", slice(0, 3), xyz, units[0]),
+                (" angular", slice(3, 6), xyz, units[1])]
+    if size == 1:
+        return [("", slice(0, 1), [None], unit)]
+    if size == 3:
+        names = xyz
+    elif size == 4 and "quat" in port:
+        names = quat
+    elif port in ("q", "qd", "qdd") or port.startswith(("q_", "qd_", "qdd_", "joint_")):
+        names = [f"{port.split('_')[0]}{i + 1}" for i in range(size)]
+    else:
+        names = [f"{port}[{i}]" for i in range(size)]
+    return [("", slice(0, size), names, unit)]
+
+
+def _draw(ax, result, name: str, panel) -> None:
+    suffix, cols, labels, unit = panel
     t, v = result.signal(name)
     v = np.atleast_2d(v.T).T if v.ndim == 2 else v[:, None]
-    labels = [f"[{i}]" for i in range(v.shape[1])] if v.shape[1] > 1 else [None]
+    v = v[:, cols]
     for i in range(min(v.shape[1], 12)):
         ax.plot(t, v[:, i], lw=1.0, label=labels[i])
-    unit = result.unit(name)
-    ax.set_ylabel(f"{name}\n[{unit}]" if unit and unit != "1" else name, fontsize=8)
+    label = name + suffix
+    ax.set_ylabel(f"{label}\n[{unit}]" if unit and unit != "1" else label, fontsize=8)
     ax.grid(alpha=0.3)
     if 1 < v.shape[1] <= 12:
         ax.legend(fontsize=6, ncol=min(v.shape[1], 6), loc="best")
+
+
+def _expand(result, names: list[str]) -> list[tuple[str, tuple]]:
+    out = []
+    for name in names:
+        size = result.values(name).reshape(len(result.time(name)), -1).shape[1]
+        out += [(name, panel) for panel in _panels(name, size, result.unit(name))]
+    return out
 
 
 def _safe(name: str) -> str:
@@ -55,10 +94,12 @@ def plot_result(result, scenario=None) -> list[Path]:
             names = [s for s in p.signals if s in recorded]
             if not names:
                 continue
-            plt, fig, axes = _axes_grid(len(names))
-            for ax, name in zip(axes, names, strict=True):
-                _draw(ax, result, name)
-            axes[-1].set_xlabel("time [s]")
+            panels = _expand(result, names)
+            plt, fig, axes = _axes_grid(len(panels))
+            for ax, (name, panel) in zip(axes, panels, strict=True):
+                _draw(ax, result, name, panel)
+            for ax in axes[-2:] if len(axes) % 2 == 0 else axes[-1:]:
+                ax.set_xlabel("time [s]")
             fig.suptitle(p.title or ", ".join(names))
             fig.tight_layout()
             f = out / (p.file or f"plot_{i + 1}.png")
@@ -70,10 +111,10 @@ def plot_result(result, scenario=None) -> list[Path]:
     for s in result.signals:
         groups.setdefault(s.split(".", 1)[0], []).append(s)
     for slave, names in groups.items():
-        names = names[:12]
-        plt, fig, axes = _axes_grid(len(names))
-        for ax, name in zip(axes, names, strict=True):
-            _draw(ax, result, name)
+        panels = _expand(result, names)[:12]
+        plt, fig, axes = _axes_grid(len(panels))
+        for ax, (name, panel) in zip(axes, panels, strict=True):
+            _draw(ax, result, name, panel)
         for ax in axes[-2:]:
             ax.set_xlabel("time [s]")
         fig.suptitle(slave)
