@@ -46,6 +46,7 @@ RAW_PATTERNS = {
     "raw $$": re.compile(r"\$\$"),
     "raw Markdown table |---|": re.compile(r"\|\s*:?-{3,}:?\s*\|"),
     "unresolved glue role": re.compile(r"\{glue:"),
+    "numpy repr (a glued value not formatted)": re.compile(r"\bnp\.(float|int)\d*\("),
 }
 # In the cell outputs: the repr of a matplotlib call's return value, printed by mistake.
 STRAY = re.compile(r"<matplotlib\.[\w.]+ (object )?at 0x|^(Text|Line2D)\(", re.M)
@@ -122,7 +123,7 @@ def check_book(html_dir: Path, pages: dict[str, object], shots_dir: Path) -> lis
         with sync_playwright() as pw:
             # launch() starts Chromium with a new, empty profile directory of its own.
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-            context = browser.new_context(viewport={"width": 1280, "height": 900},
+            context = browser.new_context(viewport={"width": 1440, "height": 900},
                                           service_workers="block")
             current = {"page": ""}
 

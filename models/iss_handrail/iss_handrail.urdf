@@ -15,7 +15,7 @@
     <visual><origin xyz="-0.161 -0.5 2.405" rpy="1.6207963267949 0 0.0707963267948969"/><geometry><cylinder radius="0.0165" length="0.5"/></geometry><material name="rail"><color rgba="0.95 0.85 0.1 1"/></material></visual>
     <visual><origin xyz="-0.178662199646307 -0.250937905596632 2.25874739615883" rpy="0 0 0"/><geometry><cylinder radius="0.012" length="0.317494792317669"/></geometry><material name="rail"><color rgba="0.95 0.85 0.1 1"/></material></visual>
     <visual><origin xyz="-0.143337800353693 -0.749062094403368 2.24625260384117" rpy="0 0 0"/><geometry><cylinder radius="0.012" length="0.29250520768233"/></geometry><material name="rail"><color rgba="0.95 0.85 0.1 1"/></material></visual>
-    <visual><origin xyz="0 0 2.1025"/><geometry><box size="0.12 0.12 0.005"/></geometry><material name="marker_white"><color rgba="1 1 1 1"/></material></visual>
+    <visual><origin xyz="0 0 2.1025"/><geometry><box size="0.15 0.15 0.005"/></geometry><material name="marker_white"><color rgba="1 1 1 1"/></material></visual>
     <visual><origin xyz="0 0 2.104"/><geometry><box size="0.10 0.10 0.002"/></geometry><material name="marker_black"><color rgba="0.05 0.05 0.05 1"/></material></visual>
   </link>
   <link name="marker"/>
