@@ -82,9 +82,9 @@ def test_chapter_executes(chapter):
     _executed(chapter)
 
 
-# Lines of the build log that say an asset is missing or something was fetched.
-_BAD_LOG = re.compile(r"(image file not readable|not found|could not|cannot|https?://|"
-                      r"download|network|unknown target|undefined label)", re.I)
+# Sphinx prints each warning as "<where>: WARNING: <what>" (a missing image, an unresolved
+# glue key or reference, a format failure); none is allowed.
+_WARNING = re.compile(r"\bWARNING\b")
 
 
 @pytest.mark.book
@@ -119,8 +119,7 @@ def test_book_reads_in_browser(tmp_path):
     assert proc.returncode == 0, log[-3000:]
     html = work / "_build" / "html"
     assert (html / "index.html").is_file()
-    bad = [ln for ln in log.splitlines()
-           if ("WARNING" in ln or "warning" in ln) and _BAD_LOG.search(ln)]
+    bad = [ln for ln in log.splitlines() if _WARNING.search(ln)]
     assert not bad, "build warnings:\n" + "\n".join(bad)
     problems = check_book(html, pages, SHOTS)
     assert not problems, "\n".join(problems)
