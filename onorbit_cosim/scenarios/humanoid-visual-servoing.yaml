@@ -120,7 +120,10 @@ master:
   stop_time: 10.0
   extrapolation: 0
 record:
-  signals: [robot.q, robot.base_position, robot.base_quaternion, robot.target_base_position,
+  # link poses and the LVLH attitude: what `onorbit-cosim replay` animates
+  signals: [robot.link_com_position, robot.link_quaternion, robot.target_link_com_position,
+            robot.target_link_quaternion, orbit.q_lvlh, robot.q, robot.base_position,
+            robot.base_quaternion, robot.target_base_position,
             robot.target_base_quaternion, robot.frame_pose_left_grasp,
             robot.target_frame_pose_grasp, robot.target_frame_pose_marker, cam.*, goal.*,
             planner.pose_desired, ctrl.joint_torque, ctrl.task_error, monitor.*]
@@ -140,7 +143,7 @@ plots:
   - title: Hand trajectory, desired and measured (paper Fig. 15b)
     signals: [planner.pose_desired, robot.frame_pose_left_grasp]
     file: fig15b_hand_trajectory.png
-    ylabel: pose [m, -]
+    ylabel: position [m] / quaternion [-]
   - title: Joint torques (paper Fig. 15c)
     signals: [ctrl.joint_torque]
     file: fig15c_joint_torques.png
