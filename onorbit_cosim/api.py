@@ -38,7 +38,7 @@ from .cosim.results import (
     write_json_atomic,
 )
 from .cosim.slave import SlaveError
-from .scenario import Built, Scenario, ScenarioError, build, load_scenario
+from .scenario import Built, Scenario, ScenarioError, build, check_run, load_scenario
 
 
 def master_options(scen: Scenario) -> MasterOptions:
@@ -55,8 +55,11 @@ def master_options(scen: Scenario) -> MasterOptions:
     )
 
 
-def prepare(scenario, overrides: Sequence[str] = ()) -> tuple[Built, Master]:
-    """Load, build and wire a scenario; every user mistake is a ScenarioError."""
+def prepare(scenario, overrides: Sequence[str] = (), until: float | None = None
+            ) -> tuple[Built, Master]:
+    """Load, build and wire a scenario; every user mistake is a ScenarioError (including
+    ``until`` not after the start, and a run above ``master.max_steps`` or
+    ``record.max_bytes``: :func:`onorbit_cosim.scenario.check_run`)."""
     scen = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
     built = build(scen)
     start = {n: s.start for n, s in scen.spec.slaves.items() if s.start}
@@ -64,6 +67,7 @@ def prepare(scenario, overrides: Sequence[str] = ()) -> tuple[Built, Master]:
         master = Master(built.slaves, built.connections, master_options(scen), start)
     except MasterError as e:
         raise ScenarioError(f"{scen.where('master')}: {e}") from None
+    check_run(built, master, until)
     return built, master
 
 
@@ -98,7 +102,7 @@ def run(
     RunInterrupted after SIGINT/SIGTERM; the records so far are in ``out``).
     """
     ov = list(set) + _kw_overrides(overrides)
-    built, master = prepare(scenario, ov)
+    built, master = prepare(scenario, ov, until=until)
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="onorbit-"))
     return execute(built, master, out_dir, until=until, progress=progress,
                    overwrite=overwrite)
@@ -204,10 +208,17 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
         interval = max(1, math.floor(q)) if q.denominator != 1 else int(q)
     meta = {"scenario": scen.text, "scenario_name": scen.name,
             "overrides": json.dumps(scen.overrides), "versions": json.dumps(package_versions())}
+    epoch = None
+    if scen.spec.master.epoch is not None:
+        from .orbit.epoch import Epoch
+
+        epoch = Epoch.from_utc(scen.spec.master.epoch).metadata()
+        meta["epoch"] = json.dumps(epoch)
     summary: dict[str, Any] = {
         "status": "running", "error": None,
         "scenario": scen.name, "scenario_file": str(scen.path) if scen.path else None,
         "overrides": scen.overrides, "results": str(out_dir),
+        "epoch": epoch,
         "start_time": float(master.t0), "stop_time": master.time(master.n_stop),
         "base_step": float(master.tick), "algorithm": master.options.algorithm,
         "steps_per_slave": {n: float(Fraction(p) * master.tick) for n, p in master.period.items()},

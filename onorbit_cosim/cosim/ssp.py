@@ -82,6 +82,7 @@ FMU_MIME = "application/x-fmu-sharedlibrary"
 PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
 MASTER_ANNOTATION = "org.onorbit-cosim.master"
 SCENARIO_ANNOTATION = "org.onorbit-cosim.scenario"
+SCENARIO_ANNOTATION_KEYS = ("record", "metrics", "plots")
 SSD_NAME = "SystemStructure.ssd"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed: the same scenario gives the same bytes
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<idx>\s*\d+(?:\s*,\s*\d+)*\s*)\]$")
@@ -371,6 +372,8 @@ def _ssd_tree(scen: Scenario, built) -> tuple[etree._Element, dict[str, Path]]:
     for key, value in m.model_dump(mode="json").items():
         if key in ("start_time", "stop_time", "adaptive") or value is None:
             continue
+        if key == "max_steps" and value == MasterSpec.model_fields[key].default:
+            continue  # a local safety limit: written only when the scenario changed it
         mel.set(key, _attr(value))
     ad = m.adaptive.model_dump(mode="json")
     ael = etree.SubElement(mel, _q("oc", "Adaptive"))
@@ -452,6 +455,12 @@ def read_ssd_root(ssp_path: str | os.PathLike) -> tuple[etree._Element, zipfile.
         raise ScenarioError(f"{str(p)!r}: no such SSP file")
     if not zipfile.is_zipfile(p):
         raise ScenarioError(f"{p}: not an SSP package (an .ssp is a zip archive)")
+    from .fmu import check_archive
+
+    try:
+        check_archive(p, "SSP")
+    except SlaveError as e:
+        raise ScenarioError(str(e)) from None
     zf = zipfile.ZipFile(p)
     if SSD_NAME not in zf.namelist():
         zf.close()
@@ -515,12 +524,15 @@ def _parameter_sets(p: Path, zf: zipfile.ZipFile, element, where: str):
 
 
 def _value(kind: str, text: str | None, where: str) -> Any:
-    if kind == "Real":
-        return float(text)
-    if kind in ("Integer", "Enumeration"):
-        return int(text)
-    if kind == "Boolean":
-        return text.strip() in ("true", "1")
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind in ("Integer", "Enumeration"):
+            return int(text)
+        if kind == "Boolean":
+            return text.strip() in ("true", "1")
+    except (TypeError, ValueError, AttributeError):
+        raise ScenarioError(f"{where}: value {text!r} is not an ssv:{kind}") from None
     if kind == "String":
         return text
     raise ScenarioError(f"{where}: parameter values of type {kind} are not supported")
@@ -610,9 +622,20 @@ def _import(p: Path, root, zf: zipfile.ZipFile, folder: Path) -> Path:
     extras = _annotation(root, SCENARIO_ANNOTATION, "Scenario")
     if extras is not None:
         try:
-            scenario.update(json.loads(extras.text or "{}"))
+            more = json.loads(extras.text or "{}")
         except ValueError as e:
             raise ScenarioError(f"{p}: annotation {SCENARIO_ANNOTATION}: bad JSON: {e}") from None
+        # Only what export_ssp writes there: the slaves (FMUs only), the wiring, the name
+        # and the master settings come from the SSD itself, so a package cannot turn into
+        # Python slaves (`type: module:Class`, an arbitrary import) or rename its results.
+        if not isinstance(more, dict) or set(more) - set(SCENARIO_ANNOTATION_KEYS):
+            keys = sorted(more) if isinstance(more, dict) else type(more).__name__
+            raise ScenarioError(
+                f"{p}: annotation {SCENARIO_ANNOTATION} may hold only the keys "
+                f"{list(SCENARIO_ANNOTATION_KEYS)} (a JSON object); got {keys}. Slaves, "
+                "connections and master settings come from the SSD"
+            )
+        scenario.update(more)
     else:
         scenario["record"] = {"signals": ["*"]}
     stem = re.sub(r"[^\w.-]", "_", scenario["name"]).strip(".") or "scenario"
@@ -645,6 +668,11 @@ def _assign(p, entry: dict, fm: _FmuMap, var: str, kind: str, text, where: str,
             f"of {fmu_path.name}" + suggest(var, cands)
         )
     value = _value(kind, text, f"{p}: {where}: {var}")
+    if (kind == "String") != (_ssc_type(slot.type_name) == "String"):
+        raise ScenarioError(
+            f"{p}: {where}: parameter binding for {var!r} is an ssv:{kind}, but the FMU "
+            f"variable is of type {slot.type_name}"
+        )
     key = "start" if slot.causality == "input" else "parameters"
     target = entry.setdefault(key, {})
     n = len(fm.names[slot.group])
@@ -760,5 +788,9 @@ def _master(p: Path, root, maps: Mapping[str, _FmuMap], slaves: dict,
         if el not in names:
             raise ScenarioError(f"{p}: annotation {MASTER_ANNOTATION}: step for unknown "
                                 f"component {el!r}" + suggest(el, names))
-        slaves[names[el]]["step"] = float(st.get("step"))
+        try:
+            slaves[names[el]]["step"] = float(st.get("step"))
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{p}: annotation {MASTER_ANNOTATION}: step of component "
+                                f"{el!r} is {st.get('step')!r}, not a number") from None
     return master
