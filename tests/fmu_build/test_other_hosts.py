@@ -56,7 +56,7 @@ def ours(fmus, tmp_path_factory):
                        "pert": {"fmu": str(fmus["Perturbation"]), "parameters": PERT,
                                 "start": pad}},
             "connections": ["orbit.position -> pert.position"],
-            "master": {"algorithm": "jacobi", "step": H, "stop_time": T},
+            "master": {"algorithm": "jacobi", "step": H, "stop_time": T, "extrapolation": 0},
             "record": {"signals": ["orbit.position", "pert.link_force", "pert.link_torque"]}}
     res = onorbit_cosim.run(scen, out=tmp_path_factory.mktemp("ours"))
     return {k: res.signal(k) for k in ("orbit.position", "pert.link_force", "pert.link_torque")}
