@@ -74,13 +74,26 @@ def _python_sources(entry: dict) -> list[Path]:
         del sys.path[:len(extra)]
     if spec is not None and spec.origin and spec.origin.endswith(".py"):
         files.append(Path(spec.origin))
+    if entry.get("bundle"):
+        from onorbit_cosim.fmu_build import bundle
+
+        files += bundle.sources()
     return files
+
+
+def _native_module(entry: dict):
+    import importlib
+
+    return importlib.import_module(entry["generator"])
 
 
 def _jobs(only: str | None):
     for entry in catalog.C_FMUS:
         for v in entry["fmi_versions"]:
             yield "C", entry, v
+    for entry in catalog.NATIVE_FMUS:
+        for v in entry["fmi_versions"]:
+            yield "native", entry, v
     for entry in catalog.PYTHON_FMUS:
         for v in entry["fmi_versions"]:
             yield "Python", entry, v
@@ -92,7 +105,7 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
     out = Path(out)
     stamps = out / ".stamps"
     stamps.mkdir(parents=True, exist_ok=True)
-    names = {e["name"] for e in catalog.C_FMUS + catalog.PYTHON_FMUS}
+    names = {e["name"] for e in catalog.C_FMUS + catalog.PYTHON_FMUS + catalog.NATIVE_FMUS}
     if only is not None and only not in names:
         raise BuildError(f"--only {only!r}: no FMU of that name in fmus/catalog.py; "
                          f"known: {sorted(names)}")
@@ -105,6 +118,8 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
         paths.append(target)
         if kind == "C":
             digest = _hash(specs.source_files(specs.MODELS[name]), entry, v)
+        elif kind == "native":
+            digest = _hash(_native_module(entry).source_files(), entry, v)
         else:
             digest = _hash(_python_sources(entry), entry, v)
         stamp = stamps / f"fmi{v[0]}-{name}.sha256"
@@ -115,14 +130,22 @@ def build_all(out: str | Path = DEFAULT_OUT, only: str | None = None, force: boo
         try:
             if kind == "C":
                 specs.build_c_fmu(name, v, target)
+            elif kind == "native":
+                _native_module(entry).build(target, v)
             else:
-                from onorbit_cosim.cosim.fmu_export import build_fmu
+                import tempfile
 
-                built = build_fmu(entry["slave"], target.parent, name, fmi_version=v,
-                                  build_params=entry.get("build_params", {}),
-                                  description=entry.get("description", ""),
-                                  project_files=[ROOT / p for p in
-                                                 entry.get("project_files", ())])
+                from onorbit_cosim.cosim.fmu_export import build_fmu
+                from onorbit_cosim.fmu_build import bundle
+
+                project = [ROOT / p for p in entry.get("project_files", ())]
+                with tempfile.TemporaryDirectory(prefix=f"bundle-{name}-") as tmp:
+                    if entry.get("bundle"):  # the FMU carries our modules it imports
+                        project.append(bundle.stage(tmp))
+                    built = build_fmu(entry["slave"], target.parent, name, fmi_version=v,
+                                      build_params=entry.get("build_params", {}),
+                                      description=entry.get("description", ""),
+                                      project_files=project)
                 assert built == target, (built, target)
         except Exception as e:
             stamp.unlink(missing_ok=True)

@@ -778,6 +778,10 @@ def make_slave(scen: Scenario, name: str) -> Slave:
             if key in names and not params.get(key):
                 params[key] = epoch
     try:
+        if spec.fmu is not None:  # native FMUs: model: URDF -> link arrays, option codes
+            from .fmu_build import fmu_scenario_parameters
+
+            params = fmu_scenario_parameters(slave, params, f"slave {name!r}")
         slave.set_parameters(params)
     except Exception as e:  # noqa: BLE001 - SlaveError, or a user slave's own exception
         if isinstance(e, KeyboardInterrupt):
