@@ -91,8 +91,10 @@ def test_rk4_is_fourth_order():
 
 def test_rk4_torque_free_symmetric_body_closed_form(tmp_path):
     """Axisymmetric body (I1 = I2): R(t) = exp([L]x t / I1) R0 exp([e3]x (1/I3 - 1/I1) L3 t),
-    with L the (constant) world angular momentum and L3 its body-z component."""
-    I1, I3, m = 2.0, 5.0, 3.0
+    with L the (constant) world angular momentum and L3 its body-z component. An oblate top
+    (I3 > I1) that a real mass distribution can have: I3 <= 2 I1 (the triangle inequality the
+    multibody slave enforces)."""
+    I1, I3, m = 2.0, 3.5, 3.0
     urdf = tmp_path / "top.urdf"
     urdf.write_text(f"""<robot name="top"><link name="body"><inertial><mass value="{m}"/>
         <inertia ixx="{I1}" ixy="0" ixz="0" iyy="{I1}" iyz="0" izz="{I3}"/></inertial></link>
