@@ -84,16 +84,14 @@ def _check_tle(line1: str, line2: str, check_checksum: bool = True) -> None:
 
 
 def parse_epoch_utc(text: str) -> datetime:
-    """ISO 8601 UTC time (``2024-03-01T12:00:00Z``; no zone means UTC)."""
+    """ISO 8601 UTC time (``2024-03-01T12:00:00Z``; no zone means UTC): the scenario epoch's
+    reader (:func:`onorbit_cosim.orbit.epoch.parse_utc`), its error as an Sgp4Error."""
+    from .epoch import EpochError, parse_utc
+
     try:
-        dt = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
-    except ValueError:
-        raise Sgp4Error(
-            f"start epoch {text!r} is not an ISO 8601 time such as '2024-03-01T12:00:00Z'"
-        ) from None
-    if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=UTC)
-    return dt.astimezone(UTC)
+        return parse_utc(text)
+    except EpochError as e:
+        raise Sgp4Error(f"start {e}") from None
 
 
 def _julian(dt: datetime) -> tuple[float, float]:

@@ -130,6 +130,16 @@ class _OrbitSlave(Slave):
     def _err(self, param: str, what: str) -> SlaveError:
         return SlaveError(f"slave {self.name!r} ({self.type_name}): parameter {param!r}: {what}")
 
+    def _cartesian_start(self, r_e: float) -> tuple[np.ndarray, np.ndarray]:
+        """``position0``, ``velocity0`` (GCRS, m and m/s), the position checked to lie
+        outside the Earth."""
+        r0 = np.asarray(self.p["position0"], dtype=float)
+        v0 = np.asarray(self.p["velocity0"], dtype=float)
+        if not np.linalg.norm(r0) > r_e:
+            raise self._err("position0", f"|position0| = {np.linalg.norm(r0):.6g} m is "
+                            f"inside the Earth (r_e = {r_e:.6g} m); give a GCRS position")
+        return r0, v0
+
     def _constants(self) -> tuple[float, float, float]:
         """(mu, J2, R_e) from the parameters, checked."""
         p = self.p
@@ -218,11 +228,7 @@ class SimpleOrbitSlave(_OrbitSlave):
             raise self._err("timing", f"initial_state={p['initial_state']!r} needs "
                             "timing='mean_anomaly'")
         if p["initial_state"] == "cartesian":
-            r0 = np.asarray(p["position0"], dtype=float)
-            v0 = np.asarray(p["velocity0"], dtype=float)
-            if not np.linalg.norm(r0) > r_e:
-                raise self._err("position0", f"|position0| = {np.linalg.norm(r0):.6g} m is "
-                                f"inside the Earth (r_e = {r_e:.6g} m); give a GCRS position")
+            r0, v0 = self._cartesian_start(r_e)
             try:
                 el = state_to_elements(r0, v0, mu)
             except ValueError as exc:
@@ -525,11 +531,7 @@ class NumericalOrbitSlave(_OrbitSlave):
         p = self.p
         mu, j2, r_e = self._constants()
         if p["initial_state"] == "cartesian":
-            r0 = np.asarray(p["position0"], dtype=float)
-            v0 = np.asarray(p["velocity0"], dtype=float)
-            if not np.linalg.norm(r0) > r_e:
-                raise self._err("position0", f"|position0| = {np.linalg.norm(r0):.6g} m is "
-                                f"inside the Earth (r_e = {r_e:.6g} m); give a GCRS position")
+            r0, v0 = self._cartesian_start(r_e)
         else:
             a, e = p["a_km"] * 1e3, p["e"]
             msg = validate_elements(a, e, np.radians(p["i_deg"]), r_e)
