@@ -657,6 +657,37 @@ class FmuState:
         self._finalizer = weakref.finalize(self, FmuSlave._free_state, weakref.ref(slave), handle)
 
 
+# FMI 2 log messages. fmpy's C proxy (``fmpy.logging.addLoggerProxy``), which formats an
+# FMU's printf-style message before Python sees it, keeps ONE process-wide target: the logger
+# of the last callbacks structure it was given, for every FMI 2 FMU of the process (fmpy's
+# own default callbacks included). A per-slave ctypes callback there is freed with its
+# slave, and the next FMU that logs calls freed memory (a crash that depends on when the
+# garbage collector ran), and messages reach whichever slave was made last. So every slave
+# hands the proxy the same callback, made once and never freed; it routes each message by
+# the componentEnvironment the FMU passes back (one id per slave) and gives messages of
+# other FMUs (fmpy.simulate_fmu's, say) to fmpy's own printLogMessage, as fmpy would.
+_LOG_ROUTES: dict[int, weakref.WeakMethod] = {}
+_LOG_ENV_IDS = __import__("itertools").count(1)
+_LOG_DISPATCHER = None
+
+
+def _fmi2_log_dispatcher(logger_type):
+    global _LOG_DISPATCHER
+    if _LOG_DISPATCHER is None:
+        from fmpy.fmi1 import printLogMessage
+
+        def dispatch(env, instance, status, category, message):
+            ref = _LOG_ROUTES.get(env or 0)
+            record = ref() if ref is not None else None
+            if record is not None:
+                record(status, category, message)
+            elif ref is None:
+                printLogMessage(env, instance, status, category, message)
+
+        _LOG_DISPATCHER = logger_type(dispatch)
+    return _LOG_DISPATCHER
+
+
 class FmuSlave(Slave):
     """A co-simulation FMU (FMI 2.0 or 3.0) run through fmpy.
 
@@ -875,13 +906,14 @@ class FmuSlave(Slave):
 
                 fmu = FMU2Slave(**kwargs)
 
-                def log2(env, instance, status, category, message):
-                    self._record(status, category, message)
-
                 cb = fmi2CallbackFunctions()
-                cb.logger = fmi2CallbackLoggerTYPE(log2)
+                cb.logger = _fmi2_log_dispatcher(fmi2CallbackLoggerTYPE)
                 cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
                 cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                # the FMU hands this back with every message: it names this slave
+                self._log_env = next(_LOG_ENV_IDS)
+                cb.componentEnvironment = self._log_env
+                _LOG_ROUTES[self._log_env] = weakref.WeakMethod(self._record)
                 try:  # fmpy's C proxy formats printf-style messages before our logger
                     from fmpy.logging import addLoggerProxy
 
@@ -1170,7 +1202,8 @@ class FmuSlave(Slave):
                 else:
                     fmu.fmi2FreeInstance(fmu.component)
             finally:
-                pass
+                # the instance is gone: it can log no more (see _fmi2_log_dispatcher)
+                _LOG_ROUTES.pop(getattr(self, "_log_env", None), None)
 
     # ---------------------------------------------------------------------- state
     def _need_state(self, what: str) -> None:

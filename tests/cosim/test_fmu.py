@@ -293,3 +293,29 @@ def test_fmi2_and_fmi3_side_by_side(fmus):
     run(a, 0.01, 50)
     run(b, 0.01, 50)
     assert np.array_equal(a.y["x"], b.y["x"]) and np.array_equal(a.y["v"], b.y["v"])
+
+
+def test_fmi2_log_messages_reach_their_own_slave(fmus):
+    """fmpy's printf proxy for FMI 2 log messages keeps one process-wide target. With a
+    callback per slave, every FMU's messages went to the slave made last, and once that
+    slave was collected the next message called freed memory (a crash that depended on the
+    garbage collector). Messages must reach the slave whose FMU logged them, whatever was
+    made or collected since."""
+    import gc
+
+    a = start(FmuSlave("a", fmus("FailAt", "2.0"), t_fail=0.1))
+    b = start(FmuSlave("b", fmus("FailAt", "2.0"), t_fail=0.1))
+    c = start(FmuSlave("c", fmus("FailAt", "2.0"), t_fail=0.1))
+    before_b = list(b.log_messages)
+    assert a.do_step(0.0, 0.1)
+    with pytest.raises(SlaveError):
+        a.do_step(0.1, 0.1)
+    assert any("t_fail" in m or "fail" in m.lower() for m in a.log_messages), a.log_messages
+    assert b.log_messages == before_b and not c.log_messages
+    c.free()
+    del c
+    gc.collect()
+    assert b.do_step(0.0, 0.1)
+    with pytest.raises(SlaveError):
+        b.do_step(0.1, 0.1)  # logs after a later-made slave was freed and collected
+    assert len(b.log_messages) > len(before_b)
