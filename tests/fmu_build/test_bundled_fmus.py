@@ -5,7 +5,6 @@ the path), and give the Python slaves' numbers."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -39,18 +38,8 @@ os._exit(0)  # pythonfmu's library frees an object twice at interpreter exit (RE
 
 
 @pytest.fixture(scope="module")
-def fmus():
-    name = "onorbit_fmus_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "fmus" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    build = sys.modules[name]
-    out = ROOT / "build" / "fmus"
-    for n in ("Sgp4Orbit", "CustomPath"):
-        build.build_all(out, only=n, verbose=False)
-    return lambda n, v: build.fmu_path(n, v, out)
+def fmus(build_fmus):
+    return build_fmus("Sgp4Orbit", "CustomPath")
 
 
 def _clean_run(path, start, names):

@@ -9,7 +9,6 @@ dynamic linker (``ldd``: no libpython); a Python without this project on its pat
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 import subprocess
@@ -39,23 +38,9 @@ CAP = native_pert.MAX_LINKS
 RTOL = 1e-12  # the bound; the C repeats the Python arithmetic up to operation order
 
 
-def _build_module():
-    name = "onorbit_fmus_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "fmus" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
 @pytest.fixture(scope="module")
-def fmus():
-    build = _build_module()
-    out = ROOT / "build" / "fmus"
-    for name in ("SimpleOrbit", "Perturbation"):
-        build.build_all(out, only=name, verbose=False)  # stamped: no rebuild when current
-    return lambda name, v: build.fmu_path(name, v, out)
+def fmus(build_fmus):
+    return build_fmus("SimpleOrbit", "Perturbation")
 
 
 def _start(slave, inputs=None):

@@ -11,8 +11,6 @@ bit for bit, one step later.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,18 +31,9 @@ H, T = 1.0, 30.0
 
 
 @pytest.fixture(scope="module")
-def fmus():
-    name = "onorbit_fmus_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "fmus" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    build = sys.modules[name]
-    out = ROOT / "build" / "fmus"
-    for n in ("SimpleOrbit", "Perturbation"):
-        build.build_all(out, only=n, verbose=False)
-    return {n: build.fmu_path(n, "2.0", out) for n in ("SimpleOrbit", "Perturbation")}
+def fmus(build_fmus):
+    path = build_fmus("SimpleOrbit", "Perturbation")
+    return {n: path(n, "2.0") for n in ("SimpleOrbit", "Perturbation")}
 
 
 @pytest.fixture(scope="module")
