@@ -115,7 +115,7 @@ class _FiniteCheck:
     inf if a number is, and an overflow of finite numbers only sends the run to
     :meth:`find`, which then finds nothing."""
 
-    __slots__ = ("slave", "checks", "small")
+    __slots__ = ("slave", "checks", "small", "one")
     SMALL = 16
 
     def __init__(self, slave: Slave):
@@ -132,6 +132,9 @@ class _FiniteCheck:
                        if b.size > self.SMALL or b.dtype != np.float64]
         self.small = [b.tolist for b in bases.values()
                       if b.size <= self.SMALL and b.dtype == np.float64]
+        # the one small buffer when that is all: ok() is isfinite(sum(one())) (inlined by
+        # the multi-rate plan)
+        self.one = self.small[0] if len(self.small) == 1 and not self.checks else None
 
     def __bool__(self) -> bool:
         return bool(self.checks or self.small)
@@ -368,6 +371,354 @@ class _Link:
         times = self.hist.times
         ta, va = times[a], self.src_rows[a]
         return ta, va, (va - self.src_rows[b]) / (ta - times[b])
+
+
+class _PlanUnfit(Exception):
+    """A multi-rate run the compiled plan cannot reproduce: the general loop runs it."""
+
+
+class _Tick:
+    """One visited tick of a multi-rate plan, symbolic (:class:`_Trace`) or compiled
+    (:meth:`_MultiRatePlan.compile`): ``at`` the tick, ``settle`` the deferred
+    feedthrough refreshes due there, ``pre`` the Jacobi gathers, ``steps`` the slave steps
+    in order, ``after`` the bookkeeping per stepped slave, ``nxt`` the ticks to the next
+    visited tick, ``final`` the refreshes at the stop tick (on the last tick only),
+    ``ending`` what settles if a slave asks to end the run here."""
+
+    __slots__ = ("at", "settle", "pre", "steps", "offs", "after", "nxt", "final", "ending")
+
+    def __init__(self, at: int):
+        self.at = at
+        self.settle = self.final = None
+        self.pre: list = []
+        self.steps: list = []
+        self.offs: list = []
+        self.after: list = []
+        self.nxt = 0
+        self.ending: list = []
+
+
+class _Trace:
+    """The general multi-rate loop (:meth:`Master.run`, :meth:`Master._interval`,
+    :meth:`Master._refresh_feedthrough`, :meth:`Master._gather` and
+    :meth:`Master._gather_at` for held inputs) replayed without data: each history is a
+    ring of ``(tick, stamp, version)`` samples as :class:`_History` keeps them (the same
+    depth, the same write stamps), each link remembers the stamp it copied last
+    (``_Link.seen``), and each slave counts the changes of its outputs (``version``: +1 per
+    ``do_step`` and per ``update_outputs``). Every copy the general loop makes is noted with
+    where its value is at that moment: the source's current output (the sample's version
+    is the output's) or the output before the source's last step (the
+    :class:`_MultiRatePlan` keeps a copy of those); a read of anything older raises
+    :class:`_PlanUnfit`. Times are ticks: :meth:`_MultiRatePlan.build` checks that the
+    float times the general loop compares order exactly as the ticks do."""
+
+    def __init__(self, m: Master, n_stop: int):
+        self.m = m
+        self.n_stop = n_stop
+        self.jacobi = m.options.algorithm == "jacobi"
+        self.src_of = [lk.src for lk in m.links]
+        self.into = {n: [i for i, lk in enumerate(m.links) if lk.dst == n] for n in m.slaves}
+        depths = {h.depth for h in m.history.values()}
+        if len(depths) > 1:
+            raise _PlanUnfit("histories of different depths")
+        self.depth = depths.pop() if depths else 3
+        t0 = float(m.t0)
+        # the state at the start of the run (see Master.initialize): one sample at t0
+        self.writes: dict[str, int] = {}
+        for (s, _), h in m.history.items():
+            if h.n != 1 or h.times[h.head] != t0 or self.writes.get(s, h.writes) != h.writes:
+                raise _PlanUnfit("histories not as initialize() leaves them")
+            self.writes[s] = h.writes
+        if any(lk.seen is not None for lk in m.links):
+            raise _PlanUnfit("links not as initialize() leaves them")
+        self.ring = {s: [(0, w, 0)] for s, w in self.writes.items()}
+        self.ver = {n: 0 for n in m.slaves}
+        self.saved: dict[str, int | None] = {n: None for n in m.slaves}
+        self.seen: list[int | None] = [None] * len(m.links)
+        self.upd = {n: (0 if m._updated_at.get(n) == t0 else None) for n in m.slaves}
+        self.next_due = {n: 0 for n in m.slaves}
+        self.pending: dict[int, list[str]] = {}
+        self.tick = 0
+        self.prev_reads: set[int] = set()  # links that read a source's previous output
+
+    # ------------------------------------------------------------ histories
+    def _push(self, s: str, tick: int) -> None:
+        r = self.ring.get(s)
+        if r is None:  # no history (nothing reads s)
+            return
+        w = self.writes[s] = self.writes[s] + 1
+        if r[-1][0] == tick:  # the same time again: the newest row is rewritten
+            r[-1] = (tick, w, self.ver[s])
+            return
+        r.append((tick, w, self.ver[s]))
+        if len(r) > self.depth:
+            del r[0]
+
+    def _read(self, n: str, limit: int) -> list[tuple[int, bool]]:
+        """The copies of a gather of ``n``'s inputs with time limit ``limit`` (the newest
+        sample at or before it, else the oldest: _History.locate), skipping those whose
+        destination holds that sample already: ``(link, from the previous output)``."""
+        out = []
+        for i in self.into[n]:
+            s = self.src_of[i]
+            r = self.ring[s]
+            k = len(r) - 1
+            while k > 0 and r[k][0] > limit:
+                k -= 1
+            _, stamp, v = r[k]
+            if stamp == self.seen[i]:
+                continue
+            self.seen[i] = stamp
+            if v == self.ver[s]:
+                out.append((i, False))
+            elif v == self.saved[s]:
+                out.append((i, True))
+                self.prev_reads.add(i)
+            else:
+                raise _PlanUnfit(f"link {i} reads an older sample of {s!r}")
+        return out
+
+    def _settle(self, at: int):
+        """Master.run's settle(at): the deferred refreshes of the feedthrough slaves whose
+        interval ended at ``at`` (Master._refresh_feedthrough, from the histories)."""
+        names = self.pending.pop(at, None)
+        if not names:
+            return None
+        refresh = []
+        for n in self.m.ft_order:
+            if n not in names:
+                continue
+            copies = self._read(n, at)
+            if not copies and self.upd[n] == at:
+                refresh.append((n, copies, False))  # outputs already computed from these
+                continue
+            self.ver[n] += 1
+            self.upd[n] = at
+            self._push(n, at)
+            refresh.append((n, copies, True))
+        return refresh, list(names)
+
+    # ------------------------------------------------------------------ loop
+    def advance(self) -> _Tick:
+        """The visited tick ``self.tick`` (one pass of Master.run's loop)."""
+        m = self.m
+        tick = self.tick
+        e = _Tick(tick)
+        e.settle = self._settle(tick)
+        due = [n for n in m.order if self.next_due[n] == tick]
+        nt = {n: min(m.period[n], self.n_stop - tick) for n in due}
+        if self.jacobi:
+            for n in due:
+                e.pre += self._read(n, tick)
+        for n in due:
+            end = tick + nt[n]
+            copies = [] if self.jacobi else self._read(n, end)
+            self.saved[n] = self.ver[n]
+            self.ver[n] += 1
+            self.upd[n] = None
+            post, update = [], False
+            if not self.jacobi:
+                if n in m.ft_slaves:  # (no algebraic loops in a plan)
+                    if n in m._reread:
+                        post = self._read(n, end)
+                    self.ver[n] += 1
+                    self.upd[n] = end
+                    update = True
+                self._push(n, end)
+            e.steps.append((n, copies, nt[n], post, update))
+        if self.jacobi:
+            for n in due:
+                self._push(n, tick + nt[n])
+        for n in due:
+            self.next_due[n] = tick + nt[n]
+            deferred = n in m.ft_slaves  # multi-rate: every feedthrough refresh deferred
+            if deferred:
+                self.pending.setdefault(self.next_due[n], []).append(n)
+            e.after.append((n, deferred, nt[n]))
+        self.tick = min(self.next_due.values())
+        e.nxt = self.tick - tick
+        e.ending = self._what_if_ending(tick)
+        if self.tick >= self.n_stop:
+            e.final = self._settle(self.tick)
+        return e
+
+    def _what_if_ending(self, tick: int) -> list:
+        """The refreshes Master.run makes if a slave asks to end the run at this tick
+        (every pending settle, in time order), ticks relative to ``tick``; the state is
+        left as it was."""
+        if not self.pending:
+            return []
+        state = ({s: list(r) for s, r in self.ring.items()}, dict(self.writes),
+                 dict(self.ver), dict(self.saved), list(self.seen), dict(self.upd),
+                 {k: list(v) for k, v in self.pending.items()})
+        out = [(at - tick, self._settle(at)) for at in sorted(self.pending)]
+        (self.ring, self.writes, self.ver, self.saved, self.seen, self.upd,
+         self.pending) = state
+        return out
+
+    def key(self) -> tuple:
+        """The state at ``self.tick``, relative to it: equal keys at two ticks one
+        hyperperiod apart (and no shortened step) mean that every later hyperperiod makes
+        the same calls and copies."""
+        tick, ver = self.tick, self.ver
+        rings = []
+        for s in sorted(self.ring):
+            rings.append(tuple((tk - tick, v - ver[s]) for tk, _, v in self.ring[s]))
+        seen = []
+        for i, st in enumerate(self.seen):
+            r = self.ring[self.src_of[i]]
+            seen.append(next((j for j, row in enumerate(r) if row[1] == st), None))
+        return (tuple(rings), tuple(seen),
+                tuple(None if self.saved[n] is None else self.saved[n] - ver[n]
+                      for n in sorted(ver)),
+                tuple(None if self.upd[n] is None else self.upd[n] - tick for n in sorted(ver)),
+                tuple(self.next_due[n] - tick for n in sorted(ver)),
+                tuple(sorted((k - tick, tuple(v)) for k, v in self.pending.items())))
+
+
+class _MultiRatePlan:
+    """The compiled schedule of a multi-rate run with held inputs (:meth:`Master._run_planned`).
+
+    The schedule repeats with the hyperperiod ``L`` (the least common multiple of the slave
+    periods, in ticks). :class:`_Trace` replays the general loop without data over a
+    prologue, two hyperperiods and the end of the run; once the state one hyperperiod later
+    is the same (relative to the tick), the hyperperiod is the repeating body. The run is
+    then ``prologue, body x repeats, tail``, the tail shifted to end at the stop tick. Each
+    visited tick is compiled into lists of ``(destination, source)`` array views, bound
+    slave methods and finite checks; the copies the general loop skips (the destination
+    holds the sample already) are not in the lists.
+
+    ``prev``: for the sources some link reads one sample back (a slower source that has
+    stepped past the reader's time), a copy of their outputs taken before each of their
+    steps; the only state the plan keeps besides the slaves' own buffers."""
+
+    K = 3  # hyperperiods of prologue tried before giving up on a repeating body
+    MAX_TRACE = 200_000  # ticks replayed at most
+
+    def __init__(self, segments, prev_saves, recording: bool):
+        self.segments = segments  # [(shift, [_Tick]), ...] in run order
+        self.saves = prev_saves  # slave -> [(copy, output)]
+        self.recording = recording
+
+    @classmethod
+    def build(cls, m: Master, n_stop: int, recording: bool) -> _MultiRatePlan | None:
+        opt = m.options
+        if m.single_rate or opt.adaptive or opt.rollback or not m.slaves or m.loop_slaves:
+            return None
+        if opt.extrapolation != 0 and not all(lk.held for lk in m.links):
+            return None
+        # times as ticks: t + h (Gauss-Seidel) is the float of the end tick when t >= h >= 0
+        # (Sterbenz), so from t0 >= 0 on only the first steps need a look; and one tick
+        # must be far above _History.locate's tolerance of 1e-15 relative
+        t0 = float(m.t0)
+        periods = set(m.period.values())
+        if t0 < 0 or float(m.tick) <= 1e-12 * max(1.0, abs(m.time(n_stop + max(periods)))):
+            return None
+        for p in periods:
+            t1 = m.time(min(p, n_stop))
+            if t0 + (t1 - t0) != t1:
+                return None
+        hyper = math.lcm(*periods)
+        k_max = cls.K
+        if n_stop >= (k_max + 3) * hyper:
+            repeats = n_stop // hyper - (k_max + 2)
+        else:
+            repeats = 0
+        n_trace = n_stop - repeats * hyper
+        if n_trace > cls.MAX_TRACE:
+            return None
+        try:
+            tr = _Trace(m, n_trace)
+            entries, keys = [], {}
+            while tr.tick < n_trace:
+                if repeats and tr.tick % hyper == 0 and tr.tick // hyper <= k_max + 1:
+                    keys[tr.tick // hyper] = tr.key()
+                entries.append(tr.advance())
+        except _PlanUnfit:
+            return None
+        if repeats:
+            k = next((k for k in range(1, k_max + 1) if keys[k] == keys[k + 1]), None)
+            if k is None:
+                return None
+            lo, hi = k * hyper, (k + 1) * hyper
+            body = [e for e in entries if lo <= e.at < hi]
+            segments = [(0, [e for e in entries if e.at < lo])]
+            segments += [(j * hyper, body) for j in range(repeats + 1)]
+            segments.append((repeats * hyper, [e for e in entries if e.at >= hi]))
+        else:
+            segments = [(0, entries)]
+        plan = cls(segments, {}, recording)
+        plan.compile(m, tr.prev_reads)
+        return plan
+
+    def compile(self, m: Master, prev_reads: set[int]) -> None:
+        """The symbolic ticks into views and bound methods (in place)."""
+        self.m = m
+        links = m.links
+        prev_of: dict[tuple[str, str], np.ndarray] = {}
+        self.prev_view: dict[int, np.ndarray] = {}
+        for i in sorted(prev_reads):
+            lk = links[i]
+            key = (lk.src, lk.conn.src_port)
+            buf = prev_of.get(key)
+            if buf is None:
+                buf = prev_of[key] = np.empty_like(m.history[key].arr)
+                self.saves.setdefault(lk.src, []).append((buf, m.history[key].arr))
+            s0, s1 = lk.conn.src_slice or (0, buf.size)
+            self.prev_view[i] = buf[s0:s1]
+        self._finite = m._finite
+        seen: set[int] = set()
+        for _, ticks in self.segments:
+            for e in ticks:
+                if id(e) in seen:
+                    continue  # the body, compiled once
+                seen.add(id(e))
+                self._compile_tick(e)
+
+    def copies(self, sym) -> list:
+        links = self.m.links
+        return [(links[i].du_dst, self.prev_view[i] if prev else links[i].src_now)
+                for i, prev in sym]
+
+    def check(self, n: str):
+        """``(one, ok)`` of slave ``n``'s finite check (:class:`_FiniteCheck`): ``one`` its
+        one small buffer's ``tolist`` where that is all, else ``ok``; both None: none."""
+        chk = self._finite.get(n)
+        if chk is None:
+            return None, None
+        return (chk.one, None) if chk.one is not None else (None, chk.ok)
+
+    def settle(self, sym):
+        """``(refreshes [(name, copies, update or None)], names to record, finite checks,
+        names)``, or None where there is nothing to do. A refresh the general loop skips copies
+        nothing and calls nothing: left out. Only the refreshed slaves' outputs are checked:
+        the others have not changed since their check after their step."""
+        if sym is None:
+            return None
+        refresh, names = sym
+        slaves = self.m.slaves
+        work = [(n, self.copies(c), slaves[n].update_outputs if upd else None)
+                for n, c, upd in refresh if c or upd]
+        checks = [self.check(n) for n, _, upd in refresh if upd]
+        checks = [c for c in checks if c[0] is not None or c[1] is not None]
+        record = names if self.recording else []
+        if not (work or record or checks):
+            return None
+        return work, record, checks, names
+
+    def _compile_tick(self, e: _Tick) -> None:
+        slaves = self.m.slaves
+        e.settle = self.settle(e.settle)
+        e.final = self.settle(e.final)
+        e.pre = self.copies(e.pre)
+        offs = sorted({nt for _, _, nt, _, _ in e.steps})
+        e.offs = offs
+        e.steps = [(n, slaves[n].do_step, self.copies(c), self.saves.get(n, ()),
+                    offs.index(nt), self.copies(post),
+                    slaves[n].update_outputs if upd else None)
+                   for n, c, nt, post, upd in e.steps]
+        e.after = [(n, slaves[n], deferred, nt, offs.index(nt), *self.check(n))
+                   for n, deferred, nt in e.after]
 
 
 class Master:
@@ -864,11 +1215,17 @@ class Master:
                 self._check_finite(names, at)
 
         fast = self._single_rate_plan()
+        planned = (None if fast is not None
+                   else _MultiRatePlan.build(self, n_stop, recorder is not None))
+        self.planned = planned is not None  # (tests and benchmarks: which loop ran)
         try:
             if fast is not None:
                 tick = self._run_single_rate(fast, n_stop, recorder, progress,
                                              progress_interval, wall0)
-            while fast is None and tick < n_stop:
+            elif planned is not None:
+                tick = self._run_planned(planned, recorder, progress, progress_interval,
+                                         wall0)
+            while fast is None and planned is None and tick < n_stop:
                 if self.stop_reason is not None:
                     raise RunInterrupted(
                         f"{self.stop_reason} at t = {self.time(tick):g} s", time=self.time(tick))
@@ -942,7 +1299,7 @@ class Master:
             stats.message = str(e)
             raise
         finally:
-            if fast is not None:
+            if fast is not None or planned is not None:
                 tick = self._tick
             stats.wall_time = _time.perf_counter() - wall0
             stats.simulated_time = self.time(tick) - float(self.t0)
@@ -1114,6 +1471,127 @@ class Master:
                     stats.wall_time = now - wall0
                     progress(t1, stats)
         return tick
+
+    # ------------------------------------------------------ multi-rate planned loop
+    def _run_planned(self, plan: _MultiRatePlan, recorder, progress, progress_interval,
+                     wall0) -> int:
+        """The loop of :meth:`run` for a multi-rate run with held inputs and without
+        algebraic loops (:meth:`_MultiRatePlan.build`): the compiled ticks, in order; the
+        same slave calls with the same values as the general loop. Returns the tick
+        reached (also kept in ``self._tick`` for a run that raises)."""
+        stats = self.stats
+        counts = stats.steps
+        jacobi = self.options.algorithm == "jacobi"
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        settle = self._settle_planned
+        last_report = wall0
+        tick = self._tick = 0
+        for shift, ticks in plan.segments:
+            for e in ticks:
+                tick = self._tick = shift + e.at
+                t = (ta + tick * tb) / tc
+                if self.stop_reason is not None:
+                    raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+                if e.settle is not None:
+                    settle(e.settle, tick, t, recorder)
+                ends = [(ta + (tick + o) * tb) / tc for o in e.offs]
+                for dst, src in e.pre:
+                    dst[...] = src
+                rejected = None
+                for n, do_step, copies, saves, i, post, update in e.steps:
+                    for dst, src in copies:
+                        dst[...] = src
+                    for dst, src in saves:
+                        dst[...] = src
+                    t1 = ends[i]
+                    try:
+                        ok = do_step(t, t1 - t)
+                    except Exception as exc:
+                        raise self._step_error(n, t, exc) from exc
+                    if not ok:
+                        if rejected is None:
+                            rejected = []
+                        rejected.append((n, t1 - t))
+                        if jacobi:
+                            continue  # the others step too (as in _interval)
+                        break
+                    for dst, src in post:
+                        dst[...] = src
+                    if update is not None:
+                        try:
+                            update(t1)
+                        except Exception as exc:
+                            raise self._output_error(n, t1, exc) from exc
+                if rejected is not None:
+                    self.rejected_by = [n for n, _ in rejected]
+                    who = (f"slave {rejected[0][0]!r}" if len(rejected) == 1
+                           else f"slaves {self.rejected_by}")
+                    raise RunError(
+                        f"{who} rejected the step from t = {t:g} s (h = {rejected[0][1]:g} s); "
+                        "enable master.rollback to retry with smaller steps",
+                        time=t, slave=rejected[0][0],
+                    )
+                ending = None
+                for n, s, deferred, off, i, one, ok in e.after:
+                    counts[n] += 1
+                    if s.terminate_requested:
+                        if ending is None:
+                            ending = (n, i)
+                        t_rec = s.terminated_at if s.terminated_at is not None else ends[i]
+                    else:
+                        t_rec = ends[i]
+                    if not deferred and recorder is not None:
+                        recorder.sample(n, tick + off, t_rec)
+                    if one is not None:  # (_FiniteCheck.ok, inlined)
+                        if not _isfinite(sum(one())):
+                            self._check_finite((n,), tick + off)
+                    elif ok is not None and not ok():
+                        self._check_finite((n,), tick + off)
+                if ending is not None:
+                    # a slave asked to end the simulation: every pending refresh, then stop
+                    for rel, sym in e.ending:
+                        at = tick + rel
+                        sym = plan.settle(sym)
+                        if sym is not None:
+                            settle(sym, at, (ta + at * tb) / tc, recorder)
+                    n, i = ending
+                    stats.ended_by = n
+                    t_end = self.slaves[n].terminated_at
+                    stats.ended_at = t_end if t_end is not None else ends[i]
+                    tick = self._tick = tick + max(a[3] for a in e.after)
+                    return tick
+                tick = self._tick = tick + e.nxt
+                if e.final is not None:
+                    settle(e.final, tick, (ta + tick * tb) / tc, recorder)
+                if progress is not None:
+                    now = _time.perf_counter()
+                    if now - last_report >= progress_interval:
+                        last_report = now
+                        t1 = (ta + tick * tb) / tc
+                        stats.simulated_time = t1 - t0
+                        stats.wall_time = now - wall0
+                        progress(t1, stats)
+        return tick
+
+    def _settle_planned(self, settle, tick: int, t: float, recorder) -> None:
+        """A compiled settle (deferred feedthrough refreshes at ``t``, then their records
+        and finite checks, as Master.run's settle)."""
+        refresh, record, checks, names = settle
+        for n, copies, update in refresh:
+            for dst, src in copies:
+                dst[...] = src
+            if update is not None:
+                try:
+                    update(t)
+                except Exception as exc:
+                    raise self._output_error(n, t, exc) from exc
+        for n in record:
+            recorder.sample(n, tick, t)
+        for one, ok in checks:
+            if not (_isfinite(sum(one())) if one is not None else ok()):
+                self._check_finite(names, tick)
+                break
 
     def _interval_with_rollback(self, due, tick, nt) -> None:
         saved = self._save()
