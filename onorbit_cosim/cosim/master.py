@@ -53,11 +53,19 @@ is issued once per slave and the run goes on.
 Cost (issue 16): a single-rate run without rollback or adaptive stepping and with held
 inputs (extrapolation 0, or typed ports) takes a compiled loop (``_run_single_rate``) that
 copies inputs straight from the source outputs and keeps no histories: the same slave calls
-with the same values, in the same order (see ``_single_rate_plan`` for why). Elsewhere a
-link copies a history row only if the destination does not hold it already (row write
-stamps), and a deferred multi-rate feedthrough refresh whose inputs did not change since
-the slave's own update at that time is not repeated. ``benchmarks/bench_master.py`` prints
-the overhead per slave-step.
+with the same values, in the same order (see ``_single_rate_plan`` for why). A multi-rate
+run with held inputs and without algebraic loops (``algebraic_loops: iterate`` with a
+cycle), from a start time >= 0, takes a compiled plan (``_MultiRatePlan``, run by
+``_run_planned``): the schedule repeats with the hyperperiod (the least common multiple of
+the slave steps), so the general loop is replayed once without data (``_Trace``) and each
+visited tick compiled into the copies, slave calls, records and finite checks it makes;
+again the same slave calls with the same values, in the same order. Everything else
+(inputs extrapolated to order 1, rollback, adaptive stepping, iterated loops, a negative
+start time, a hyperperiod of more than 33 000 base steps) runs the general loop, in which a link
+copies a history row only if the destination does not hold it already (row write stamps),
+and a deferred multi-rate feedthrough refresh whose inputs did not change since the slave's
+own update at that time is not repeated. ``benchmarks/bench_master.py`` prints the overhead
+per slave-step.
 
 Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
 run end at the next communication point with :class:`RunInterrupted`.
@@ -373,6 +381,20 @@ class _Link:
         return ta, va, (va - self.src_rows[b]) / (ta - times[b])
 
 
+def _span(a: np.ndarray):
+    """``(base, start, stop)`` of a 1-D contiguous view into a 1-D contiguous buffer
+    (``a`` is ``base[start:stop]``), else None."""
+    b = a.base
+    if (not isinstance(b, np.ndarray) or b.ndim != 1 or a.ndim != 1 or b.dtype != a.dtype
+            or not (a.flags.c_contiguous and b.flags.c_contiguous) or a.size == 0):
+        return None
+    off, rem = divmod(a.__array_interface__["data"][0] - b.__array_interface__["data"][0],
+                      a.itemsize)
+    if rem or off < 0 or off + a.size > b.size:
+        return None
+    return b, off, off + a.size
+
+
 class _PlanUnfit(Exception):
     """A multi-rate run the compiled plan cannot reproduce: the general loop runs it."""
 
@@ -596,7 +618,9 @@ class _MultiRatePlan:
     MAX_TRACE = 200_000  # ticks replayed at most
 
     def __init__(self, segments, prev_saves, recording: bool):
-        self.segments = segments  # [(shift, [_Tick]), ...] in run order
+        # [(shift, stride, count, [_Tick])] in run order: the ticks run ``count`` times, at
+        # ``shift``, ``shift + stride``, ...
+        self.segments = segments
         self.saves = prev_saves  # slave -> [(copy, output)]
         self.recording = recording
 
@@ -641,12 +665,11 @@ class _MultiRatePlan:
             if k is None:
                 return None
             lo, hi = k * hyper, (k + 1) * hyper
-            body = [e for e in entries if lo <= e.at < hi]
-            segments = [(0, [e for e in entries if e.at < lo])]
-            segments += [(j * hyper, body) for j in range(repeats + 1)]
-            segments.append((repeats * hyper, [e for e in entries if e.at >= hi]))
+            segments = [(0, hyper, 1, [e for e in entries if e.at < lo]),
+                        (0, hyper, repeats + 1, [e for e in entries if lo <= e.at < hi]),
+                        (repeats * hyper, hyper, 1, [e for e in entries if e.at >= hi])]
         else:
-            segments = [(0, entries)]
+            segments = [(0, hyper, 1, entries)]
         plan = cls(segments, {}, recording)
         plan.compile(m, tr.prev_reads)
         return plan
@@ -667,18 +690,35 @@ class _MultiRatePlan:
             s0, s1 = lk.conn.src_slice or (0, buf.size)
             self.prev_view[i] = buf[s0:s1]
         self._finite = m._finite
-        seen: set[int] = set()
-        for _, ticks in self.segments:
+        for _, _, _, ticks in self.segments:
             for e in ticks:
-                if id(e) in seen:
-                    continue  # the body, compiled once
-                seen.add(id(e))
                 self._compile_tick(e)
 
     def copies(self, sym) -> list:
+        """The ``(destination, source)`` views of one gather, neighbours merged: two
+        copies whose destinations follow each other in one buffer and whose sources do so
+        in one buffer too are one copy (the slaves' ports are views into one buffer per
+        slave, so the links between two slaves in port order merge). The order of the
+        copies of one gather does not matter: they write distinct inputs from outputs."""
         links = self.m.links
-        return [(links[i].du_dst, self.prev_view[i] if prev else links[i].src_now)
-                for i, prev in sym]
+        pairs = [(links[i].du_dst, self.prev_view[i] if prev else links[i].src_now)
+                 for i, prev in sym]
+        spans = [(_span(d), _span(s_), d, s_) for d, s_ in pairs]
+        if len(pairs) < 2 or any(d is None or s_ is None for d, s_, _, _ in spans):
+            return pairs
+        spans.sort(key=lambda x: (id(x[0][0]), x[0][1]))
+        out = []
+        run = None  # [dst base, dst start, dst stop, src base, src start, src stop]
+        for (db, d0, d1), (sb, s0, s1), _, _ in spans:
+            if (run is not None and db is run[0] and sb is run[3] and d0 == run[2]
+                    and s0 == run[5] and db.dtype == sb.dtype):
+                run[2], run[5] = d1, s1
+                continue
+            if run is not None:
+                out.append(run)
+            run = [db, d0, d1, sb, s0, s1]
+        out.append(run)
+        return [(db[d0:d1], sb[s0:s1]) for db, d0, d1, sb, s0, s1 in out]
 
     def check(self, n: str):
         """``(one, ok)`` of slave ``n``'s finite check (:class:`_FiniteCheck`): ``one`` its
@@ -1487,91 +1527,94 @@ class Master:
         settle = self._settle_planned
         last_report = wall0
         tick = self._tick = 0
-        for shift, ticks in plan.segments:
-            for e in ticks:
-                tick = self._tick = shift + e.at
-                t = (ta + tick * tb) / tc
-                if self.stop_reason is not None:
-                    raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
-                if e.settle is not None:
-                    settle(e.settle, tick, t, recorder)
-                ends = [(ta + (tick + o) * tb) / tc for o in e.offs]
-                for dst, src in e.pre:
-                    dst[...] = src
-                rejected = None
-                for n, do_step, copies, saves, i, post, update in e.steps:
-                    for dst, src in copies:
+        for first, stride, count, ticks in plan.segments:
+            for shift in range(first, first + count * stride, stride):
+                for e in ticks:
+                    tick = self._tick = shift + e.at
+                    t = (ta + tick * tb) / tc
+                    if self.stop_reason is not None:
+                        raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+                    if e.settle is not None:
+                        settle(e.settle, tick, t, recorder)
+                    offs = e.offs  # the step ends (one or two: a list comprehension costs more)
+                    ends = ([(ta + (tick + offs[0]) * tb) / tc] if len(offs) == 1
+                            else [(ta + (tick + o) * tb) / tc for o in offs])
+                    for dst, src in e.pre:
                         dst[...] = src
-                    for dst, src in saves:
-                        dst[...] = src
-                    t1 = ends[i]
-                    try:
-                        ok = do_step(t, t1 - t)
-                    except Exception as exc:
-                        raise self._step_error(n, t, exc) from exc
-                    if not ok:
-                        if rejected is None:
-                            rejected = []
-                        rejected.append((n, t1 - t))
-                        if jacobi:
-                            continue  # the others step too (as in _interval)
-                        break
-                    for dst, src in post:
-                        dst[...] = src
-                    if update is not None:
+                    rejected = None
+                    for n, do_step, copies, saves, i, post, update in e.steps:
+                        for dst, src in copies:
+                            dst[...] = src
+                        for dst, src in saves:
+                            dst[...] = src
+                        t1 = ends[i]
                         try:
-                            update(t1)
+                            ok = do_step(t, t1 - t)
                         except Exception as exc:
-                            raise self._output_error(n, t1, exc) from exc
-                if rejected is not None:
-                    self.rejected_by = [n for n, _ in rejected]
-                    who = (f"slave {rejected[0][0]!r}" if len(rejected) == 1
-                           else f"slaves {self.rejected_by}")
-                    raise RunError(
-                        f"{who} rejected the step from t = {t:g} s (h = {rejected[0][1]:g} s); "
-                        "enable master.rollback to retry with smaller steps",
-                        time=t, slave=rejected[0][0],
-                    )
-                ending = None
-                for n, s, deferred, off, i, one, ok in e.after:
-                    counts[n] += 1
-                    if s.terminate_requested:
-                        if ending is None:
-                            ending = (n, i)
-                        t_rec = s.terminated_at if s.terminated_at is not None else ends[i]
-                    else:
-                        t_rec = ends[i]
-                    if not deferred and recorder is not None:
-                        recorder.sample(n, tick + off, t_rec)
-                    if one is not None:  # (_FiniteCheck.ok, inlined)
-                        if not _isfinite(sum(one())):
+                            raise self._step_error(n, t, exc) from exc
+                        if not ok:
+                            if rejected is None:
+                                rejected = []
+                            rejected.append((n, t1 - t))
+                            if jacobi:
+                                continue  # the others step too (as in _interval)
+                            break
+                        for dst, src in post:
+                            dst[...] = src
+                        if update is not None:
+                            try:
+                                update(t1)
+                            except Exception as exc:
+                                raise self._output_error(n, t1, exc) from exc
+                    if rejected is not None:
+                        self.rejected_by = [n for n, _ in rejected]
+                        who = (f"slave {rejected[0][0]!r}" if len(rejected) == 1
+                               else f"slaves {self.rejected_by}")
+                        raise RunError(
+                            f"{who} rejected the step from t = {t:g} s (h = {rejected[0][1]:g} s); "
+                            "enable master.rollback to retry with smaller steps",
+                            time=t, slave=rejected[0][0],
+                        )
+                    ending = None
+                    for n, s, deferred, off, i, one, ok in e.after:
+                        counts[n] += 1
+                        if s.terminate_requested:
+                            if ending is None:
+                                ending = (n, i)
+                            t_rec = s.terminated_at if s.terminated_at is not None else ends[i]
+                        else:
+                            t_rec = ends[i]
+                        if not deferred and recorder is not None:
+                            recorder.sample(n, tick + off, t_rec)
+                        if one is not None:  # (_FiniteCheck.ok, inlined)
+                            if not _isfinite(sum(one())):
+                                self._check_finite((n,), tick + off)
+                        elif ok is not None and not ok():
                             self._check_finite((n,), tick + off)
-                    elif ok is not None and not ok():
-                        self._check_finite((n,), tick + off)
-                if ending is not None:
-                    # a slave asked to end the simulation: every pending refresh, then stop
-                    for rel, sym in e.ending:
-                        at = tick + rel
-                        sym = plan.settle(sym)
-                        if sym is not None:
-                            settle(sym, at, (ta + at * tb) / tc, recorder)
-                    n, i = ending
-                    stats.ended_by = n
-                    t_end = self.slaves[n].terminated_at
-                    stats.ended_at = t_end if t_end is not None else ends[i]
-                    tick = self._tick = tick + max(a[3] for a in e.after)
-                    return tick
-                tick = self._tick = tick + e.nxt
-                if e.final is not None:
-                    settle(e.final, tick, (ta + tick * tb) / tc, recorder)
-                if progress is not None:
-                    now = _time.perf_counter()
-                    if now - last_report >= progress_interval:
-                        last_report = now
-                        t1 = (ta + tick * tb) / tc
-                        stats.simulated_time = t1 - t0
-                        stats.wall_time = now - wall0
-                        progress(t1, stats)
+                    if ending is not None:
+                        # a slave asked to end the simulation: every pending refresh, then stop
+                        for rel, sym in e.ending:
+                            at = tick + rel
+                            sym = plan.settle(sym)
+                            if sym is not None:
+                                settle(sym, at, (ta + at * tb) / tc, recorder)
+                        n, i = ending
+                        stats.ended_by = n
+                        t_end = self.slaves[n].terminated_at
+                        stats.ended_at = t_end if t_end is not None else ends[i]
+                        tick = self._tick = tick + max(a[3] for a in e.after)
+                        return tick
+                    tick = self._tick = tick + e.nxt
+                    if e.final is not None:
+                        settle(e.final, tick, (ta + tick * tb) / tc, recorder)
+                    if progress is not None:
+                        now = _time.perf_counter()
+                        if now - last_report >= progress_interval:
+                            last_report = now
+                            t1 = (ta + tick * tb) / tc
+                            stats.simulated_time = t1 - t0
+                            stats.wall_time = now - wall0
+                            progress(t1, stats)
         return tick
 
     def _settle_planned(self, settle, tick: int, t: float, recorder) -> None:

@@ -390,14 +390,24 @@ class Slave(metaclass=_SlaveType):
         # one call per step)
         # (float64 outputs only: typed ports, FMI 3 integers, strings, binaries, have arrays
         # of their own and are never non-finite)
+        # float64 inputs likewise, in port order: the links of two slaves whose ports
+        # follow each other on both sides are copied as one (the master's multi-rate plan)
         outs = self.outputs()
         self._y_all = np.zeros(sum(p.size for p in outs if p.type == "float64"))
-        k = 0
+        self._u_all = np.zeros(sum(p.size for p in self.port_list()
+                                   if p.causality == "input" and p.type == "float64"))
+        k = j = 0
         for p in self.port_list():
             start = p.start_array()
             if p.causality == "input":
-                self.u[p.name] = (np.zeros(p.size, dtype=p.dtype) if start is None
-                                  else start.copy())
+                if p.type == "float64":
+                    self.u[p.name] = buf = self._u_all[j:j + p.size]
+                    j += p.size
+                    if start is not None:
+                        buf[:] = start
+                else:
+                    self.u[p.name] = (np.zeros(p.size, dtype=p.dtype) if start is None
+                                      else start.copy())
                 self.du[p.name] = np.zeros(p.size)
             elif p.type != "float64":
                 self.y[p.name] = (np.zeros(p.size, dtype=p.dtype) if start is None

@@ -1,0 +1,184 @@
+"""The compiled multi-rate loop (``Master._run_planned``) against the general loop.
+
+The general loop (histories, locate, deferred refreshes) is the reference: the other tests
+of ``test_master.py`` check it against closed forms. The compiled plan must make the same
+slave calls, in the same order, with the same input values, and record the same samples:
+every ``do_step`` / ``update_outputs`` call is logged with its arguments and the bytes of
+all inputs, every recorder sample with the bytes of all outputs, and the two logs must be
+equal. The wirings are random (fixed seeds): integrators, gains, sums, linear systems
+whose state feeds their own input (a feedthrough slave that is its own source), sources
+slower than their readers (the plan's copy of the previous output), slaves that reject a
+step, ask to end the run or output NaN, Jacobi and Gauss-Seidel, start times 0 and not.
+"""
+
+from __future__ import annotations
+
+import random
+import warnings
+
+import numpy as np
+import pytest
+
+from onorbit_cosim.cosim import master as M
+from onorbit_cosim.cosim.graph import Connection
+from onorbit_cosim.cosim.library import Constant, Gain, Integrator, LinearSystem, Sine, Sum
+
+
+class _Ender(Integrator):
+    type_name = "test_ender"
+
+    def step(self, t, h):
+        r = super().step(t, h)
+        if t + h >= self.end_at - 1e-12:
+            self.terminate_requested = True
+            self.terminated_at = t + 0.5 * h
+        return r
+
+
+class _Rejector(Gain):
+    type_name = "test_rejector"
+
+    def step(self, t, h):
+        super().step(t, h)
+        return t < 0.04
+
+
+class _Nan(Gain):
+    type_name = "test_nan"
+
+    def output(self, t):
+        super().output(t)
+        if t > 0.031:
+            self.y["y"][0] = float("nan")
+
+
+INPUTS = {"int": ["u"], "gain": ["u"], "sum": ["u1", "u2"], "lsys": ["u"], "ender": ["u"],
+          "rejector": ["u"], "nan": ["u"]}
+
+
+def _wiring(seed: int, special: list[str]):
+    rng = random.Random(seed)
+    slaves, kinds = {}, {}
+    for i in range(rng.randint(2, 6)):
+        k = rng.choice(["int", "int", "gain", "sum", "sine", "const", "lsys"] + special)
+        n = f"s{i}"
+        kinds[n] = k
+        slaves[n] = {
+            "int": lambda n: Integrator(n, k=rng.uniform(-1, 1), x0=[rng.uniform(-1, 1)]),
+            "gain": lambda n: Gain(n, k=rng.uniform(-2, 2)),
+            "sum": lambda n: Sum(n, weights=[rng.uniform(-1, 1), rng.uniform(-1, 1)]),
+            "sine": lambda n: Sine(n),
+            "const": lambda n: Constant(n, value=[rng.uniform(-1, 1)]),
+            "lsys": lambda n: LinearSystem(n, A=[[-0.5]], B=[[1.0]], C=[[1.0]],
+                                           D=[[rng.choice([0.0, 0.7])]], x0=[0.3]),
+            "ender": lambda n: _Ender(n, k=0.5, x0=[0.2]),
+            "rejector": lambda n: _Rejector(n, k=0.5),
+            "nan": lambda n: _Nan(n, k=0.5),
+        }[k](n)
+        if k == "ender":
+            slaves[n].end_at = rng.choice([0.013, 0.05])
+    names = list(slaves)
+    conns = []
+    for n in names:
+        for p in INPUTS.get(kinds[n], []):
+            src = rng.choice(names)
+            port = "x" if kinds[src] == "lsys" and rng.random() < 0.6 else "y"
+            conns.append(Connection(src, port, n, p))
+    opts = dict(algorithm=rng.choice(["jacobi", "gauss-seidel"]),
+                start_time=rng.choice([0.0, 0.5, 0.0003]),
+                slave_steps={n: rng.choice([1, 1, 2, 3, 5, 10]) * 1e-3 for n in names},
+                nonfinite=rng.choice(["error", "warn"]))
+    return slaves, conns, opts
+
+
+def _log(make, planned: bool):
+    """The call log of one run (``make()``: slaves, connections, master options), and
+    whether the plan ran."""
+    slaves, conns, kw = make()
+    try:
+        m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
+        m.initialize()
+    except M.MasterError:  # an algebraic loop: not this test's subject
+        return None
+    log = []
+
+    def values(arrays):
+        return np.concatenate([a.ravel() for a in arrays]).tobytes() if arrays else b""
+
+    for n, s in slaves.items():
+        def do_step(t, h, n=n, s=s, f=s.do_step):
+            log.append(("do_step", n, t, h, values(list(s.u.values()))))
+            return f(t, h)
+
+        def update(t, n=n, s=s, f=s.update_outputs):
+            log.append(("update_outputs", n, t, values(list(s.u.values()))))
+            return f(t)
+
+        s.do_step, s.update_outputs = do_step, update
+
+    class Recorder:
+        def sample(self, n, tick, t):
+            log.append(("sample", n, tick, t, values(list(slaves[n].y.values()))))
+
+    build = M._MultiRatePlan.build
+    if not planned:
+        M._MultiRatePlan.build = classmethod(lambda cls, *a: None)
+    error = None
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            m.run(recorder=Recorder())
+        log += [("warning", str(w.message)) for w in caught]
+    except M.RunError as e:
+        error = str(e)
+    finally:
+        M._MultiRatePlan.build = build
+    st = m.stats
+    return (log, st.steps, st.simulated_time, st.ended_by, st.ended_at, st.status,
+            error), m.planned
+
+
+@pytest.mark.parametrize("special, span", [
+    ([], 0.1), ([], 0.4), (["ender", "rejector"], 0.1), (["nan"], 0.1)])
+def test_plan_makes_the_general_loops_calls(special, span):
+    ran = 0
+    for seed in range(12):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(seed, special)
+            kw["stop_time"] = round(kw["start_time"] + span, 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        got, planned = _log(make, planned=True)
+        assert got == ref[0], f"seed {seed}"
+        ran += planned
+    assert ran >= 6  # the multi-rate wirings took the plan
+
+
+def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
+    """A source at 3 ms read by a Jacobi reader at 2 ms, which at 4 ms needs the sample at
+    3 ms while the source is at 6 ms already (the plan's copy of the output before the
+    source's last step), and a long run: prologue, body x repeats, tail."""
+    def make():
+        slaves = {"slow": Integrator("slow", k=1.0, x0=[1.0]),
+                  "fast": Gain("fast", k=2.0), "sink": Integrator("sink", k=-1.0)}
+        conns = [Connection("slow", "y", "fast", "u"), Connection("fast", "y", "sink", "u"),
+                 Connection("sink", "y", "slow", "u")]
+        return slaves, conns, dict(algorithm="jacobi", stop_time=1.0,
+                                   slave_steps={"slow": 3e-3, "fast": 2e-3})
+
+    ref, _ = _log(make, planned=False)
+    got, planned = _log(make, planned=True)
+    assert planned and got == ref
+    slaves, conns, kw = make()
+    m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
+    m.initialize()
+    m._finite = {}
+    plan = M._MultiRatePlan.build(m, m.n_stop, False)
+    assert plan is not None and plan.saves  # "slow" is kept one step back
+    (_, _, _, prologue), (_, hyper, repeats, body), (_, _, _, tail) = plan.segments
+    assert hyper == 6 and repeats > 100  # the 6-tick hyperperiod repeated
+    assert len(body) == 6  # every tick of it is visited ("sink" steps at 1 ms)
+    assert len(prologue) + repeats * len(body) + len(tail) == 1000
