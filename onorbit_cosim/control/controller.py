@@ -210,6 +210,9 @@ class TaskSpaceController:
         f = self.function
         self.inputs = f.inputs
         self.outputs = f.outputs
+        #: incremented by set_model, set_gains and set_q_s (a caller caching the outputs
+        #: for unchanged inputs, as the controller slave does, compares it)
+        self.version = 0
         self.set_model(self.tree)
         self.inputs["base_quaternion"][3] = 1.0
         self.inputs["pose_desired"][6] = 1.0
@@ -241,10 +244,12 @@ class TaskSpaceController:
                              f"{self.plant_tree.name!r} (joints, frames or massless links differ)")
         self.tree = tree
         self.function.inputs["inertial"][:] = inertial_vector(tree)
+        self.version += 1
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains
         self.function.inputs["gains"][:] = gains.vector(self.law, self.n_actuated)
+        self.version += 1
 
     def set_q_s(self, q_s) -> None:
         """Null-space target: n_m values (actuated joints) or n values (all joints)."""
@@ -255,6 +260,7 @@ class TaskSpaceController:
             raise ValueError(f"q_s: expected {self.n_actuated} (actuated) or {self.tree.n_dof} "
                              f"values, got {a.size}")
         self.function.inputs["q_s"][:] = a
+        self.version += 1
 
     def bind(self, inputs: dict, outputs: dict) -> None:
         """Evaluate straight from/into these arrays (e.g. a slave's port buffers)."""

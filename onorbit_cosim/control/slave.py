@@ -52,7 +52,8 @@ accel_desired       output     6       m/s^2,    desired [a; omegadot], F_g
                                        rad/s^2
 ==================  =========  ======  ========  ===============================================
 
-A re-plan starts at the current desired pose, twist and acceleration
+Each step evaluates the closed form in one compiled call (the Python closed form without a C
+compiler: the same numbers). A re-plan starts at the current desired pose, twist and acceleration
 (``replan_from = "desired"``, continuous reference) or, as in the paper's Fig. 6, at the
 measured pose ``pose_current`` from rest (``"measured"``).
 
@@ -79,7 +80,7 @@ from onorbit_cosim.control.controller import (
     resolve_actuated,
 )
 from onorbit_cosim.control.laws import law_number
-from onorbit_cosim.control.planner import PoseTrajectory
+from onorbit_cosim.control.planner import PoseTrajectory, evaluate_function
 from onorbit_cosim.cosim.slave import (
     IDENTITY_POSE,
     POSE_UNIT,
@@ -248,21 +249,47 @@ class ControllerSlave(Slave):
         self.ctrl.bind({k: self.u[k] for k in self.ctrl.inputs if k in self.u},
                        {k: self.y[k] for k in self.ctrl.outputs})
         self._quat_d = self.u["pose_desired"][3:7]
+        self._law = self.ctrl.function
         # the law is a function of its input buffers alone (no time, no state): outputs for
         # the very inputs of the last evaluation are still in y. A Gauss-Seidel master asks
         # again after a step and at the end of the interval, often with unchanged inputs;
-        # the bytes (not ==, which equates 0.0 and -0.0) decide.
-        self._law_inputs = [self.ctrl.inputs[k] for k in self.ctrl.function.in_names]
+        # the bytes of the input ports (one contiguous buffer, see
+        # enter_initialization_mode; not ==, which equates 0.0 and -0.0) and the version of
+        # the controller's constant buffers (gains, q_s, inertial) decide.
         self._law_key = None
+        self._law_version = None
         self.output(t0)
 
+    def enter_initialization_mode(self) -> None:
+        """As :meth:`Slave.enter_initialization_mode`, with every input port a view of one
+        contiguous buffer, so that :meth:`output` compares all its inputs with those of
+        the last evaluation in one call (the master copies into the views in place)."""
+        super().enter_initialization_mode()
+        ins = self.inputs()
+        self._u_all = np.zeros(sum(p.size for p in ins))
+        k = 0
+        for p in ins:
+            view = self._u_all[k:k + p.size]
+            view[:] = self.u[p.name]
+            self.u[p.name] = view
+            k += p.size
+
     def output(self, t: float) -> None:
-        if not self._quat_d.any():
-            raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero quaternion")
-        key = b"".join([a.tobytes() for a in self._law_inputs])
-        if key != self._law_key:
-            self.ctrl.function()
+        key = self._u_all.tobytes()
+        if key != self._law_key or self.ctrl.version != self._law_version:
+            if not self._quat_d.any():
+                raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
+                                 f"quaternion")
+            self._law()
             self._law_key = key
+            self._law_version = self.ctrl.version
+
+    # the master's calls go straight to output() (one Python call less per step)
+    update_outputs = output
+
+    def do_step(self, t: float, h: float) -> bool:
+        self.output(t)
+        return True
 
     def step(self, t: float, h: float) -> bool:
         self.output(t)
@@ -312,9 +339,20 @@ class PlannerSlave(Slave):
         for key, val in (("pose_start/pose_current", start), ("pose_goal", self.u["pose_goal"])):
             if not np.linalg.norm(val[3:7]) > 0:
                 raise SlaveError(f"slave {self.name!r}: {key} has a zero quaternion")
+        # the closed form compiled (one C call per step, the same numbers), if a compiler is
+        # there; it reads the plan's parameters and t and writes the three output ports
+        self._fn = evaluate_function()
+        if self._fn is not None:
+            self._fn.bind(outputs={"out": self._y_all})
+            self._t_in, self._plan_in = self._fn.inputs["t"], self._fn.inputs["plan"]
         self.traj = PoseTrajectory.plan(t0, self.p["duration"], start, self.u["pose_goal"])
         self.n_plans = 1
+        self._load_plan()
         self._write(t0)
+
+    def _load_plan(self) -> None:
+        if self._fn is not None:
+            self._plan_in[:] = self.traj.parameters()
 
     def _goal_moved(self) -> bool:
         """Whether ``pose_goal`` moved from the plan's goal by more than ``replan_tol_m`` or
@@ -340,22 +378,37 @@ class PlannerSlave(Slave):
             self.traj = PoseTrajectory.plan(t, self.p["duration"], self.u["pose_current"],
                                             self.u["pose_goal"])
         else:
-            pose, twist, acc = self.traj.evaluate(t)
+            pose, twist, acc = self.traj.evaluate_lists(t)
             self.traj = PoseTrajectory.plan(t, self.p["duration"], pose, self.u["pose_goal"],
                                             twist, acc)
         self.n_plans += 1
+        self._load_plan()
 
     def _write(self, t: float) -> None:
-        pose, twist, acc = self.traj.evaluate_lists(t)
-        y = self.y
-        y["pose_desired"][:] = pose
-        y["twist_desired"][:] = twist
-        y["accel_desired"][:] = acc
+        # pose_desired, twist_desired, accel_desired: one contiguous buffer, in port order
+        if self._fn is None:
+            self._y_all[:] = self.traj.evaluate_flat(t)
+        else:
+            self._t_in[0] = t
+            self._fn()
 
-    def step(self, t: float, h: float) -> bool:
+    def do_step(self, t: float, h: float) -> bool:
         self._maybe_replan(t)
         self._write(t + h)
         return True
+
+    def step(self, t: float, h: float) -> bool:
+        return self.do_step(t, h)
+
+    def get_state(self):
+        # the plan (never changed once made), the plan count and the outputs
+        return (self.traj, self.n_plans, {k: v.copy() for k, v in self.y.items()})
+
+    def set_state(self, state) -> None:
+        self.traj, self.n_plans, y = state
+        for k, v in y.items():
+            self.y[k][:] = v
+        self._load_plan()
 
 
 # ------------------------------------------------------------------- joint trajectory
@@ -580,9 +633,8 @@ class WaypointTrajectorySlave(Slave):
 
     def _write(self, t: float) -> None:
         pose, twist, acc = self.evaluate_lists(t)
-        self.y["pose_desired"][:] = pose
-        self.y["twist_desired"][:] = twist
-        self.y["accel_desired"][:] = acc
+        # pose_desired, twist_desired, accel_desired: one contiguous buffer, in port order
+        self._y_all[:] = pose + twist + acc
 
     def step(self, t: float, h: float) -> bool:
         self._write(t + h)

@@ -139,6 +139,16 @@ def test_controller_slave_life_cycle():
     assert s.do_step(0.0, 0.001)
     tau2 = ref.torque(cfg, np.r_[np.zeros(6), np.full(n, 0.1)], pose_d)
     assert np.allclose(s.y["joint_torque"], tau2, rtol=1e-12, atol=1e-12)
+    # unchanged inputs keep the outputs; new gains of the slave's controller (not an input
+    # port) are seen too
+    s.update_outputs(0.001)
+    assert np.allclose(s.y["joint_torque"], tau2, rtol=1e-12, atol=1e-12)
+    s.ctrl.set_gains(Gains(kp=5.0, kd=1.0))
+    s.update_outputs(0.001)
+    ref.set_gains(Gains(kp=5.0, kd=1.0))
+    tau3 = ref.torque(cfg, np.r_[np.zeros(6), np.full(n, 0.1)], pose_d)
+    assert np.abs(tau3 - tau2).max() > 1e-6
+    assert np.allclose(s.y["joint_torque"], tau3, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("params,match", [

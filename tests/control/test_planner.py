@@ -112,3 +112,28 @@ def test_planner_slave_bad_parameters():
     s = make_planner(pose_start=[1.0, 2.0])
     with pytest.raises(SlaveError, match="pose_start"):
         s.exit_initialization_mode()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_planner_slave_outputs_are_the_closed_form(compiled, monkeypatch):
+    """The slave's outputs (compiled closed form, or the Python one without a compiler) are
+    the numbers of PoseTrajectory.evaluate (checked above against the minimum-jerk profile
+    and finite differences) of the plan in force, bit for bit, through re-plans from a
+    moving desired state."""
+    if not compiled:
+        monkeypatch.setenv("ONORBIT_COSIM_NO_COMPILE", "1")
+    s = make_planner(duration=0.5)
+    s.set_start_values({"pose_current": pose([0, 0, 0], [0.1, 0, 0]),
+                        "pose_goal": pose([0.3, 0, 0.1], [0, 0.2, 0.4])})
+    s.exit_initialization_mode()
+    assert (s._fn is not None) == compiled
+    rng = np.random.default_rng(5)
+    h = 0.01
+    for k in range(80):
+        if k % 7 == 3:
+            s.u["pose_goal"][:] = pose(rng.normal(0, 0.3, 3), rng.normal(0, 0.5, 3))
+        s.do_step(k * h, h)
+        ref = np.concatenate(s.traj.evaluate((k + 1) * h))
+        got = np.concatenate([s.y["pose_desired"], s.y["twist_desired"], s.y["accel_desired"]])
+        assert np.array_equal(got, ref), k
+    assert s.n_plans == 1 + 80 // 7 + (80 % 7 > 3)
