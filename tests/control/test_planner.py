@@ -133,7 +133,7 @@ def test_planner_slave_outputs_are_the_closed_form(compiled, monkeypatch):
         if k % 7 == 3:
             s.u["pose_goal"][:] = pose(rng.normal(0, 0.3, 3), rng.normal(0, 0.5, 3))
         s.do_step(k * h, h)
-        ref = np.concatenate(s.traj.evaluate((k + 1) * h))
+        ref = np.concatenate(s.traj.evaluate(k * h + h))  # the time do_step reached
         got = np.concatenate([s.y["pose_desired"], s.y["twist_desired"], s.y["accel_desired"]])
         assert np.array_equal(got, ref), k
     assert s.n_plans == 1 + 80 // 7 + (80 % 7 > 3)
