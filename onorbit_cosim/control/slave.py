@@ -693,14 +693,12 @@ class TrackingErrorSlave(FeedthroughSlave):
             key = "pose_desired" if not any(d[3:7]) else "pose_measured"
             raise SlaveError(f"slave {self.name!r}: input {key!r} has a zero or non-finite "
                              f"quaternion") from None
-        y = self.y
-        e = [d[0] - m[0], d[1] - m[1], d[2] - m[2]]
-        y["position_error"][:] = e
-        y["position_error_norm"][0] = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        e0, e1, e2 = d[0] - m[0], d[1] - m[1], d[2] - m[2]
         # R_d R_m^T = R(q_d conj(q_m)); its log has the angle in [0, pi]
-        rv = rotvec_from_unit_quat(quat_mul(qd, (-qm[0], -qm[1], -qm[2], qm[3])))
-        y["orientation_error"][:] = rv
-        y["orientation_error_norm"][0] = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])
+        r0, r1, r2 = rotvec_from_unit_quat(quat_mul(qd, (-qm[0], -qm[1], -qm[2], qm[3])))
+        # the four output ports are one contiguous buffer, in port order
+        self._y_all[:] = (e0, e1, e2, math.sqrt(e0 * e0 + e1 * e1 + e2 * e2),
+                          r0, r1, r2, math.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
 
 
 # ------------------------------------------------------------------------- IndirectServo
