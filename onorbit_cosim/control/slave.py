@@ -277,7 +277,7 @@ class ControllerSlave(Slave):
     def output(self, t: float) -> None:
         key = self._u_all.tobytes()
         if key != self._law_key or self.ctrl.version != self._law_version:
-            if not self._quat_d.any():
+            if not any(self._quat_d.tolist()):  # (ndarray.any() costs microseconds)
                 raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
                                  f"quaternion")
             self._law()

@@ -149,6 +149,9 @@ def test_controller_slave_life_cycle():
     tau3 = ref.torque(cfg, np.r_[np.zeros(6), np.full(n, 0.1)], pose_d)
     assert np.abs(tau3 - tau2).max() > 1e-6
     assert np.allclose(s.y["joint_torque"], tau3, rtol=1e-12, atol=1e-12)
+    s.u["pose_desired"][3:] = 0.0
+    with pytest.raises(SlaveError, match="'pose_desired' has a zero quaternion"):
+        s.do_step(0.001, 0.001)
 
 
 @pytest.mark.parametrize("params,match", [
