@@ -18,11 +18,13 @@ from git into the same process), side by side: rounds of each alternate, so that
 same load of a shared machine; the median and the best round are printed, and the largest
 difference between the two versions' outputs over the same steps.
 
-- controller (law 3, humanoid, all joints): per step new robot inputs (q, qd, base state),
+- controller (law 3, humanoid, all joints): per step new robot inputs (q, qd, base position),
   ``do_step(t, h)`` evaluates, ``update_outputs(t + h)`` with the same inputs (Gauss-Seidel
   refresh after the step) finds them unchanged;
 - planner: a new camera goal every 33 steps (30 Hz), re-planned from the desired state, as
-  ``bench_visual_servoing.bench_planner``.
+  ``bench_visual_servoing.bench_planner``;
+- indirect: the ``indirect_pbvs`` servo of ``humanoid-visual-servoing-indirect``, called as
+  the controller (no target of its own).
 
 No asserts (timings are not tests).
 
@@ -85,10 +87,11 @@ def baseline_slaves(rev: str):
     return slave
 
 
-def controller_steps(mod, steps: int):
+def controller_steps(mod, steps: int, kind: str = "ControllerSlave"):
     """A controller slave of module ``mod`` and a function running ``steps`` 1 ms steps
     (returns CPU s per step and the joint torques of every step)."""
-    s = mod.ControllerSlave("ctrl", model=str(HUMANOID), frame="left_grasp", law=3)
+    params = {"law": 3} if kind == "ControllerSlave" else {}
+    s = getattr(mod, kind)("ctrl", model=str(HUMANOID), frame="left_grasp", **params)
     s.setup_experiment(0.0, None)
     s.enter_initialization_mode()
     s.set_start_values({"pose_desired": [0.3, 0.2, 0.1, 0, 0, 0, 1]})
@@ -98,7 +101,7 @@ def controller_steps(mod, steps: int):
     qs = [s.u["q"] + 1e-3 * rng.normal(size=n) for _ in range(steps)]
     qds = [1e-2 * rng.normal(size=n) for _ in range(steps)]
     ws = [1e-3 * rng.normal(size=3) for _ in range(steps)]
-    u_q, u_qd, u_w = s.u["q"], s.u["qd"], s.u["base_omega"]
+    u_q, u_qd, u_w = s.u["q"], s.u["qd"], s.u["base_position"]
     tau = s.y["joint_torque"]
 
     def run(capture=False):
@@ -162,8 +165,12 @@ def side_by_side(rev: str, steps: int = 1000, rounds: int = 7) -> None:
           f"of {steps} steps, alternating; median / best)")
     print(f"{'slave':>10} {'version':>10} {'median':>8} {'best':>8} {'target':>7}  "
           f"max |new - old| of the outputs")
+    def indirect_steps(mod, steps):
+        return controller_steps(mod, steps, "IndirectServo")
+
     for what, make, target in (("controller", controller_steps, 30.0),
-                               ("planner", planner_steps, 15.0)):
+                               ("planner", planner_steps, 15.0),
+                               ("indirect", indirect_steps, None)):
         runs = {"current": make(current, steps)}
         if base is not None:
             runs[rev] = make(base, steps)
@@ -179,8 +186,10 @@ def side_by_side(rev: str, steps: int = 1000, rounds: int = 7) -> None:
             diff = "identical" if d == 0 else f"{d:.3g}"
         for k in ([rev] if base is not None else []) + ["current"]:
             med, best = statistics.median(times[k]), min(times[k])
-            verdict = ("holds" if med <= target else "does not hold") if k == "current" else ""
-            print(f"{what:>10} {k:>10} {med:8.1f} {best:8.1f} {target:7.0f}  "
+            verdict = ("holds" if med <= target else "does not hold") if (
+                k == "current" and target is not None) else ""
+            goal = "-" if target is None else f"{target:.0f}"
+            print(f"{what:>10} {k:>10} {med:8.1f} {best:8.1f} {goal:>7}  "
                   f"{verdict}{'  ' + diff if k == 'current' else ''}", flush=True)
 
 

@@ -113,6 +113,21 @@ def _opt_array(slave: Slave, key: str, sizes: tuple[int, ...]):
     return a if a.size > 1 else float(a[0])
 
 
+def _contiguous_inputs(slave: Slave) -> np.ndarray:
+    """Make every (float64) input port of ``slave`` a view of one new contiguous buffer, in
+    port order, keeping the values; returns the buffer. For ``enter_initialization_mode``
+    (before the master binds to the input arrays)."""
+    ins = slave.inputs()
+    buf = np.zeros(sum(p.size for p in ins))
+    k = 0
+    for p in ins:
+        view = buf[k:k + p.size]
+        view[:] = slave.u[p.name]
+        slave.u[p.name] = view
+        k += p.size
+    return buf
+
+
 class ControllerSlave(Slave):
     """Task-space controller (paper Table 1, laws 1-4): pose task of one arm frame.
 
@@ -265,14 +280,7 @@ class ControllerSlave(Slave):
         contiguous buffer, so that :meth:`output` compares all its inputs with those of
         the last evaluation in one call (the master copies into the views in place)."""
         super().enter_initialization_mode()
-        ins = self.inputs()
-        self._u_all = np.zeros(sum(p.size for p in ins))
-        k = 0
-        for p in ins:
-            view = self._u_all[k:k + p.size]
-            view[:] = self.u[p.name]
-            self.u[p.name] = view
-            k += p.size
+        self._u_all = _contiguous_inputs(self)
 
     def output(self, t: float) -> None:
         key = self._u_all.tobytes()
@@ -841,8 +849,12 @@ class IndirectServo(Slave):
         link = tree.frames[frame].link if frame in tree.frames else tree.link_index(frame)
         self._arm = sorted(tree.chain_q_indices(link))
         self._kin = _kinematics_function(tree, frame, self._arm)
+        # config = [base_position, base_quaternion, q]: the first input ports, in this
+        # order, of the contiguous input buffer (enter_initialization_mode)
+        n = tree.n_dof
+        self._kin.bind({"config": self._u_all[:7 + n]})
         self._config = self._kin.inputs["config"]
-        self._load_config()
+        self._inputs_key = None
         self._kin()
         inertia = self._kin.outputs["M_diag"].copy()
         w, z = p["bandwidth"], p["damping_ratio"]
@@ -851,15 +863,22 @@ class IndirectServo(Slave):
         self._q_ref = np.array(self.u["q"], dtype=float)
         self._evaluate()
 
-    def _load_config(self) -> None:
-        c = self._config
-        c[0:3] = self.u["base_position"]
-        c[3:7] = self.u["base_quaternion"]
-        c[7:] = self.u["q"]
+    def enter_initialization_mode(self) -> None:
+        """As :meth:`Slave.enter_initialization_mode`, with every input port a view of one
+        contiguous buffer: its first 7 + n values are the kinematics' configuration, and
+        unchanged inputs are told by one comparison (see :meth:`_evaluate`)."""
+        super().enter_initialization_mode()
+        self._u_all = _contiguous_inputs(self)
 
     def _evaluate(self) -> None:
-        """Velocity command and PD torque from the current inputs and q_ref."""
-        self._load_config()
+        """Velocity command and PD torque from the current inputs and q_ref. The velocity
+        command and the task error depend on the inputs alone: with the inputs of the last
+        evaluation (the master's refresh after the step, which changed q_ref only) only the
+        torque is computed again."""
+        key = self._u_all.tobytes()
+        if key == self._inputs_key:
+            self._torque()
+            return
         self._kin()
         out = self._kin.outputs
         J = out["J_m"].reshape(len(self._arm), 6).T  # column-major buffer
@@ -876,7 +895,11 @@ class IndirectServo(Slave):
         qd_ref[:] = 0.0
         qd_ref[self._arm] = qd_arm
         self.y["task_error"][:] = e
-        self.y["joint_torque"][:] = (self._kv * (qd_ref - self.u["qd"])
+        self._torque()
+        self._inputs_key = key
+
+    def _torque(self) -> None:
+        self.y["joint_torque"][:] = (self._kv * (self.y["qd_ref"] - self.u["qd"])
                                      + self._kp * (self._q_ref - self.u["q"]))
 
     def output(self, t: float) -> None:
@@ -896,3 +919,4 @@ class IndirectServo(Slave):
         self._q_ref[:] = q_ref
         for k, v in y.items():
             self.y[k][:] = v
+        self._inputs_key = None  # the outputs are the saved ones now
