@@ -209,6 +209,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
             _remove_entries(out_dir)
         raise
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()  # this process's CPU (all threads): cost on a shared machine
     error: Exception | None = None
     status = "ok"
     in_step = False  # interrupted inside a step: the outputs may be half updated
@@ -264,6 +265,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
             "simulated_time": st.simulated_time,
             "wall_time": time.perf_counter() - wall0,
             "run_wall_time": st.wall_time,
+            "cpu_time": time.process_time() - cpu0,
             "real_time_factor": st.real_time_factor if st.wall_time > 0 else None,
             "steps": st.steps, "rejected_steps": st.rejected,
             # a slave that asked to end the simulation (FMI terminateSimulation /

@@ -73,8 +73,10 @@ def cmd_run(args) -> int:
             return EXIT_INPUT
     s = result.summary
     rtf = s.get("real_time_factor")
+    cpu = s.get("cpu_time")
     print(f"{name}: {s['simulated_time']:.6g} s simulated in {s['wall_time']:.3g} s wall"
-          + (f" ({rtf:.3g}x real time)" if rtf else "") + f"; results in {out}")
+          + (f" ({rtf:.3g}x real time)" if rtf else "")
+          + (f", {cpu:.3g} s CPU" if cpu is not None else "") + f"; results in {out}")
     for k, v in (s.get("metrics") or {}).items():
         print(f"  {k} = {v}")
     if args.plot:
