@@ -70,7 +70,11 @@ def baseline_slaves(rev: str):
         mod = types.ModuleType(name)
         mod.__file__ = str(REPO / path)
         sys.modules[name] = mod  # dataclasses look their module up
-        exec(compile(src, f"{rev}:{path}", "exec"), mod.__dict__)
+        try:
+            exec(compile(src, f"{rev}:{path}", "exec"), mod.__dict__)
+        except Exception as e:  # an old module that no longer fits the package around it
+            print(f"(baseline {rev}:{path} does not load here: {e})")
+            return None
         for k, v in patch.items():
             setattr(mod, k, getattr(v, k))
         return mod
@@ -173,18 +177,21 @@ def side_by_side(rev: str, steps: int = 1000, rounds: int = 7) -> None:
                                ("indirect", indirect_steps, None)):
         runs = {"current": make(current, steps)}
         if base is not None:
-            runs[rev] = make(base, steps)
+            try:
+                runs[rev] = make(base, steps)
+            except Exception as e:  # its slave no longer runs with today's modules
+                print(f"({what} of {rev} does not run here: {e})")
         times = {k: [] for k in runs}
         for _ in range(rounds):
             for k, run in runs.items():
                 times[k].append(1e6 * run()[0])
         outs = {k: run(capture=True)[1] for k, run in runs.items()}
         diff = ""
-        if base is not None:
+        if rev in runs:
             d = max(float(np.max(np.abs(a - b))) for a, b in zip(outs["current"], outs[rev],
                                                                   strict=True))
             diff = "identical" if d == 0 else f"{d:.3g}"
-        for k in ([rev] if base is not None else []) + ["current"]:
+        for k in ([rev] if rev in runs else []) + ["current"]:
             med, best = statistics.median(times[k]), min(times[k])
             verdict = ("holds" if med <= target else "does not hold") if (
                 k == "current" and target is not None) else ""
