@@ -327,3 +327,20 @@ def _progress_bar(progress, master):
     if callable(progress):
         return progress
     return None
+
+
+def cost_text(summary: Mapping[str, Any]) -> str:
+    """One line on what a run cost, from its ``summary.json``: simulated time, CPU time of
+    the process (and per simulated second), the loop's real-time factor on wall time and
+    the set-up time. CPU time is the figure to compare on a shared machine; wall time
+    counts the other processes too."""
+    sim = float(summary["simulated_time"])
+    wall, loop = float(summary["wall_time"]), float(summary["run_wall_time"])
+    parts = [f"{sim:.4g} s simulated"]
+    cpu = summary.get("cpu_time")
+    if cpu is not None and sim > 0:
+        parts.append(f"{cpu:.3g} s CPU ({1e3 * cpu / sim:.0f} ms per simulated s)")
+    if loop > 0:
+        parts.append(f"{sim / loop:.2f}x real time (loop {loop:.3g} s wall)")
+    parts.append(f"set-up and results {wall - loop:.2g} s")
+    return ", ".join(parts)

@@ -15,7 +15,9 @@ browser download is never used) and returns a list of problems, one sentence eac
 - an image that does not load (`naturalWidth == 0`).
 
 Screenshots: one full page per chapter (`<page>.png`) and one per second-level section
-(`<page>--<section id>.png`) in `shots_dir`.
+(`<page>--<section id>.png`) in `shots_dir`. The section images are cut out of the full-page
+image at the sections' boxes in the page (written with fast PNG compression): Chromium
+renders each page once, not once more per section, which was most of the check's time.
 """
 
 from __future__ import annotations
@@ -75,6 +77,31 @@ async () => {
   return {text: clone.innerText, out_text, imgs, outputs, maths, sections};
 }
 """
+
+
+# Document-coordinate boxes (CSS px, as the full-page screenshot at scale 1) of the sections.
+_BOXES_JS = r"""
+(ids) => ids.map(id => {
+  const el = document.querySelector(`section[id='${id}']`);
+  if (!el) return null;
+  const r = el.getBoundingClientRect();
+  return {id, x: r.left + window.scrollX, y: r.top + window.scrollY, w: r.width, h: r.height};
+}).filter(b => b && b.w > 0 && b.h > 0)
+"""
+
+
+def _crop_sections(full_png: Path, boxes: list[dict], shots_dir: Path, safe: str) -> None:
+    """One image per section box, cut out of the page's full-page screenshot."""
+    from PIL import Image
+
+    with Image.open(full_png) as im:
+        for b in boxes:
+            left, top = max(0, round(b["x"])), max(0, round(b["y"]))
+            right = min(im.width, round(b["x"] + b["w"]))
+            bottom = min(im.height, round(b["y"] + b["h"]))
+            if right > left and bottom > top:
+                im.crop((left, top, right, bottom)).save(
+                    shots_dir / f"{safe}--{b['id']}.png", compress_level=1)
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
@@ -183,10 +210,10 @@ def check_book(html_dir: Path, pages: dict[str, object], shots_dir: Path) -> lis
                 page.add_style_tag(content=".bd-header, .bd-header-article, .skip-link "
                                            "{ display: none !important; }")
                 safe = name.replace("/", "_")
-                page.screenshot(path=str(shots_dir / f"{safe}.png"), full_page=True)
-                for sec in info["sections"]:
-                    loc = page.locator(f"section[id='{sec}']")
-                    loc.screenshot(path=str(shots_dir / f"{safe}--{sec}.png"))
+                boxes = page.evaluate(_BOXES_JS, info["sections"])
+                full = shots_dir / f"{safe}.png"
+                page.screenshot(path=str(full), full_page=True)
+                _crop_sections(full, boxes, shots_dir, safe)
             browser.close()
     finally:
         server.shutdown()
