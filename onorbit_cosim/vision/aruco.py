@@ -163,7 +163,7 @@ class MarkerDetector:
         self._K = self.intrinsics.K
         self._dist = np.zeros(5)
 
-    def _as_grey(self, image) -> tuple[np.ndarray | None, str]:
+    def _as_grey(self, image, origin=None) -> tuple[np.ndarray | None, str]:
         if not isinstance(image, np.ndarray):
             return None, f"image is not a numpy array ({type(image).__name__})"
         if image.size == 0:
@@ -172,9 +172,16 @@ class MarkerDetector:
             pass
         elif image.ndim != 2:
             return None, f"image shape {image.shape} is not (H, W) or (H, W, 1|3|4)"
-        if image.shape[:2] != self.intrinsics.shape:
-            return None, (f"image size {image.shape[1]}x{image.shape[0]} does not match the "
-                          f"camera's {self.intrinsics.width}x{self.intrinsics.height}")
+        if origin is None:
+            if image.shape[:2] != self.intrinsics.shape:
+                return None, (f"image size {image.shape[1]}x{image.shape[0]} does not match "
+                              f"the camera's {self.intrinsics.width}x{self.intrinsics.height}")
+        elif not (0 <= origin[0] and 0 <= origin[1]
+                  and origin[0] + image.shape[1] <= self.intrinsics.width
+                  and origin[1] + image.shape[0] <= self.intrinsics.height):
+            return None, (f"window {image.shape[1]}x{image.shape[0]} at pixel {tuple(origin)} "
+                          f"is not inside the camera's {self.intrinsics.width}x"
+                          f"{self.intrinsics.height} image")
         if image.dtype == np.uint8:
             img = image
         elif image.dtype == np.uint16:
@@ -217,7 +224,7 @@ class MarkerDetector:
                           f"{sorted(int(i) for i in ids.reshape(-1))}")
         return best, ""
 
-    def detect(self, image, search_box=None) -> MarkerDetection:
+    def detect(self, image, search_box=None, origin=None) -> MarkerDetection:
         """Detect the marker and estimate ``c_T_m``; never raises for a bad frame.
 
         ``search_box`` ``(u0, v0, u1, v1)`` px (inclusive), e.g. around the previous
@@ -225,10 +232,23 @@ class MarkerDetector:
         and on the whole frame only if the marker is not found there. ArUco's thresholds
         and refinement are local (windows of at most 23 px), so a crop with a margin
         finds the same corners.
+
+        ``origin`` ``(u0, v0)``: ``image`` is not the whole frame but a window of it whose
+        top-left pixel is ``(u0, v0)`` (e.g. from :meth:`SyntheticCamera.render_relative`
+        with a ``window``); the corners and the pose are those of the full frame. Then the
+        marker is looked for in the window only (``search_box`` is ignored): a marker
+        that is not found there gives ``detected = False``.
         """
-        grey, why = self._as_grey(image)
+        grey, why = self._as_grey(image, origin)
         if grey is None:
             return _no(why)
+        if origin is not None:
+            best, why = self._find(grey)
+            if best is None:
+                return _no(why)
+            if origin[0] or origin[1]:
+                best = best + [origin[0], origin[1]]
+            return self._pose(best)
         best = None
         if search_box is not None:
             h_img, w_img = grey.shape
@@ -242,6 +262,10 @@ class MarkerDetector:
             best, why = self._find(grey)
             if best is None:
                 return _no(why)
+        return self._pose(best)
+
+    def _pose(self, best: np.ndarray) -> MarkerDetection:
+        """Pose (IPPE square) and reprojection error from the corners ``(4, 2)`` px."""
         ok, rvec, tvec = cv2.solvePnP(self._object, best, self._K, self._dist,
                                       flags=cv2.SOLVEPNP_IPPE_SQUARE)
         if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):

@@ -39,7 +39,7 @@ Image formation (what is modelled)
   ``background``; optical blur as an isotropic Gaussian point-spread function
   (``blur_sigma`` px); a linear response ``255 (gain * radiance) + offset`` grey levels;
   additive white Gaussian pixel noise ``noise_std`` (grey levels; independent between the
-  pixels of a frame, read from a pre-drawn pool, see ``_noise_field``); 8-bit
+  pixels of a frame, read from a pre-drawn pool, see ``_noise_draw``); 8-bit
   quantisation and clipping. Noise comes from a seeded ``numpy.random.Generator``: the
   same seed and the same sequence of poses give the same images.
 - Frame rate and exposure latency are attributes only; the camera slave (slave.py) uses
@@ -68,7 +68,7 @@ import numpy as np
 from .transforms import invert_transform, pose_to_matrix
 
 _NOISE_POOL_FRAMES = 8
-_FINE_SAMPLE_BUDGET = 250_000  # fine samples per render (see _radiance)
+_FINE_SAMPLE_BUDGET = 250_000  # fine samples per render (see _plate)
 ARUCO_DICTIONARIES = tuple(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
 
 
@@ -168,13 +168,18 @@ class MarkerSpec:
 
 @dataclass(frozen=True)
 class RenderInfo:
-    """What a render saw: ``visible`` (some of the printed face is in the image) and the
-    ideal projections of the black square's corners ``(4, 2)`` px (None if any corner is
-    behind the camera)."""
+    """What a render saw: ``visible`` (some of the printed face is in the image), the
+    ideal projections of the black square's corners ``(4, 2)`` px in the full frame (None
+    if any corner is behind the camera), the pose, the returned image's ``origin`` and the
+    frame's ``noise`` draw (see :meth:`SyntheticCamera.render_relative`)."""
 
     visible: bool
     corners_px: np.ndarray | None
     c_T_m: np.ndarray
+    #: pixel ``(u, v)`` of the returned image's top-left pixel in the full frame
+    origin: tuple[int, int] = (0, 0)
+    #: the frame's noise draw (pass it back to re-render the same frame), None if noise-free
+    noise: tuple[int, float] | None = None
 
 
 class SyntheticCamera:
@@ -228,8 +233,9 @@ class SyntheticCamera:
         self._cells = self.marker.bits + 2  # code bits plus the one-bit black border
         self._textures: dict[int, tuple[np.ndarray, float]] = {}
         self._noise_pool: np.ndarray | None = None
+        self._noise_n = 0
         if self.noise_std > 0:  # drawn now, so that the generator's state alone fixes a frame
-            self._noise_field(self.intrinsics.shape)
+            self._noise_draw()
 
     # ------------------------------------------------------------------ textures
     def _texture(self, texels_per_cell: int) -> tuple[np.ndarray, float]:
@@ -256,40 +262,76 @@ class SyntheticCamera:
         g_T_m = pose_to_matrix(marker_pose)
         return self.render_relative(invert_transform(g_T_c) @ g_T_m)
 
-    def render_relative(self, c_T_m) -> tuple[np.ndarray, RenderInfo]:
-        """Image and :class:`RenderInfo` for the marker pose in the camera frame ``c_T_m``."""
+    def render_relative(self, c_T_m, window=None, noise=None) -> tuple[np.ndarray, RenderInfo]:
+        """Image and :class:`RenderInfo` for the marker pose in the camera frame ``c_T_m``.
+
+        ``window`` ``(u0, v0, u1, v1)`` px (inclusive, clipped to the image): only that part
+        of the frame is computed and returned (``info.origin = (u0, v0)``); its pixels are
+        exactly those of the full frame there (the marker's box and its blur margin are
+        computed whole, the rest is the uniform background, and the noise of the window is
+        the same slice of the frame's noise field). ``noise``: the ``info.noise`` of an
+        earlier call, to render the same frame again (e.g. the whole frame after a window)
+        without a new draw from the generator; None draws the frame's noise.
+        """
         c_T_m = pose_to_matrix(c_T_m)
-        radiance, roi = self._radiance(c_T_m)
-        img = self._sensor(radiance, roi)
-        visible = roi is not None
+        plate, box = self._plate(c_T_m)
+        h_img, w_img = self.intrinsics.shape
+        if window is None:
+            u0, v0, u1, v1 = 0, 0, w_img - 1, h_img - 1
+        else:
+            u0, v0 = max(int(window[0]), 0), max(int(window[1]), 0)
+            u1, v1 = min(int(window[2]), w_img - 1), min(int(window[3]), h_img - 1)
+            if u1 < u0 or v1 < v0:
+                raise ValueError(f"window {tuple(window)} does not overlap the "
+                                 f"{w_img}x{h_img} image")
+        if noise is None and self.noise_std > 0:
+            noise = self._noise_draw()
+        # the computed rectangle: the window, plus the marker's box and its blur margin
+        # (blurring them whole makes the window's pixels those of the full frame)
+        r0, s0, r1, s1 = u0, v0, u1, v1
+        blur_box = None
+        if box is not None:
+            m = int(np.ceil(4.0 * self.blur_sigma)) + 1 if self.blur_sigma > 0 else 0
+            blur_box = (max(box[0] - m, 0), max(box[1] - m, 0),
+                        min(box[2] + m, w_img - 1), min(box[3] + m, h_img - 1))
+            r0, s0 = min(r0, blur_box[0]), min(s0, blur_box[1])
+            r1, s1 = max(r1, blur_box[2]), max(s1, blur_box[3])
+        radiance = np.full((s1 - s0 + 1, r1 - r0 + 1), self.background, dtype=np.float32)
+        if box is not None:
+            radiance[box[1] - s0:box[3] - s0 + 1, box[0] - r0:box[2] - r0 + 1] = plate
+        img = self._sensor(radiance, blur_box, (r0, s0), noise)
+        if (r0, s0, r1, s1) != (u0, v0, u1, v1):
+            img = np.ascontiguousarray(img[v0 - s0:v1 - s0 + 1, u0 - r0:u1 - r0 + 1])
         corners = None
-        pc = self.marker.object_corners() @ c_T_m[:3, :3].T + c_T_m[:3, 3]
+        R, t = c_T_m[:3, :3], c_T_m[:3, 3]
+        pc = self.marker.object_corners() @ R.T + t
         if np.all(pc[:, 2] > self.z_near):
             corners = self.intrinsics.project(pc)
-        return img, RenderInfo(visible, corners, c_T_m)
+        return img, RenderInfo(box is not None, corners, c_T_m, (u0, v0), noise)
 
-    def _radiance(self, c_T_m: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
-        """Radiance image (float32, reflectance units) and the marker's pixel box
-        ``(u0, v0, u1, v1)`` (inclusive; None when nothing of the printed face is in view)."""
+    def _plate(self, c_T_m: np.ndarray
+               ) -> tuple[np.ndarray | None, tuple[int, int, int, int] | None]:
+        """Radiance (float32, reflectance units) of the marker's pixel box ``(u0, v0, u1, v1)``
+        (inclusive, in the image) and the box; ``(None, None)`` when nothing of the printed
+        face is in view. Outside the box the frame is the uniform background."""
         h_img, w_img = self.intrinsics.shape
-        out = np.full((h_img, w_img), self.background, dtype=np.float32)
         R, t = c_T_m[:3, :3], c_T_m[:3, 3]
         # printed face visible only if the camera centre is on the +z side of the marker
         if float(R[:, 2] @ t) >= 0.0:
-            return out, None
+            return None, None
         _, half = self._texture(1)
         plate = np.array([[-half, half, 0.0], [half, half, 0.0],
                           [half, -half, 0.0], [-half, -half, 0.0]]) @ R.T + t
         poly = _clip_near(plate, self.z_near)
         if len(poly) < 3:
-            return out, None
+            return None, None
         poly_px = self.intrinsics.project(poly)
         u0 = int(np.floor(max(poly_px[:, 0].min(), -0.5) + 0.5))
         v0 = int(np.floor(max(poly_px[:, 1].min(), -0.5) + 0.5))
         u1 = int(np.ceil(min(poly_px[:, 0].max(), w_img - 0.5) - 0.5))
         v1 = int(np.ceil(min(poly_px[:, 1].max(), h_img - 0.5) - 0.5))
         if u1 < u0 or v1 < v0:
-            return out, None
+            return None, None
         roi_w, roi_h = u1 - u0 + 1, v1 - v0 + 1
         # fine samples capped at _FINE_SAMPLE_BUDGET: a marker that fills the view has
         # cells of tens of pixels, whose edges need no supersampling to be placed right
@@ -321,45 +363,55 @@ class SyntheticCamera:
                          lineType=cv2.LINE_8, shift=4)
             fine = np.where(mask > 0, fine, np.float32(self.background))
         roi = fine if s == 1 else cv2.resize(fine, (roi_w, roi_h), interpolation=cv2.INTER_AREA)
-        out[v0:v1 + 1, u0:u1 + 1] = roi
-        return out, (u0, v0, u1, v1)
+        return roi, (u0, v0, u1, v1)
 
-    def _sensor(self, radiance: np.ndarray, roi=None) -> np.ndarray:
+    def _sensor(self, radiance: np.ndarray, blur_box=None, origin=(0, 0),
+                noise: tuple[int, float] | None = None) -> np.ndarray:
+        """Grey levels (uint8) of the radiance of the rectangle of the frame at pixel
+        ``origin``: blur inside ``blur_box`` (full-frame pixels, inclusive: the marker's box
+        plus 4 sigma, within the rectangle; the background is uniform, so blurring only there
+        is exact), gain, offset, the frame's ``noise`` draw (start in the pool, sign), 8 bits."""
         img = radiance
-        if self.blur_sigma > 0 and roi is not None:
-            # the background is uniform: blurring the marker's box plus 4 sigma is exact
-            m = int(np.ceil(4.0 * self.blur_sigma)) + 1
-            h_img, w_img = img.shape
-            u0, v0 = max(roi[0] - m, 0), max(roi[1] - m, 0)
-            u1, v1 = min(roi[2] + m, w_img - 1), min(roi[3] + m, h_img - 1)
+        r0, s0 = origin
+        if self.blur_sigma > 0 and blur_box is not None:
+            u0, v0, u1, v1 = (blur_box[0] - r0, blur_box[1] - s0,
+                              blur_box[2] - r0, blur_box[3] - s0)
             win = img[v0:v1 + 1, u0:u1 + 1]
             img[v0:v1 + 1, u0:u1 + 1] = cv2.GaussianBlur(win, (0, 0), self.blur_sigma,
                                                          borderType=cv2.BORDER_REPLICATE)
         # one saturating, rounding OpenCV call: 255 gain L + offset + noise_std n -> uint8
         if self.noise_std > 0:
-            field, sign = self._noise_field(img.shape)
+            if noise is None:
+                noise = self._noise_draw()
+            start, sign = noise
+            h, w = img.shape
+            field = self._noise_pool[start:start + self._noise_n].reshape(
+                self.intrinsics.shape)[s0:s0 + h, r0:r0 + w]
             other, beta = field, sign * self.noise_std
         else:
             other, beta = img, 0.0
         return cv2.addWeighted(img, 255.0 * self.gain, other, beta, self.offset,
                                dtype=cv2.CV_8U)
 
-    def _noise_field(self, shape: tuple[int, int]) -> tuple[np.ndarray, float]:
-        """Standard-normal pixel noise ``shape`` and a sign: a window of pre-drawn samples.
+    def _noise_draw(self) -> tuple[int, float]:
+        """One frame's noise: the start of its window in the pool of pre-drawn standard
+        normals and its sign (two draws from the seeded generator per frame).
 
         Drawing 3e5 normals per frame costs about 4 ms, more than the rest of the render;
         so ``_NOISE_POOL_FRAMES`` frames' worth are drawn once from the seeded generator
-        and every frame reads a contiguous window at a random offset with a random sign.
-        Within a frame the samples are independent N(0, 1); across frames they are
-        shifted copies of one another (irrelevant to single-frame detection).
+        and every frame reads a contiguous window of ``width * height`` samples at a random
+        offset with a random sign (pixel ``(u, v)`` takes sample ``v * width + u`` of it,
+        whatever part of the frame is rendered). Within a frame the samples are
+        independent N(0, 1); across frames they are shifted copies of one another
+        (irrelevant to single-frame detection).
         """
-        n = shape[0] * shape[1]
+        n = self.intrinsics.shape[0] * self.intrinsics.shape[1]
         if self._noise_pool is None or self._noise_pool.size < _NOISE_POOL_FRAMES * n:
             self._noise_pool = self.rng.standard_normal(_NOISE_POOL_FRAMES * n,
                                                         dtype=np.float32)
+            self._noise_n = n
         start = int(self.rng.integers(0, self._noise_pool.size - n + 1))
-        field = self._noise_pool[start:start + n].reshape(shape)
-        return field, (-1.0 if self.rng.random() < 0.5 else 1.0)
+        return start, (-1.0 if self.rng.random() < 0.5 else 1.0)
 
     def blank(self) -> np.ndarray:
         """A frame with no marker in it (background, blur, noise), e.g. for tests."""

@@ -74,6 +74,13 @@ import numpy as np
 
 from onorbit_cosim.cosim.slave import IDENTITY_POSE, POSE_UNIT, Param, Port, Slave, SlaveError
 from onorbit_cosim.model.urdf import ModelError
+from onorbit_cosim.rotations import (
+    quat_angle,
+    quat_from_matrix,
+    quat_mul,
+    quat_normalized,
+    quat_rotate,
+)
 
 from .aruco import (
     CORNER_REFINEMENT,
@@ -207,9 +214,10 @@ class CameraSlave(Slave):
                                  f" ({exc})") from None
         self._t0 = float(t0)
         self._next_frame = 0  # index k of the next frame to take, at t0 + k / frame_rate
+        self._next_due = self._frame_due()
         self._frames_taken = 0
         self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
-        self.last_image: np.ndarray | None = None
+        self._last_frame: tuple[np.ndarray, Any, np.ndarray | None] | None = None
         self.last_detection: MarkerDetection | None = None
 
     # -------------------------------------------------------------------- step
@@ -222,45 +230,94 @@ class CameraSlave(Slave):
 
     def _take_frame(self, t: float) -> None:
         g_T_c, g_T_m, g_T_r = (self._input_pose(n) for n in _POSE_INPUTS)
-        image, _ = self._camera.render_relative(invert_transform(g_T_c) @ g_T_m)
-        box = None
+        c_T_m = invert_transform(g_T_c) @ g_T_m
+        window = None
         last = self.last_detection
         if self.p["track_roi"] and last is not None and last.detected:
             lo, hi = last.corners.min(axis=0), last.corners.max(axis=0)
             m = 0.5 * float(np.max(hi - lo)) + 16.0  # quiet zone and motion between frames
-            box = (lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
-        detection = self._detector.detect(image, box)
+            w_img, h_img = self._camera.intrinsics.width, self._camera.intrinsics.height
+            u0, v0 = max(int(lo[0] - m), 0), max(int(lo[1] - m), 0)
+            u1, v1 = min(int(hi[0] + m), w_img - 1), min(int(hi[1] + m), h_img - 1)
+            if u1 - u0 >= 16 and v1 - v0 >= 16:
+                window = (u0, v0, u1, v1)
+        image = None
+        if window is not None:
+            # only the window is rendered (the same pixels as the full frame's) and
+            # searched; the whole frame, with the same noise, only if the marker is not there
+            crop, info = self._camera.render_relative(c_T_m, window=window)
+            detection = self._detector.detect(crop, origin=info.origin)
+            noise = info.noise
+            if not detection.detected:
+                image, _ = self._camera.render_relative(c_T_m, noise=noise)
+                detection = self._detector.detect(image)
+        else:
+            image, info = self._camera.render_relative(c_T_m)
+            detection = self._detector.detect(image)
+            noise = info.noise
         r_T_c = invert_transform(g_T_r) @ g_T_c @ self._c_T_cbelief
         self._pending.append((t + self._camera.latency, t, detection,
                               r_T_c if detection.detected else None))
-        self.last_image, self.last_detection = image, detection
+        self._last_frame = (c_T_m, noise, image)
+        self.last_detection = detection
         if self._save_dir is not None and self._frames_taken % self.p["save_every"] == 0:
             path = self._save_dir / f"{self.name}_{self._frames_taken:06d}.png"
-            if not cv2.imwrite(str(path), self._detector.draw(image, detection)):
+            if not cv2.imwrite(str(path), self._detector.draw(self.last_image, detection)):
                 raise self._fail("parameter 'save_dir'", f"cannot write {str(path)!r}")
         self._frames_taken += 1
 
+    @property
+    def last_image(self) -> np.ndarray | None:
+        """The whole latest frame (uint8, ``(height, width)``), None before the first one.
+        A frame detected in its tracking window is rendered whole only when asked for
+        here (the same pixels, with the same noise)."""
+        if self._last_frame is None:
+            return None
+        c_T_m, noise, image = self._last_frame
+        if image is None:
+            image, _ = self._camera.render_relative(c_T_m, noise=noise)
+            self._last_frame = (c_T_m, noise, image)
+        return image
+
     def _publish(self, t_out: float) -> None:
-        ready = [f for f in self._pending if f[0] <= t_out + _TIME_EPS]
-        if not ready:
+        # frames are appended in capture order with the same latency: the ready ones lead
+        pending = self._pending
+        n = 0
+        while n < len(pending) and pending[n][0] <= t_out + _TIME_EPS:
+            n += 1
+        if not n:
             return
-        self._pending = [f for f in self._pending if f[0] > t_out + _TIME_EPS]
-        _, t_capture, detection, r_T_c = ready[-1]
-        self.y["frame_time"][0] = t_capture
-        self.y["detected"][0] = 1.0 if detection.detected else 0.0
+        _, t_capture, detection, r_T_c = pending[n - 1]
+        del pending[:n]
+        y = self.y
+        y["frame_time"][0] = t_capture
+        y["detected"][0] = 1.0 if detection.detected else 0.0
         if detection.detected:
             r_T_m = r_T_c @ detection.c_T_m
-            self.y["marker_pose_detected"][:] = matrix_to_pose(r_T_m)
-            self.y["grasp_pose_detected"][:] = matrix_to_pose(r_T_m @ self._m_T_p)
-            self.y["reprojection_error"][0] = detection.reprojection_error
+            y["marker_pose_detected"][:] = matrix_to_pose(r_T_m)
+            y["grasp_pose_detected"][:] = matrix_to_pose(r_T_m @ self._m_T_p)
+            y["reprojection_error"][0] = detection.reprojection_error
+
+    def _frame_due(self) -> float:
+        """Communication time from which the next frame is taken (its frame time, less
+        the comparison tolerance)."""
+        return self._t0 + self._next_frame * (1.0 / self._camera.frame_rate) - _TIME_EPS
 
     def step(self, t: float, h: float) -> bool:
-        period = 1.0 / self._camera.frame_rate
-        if t >= self._t0 + self._next_frame * period - _TIME_EPS:
+        if t >= self._next_due:
+            period = 1.0 / self._camera.frame_rate
             self._take_frame(t)
             self._next_frame = math.floor((t - self._t0) / period + 1e-6) + 1
-        self._publish(t + h)
+            self._next_due = self._frame_due()
+        if self._pending:
+            self._publish(t + h)
         return True
+
+    def do_step(self, t: float, h: float) -> bool:
+        # the 1 kHz path without a frame due nor a result to publish: two comparisons
+        if t < self._next_due and not self._pending:
+            return True
+        return self.step(t, h)
 
     # ------------------------------------------------------------------- state
     @property
@@ -279,6 +336,7 @@ class CameraSlave(Slave):
     def set_state(self, state: Any) -> None:
         data, y = state
         self._next_frame = data["next_frame"]
+        self._next_due = self._frame_due()
         self._frames_taken = data["frames_taken"]
         self._pending = list(data["pending"])
         self._camera.rng.bit_generator.state = data["rng"]
@@ -400,6 +458,11 @@ class GraspGoal(Slave):
                                  f"got {p[key]!r}")
         self._p_T_h = xyz_rpy_to_matrix(p["hand_offset_xyz"], p["hand_offset_rpy"])
         self._last_frame = -1.0
+        # the port buffers (stable for the run): no dict look-ups on the 1 kHz path
+        u, y = self.u, self.y
+        self._u_detected, self._u_frame_time = u["detected"], u["frame_time"]
+        self._base_in = (u["base_position"], u["base_quaternion"])
+        self._base_out = (y["base_pose"][0:3], y["base_pose"][3:7])
         self.y["pose_goal"][:] = matrix_to_pose(_pose_matrix(self, "hand_pose",
                                                              self.u["hand_pose"]))
         self.y["goal_valid"][0] = 0.0
@@ -408,14 +471,24 @@ class GraspGoal(Slave):
         self.output(t0)
 
     def output(self, t: float) -> None:
-        self.y["base_pose"][0:3] = self.u["base_position"]
-        self.y["base_pose"][3:7] = self.u["base_quaternion"]
+        (position, quaternion), (out_p, out_q) = self._base_in, self._base_out
+        out_p[:] = position
+        out_q[:] = quaternion
+
+    update_outputs = output  # the feedthrough is this copy (called every step)
 
     def goal_from_detection(self) -> np.ndarray:
         """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs."""
         g_T_r = base_transform(self.u["base_position"], self.u["base_quaternion"])
         r_T_p = _pose_matrix(self, "grasp_pose_detected", self.u["grasp_pose_detected"])
         return g_T_r @ r_T_p @ self._p_T_h
+
+    def do_step(self, t: float, h: float) -> bool:
+        # the 1 kHz path between camera frames: two reads and a comparison
+        ft = self._u_frame_time[0]
+        if ft == self._last_frame or self._u_detected[0] <= 0.5 or ft < 0.0:
+            return True
+        return self.step(t, h)
 
     def step(self, t: float, h: float) -> bool:
         ft = float(self.u["frame_time"][0])
@@ -480,18 +553,43 @@ class ServoMonitor(Slave):
         ]
 
     def initialize(self, t0: float) -> None:
-        self._p_T_h = xyz_rpy_to_matrix(self.p["hand_offset_xyz"], self.p["hand_offset_rpy"])
+        p_T_h = xyz_rpy_to_matrix(self.p["hand_offset_xyz"], self.p["hand_offset_rpy"])
+        self._p_T_h = p_T_h
+        self._xyz_ph = tuple(float(v) for v in p_T_h[:3, 3])
+        self._q_ph = quat_from_matrix(p_T_h[:3, :3])
+        u, y = self.u, self.y
+        self._inputs = tuple((name, u[name]) for name in ("pose_desired", "hand_pose",
+                                                           "grasp_true"))
+        self._outputs = tuple(y[name] for name in ("tracking_error", "tracking_error_rot",
+                                                   "grasp_error", "grasp_error_rot"))
         self._evaluate()
 
     def _evaluate(self) -> None:
-        d = _pose_matrix(self, "pose_desired", self.u["pose_desired"])
-        x = _pose_matrix(self, "hand_pose", self.u["hand_pose"])
-        g = _pose_matrix(self, "grasp_true", self.u["grasp_true"]) @ self._p_T_h
-        self.y["tracking_error"][0] = np.linalg.norm(d[:3, 3] - x[:3, 3])
-        self.y["tracking_error_rot"][0] = rotation_angle(d[:3, :3] @ x[:3, :3].T)
-        self.y["grasp_error"][0] = np.linalg.norm(g[:3, 3] - x[:3, 3])
-        self.y["grasp_error_rot"][0] = rotation_angle(g[:3, :3] @ x[:3, :3].T)
+        # scalar arithmetic on the 7-vectors (no 4x4 matrices): quaternions [x, y, z, w]
+        # are normalised by quat_angle / quat_normalized, as pose_to_matrix would
+        poses = []
+        for name, buf in self._inputs:
+            v = buf.tolist()
+            qq = v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]
+            if not (math.isfinite(sum(v)) and math.sqrt(qq) >= 1e-9):
+                _pose_matrix(self, name, buf)  # raises, naming the input and the problem
+            poses.append(v)
+        d, x, g = poses
+        xq = x[3:7]
+        # true grasp pose of the hand: g_T_p p_T_h
+        gq = quat_normalized(g[3:7])
+        ox, oy, oz = quat_rotate(gq, self._xyz_ph)
+        gx, gy, gz = g[0] + ox, g[1] + oy, g[2] + oz
+        e_track, e_track_rot, e_grasp, e_grasp_rot = self._outputs
+        e_track[0] = math.sqrt((d[0] - x[0]) ** 2 + (d[1] - x[1]) ** 2 + (d[2] - x[2]) ** 2)
+        e_track_rot[0] = quat_angle(d[3:7], xq)
+        e_grasp[0] = math.sqrt((gx - x[0]) ** 2 + (gy - x[1]) ** 2 + (gz - x[2]) ** 2)
+        e_grasp_rot[0] = quat_angle(quat_mul(gq, self._q_ph), xq)
 
     def step(self, t: float, h: float) -> bool:
+        self._evaluate()
+        return True
+
+    def do_step(self, t: float, h: float) -> bool:
         self._evaluate()
         return True

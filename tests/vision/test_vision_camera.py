@@ -173,3 +173,20 @@ def test_bad_camera_parameters_raise(kwargs):
 def test_bad_marker_raises(kwargs):
     with pytest.raises(ValueError):
         MarkerSpec(**kwargs)
+
+
+def test_window_render_is_the_full_frame_there():
+    """A window of the frame (render_relative(..., window=...)) has exactly the full
+    frame's pixels there, noise included (the same draw passed back), also when the window
+    cuts the marker or its blur margin or sticks out of the image."""
+    cam = SyntheticCamera(noise_std=4.0, blur_sigma=1.2, seed=5)
+    T = facing_pose([0.05, -0.02, 0.5], (0.2, -0.25, 0.5))
+    full, info = cam.render_relative(T)
+    for box in ((-30, -30, 700, 500), (280, 200, 300, 330), (0, 0, 20, 20), (600, 400, 900, 900)):
+        win, winfo = cam.render_relative(T, window=box, noise=info.noise)
+        u0, v0 = winfo.origin
+        assert (u0, v0) == (max(box[0], 0), max(box[1], 0))
+        np.testing.assert_array_equal(win, full[v0:min(box[3], 479) + 1,
+                                                u0:min(box[2], 639) + 1])
+    with pytest.raises(ValueError, match="does not overlap"):
+        cam.render_relative(T, window=(700, 0, 800, 10))

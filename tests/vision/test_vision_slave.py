@@ -215,3 +215,39 @@ def test_tracking_box_gives_the_same_detections_as_the_whole_frame():
         # crop: sqrt(2) z^2 0.01 px / (f L) = 1e-4 m at 0.7 m (measured: 2e-6)
         np.testing.assert_allclose(ya["marker_pose_detected"], yb["marker_pose_detected"],
                                    atol=1e-4)
+
+
+def test_servo_monitor_errors_against_scipy():
+    """Tracking and grasp errors of ServoMonitor against scipy ``Rotation`` compositions
+    (grasp target g_T_p p_T_h with a non-trivial hand offset p_T_h)."""
+    from onorbit_cosim.vision.slave import ServoMonitor
+
+    rng = np.random.default_rng(11)
+    xyz, rpy = (0.02, -0.03, 0.05), (np.pi, 0.1, -0.2)
+    m = ServoMonitor("m", hand_offset_xyz=xyz, hand_offset_rpy=rpy)
+    m.setup_experiment(0.0, None)
+    m.enter_initialization_mode()
+    m.exit_initialization_mode()
+    R_ph = Rotation.from_euler("xyz", rpy)  # URDF rpy: fixed axes x, y, z
+    for _ in range(5):
+        rot = Rotation.random(3, random_state=rng.integers(1 << 30))
+        pos = rng.normal(size=(3, 3))
+        # quaternions not normalised on purpose (the slave normalises, as pose_to_matrix)
+        scale = rng.uniform(0.5, 2.0, size=3)
+        for k, name in enumerate(("pose_desired", "hand_pose", "grasp_true")):
+            m.u[name][:] = np.r_[pos[k], scale[k] * rot[k].as_quat()]
+        assert m.do_step(0.0, 0.01)
+        d, x, g = rot
+        g_h = g * R_ph
+        g_pos = pos[2] + g.apply(xyz)
+        np.testing.assert_allclose(m.y["tracking_error"][0], np.linalg.norm(pos[0] - pos[1]),
+                                   rtol=1e-13)
+        np.testing.assert_allclose(m.y["tracking_error_rot"][0], (d * x.inv()).magnitude(),
+                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(m.y["grasp_error"][0], np.linalg.norm(g_pos - pos[1]),
+                                   rtol=1e-13)
+        np.testing.assert_allclose(m.y["grasp_error_rot"][0], (g_h * x.inv()).magnitude(),
+                                   rtol=1e-12, atol=1e-14)
+    m.u["hand_pose"][3:] = 0.0
+    with pytest.raises(SlaveError, match="'m'.*hand_pose"):
+        m.do_step(0.0, 0.01)
