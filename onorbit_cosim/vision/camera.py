@@ -421,6 +421,8 @@ class SyntheticCamera:
 
 def _clip_near(poly: np.ndarray, z_near: float) -> np.ndarray:
     """Sutherland-Hodgman clip of a convex polygon ``(N, 3)`` to the half space z >= z_near."""
+    if (poly[:, 2] >= z_near).all():
+        return poly
     out = []
     n = len(poly)
     for i in range(n):

@@ -35,6 +35,12 @@ __all__ = ["invert_transform", "make_transform", "matrix_to_pose", "matrix_to_qu
            "pose_to_matrix", "quat_to_matrix", "rotation_angle", "rpy_to_matrix",
            "xyz_rpy_to_matrix"]
 
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_LAST_ROW_TOL = 1e-9 + 1e-5 * _LAST_ROW
+_EYE3 = np.eye(3)
+_ORTHO_TOL = 1e-6 + 1e-5 * _EYE3
+
+
 def matrix_to_quat(R) -> np.ndarray:
     """Unit quaternion ``[x, y, z, w]`` (with ``w >= 0``) of a rotation matrix (Shepperd)."""
     return np.array(quat_from_matrix(R))
@@ -63,12 +69,16 @@ def pose_to_matrix(pose) -> np.ndarray:
     """
     a = np.asarray(pose, dtype=float)
     if a.shape == (4, 4):
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError("4x4 pose has non-finite entries")
-        if not np.allclose(a[3], [0, 0, 0, 1], atol=1e-9):
+        # np.allclose's test |x - y| <= atol + rtol |y| (rtol 1e-5), without its overhead
+        if not (np.abs(a[3] - _LAST_ROW) <= _LAST_ROW_TOL).all():
             raise ValueError(f"4x4 pose: last row must be [0, 0, 0, 1], got {a[3]}")
         R = a[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) \
+            + r02 * (r10 * r21 - r11 * r20)
+        if not (np.abs(R.T @ R - _EYE3) <= _ORTHO_TOL).all() or det < 0:
             raise ValueError("4x4 pose: the rotation block is not a proper rotation")
         return a.copy()
     a = a.reshape(-1)
