@@ -42,6 +42,10 @@ Image formation (what is modelled)
   pixels of a frame, read from a pre-drawn pool, see ``_noise_draw``); 8-bit
   quantisation and clipping. Noise comes from a seeded ``numpy.random.Generator``: the
   same seed and the same sequence of poses give the same images.
+- Any window of the frame can be rendered alone (``render_relative(..., window=...)``):
+  its pixels are exactly the full frame's there, because the marker's box is always
+  warped whole, its blur margin blurred whole, and pixel ``(u, v)`` takes the same noise
+  sample whatever part of the frame is computed.
 - Frame rate and exposure latency are attributes only; the camera slave (slave.py) uses
   them to decide when a frame is taken and when its result is published.
 

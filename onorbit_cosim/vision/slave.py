@@ -19,9 +19,15 @@ the frame rate; stepped slower, it takes one frame per step). The result of a fr
 taken at ``t_k`` is published at the first output time ``t + h >= t_k + latency``; since
 outputs at ``t + h`` are computed from inputs at ``t`` (no direct feedthrough), the delay
 is at least one communication step. When the marker is lost the last detection is held
-and ``detected`` is 0. With ``track_roi`` the detector searches a box around the previous
-detection first (the whole frame if the marker is not found there): same corners, about
-half the cost for a marker at 0.6 m (the detector has a fixed cost per call).
+and ``detected`` is 0. With ``track_roi`` only a window around the previous detection
+(:func:`tracking_window`) is rendered and searched; the whole frame is rendered (with the
+same noise draw) and searched only if the marker is not found there. The window's pixels
+are those of the whole frame, so the results are those of searching a crop of it; a
+crop's corners may differ from the whole frame's within the sub-pixel refinement's
+stopping accuracy (0.01 px; measured 1.5e-5 px). For the scenario's marker at 0.85 m that
+is about half the render and a third of the detection cost of the whole frame (the
+detector has a fixed cost per call, so a tighter window would gain little). Between
+frames a step is two comparisons. ``last_image`` renders the whole latest frame on demand.
 
 Ports (poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]``: position in m, unit quaternion
 of the rotation from the named frame to the reference frame, Hamilton, scalar last)
@@ -103,6 +109,23 @@ _POSE_INPUTS = ("camera_pose", "marker_pose", "robot_pose")
 _TIME_EPS = 1e-9  # s, tolerance when comparing a communication point with a frame time
 
 
+def tracking_window(corners, intrinsics: PinholeIntrinsics
+                    ) -> tuple[int, int, int, int] | None:
+    """The window ``(u0, v0, u1, v1)`` (px, inclusive, inside the image) that the camera
+    slave renders and searches first, around the marker corners ``(4, 2)`` px of the
+    previous detection: their bounding box plus half its size (the quiet zone of L/4 and
+    the corner refinement's window) plus 16 px (motion between frames). None if less than
+    17 px wide or high once clipped to the image (then the whole frame is used)."""
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    m = 0.5 * float(np.max(hi - lo)) + 16.0
+    u0, v0 = max(int(lo[0] - m), 0), max(int(lo[1] - m), 0)
+    u1 = min(int(hi[0] + m), int(intrinsics.width) - 1)
+    v1 = min(int(hi[1] + m), int(intrinsics.height) - 1)
+    if u1 - u0 >= 16 and v1 - v0 >= 16:
+        return (u0, v0, u1, v1)
+    return None
+
+
 class CameraSlave(Slave):
     """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame."""
 
@@ -139,8 +162,8 @@ class CameraSlave(Slave):
               "extrinsic calibration error c_T_c' translation (camera frame)", size=3),
         Param("camera_offset_rpy", (0.0, 0.0, 0.0), "rad",
               "extrinsic calibration error c_T_c' URDF rpy", size=3),
-        Param("track_roi", True, "1", "search first around the last detection (faster; "
-              "whole frame if not found there)"),
+        Param("track_roi", True, "1", "render and search first only a window around the "
+              "last detection (faster; whole frame if not found there)"),
         Param("save_dir", None, "1", "folder for rendered PNG frames (None: do not save)"),
         Param("save_every", 0, "frames", "save every N-th frame to save_dir (0: never)"),
     )
@@ -234,13 +257,7 @@ class CameraSlave(Slave):
         window = None
         last = self.last_detection
         if self.p["track_roi"] and last is not None and last.detected:
-            lo, hi = last.corners.min(axis=0), last.corners.max(axis=0)
-            m = 0.5 * float(np.max(hi - lo)) + 16.0  # quiet zone and motion between frames
-            w_img, h_img = self._camera.intrinsics.width, self._camera.intrinsics.height
-            u0, v0 = max(int(lo[0] - m), 0), max(int(lo[1] - m), 0)
-            u1, v1 = min(int(hi[0] + m), w_img - 1), min(int(hi[1] + m), h_img - 1)
-            if u1 - u0 >= 16 and v1 - v0 >= 16:
-                window = (u0, v0, u1, v1)
+            window = tracking_window(last.corners, self._camera.intrinsics)
         image = None
         if window is not None:
             # only the window is rendered (the same pixels as the full frame's) and
