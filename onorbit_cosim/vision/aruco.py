@@ -212,6 +212,8 @@ class MarkerDetector:
             return None, f"OpenCV detection failed: {exc}"
         if ids is None or len(ids) == 0:
             return None, "no marker in the image"
+        if len(ids) == 1 and int(ids.reshape(-1)[0]) == self.marker.marker_id:  # usual case
+            return corners[0].reshape(4, 2).astype(np.float64), ""
         best, best_area = None, -1.0
         for c, i in zip(corners, ids.reshape(-1), strict=True):
             if int(i) != self.marker.marker_id:

@@ -238,6 +238,12 @@ class SyntheticCamera:
         self._textures: dict[int, tuple[np.ndarray, float]] = {}
         self._noise_pool: np.ndarray | None = None
         self._noise_n = 0
+        # constant arrays of every render: K, the marker's corners, the plate's corners
+        self._K = self.intrinsics.K
+        self._object_corners = self.marker.object_corners()
+        _, half = self._texture(1)
+        self._plate_corners = np.array([[-half, half, 0.0], [half, half, 0.0],
+                                        [half, -half, 0.0], [-half, -half, 0.0]])
         if self.noise_std > 0:  # drawn now, so that the generator's state alone fixes a frame
             self._noise_draw()
 
@@ -308,7 +314,7 @@ class SyntheticCamera:
             img = np.ascontiguousarray(img[v0 - s0:v1 - s0 + 1, u0 - r0:u1 - r0 + 1])
         corners = None
         R, t = c_T_m[:3, :3], c_T_m[:3, 3]
-        pc = self.marker.object_corners() @ R.T + t
+        pc = self._object_corners @ R.T + t
         if np.all(pc[:, 2] > self.z_near):
             corners = self.intrinsics.project(pc)
         return img, RenderInfo(box is not None, corners, c_T_m, (u0, v0), noise)
@@ -323,9 +329,7 @@ class SyntheticCamera:
         # printed face visible only if the camera centre is on the +z side of the marker
         if float(R[:, 2] @ t) >= 0.0:
             return None, None
-        _, half = self._texture(1)
-        plate = np.array([[-half, half, 0.0], [half, half, 0.0],
-                          [half, -half, 0.0], [-half, -half, 0.0]]) @ R.T + t
+        plate = self._plate_corners @ R.T + t
         poly = _clip_near(plate, self.z_near)
         if len(poly) < 3:
             return None, None
@@ -352,7 +356,7 @@ class SyntheticCamera:
         A = np.array([[texel, 0.0, -half + 0.5 * texel],
                       [0.0, -texel, half - 0.5 * texel],
                       [0.0, 0.0, 1.0]])
-        H = self.intrinsics.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+        H = self._K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
         # final pixel u -> fine sample U = s (u - u0 + 1/2) - 1/2 (pixel centres at integers)
         S = np.array([[s, 0.0, s * (0.5 - u0) - 0.5],
                       [0.0, s, s * (0.5 - v0) - 0.5],
