@@ -105,8 +105,10 @@ def slaves(seconds: float = 2.0) -> None:
         "pose_desired": [0.3, 0.3, 0, 0, 0.1, 0, 0.99], "hand_pose": [0.31, 0.3, 0, 0, 0, 0, 1],
         "grasp_true": [0.4, 0.3, -0.1, 0.1, 0, 0, 0.99]})
     h, steps = 0.001, int(round(seconds / 0.001))
-    spent = {"cam": 0.0, "cam idle": 0.0, "goal": 0.0, "goal out": 0.0, "monitor": 0.0}
-    idle = 0
+    spent = {"cam": 0.0, "cam idle": 0.0, "goal": 0.0, "goal new frame": 0.0, "goal out": 0.0,
+             "monitor": 0.0}
+    idle = new_frames = 0
+    goal_frame = goal.y["goal_frame_time"][0]
     for i in range(steps):
         t = i * h
         cam.u["marker_pose"][0] = 0.02 + 2e-5 * i
@@ -125,6 +127,10 @@ def slaves(seconds: float = 2.0) -> None:
             spent["cam idle"] += c1 - c0
             idle += 1
         spent["goal"] += c2 - c1
+        if goal.y["goal_frame_time"][0] != goal_frame:
+            goal_frame = goal.y["goal_frame_time"][0]
+            spent["goal new frame"] += c2 - c1
+            new_frames += 1
         spent["goal out"] += c3 - c2
         if i % 10 == 0:
             c0 = clock()
@@ -137,12 +143,14 @@ def slaves(seconds: float = 2.0) -> None:
     us = {k: 1e6 * (v / steps - tick) for k, v in spent.items()}
     us["cam idle"] = 1e6 * (spent["cam idle"] / max(idle, 1) - tick)
     us["monitor"] = 1e6 * (spent["monitor"] / (steps / 10) - tick)
+    us["goal new frame"] = 1e6 * (spent["goal new frame"] / max(new_frames, 1) - tick)
     print(f"vision slaves as in humanoid-visual-servoing, {seconds:g} s at 1 kHz "
           f"({cam.frames_taken} frames, timer cost {1e6 * tick:.1f} us removed): camera "
           f"{us['cam']:.1f} us per step ({us['cam idle']:.2f} us for a step without a frame); "
           f"per simulated s, rendering {1e3 * lib['render'] / seconds:.1f} ms and detection + "
           f"pose {1e3 * lib['detect'] / seconds:.1f} ms of CPU")
-    print(f"goal do_step {us['goal']:.2f} us + update_outputs {us['goal out']:.2f} us per step; "
+    print(f"goal do_step {us['goal']:.2f} us + update_outputs {us['goal out']:.2f} us per step "
+          f"(a new goal from a frame: {us['goal new frame']:.0f} us, {new_frames} times); "
           f"monitor {us['monitor']:.1f} us per call at 10 ms ({us['monitor'] / 10:.2f} us per "
           f"1 ms step)")
 
