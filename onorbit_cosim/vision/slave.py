@@ -25,7 +25,7 @@ same noise draw) and searched only if the marker is not found there. The window'
 are those of the whole frame, so the results are those of searching a crop of it; a
 crop's corners may differ from the whole frame's within the sub-pixel refinement's
 stopping accuracy (0.01 px; measured 1.5e-5 px). For the scenario's marker at 0.85 m that
-is about half the render and a third of the detection cost of the whole frame (the
+is about two thirds of the render and half of the detection cost of the whole frame (the
 detector has a fixed cost per call, so a tighter window would gain little). Between
 frames a step is two comparisons. ``last_image`` renders the whole latest frame on demand.
 
@@ -548,7 +548,9 @@ class ServoMonitor(Slave):
     grasp_error_rot     output     1     rad    angle between the hand and g_T_p p_T_h
     ==================  =========  ====  =====  =============================================
 
-    Outputs at ``t + h`` are computed from the inputs at ``t`` (no feedthrough).
+    Outputs at ``t + h`` are computed from the inputs at ``t`` (no feedthrough), with
+    scalar quaternion arithmetic on the 7-vectors (angles ``2 atan2(|v|, |w|)`` of the
+    relative quaternion, :func:`onorbit_cosim.rotations.quat_angle`).
     """
 
     type_name = "servo_monitor"
