@@ -215,6 +215,10 @@ def test_tracking_box_gives_the_same_detections_as_the_whole_frame():
         # crop: sqrt(2) z^2 0.01 px / (f L) = 1e-4 m at 0.7 m (measured: 2e-6)
         np.testing.assert_allclose(ya["marker_pose_detected"], yb["marker_pose_detected"],
                                    atol=1e-4)
+    # the tracking slave rendered only windows; its whole last frame, rendered on demand,
+    # is the full-frame slave's (the same noise draws: one per frame in both)
+    assert fast.frames_taken == full.frames_taken
+    np.testing.assert_array_equal(fast.last_image, full.last_image)
 
 
 def test_servo_monitor_errors_against_scipy():
