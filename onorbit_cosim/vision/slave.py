@@ -100,7 +100,7 @@ from .transforms import (
     invert_transform,
     matrix_to_pose,
     pose_to_matrix,
-    quat_to_matrix,
+    quat_rows,
     rotation_angle,
     xyz_rpy_to_matrix,
 )
@@ -373,10 +373,12 @@ def _pose_matrix(slave: Slave, name: str, value) -> np.ndarray:
 
 def base_transform(position, quaternion) -> np.ndarray:
     """4x4 ``g_T_r`` from the base position (m, F_g) and quaternion [x, y, z, w]."""
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(quaternion)
-    T[:3, 3] = position
-    return T
+    q = np.asarray(quaternion, dtype=float).reshape(-1)
+    if q.size != 4 or not np.isfinite(q).all():
+        raise ValueError(f"quaternion must be 4 finite numbers [x, y, z, w], got {q}")
+    (r0, r1, r2) = quat_rows(q)  # quat_to_matrix's arithmetic, bit for bit
+    px, py, pz = np.asarray(position, dtype=float).reshape(3).tolist()
+    return np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
 
 
 # ---------------------------------------------------------------------------- GraspGoal

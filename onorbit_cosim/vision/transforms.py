@@ -22,9 +22,12 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from onorbit_cosim.rotations import (
+    _QUAT_NORM_MIN,
     quat_from_matrix,
     quat_to_matrix,
     rotation_angle,
@@ -87,9 +90,26 @@ def pose_to_matrix(pose) -> np.ndarray:
             f"pose must be a 4x4 matrix or 7 numbers [x, y, z, qx, qy, qz, qw], got shape "
             f"{np.shape(pose)}"
         )
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"pose has non-finite entries: {a}")
-    return make_transform(quat_to_matrix(a[3:]), a[:3])
+    (r0, r1, r2) = quat_rows(a[3:])
+    px, py, pz = a[:3].tolist()
+    return np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
+
+
+def quat_rows(q) -> tuple[tuple[float, float, float], ...]:
+    """The rows of :func:`onorbit_cosim.rotations.quat_to_matrix` of a finite quaternion
+    array ``[x, y, z, w]``, bit for bit (its norm ``sqrt(q . q)`` as ``np.linalg.norm``
+    takes it, then the same operations on Python floats instead of numpy scalars, which
+    cost ten times more); ValueError for a zero quaternion, as there."""
+    n = math.sqrt(q.dot(q))
+    if n < _QUAT_NORM_MIN:
+        raise ValueError(f"quaternion has zero norm: {q}")
+    qx, qy, qz, qw = q.tolist()
+    x, y, z, w = qx / n, qy / n, qz / n, qw / n
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+            (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+            (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
 
 
 def matrix_to_pose(T) -> np.ndarray:

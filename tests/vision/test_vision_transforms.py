@@ -64,3 +64,22 @@ def test_pose_conversions_and_inverse():
 def test_bad_poses_raise_value_error(bad):
     with pytest.raises(ValueError):
         pose_to_matrix(bad)
+
+
+def test_pose_matrix_is_quat_to_matrix_bit_for_bit():
+    """pose_to_matrix of a 7-vector (scalar arithmetic) gives exactly the matrix of
+    rotations.quat_to_matrix (numpy scalars), on which the recorded scenarios' bit identity
+    rests; unnormalised and badly scaled quaternions included."""
+    from onorbit_cosim.rotations import quat_to_matrix
+    from onorbit_cosim.vision.slave import base_transform
+    from onorbit_cosim.vision.transforms import make_transform
+
+    rng = np.random.default_rng(8)
+    for k in range(2000):
+        q = rng.normal(size=4) * 10.0 ** rng.uniform(-6, 6)
+        if k % 3 == 0:
+            q[rng.integers(4)] = 0.0
+        p = rng.normal(size=3)
+        want = make_transform(quat_to_matrix(q), p)
+        assert np.array_equal(pose_to_matrix(np.r_[p, q]), want)
+        assert np.array_equal(base_transform(p, q), want)
