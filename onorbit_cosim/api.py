@@ -209,6 +209,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
             _remove_entries(out_dir)
         raise
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()  # this process's CPU (all threads): cost on a shared machine
     error: Exception | None = None
     status = "ok"
     in_step = False  # interrupted inside a step: the outputs may be half updated
@@ -264,6 +265,7 @@ def _execute(built: Built, master: Master, out_dir: Path, until, progress) -> Re
             "simulated_time": st.simulated_time,
             "wall_time": time.perf_counter() - wall0,
             "run_wall_time": st.wall_time,
+            "cpu_time": time.process_time() - cpu0,
             "real_time_factor": st.real_time_factor if st.wall_time > 0 else None,
             "steps": st.steps, "rejected_steps": st.rejected,
             # a slave that asked to end the simulation (FMI terminateSimulation /
@@ -325,3 +327,20 @@ def _progress_bar(progress, master):
     if callable(progress):
         return progress
     return None
+
+
+def cost_text(summary: Mapping[str, Any]) -> str:
+    """One line on what a run cost, from its ``summary.json``: simulated time, CPU time of
+    the process (and per simulated second), the loop's real-time factor on wall time and
+    the set-up time. CPU time is the figure to compare on a shared machine; wall time
+    counts the other processes too."""
+    sim = float(summary["simulated_time"])
+    wall, loop = float(summary["wall_time"]), float(summary["run_wall_time"])
+    parts = [f"{sim:.4g} s simulated"]
+    cpu = summary.get("cpu_time")
+    if cpu is not None and sim > 0:
+        parts.append(f"{cpu:.3g} s CPU ({1e3 * cpu / sim:.0f} ms per simulated s)")
+    if loop > 0:
+        parts.append(f"{sim / loop:.2f}x real time (loop {loop:.3g} s wall)")
+    parts.append(f"set-up and results {wall - loop:.2g} s")
+    return ", ".join(parts)

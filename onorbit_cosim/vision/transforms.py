@@ -22,9 +22,12 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from onorbit_cosim.rotations import (
+    _QUAT_NORM_MIN,
     quat_from_matrix,
     quat_to_matrix,
     rotation_angle,
@@ -34,6 +37,12 @@ from onorbit_cosim.rotations import (
 __all__ = ["invert_transform", "make_transform", "matrix_to_pose", "matrix_to_quat",
            "pose_to_matrix", "quat_to_matrix", "rotation_angle", "rpy_to_matrix",
            "xyz_rpy_to_matrix"]
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_LAST_ROW_TOL = 1e-9 + 1e-5 * _LAST_ROW
+_EYE3 = np.eye(3)
+_ORTHO_TOL = 1e-6 + 1e-5 * _EYE3
+
 
 def matrix_to_quat(R) -> np.ndarray:
     """Unit quaternion ``[x, y, z, w]`` (with ``w >= 0``) of a rotation matrix (Shepperd)."""
@@ -63,12 +72,16 @@ def pose_to_matrix(pose) -> np.ndarray:
     """
     a = np.asarray(pose, dtype=float)
     if a.shape == (4, 4):
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError("4x4 pose has non-finite entries")
-        if not np.allclose(a[3], [0, 0, 0, 1], atol=1e-9):
+        # np.allclose's test |x - y| <= atol + rtol |y| (rtol 1e-5), without its overhead
+        if not (np.abs(a[3] - _LAST_ROW) <= _LAST_ROW_TOL).all():
             raise ValueError(f"4x4 pose: last row must be [0, 0, 0, 1], got {a[3]}")
         R = a[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) \
+            + r02 * (r10 * r21 - r11 * r20)
+        if not (np.abs(R.T @ R - _EYE3) <= _ORTHO_TOL).all() or det < 0:
             raise ValueError("4x4 pose: the rotation block is not a proper rotation")
         return a.copy()
     a = a.reshape(-1)
@@ -77,9 +90,26 @@ def pose_to_matrix(pose) -> np.ndarray:
             f"pose must be a 4x4 matrix or 7 numbers [x, y, z, qx, qy, qz, qw], got shape "
             f"{np.shape(pose)}"
         )
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"pose has non-finite entries: {a}")
-    return make_transform(quat_to_matrix(a[3:]), a[:3])
+    (r0, r1, r2) = quat_rows(a[3:])
+    px, py, pz = a[:3].tolist()
+    return np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
+
+
+def quat_rows(q) -> tuple[tuple[float, float, float], ...]:
+    """The rows of :func:`onorbit_cosim.rotations.quat_to_matrix` of a finite quaternion
+    array ``[x, y, z, w]``, bit for bit (its norm ``sqrt(q . q)`` as ``np.linalg.norm``
+    takes it, then the same operations on Python floats instead of numpy scalars, which
+    cost ten times more); ValueError for a zero quaternion, as there."""
+    n = math.sqrt(q.dot(q))
+    if n < _QUAT_NORM_MIN:
+        raise ValueError(f"quaternion has zero norm: {q}")
+    qx, qy, qz, qw = q.tolist()
+    x, y, z, w = qx / n, qy / n, qz / n, qw / n
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+            (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+            (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
 
 
 def matrix_to_pose(T) -> np.ndarray:
