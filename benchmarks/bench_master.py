@@ -21,9 +21,9 @@ Chains:
 - ``fmu dahlquist``: N C ``Dahlquist`` FMUs (FMI 2, no feedthrough) through FmuSlave.
 
 Each chain runs on one rate (all slaves at 1 ms: the master's single-rate loop) and, in the
-rows marked ``multi``, with the last slave at 2 ms (the general multi-rate loop, with
-histories and the deferred feedthrough refreshes); its bare loop steps that slave every
-other millisecond.
+rows marked ``multi``, with the last slave at 2 ms (the compiled multi-rate plan,
+``_MultiRatePlan``: the general loop's histories and deferred feedthrough refreshes replayed
+once over the 2 ms hyperperiod); its bare loop steps that slave every other millisecond.
 
 Run: ``python benchmarks/bench_master.py [--quick] [--profile]`` (needs ``make fmus``).
 ``--profile`` prints the cProfile summary of the slowest configuration's master run.
