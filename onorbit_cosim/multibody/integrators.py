@@ -20,8 +20,14 @@ Two integrators:
   ``t = |theta|``). RK4 is applied to ``(theta, p, q, v)``, which lie in a vector space,
   and the result is mapped back through the exponential; so the rotation stays on SO(3)
   to machine precision and the method is 4th order. The exponential and logarithm are
-  taken on quaternions (``_retract``); DART evaluates each stage's accelerations
-  (``computeForwardDynamics``, articulated-body algorithm).
+  taken on quaternions (``x0 (+) delta``: ``R = exp([delta]x) R0`` through
+  ``quat_from_rotvec``, ``quat_mul`` and the atan2-based ``rotvec_from_unit_quat`` rather
+  than DART's ``integratePositions``, whose rotation-matrix logarithm, an arccos of the
+  trace, loses about 8 digits near ``|theta| = pi``: that round-off, not truncation,
+  dominated the momentum drift of long runs at small steps). DART evaluates each stage's
+  accelerations (``computeForwardDynamics``, articulated-body algorithm); the arithmetic
+  between the stages, for all skeletons at once, is one generated C function per stage
+  (:func:`_build`), the statements of the scalar helpers in their order.
 - :class:`DartEuler`: DART's built-in ``World.step`` (semi-implicit Euler:
   ``v+ = v + h vdot(x, v)``, then ``x+ = x (+) h v+``), first order; it is what DART offers
   and what contacts need.
@@ -32,6 +38,8 @@ Tests against independent truths:
   ``tests/multibody/test_integrators.py::test_rk4_torque_free_symmetric_body_closed_form``
 - the convergence order:
   ``tests/multibody/test_integrators.py::test_rk4_is_fourth_order``
+- the generated stages against the scalar helpers (rotations.py, bit for bit):
+  ``tests/multibody/test_integrators.py::test_generated_stages_equal_the_scalar_helpers``
 """
 
 from __future__ import annotations
@@ -39,8 +47,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from onorbit_cosim.rotations import quat_from_rotvec, quat_mul, rotvec_from_unit_quat
 
 
 def _dexp_inv_so3_t(a0, a1, a2, w0, w1, w2) -> tuple[float, float, float]:
@@ -65,137 +71,211 @@ def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
                                     float(w[0]), float(w[1]), float(w[2])))
 
 
-class RK4Lie:
-    """RKMK4 on DART's forward dynamics for one skeleton (see the module docstring).
+# ------------------------------------------------------------ generated stage arithmetic
+# The RKMK4 arithmetic of all skeletons of a step (retraction through quaternions, the
+# dexp^-1 rate and the stage combinations) is one generated C function per stage
+# (CasADi, compiled once into the cache: symbolic/codegen.py) on flat preallocated
+# buffers: tens of numpy calls on 3-vectors per stage become one ctypes call. The
+# statements are those of the scalar helpers (rotations.py, _dexp_inv_so3_t) in the same
+# order, so the numbers are the same to the last bit (checked against them by
+# tests/multibody/test_integrators.py::test_generated_stages_equal_the_scalar_helpers).
 
-    ``step(skel, h, tau)`` advances the skeleton's positions and velocities by ``h`` with
-    the generalised force ``tau`` (DART coordinates, length 6 + n) held constant.
+
+def _sx_quat_from_rotvec(ca, a0, a1, a2):
+    """:func:`onorbit_cosim.rotations.quat_from_rotvec` on SX scalars (same statements)."""
+    t = ca.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    k = ca.if_else(t < 1e-6, 0.5 - t * t / 48.0, ca.sin(0.5 * t) / t)
+    return (k * a0, k * a1, k * a2, ca.cos(0.5 * t))
+
+
+def _sx_quat_mul(a, b):
+    """:func:`onorbit_cosim.rotations.quat_mul` on SX scalars."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _sx_rotvec_from_unit_quat(ca, q):
+    """:func:`onorbit_cosim.rotations.rotvec_from_unit_quat` on SX scalars (the sign flip
+    of ``w < 0`` as a multiplication by -1, which is exact)."""
+    sg = ca.if_else(q[3] < 0.0, -1.0, 1.0)
+    x, y, z, w = (c * sg for c in q)
+    s = ca.sqrt(x * x + y * y + z * z)
+    k = 2.0 * ca.atan2(s, w) / s
+    return tuple(ca.if_else(s < 1e-300, 0.0, k * c) for c in (x, y, z))
+
+
+def _sx_dexp_inv(ca, a0, a1, a2, w0, w1, w2):
+    """:func:`_dexp_inv_so3_t` on SX scalars."""
+    t2 = a0 * a0 + a1 * a1 + a2 * a2
+    t = ca.sqrt(t2)
+    c = ca.if_else(t2 < 1e-8, 1.0 / 12.0 + t2 / 720.0, (1.0 - 0.5 * t / ca.tan(0.5 * t)) / t2)
+    b0, b1, b2 = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0
+    d0, d1, d2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    return (w0 - 0.5 * b0 + c * d0, w1 - 0.5 * b1 + c * d1, w2 - 0.5 * b2 + c * d2)
+
+_STAGE_IN = ("x0", "v0", "a", "d", "c")
+_FINAL_IN = ("x0", "v0", "a1", "a2", "a3", "a4", "d2", "d3", "d4", "h6")
+
+
+def _build(kind: str, dofs: tuple[int, ...]):
+    """The CasADi function of one RKMK4 stage (``kind = "stage"``) or of the final
+    combination (``"final"``) for skeletons of ``dofs`` coordinates each, on the
+    concatenation of their vectors (each skeleton's first 3 coordinates are its base
+    rotation vector).
+
+    ``stage(x0, v0, a, d, c) -> (x, v, dn)``: ``v = v0 + c a``, ``e = c d``,
+    ``x = x0 (+) e``, ``dn = [dexp_e^-1 v_rot; v_rest]`` (the rate of the next stage).
+    ``final(x0, v0, a1..a4, d2..d4, h6) -> (x, v, qb)``:
+    ``delta = h6 (v0 + 2 d2 + 2 d3 + d4)``, ``v = v0 + h6 (a1 + 2 a2 + 2 a3 + a4)``,
+    ``x = x0 (+) delta``, ``qb`` the base quaternions of ``x`` (``quat_from_rotvec``)."""
+    import casadi as ca
+
+    n = sum(dofs)
+    offsets = np.cumsum((0,) + dofs[:-1]).tolist()
+    sym = {k: ca.SX.sym(k, 1 if k in ("c", "h6") else n)
+           for k in (_STAGE_IN if kind == "stage" else _FINAL_IN)}
+    x0, v0 = sym["x0"], sym["v0"]
+
+    def retract(delta):
+        x = [x0[i] + delta[i] for i in range(n)]
+        for o in offsets:
+            q0 = _sx_quat_from_rotvec(ca, x0[o], x0[o + 1], x0[o + 2])
+            dq = _sx_quat_from_rotvec(ca, delta[o], delta[o + 1], delta[o + 2])
+            x[o:o + 3] = _sx_rotvec_from_unit_quat(ca, _sx_quat_mul(dq, q0))
+        return x
+
+    if kind == "stage":
+        c, a, d = sym["c"], sym["a"], sym["d"]
+        v = [v0[i] + c * a[i] for i in range(n)]
+        e = [c * d[i] for i in range(n)]
+        dn = list(v)
+        for o in offsets:
+            dn[o:o + 3] = _sx_dexp_inv(ca, *e[o:o + 3], *v[o:o + 3])
+        outs = {"x": retract(e), "v": v, "dn": dn}
+    else:
+        h6 = sym["h6"]
+        a1, a2, a3, a4 = (sym[k] for k in ("a1", "a2", "a3", "a4"))
+        d2, d3, d4 = (sym[k] for k in ("d2", "d3", "d4"))
+        delta = [h6 * (v0[i] + 2.0 * d2[i] + 2.0 * d3[i] + d4[i]) for i in range(n)]
+        v = [v0[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(n)]
+        x = retract(delta)
+        qb = [c for o in offsets for c in _sx_quat_from_rotvec(ca, *x[o:o + 3])]
+        outs = {"x": x, "v": v, "qb": qb}
+    return ca.Function(f"rkmk4_{kind}_{'_'.join(map(str, dofs))}", list(sym.values()),
+                       [ca.vertcat(*o) for o in outs.values()], list(sym), list(outs))
+
+
+def _compiled(kind: str, dofs: tuple[int, ...]):
+    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags
+
+    name = f"rkmk4_{kind}_{'_'.join(map(str, dofs))}"
+    # no fused multiply-add: the statements are to round as the scalar helpers' do
+    flags = (*default_flags(), "-ffp-contract=off")
+    return compiled_function(name, lambda: _build(kind, dofs), {"kind": kind, "dofs": dofs},
+                             flags=flags, sources=(__file__,))
+
+
+class _Plan:
+    """Flat buffers, their per-skeleton views and the bound stage functions of one set of
+    skeletons (built once; a step then does no allocation and no look-ups)."""
+
+    def __init__(self, skels):
+        self.skels = tuple(skels)
+        dofs = tuple(int(sk.getNumDofs()) for sk in skels)
+        n = sum(dofs)
+        z = np.zeros
+        self.x0, self.v0, self.xs, self.vs = z(n), z(n), z(n), z(n)
+        self.A = [z(n) for _ in range(4)]  # accelerations of the 4 stages
+        self.D = [self.v0, z(n), z(n), z(n)]  # rates of the 4 stages (d1 = v0)
+        # the result, one buffer [x; v; qb] (outputs are gathered from it in one call)
+        self.res = z(2 * n + 4 * len(dofs))
+        self.x, self.v, self.qb = self.res[:n], self.res[n:2 * n], self.res[2 * n:]
+        self.stages = []
+        for k in range(3):
+            f = _compiled("stage", dofs)
+            f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k]},
+                   outputs={"x": self.xs, "v": self.vs, "dn": self.D[k + 1]})
+            self.stages.append(f)
+        self.final = _compiled("final", dofs)
+        self.final.bind(inputs={"x0": self.x0, "v0": self.v0, "a1": self.A[0],
+                                "a2": self.A[1], "a3": self.A[2], "a4": self.A[3],
+                                "d2": self.D[1], "d3": self.D[2], "d4": self.D[3]},
+                        outputs={"x": self.x, "v": self.v, "qb": self.qb})
+        self.h = None
+        ends = np.cumsum(dofs).tolist()
+        self.items = []  # per skeleton: (skeleton, views of x0, v0, xs, vs, A[0..3], x, v)
+        for sk, a, b in zip(skels, [0, *ends[:-1]], ends, strict=True):
+            self.items.append((sk, self.x0[a:b], self.v0[a:b], self.xs[a:b], self.vs[a:b],
+                               [A[a:b] for A in self.A], self.x[a:b], self.v[a:b]))
+
+    def set_step(self, h: float) -> None:
+        hh = 0.5 * h
+        for f, c in zip(self.stages, (hh, hh, h), strict=True):
+            f.inputs["c"][0] = c
+        self.final.inputs["h6"][0] = h / 6.0
+        self.h = h
+
+
+class RK4Lie:
+    """RKMK4 on DART's forward dynamics (see the module docstring).
+
+    ``step_many(skels, h, taus)`` advances the positions and velocities of independent
+    skeletons by ``h``, each with its generalised force ``tau`` (DART coordinates, length
+    6 + n, or None: the skeleton's own forces) held constant; ``step(skel, h, tau)`` does
+    it for one. Per stage: one generated C call for the arithmetic of all skeletons, then
+    per skeleton DART's ``setPositions``, ``setVelocities``, ``computeForwardDynamics``,
+    ``getAccelerations``. After a step, :meth:`result` holds the new state in flat
+    buffers (the same numbers as the skeletons').
     """
 
     name = "rk4"
     order = 4
 
     def __init__(self):
-        self._d = None
+        self._plan: _Plan | None = None
 
-    @staticmethod
-    def _retract(x0, quat0, delta):
-        """``x0 (+) delta``: ``R = exp([theta]x) R0``, ``p0 + dp``, ``q0 + dq``.
-
-        Computed with quaternions and an atan2-based logarithm rather than DART's
-        ``integratePositions``, whose rotation-matrix logarithm (an arccos of the trace)
-        loses about 8 digits near |theta| = pi; that round-off, not truncation, dominated
-        the momentum drift of long runs at small steps."""
-        x = x0 + delta
-        x[0:3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta), quat0))
-        return x
-
-    def _stage(self, skel, x0, quat0, delta, v):
-        skel.setPositions(self._retract(x0, quat0, delta))
-        skel.setVelocities(v)
-        skel.computeForwardDynamics()
-        return skel.getAccelerations()
-
-    @staticmethod
-    def _rate(delta, v):
-        d = v.copy()
-        d0, d1, d2 = delta[0:3].tolist()
-        w0, w1, w2 = v[0:3].tolist()
-        d[0:3] = _dexp_inv_so3_t(d0, d1, d2, w0, w1, w2)
-        return d
+    def plan(self, skels) -> _Plan:
+        p = self._plan
+        if p is None or len(p.skels) != len(skels) or any(
+                a is not b for a, b in zip(p.skels, skels, strict=True)):
+            p = self._plan = _Plan(skels)
+        return p
 
     def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
-        # the arithmetic (and its order) is that of the textbook RKMK4 stages below; the
-        # per-stage Python work is kept to the few array operations the stages need
-        x0 = skel.getPositions()
-        v0 = skel.getVelocities()
-        if tau is not None:
-            skel.setForces(tau)
-        quat0 = quat_from_rotvec(x0)
-        skel.computeForwardDynamics()  # positions and velocities are the skeleton's own
-        a1 = skel.getAccelerations()
-        d1 = v0
-        hh = 0.5 * h
-        v2 = v0 + hh * a1
-        e2 = hh * d1
-        a2 = self._stage(skel, x0, quat0, e2, v2)
-        d2 = self._rate(e2, v2)
-        v3 = v0 + hh * a2
-        e3 = hh * d2
-        a3 = self._stage(skel, x0, quat0, e3, v3)
-        d3 = self._rate(e3, v3)
-        v4 = v0 + h * a3
-        e4 = h * d3
-        a4 = self._stage(skel, x0, quat0, e4, v4)
-        d4 = self._rate(e4, v4)
-        h6 = h / 6.0
-        delta = h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-        v_new = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        skel.setPositions(self._retract(x0, quat0, delta))
-        skel.setVelocities(v_new)
+        self.step_many((skel,), h, (tau,))
 
-    def step_many(self, skels, h: float, taus) -> None:
-        """:meth:`step` for several independent skeletons at once (each with its own
-        ``tau``, or None): the same arithmetic element by element, so the same numbers as
-        one :meth:`step` per skeleton, with the array operations done once on the
-        concatenated states."""
-        if len(skels) == 1:
-            self.step(skels[0], h, taus[0])
-            return
-        key = tuple(sk.getNumDofs() for sk in skels)
-        if self._d is None or self._d[0] != key:
-            ends = np.cumsum(key).tolist()
-            self._d = (key, list(zip([0, *ends[:-1]], ends, strict=True)))
-        spans = self._d[1]
-        x0 = np.concatenate([sk.getPositions() for sk in skels])
-        v0 = np.concatenate([sk.getVelocities() for sk in skels])
-        for sk, tau in zip(skels, taus, strict=True):
+    def step_many(self, skels, h: float, taus) -> _Plan:
+        """One RKMK4 step of every skeleton; returns the plan, whose ``x``, ``v``
+        (concatenated, skeleton order) and ``qb`` (base quaternions ``[x, y, z, w]``
+        of ``x``, 4 per skeleton) hold the new state."""
+        p = self.plan(skels)
+        if p.h != h:
+            p.set_step(h)
+        items = p.items
+        for (sk, x0, v0, _, _, A, _, _), tau in zip(items, taus, strict=True):
+            x0[:] = sk.getPositions()
+            v0[:] = sk.getVelocities()
             if tau is not None:
                 sk.setForces(tau)
-            sk.computeForwardDynamics()
-        quat0 = [quat_from_rotvec(x0[a:a + 3]) for a, _ in spans]
-        items = list(zip(skels, spans, quat0, strict=True))
-
-        def stage(delta, v):
-            x = x0 + delta
-            for sk, (a, b), q0 in items:
-                x[a:a + 3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
-                sk.setPositions(x[a:b])
-                sk.setVelocities(v[a:b])
+            sk.computeForwardDynamics()  # positions and velocities are the skeleton's own
+            A[0][:] = sk.getAccelerations()
+        for k, f in enumerate(p.stages, start=1):
+            f()
+            for sk, _, _, xs, vs, A, _, _ in items:
+                sk.setPositions(xs)
+                sk.setVelocities(vs)
                 sk.computeForwardDynamics()
-            return np.concatenate([sk.getAccelerations() for sk in skels])
+                A[k][:] = sk.getAccelerations()
+        p.final()
+        for sk, _, _, _, _, _, x, v in items:
+            sk.setPositions(x)
+            sk.setVelocities(v)
+        return p
 
-        def rate(delta, v):
-            d = v.copy()
-            for a, _ in spans:
-                d0, d1, d2 = delta[a:a + 3].tolist()
-                w0, w1, w2 = v[a:a + 3].tolist()
-                d[a:a + 3] = _dexp_inv_so3_t(d0, d1, d2, w0, w1, w2)
-            return d
-
-        a1 = np.concatenate([sk.getAccelerations() for sk in skels])
-        d1 = v0
-        hh = 0.5 * h
-        v2 = v0 + hh * a1
-        e2 = hh * d1
-        a2 = stage(e2, v2)
-        d2 = rate(e2, v2)
-        v3 = v0 + hh * a2
-        e3 = hh * d2
-        a3 = stage(e3, v3)
-        d3 = rate(e3, v3)
-        v4 = v0 + h * a3
-        e4 = h * d3
-        a4 = stage(e4, v4)
-        d4 = rate(e4, v4)
-        h6 = h / 6.0
-        delta = h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-        v_new = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        x = x0 + delta
-        for sk, (a, b), q0 in items:
-            x[a:a + 3] = rotvec_from_unit_quat(quat_mul(quat_from_rotvec(delta[a:a + 3]), q0))
-            sk.setPositions(x[a:b])
-            sk.setVelocities(v_new[a:b])
 
 class DartEuler:
     """DART's built-in semi-implicit Euler (``World.step``), first order."""

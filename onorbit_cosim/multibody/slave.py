@@ -299,6 +299,19 @@ class DartSlave(Slave):
         return out
 
     # ------------------------------------------------------------------- life-cycle
+    def enter_initialization_mode(self) -> None:
+        super().enter_initialization_mode()
+        # the input derivatives as views of one buffer (before the master takes its views
+        # of them): one count_nonzero per step tells whether the master supplies any
+        du = self.du
+        self._du_all = np.zeros(sum(d.size for d in du.values()))
+        k = 0
+        for name, d in du.items():
+            view = self._du_all[k:k + d.size]
+            view[:] = d
+            du[name] = view
+            k += d.size
+
     def initialize(self, t0: float) -> None:
         p = self.p
         if not p["internal_step"] > 0.0:
@@ -312,6 +325,8 @@ class DartSlave(Slave):
         self._bodies = [
             _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
             for i, tree in enumerate(trees)]
+        self._skels = tuple(b.skel for b in self._bodies)
+        self._plan_seen, self._plan_views, self._plan_fast = None, None, None
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
             qkey = "q0" if i == 0 else "target_q0"
@@ -339,7 +354,9 @@ class DartSlave(Slave):
         for b in self._bodies:
             b.bind(self.u, self.y, self._accel_mode)
             b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
-        self._du_list = list(self.du.values())
+        if not all(d.base is self._du_all for d in self.du.values() if d.size):
+            raise SlaveError(f"slave {self.name!r}: the input derivative buffers were "
+                             "replaced after enter_initialization_mode; write into them")
         self._write_outputs()
 
     def _compiled_outputs(self, b: _Body):
@@ -412,20 +429,22 @@ class DartSlave(Slave):
             return True
         nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
         dt = h / nsub
-        self._interp = any(np.count_nonzero(d) for d in self._du_list)
+        self._interp = bool(np.count_nonzero(self._du_all))
         try:
-            self._substeps(nsub, dt)
+            plan = self._substeps(nsub, dt)
         except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
             raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
                              f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
                              "finite; the inputs are too large for the model" + self._sizes()
                              + f" (internal_step = {self.p['internal_step']} s)") from None
-        for b in self._bodies:
-            if not np.isfinite(b.skel.getVelocities()).all():
-                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                 f"non-finite at t = {t + h} s (inputs too large for "
-                                 f"internal_step = {self.p['internal_step']} s?)" + self._sizes())
-        self._write_outputs()
+        if plan is None or not np.isfinite(plan.v).all():
+            for b in self._bodies:
+                if not np.isfinite(b.skel.getVelocities()).all():
+                    raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                     f"non-finite at t = {t + h} s (inputs too large for "
+                                     f"internal_step = {self.p['internal_step']} s?)"
+                                     + self._sizes())
+        self._write_outputs(plan)
         return True
 
     def _sizes(self) -> str:
@@ -435,8 +454,11 @@ class DartSlave(Slave):
         return "; largest inputs: " + ", ".join(f"|{k}| = {m:.3g} {units.get(k, '')}".rstrip()
                                                 for m, k in big) if big else ""
 
-    def _substeps(self, nsub: int, dt: float) -> None:
+    def _substeps(self, nsub: int, dt: float):
+        """``nsub`` sub-steps of ``dt``; returns the RK4 integrator's plan holding the final
+        state (None for the dart integrator)."""
         rk4 = isinstance(self._integrator, RK4Lie)
+        plan = None
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
             u = self._inputs_at((i + 0.5) * dt)
@@ -446,7 +468,7 @@ class DartSlave(Slave):
                 # the skeletons are independent: all generalised forces (each from its own
                 # configuration), then one RKMK4 step of all of them
                 taus = [self._generalised_force(b, u) for b in self._bodies]  # own buffers
-                self._integrator.step_many([b.skel for b in self._bodies], dt, taus)
+                plan = self._integrator.step_many(self._skels, dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
             else:
@@ -455,6 +477,7 @@ class DartSlave(Slave):
                                             dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
+        return plan
 
     @staticmethod
     def _set_joint_accelerations(skel, qdd):
@@ -464,13 +487,29 @@ class DartSlave(Slave):
             skel.setCommand(6 + i, float(a))
 
     # ------------------------------------------------------------------------ outputs
-    def _write_outputs(self) -> None:
-        for b in self._bodies:
+    def _write_outputs(self, plan=None) -> None:
+        """All outputs from the skeletons' state, or from ``plan`` (the RK4 integrator's
+        buffers holding the state it has just set, and its base quaternions)."""
+        if plan is not None:
+            if plan is not self._plan_seen:
+                self._bind_plan(plan)
+            if self._plan_fast:
+                for f, res, idx, y_block, y_bq in self._plan_fast:
+                    f()
+                    np.take(res, idx, out=y_block, mode="clip")  # base pose and twist, q, qd
+                    if y_bq[3] < 0.0:
+                        np.negative(y_bq, out=y_bq)  # w >= 0
+                for b in self._bodies:
+                    b.J_valid = True
+                return
+        for i, b in enumerate(self._bodies):
             skel = b.skel
-            x = skel.getPositions()
-            v = skel.getVelocities()
+            if plan is None:
+                x, v, bq = skel.getPositions(), skel.getVelocities(), None
+            else:
+                x, v, bq = self._plan_views[i]
             if b.fast is not None:
-                self._write_compiled(b, x, v)
+                self._write_compiled(b, x, v, bq)
                 continue
             # link velocities from the stacked CoM Jacobians, which the next step reuses
             # for the generalised force of the link wrenches (same configuration)
@@ -503,16 +542,54 @@ class DartSlave(Slave):
                 qq = quat_mul(qk, qf)
                 out[3:] = qq if qq[3] >= 0.0 else [-c for c in qq]
 
+    def _bind_plan(self, plan) -> None:
+        """Output path from the RK4 plan's result buffers: each body's compiled output
+        function reads the plan's views of ``x``, ``v`` and the base quaternion directly,
+        and the base and joint outputs (contiguous in the output buffer, port order
+        base_position, base_quaternion, base_velocity, base_omega, q, qd) are gathered
+        from ``plan.res`` with one ``np.take``. Without compiled outputs (or another
+        layout) the per-port copies of :meth:`_write_compiled` / the DART path are used."""
+        self._plan_seen = plan
+        self._plan_views = [(it[6], it[7], plan.qb[4 * i:4 * i + 4])
+                            for i, it in enumerate(plan.items)]
+        def addr(a):
+            return a.__array_interface__["data"][0]
+
+        fast = []
+        n_all = plan.x.size
+        for i, (b, (x, v, bq)) in enumerate(zip(self._bodies, self._plan_views, strict=True)):
+            blocks = [*b.y_base[0:4], *(b.y_joint or ())]
+            ends = [addr(a) + 8 * a.size for a in blocks]
+            if b.fast is None or any(addr(a) != e for a, e in zip(blocks[1:], ends,
+                                                                  strict=False)):
+                fast = None
+                break
+            k0 = (addr(blocks[0]) - addr(self._y_all)) // 8
+            y_block = self._y_all[k0:k0 + sum(a.size for a in blocks)]
+            o = (addr(x) - addr(plan.res)) // 8  # this skeleton's offset in x (and v)
+            n, ov, oq = b.ndof, n_all + o, 2 * n_all + 4 * i
+            idx = np.r_[o + 3:o + 6, oq:oq + 4, ov + 3:ov + 6, ov:ov + 3, o + 6:o + n,
+                        ov + 6:ov + n].astype(np.intp)
+            try:
+                b.fast.bind(inputs={"x": x, "v": v, "quat_b": bq})
+            except (KeyError, ValueError):
+                fast = None
+                break
+            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
+        self._plan_fast = fast
+
     @staticmethod
-    def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray) -> None:
+    def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
         """:meth:`_write_outputs` of one body through its compiled function: the link and
         system outputs and ``J`` straight into their buffers, the base and joint outputs
-        copied here."""
+        copied here. ``bq``: the base quaternion of ``x`` if known (``quat_from_rotvec``)."""
         f = b.fast
-        bq = quat_from_rotvec(x[0:3])
-        f.inputs["x"][:] = x
-        f.inputs["v"][:] = v
-        f.inputs["quat_b"][:] = bq
+        if bq is None:
+            bq = quat_from_rotvec(x[0:3])
+        fi = f.inputs
+        fi["x"][:] = x
+        fi["v"][:] = v
+        fi["quat_b"][:] = bq
         f()
         b.J_valid = True
         DartSlave._write_base(b, x, v, bq)

@@ -127,3 +127,57 @@ def test_constant_base_force_closed_form(integrator):
     tol = 1e-12 if integrator == "rk4" else 0.02 * np.linalg.norm(F) / m * T**2
     np.testing.assert_allclose(s.y["com_position"], F / m * T**2 / 2, atol=tol)
     np.testing.assert_allclose(s.y["linear_momentum"], F * T, rtol=1e-10)
+
+
+def test_generated_stages_equal_the_scalar_helpers():
+    """The generated RKMK4 stage and final functions (two skeletons of 7 and 6 dofs) give
+    bit for bit the numbers of the scalar helpers they transcribe (rotations.py, tested
+    against scipy; ``_dexp_inv_so3_t``, tested against finite differences), on rotation
+    increments at every branch: zero, the series ranges (|theta| < 1e-6, < 1e-4), large
+    angles whose product quaternion has w < 0, and near pi."""
+    from onorbit_cosim.multibody.integrators import _compiled, _dexp_inv_so3_t
+    from onorbit_cosim.rotations import quat_from_rotvec, quat_mul, rotvec_from_unit_quat
+
+    dofs, offsets, n = (7, 6), (0, 7), 13
+    stage, final = _compiled("stage", dofs), _compiled("final", dofs)
+    rng = np.random.default_rng(11)
+
+    def retract(x0, delta):
+        x = x0 + delta
+        for o in offsets:
+            q = quat_mul(quat_from_rotvec(delta[o:o + 3]), quat_from_rotvec(x0[o:o + 3]))
+            x[o:o + 3] = rotvec_from_unit_quat(q)
+        return x
+
+    def unit(k):
+        u = rng.normal(size=3)
+        return u / np.linalg.norm(u) * k
+
+    for mag0, mag in [(0.3, 0.0), (2.0, 3e-7), (1.0, 5e-5), (3.1, 2.5), (3.14159, 0.9),
+                      (0.0, 1.2), (1.5, 1e-3)]:
+        x0, v0, a, d = (rng.normal(size=n) for _ in range(4))
+        for o in offsets:
+            x0[o:o + 3] = unit(mag0)
+            d[o:o + 3] = unit(mag) / 0.5
+        c = 0.5
+        got = stage.evaluate(x0=x0, v0=v0, a=a, d=d, c=c)
+        v, e = v0 + c * a, c * d
+        dn = v.copy()
+        for o in offsets:
+            dn[o:o + 3] = _dexp_inv_so3_t(*e[o:o + 3].tolist(), *v[o:o + 3].tolist())
+        assert np.array_equal(got["x"].ravel(), retract(x0, e)), (mag0, mag)
+        assert np.array_equal(got["v"].ravel(), v)
+        assert np.array_equal(got["dn"].ravel(), dn), (mag0, mag)
+
+        A = [rng.normal(size=n) for _ in range(4)]
+        D = [rng.normal(size=n) * mag for _ in range(3)]
+        h = 0.01
+        got = final.evaluate(x0=x0, v0=v0, a1=A[0], a2=A[1], a3=A[2], a4=A[3], d2=D[0],
+                             d3=D[1], d4=D[2], h6=h / 6.0)
+        delta = h / 6.0 * (v0 + 2.0 * D[0] + 2.0 * D[1] + D[2])
+        x = retract(x0, delta)
+        assert np.array_equal(got["x"].ravel(), x)
+        assert np.array_equal(got["v"].ravel(),
+                              v0 + h / 6.0 * (A[0] + 2.0 * A[1] + 2.0 * A[2] + A[3]))
+        qb = [c for o in offsets for c in quat_from_rotvec(x[o:o + 3])]
+        assert np.array_equal(got["qb"].ravel(), qb)
