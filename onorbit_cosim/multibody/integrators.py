@@ -211,6 +211,11 @@ class _Plan:
         for sk, a, b in zip(skels, [0, *ends[:-1]], ends, strict=True):
             self.items.append((sk, self.x0[a:b], self.v0[a:b], self.xs[a:b], self.vs[a:b],
                                [A[a:b] for A in self.A], self.x[a:b], self.v[a:b]))
+        # the same views by phase of the step: start, stages 2-4 (with their function), end
+        self.first = [(it[0], it[1], it[2], it[5][0]) for it in self.items]
+        self.stage_items = [(f, [(it[0], it[3], it[4], it[5][k]) for it in self.items])
+                            for k, f in enumerate(self.stages, start=1)]
+        self.last = [(it[0], it[6], it[7]) for it in self.items]
 
     def set_step(self, h: float) -> None:
         hh = 0.5 * h
@@ -240,8 +245,8 @@ class RK4Lie:
 
     def plan(self, skels) -> _Plan:
         p = self._plan
-        if p is None or len(p.skels) != len(skels) or any(
-                a is not b for a, b in zip(p.skels, skels, strict=True)):
+        if p is None or (p.skels is not skels and (len(p.skels) != len(skels) or any(
+                a is not b for a, b in zip(p.skels, skels, strict=True)))):
             p = self._plan = _Plan(skels)
         return p
 
@@ -255,23 +260,22 @@ class RK4Lie:
         p = self.plan(skels)
         if p.h != h:
             p.set_step(h)
-        items = p.items
-        for (sk, x0, v0, _, _, A, _, _), tau in zip(items, taus, strict=True):
+        for (sk, x0, v0, a1), tau in zip(p.first, taus, strict=True):
             x0[:] = sk.getPositions()
             v0[:] = sk.getVelocities()
             if tau is not None:
                 sk.setForces(tau)
             sk.computeForwardDynamics()  # positions and velocities are the skeleton's own
-            A[0][:] = sk.getAccelerations()
-        for k, f in enumerate(p.stages, start=1):
+            a1[:] = sk.getAccelerations()
+        for f, items in p.stage_items:
             f()
-            for sk, _, _, xs, vs, A, _, _ in items:
+            for sk, xs, vs, a in items:
                 sk.setPositions(xs)
                 sk.setVelocities(vs)
                 sk.computeForwardDynamics()
-                A[k][:] = sk.getAccelerations()
+                a[:] = sk.getAccelerations()
         p.final()
-        for sk, _, _, _, _, _, x, v in items:
+        for sk, x, v in p.last:
             sk.setPositions(x)
             sk.setVelocities(v)
         return p

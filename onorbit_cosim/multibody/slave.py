@@ -56,7 +56,12 @@ class _Body:
         self.ndof = 6 + self.n
         self.frame_names = sorted(tree.frames)
         self.force = np.zeros(self.ndof)
-        self.wrench = np.zeros((self.L, 6))  # [torque; force] per link, F_g
+        # [torque; force] per link (F_g), then [base torque; base force]: gathered from
+        # the inputs in one np.take (bind), the base wrench then added to the root's
+        self.gathered = np.zeros(6 * self.L + 6)
+        self.wrench = self.gathered[:6 * self.L].reshape(self.L, 6)
+        self.w_flat = self.gathered[:6 * self.L]
+        self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
         # whether they belong to the skeleton's current configuration
         self.J = np.zeros((6 * self.L, self.ndof))
@@ -69,10 +74,24 @@ class _Body:
         self.local_com = self.chain.local_com
         self.frame_data = self.chain.frame_data
 
-    def bind(self, u: dict, y: dict, accel_mode: bool) -> None:
+    def bind(self, u: dict, y: dict, accel_mode: bool, u_all: np.ndarray | None) -> None:
         """Views of this body's port buffers (fixed after initialisation mode; the master
-        writes into them in place), so a step does no name look-ups or reshapes."""
+        writes into them in place), so a step does no name look-ups or reshapes. ``u_all``:
+        the flat buffer the inputs are views of (None: they are not)."""
         pre, L = self.prefix, self.L
+        if u_all is not None:
+            a0 = u_all.__array_interface__["data"][0]
+
+            def at(name):
+                return (u[pre + name].__array_interface__["data"][0] - a0) // 8
+
+            t, f, bt, bf = at("link_torque"), at("link_force"), at("base_torque"), \
+                at("base_force")
+            k3 = np.arange(3)
+            self.gather_idx = np.concatenate(
+                [np.r_[t + 3 * k + k3, f + 3 * k + k3] for k in range(L)]
+                + [bt + k3, bf + k3]).astype(np.intp)
+        self.g_root, self.g_base = self.gathered[0:6], self.gathered[6 * L:]
         self.u_link_torque = u[pre + "link_torque"].reshape(L, 3)
         self.u_link_force = u[pre + "link_force"].reshape(L, 3)
         self.u_base_torque = u[pre + "base_torque"]
@@ -303,14 +322,16 @@ class DartSlave(Slave):
         super().enter_initialization_mode()
         # the input derivatives as views of one buffer (before the master takes its views
         # of them): one count_nonzero per step tells whether the master supplies any
-        du = self.du
-        self._du_all = np.zeros(sum(d.size for d in du.values()))
-        k = 0
-        for name, d in du.items():
-            view = self._du_all[k:k + d.size]
-            view[:] = d
-            du[name] = view
-            k += d.size
+        # (the inputs likewise: a body's link and base wrenches are gathered in one call)
+        for table, key in ((self.du, "_du_all"), (self.u, "_u_all")):
+            flat = np.zeros(sum(d.size for d in table.values()))
+            setattr(self, key, flat)
+            k = 0
+            for name, d in table.items():
+                view = flat[k:k + d.size]
+                view[:] = d
+                table[name] = view
+                k += d.size
 
     def initialize(self, t0: float) -> None:
         p = self.p
@@ -326,7 +347,9 @@ class DartSlave(Slave):
             _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
             for i, tree in enumerate(trees)]
         self._skels = tuple(b.skel for b in self._bodies)
+        self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
         self._plan_seen, self._plan_views, self._plan_fast = None, None, None
+        self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
             qkey = "q0" if i == 0 else "target_q0"
@@ -351,8 +374,11 @@ class DartSlave(Slave):
                 if j.getNumDofs() > 0:
                     j.setActuatorType(dart.dynamics.ActuatorType.ACCELERATION)
         self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
+        # the inputs still views of the flat buffer (then gathered with one np.take per body)
+        u_all = self._u_all if all(a.base is self._u_all for a in self.u.values()
+                                   if a.size) else None
         for b in self._bodies:
-            b.bind(self.u, self.y, self._accel_mode)
+            b.bind(self.u, self.y, self._accel_mode, u_all)
             b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
         if not all(d.base is self._du_all for d in self.du.values() if d.size):
             raise SlaveError(f"slave {self.name!r}: the input derivative buffers were "
@@ -401,7 +427,12 @@ class DartSlave(Slave):
         stacked CoM Jacobians of the current configuration (one matrix product)."""
         F = b.force
         w = b.wrench
-        if u is self.u:  # the bound input views (no interpolated copies)
+        if u is self.u and b.gather_idx is not None:  # the flat input buffer
+            g = b.g_root
+            np.take(self._u_all, b.gather_idx, out=b.gathered, mode="clip")
+            np.add(g, b.g_base, out=g)  # the base wrench on the root link's
+            jt = b.u_joint_torque
+        elif u is self.u:  # the bound input views (no interpolated copies)
             b.w_torque[:] = b.u_link_torque
             b.w_force[:] = b.u_link_force
             b.w_torque0 += b.u_base_torque
@@ -414,10 +445,11 @@ class DartSlave(Slave):
             b.w_torque0 += u[pre + "base_torque"]
             b.w_force0 += u[pre + "base_force"]
             jt = None if b.u_joint_torque is None else u[pre + "joint_torque"]
-        if np.count_nonzero(w):  # (cheaper than w.any() on small arrays)
-            if not b.J_valid:
-                b.update_jacobians()
-            np.dot(w.reshape(-1), b.J, out=F)
+        if b.J_valid:  # (J^T 0 = 0: no test for a zero wrench needed)
+            np.dot(b.w_flat, b.J, out=F)
+        elif np.count_nonzero(w):  # (cheaper than w.any() on small arrays)
+            b.update_jacobians()
+            np.dot(b.w_flat, b.J, out=F)
         else:
             F[:] = 0.0
         if jt is not None:
@@ -427,8 +459,10 @@ class DartSlave(Slave):
     def step(self, t: float, h: float):
         if h <= 0.0:
             return True
-        nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
-        dt = h / nsub
+        if h != self._split[0]:
+            nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
+            self._split = (h, nsub, h / nsub)
+        _, nsub, dt = self._split
         self._interp = bool(np.count_nonzero(self._du_all))
         try:
             plan = self._substeps(nsub, dt)
@@ -459,6 +493,16 @@ class DartSlave(Slave):
         state (None for the dart integrator)."""
         rk4 = isinstance(self._integrator, RK4Lie)
         plan = None
+        if rk4 and not self._interp and not self._accel_mode:
+            # the common case, held inputs: the forces into the bodies' own buffers
+            gf, u, bodies, taus = self._generalised_force, self.u, self._bodies, self._taus
+            for _ in range(nsub):
+                for b in bodies:
+                    gf(b, u)
+                plan = self._integrator.step_many(self._skels, dt, taus)
+                for b in bodies:
+                    b.J_valid = False
+            return plan
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
             u = self._inputs_at((i + 0.5) * dt)
