@@ -9,9 +9,17 @@ joint positions and axes, deterministic) is written both as a URDF for our
 under the same constant joint torques ``tau_i = 0.01 (-1)^i N m`` for ``--stop`` seconds
 (default 10 s). Printed per N:
 
-- cost per simulated second of each (wall time of the run loop only: Basilisk's
-  ``ExecuteSimulation``; our ``Master.run`` with a ``constant`` torque slave and the
-  multibody slave, recording off), and the ratio ours / Basilisk;
+- cost per simulated second of each (CPU time of this process over the run loop only,
+  ``time.process_time``: the machine is shared, and CPU time does not count the time the
+  process waits for a core; Basilisk's ``ExecuteSimulation``, our ``Master.run`` with a
+  ``constant`` torque slave and the multibody slave, recording off), and the ratio
+  ours / Basilisk; the load average before and after;
+- where our time goes (``--split``, default on): the multibody slave's ``do_step`` alone at
+  10 ms, of which DART's own calls of an RK4 step (``setForces``, 4 x ``setPositions``,
+  ``setVelocities``, ``computeForwardDynamics``, ``getAccelerations``), the generalised
+  force ``J^T w`` and the outputs (the compiled output function: per-link kinematics and
+  the stacked CoM Jacobian, ``6(N+1) x (6+N)``, so O(N^2), and the base/joint ports); the
+  rest of ``Master.run`` is the master and the torque slave;
 - the final base (hub) attitude of each as a rotation vector, and the angle between them
   (they should agree to the order of the RK4 error at 10 ms, far below 1e-6 rad).
 
@@ -94,7 +102,7 @@ def urdf(links: list[LinkSpec]) -> str:
 
 
 def run_basilisk(links: list[LinkSpec], stop: float) -> tuple[float, np.ndarray]:
-    """(wall seconds of ExecuteSimulation, final hub rotation vector base -> inertial)."""
+    """(CPU seconds of ExecuteSimulation, final hub rotation vector base -> inertial)."""
     from Basilisk.architecture import messaging
     from Basilisk.simulation import spacecraft
     from Basilisk.simulation import spinningBodyNDOFStateEffector as sb
@@ -135,9 +143,9 @@ def run_basilisk(links: list[LinkSpec], stop: float) -> tuple[float, np.ndarray]
     sim.AddModelToTask("task", arm)
     sim.InitializeSimulation()
     sim.ConfigureStopTime(macros.sec2nano(stop))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sim.ExecuteSimulation()
-    wall = time.perf_counter() - t0
+    wall = time.process_time() - t0
     sigma = np.asarray(sc.scStateOutMsg.read().sigma_BN, float)
     dcm_BN = np.asarray(rbk.MRP2C(sigma))  # N components -> B components
     from scipy.spatial.transform import Rotation
@@ -146,7 +154,7 @@ def run_basilisk(links: list[LinkSpec], stop: float) -> tuple[float, np.ndarray]
 
 
 def run_ours(links: list[LinkSpec], stop: float, folder: Path) -> tuple[float, np.ndarray]:
-    """(wall seconds of Master.run, final base rotation vector base -> F_g)."""
+    """(CPU seconds of Master.run, final base rotation vector base -> F_g)."""
     from scipy.spatial.transform import Rotation
 
     from onorbit_cosim.scenario import prepare
@@ -171,12 +179,61 @@ def run_ours(links: list[LinkSpec], stop: float, folder: Path) -> tuple[float, n
     }
     _, master = prepare(scenario)
     master.initialize()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     master.run(None)
-    wall = time.perf_counter() - t0
+    wall = time.process_time() - t0
     quat = np.array(master.slaves["robot"].y["base_quaternion"], float)
     master.terminate()
     return wall, Rotation.from_quat(quat).as_rotvec()
+
+
+def _cpu_per_call(f, calls: int = 100, rounds: int = 15) -> float:
+    """Least CPU seconds per call of ``f`` over ``rounds`` runs of ``calls`` calls."""
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.process_time()
+        for _ in range(calls):
+            f()
+        best = min(best, (time.process_time() - t0) / calls)
+    return best
+
+
+def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
+    """CPU seconds per 10 ms step of the multibody slave's parts (same model and torques as
+    :func:`run_ours`; least of several rounds, so comparable across N)."""
+    from onorbit_cosim.multibody.slave import DartSlave
+
+    model = folder / f"chain{len(links)}.urdf"
+    model.write_text(urdf(links))
+    s = DartSlave("robot", model=str(model), integrator="rk4", internal_step=DT)
+    s.setup_experiment(0.0, None)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    s.u["joint_torque"][:] = torques(len(links))
+    s.do_step(0.0, DT)
+    out = {"slave": _cpu_per_call(lambda: s.do_step(0.0, DT))}
+    sk = s.skeletons[0]
+    # DART's own calls of one RK4 step, each stage on a changed state (DART skips the
+    # update when setPositions gets the values it already holds)
+    x, v, f = sk.getPositions(), sk.getVelocities(), sk.getForces()
+    xs = [x + 1e-9 * k for k in range(4)]
+    vs = [v + 1e-9 * k for k in range(4)]
+
+    def dart_rk4():
+        sk.setForces(f)
+        for k in range(4):
+            sk.setPositions(xs[k])
+            sk.setVelocities(vs[k])
+            sk.computeForwardDynamics()
+            sk.getAccelerations()
+
+    out["dart"] = _cpu_per_call(dart_rk4)
+    b = s._bodies[0]
+    out["force"] = _cpu_per_call(lambda: s._generalised_force(b, s.u))
+    plan = s._integrator.plan(s._skels)
+    out["outputs"] = _cpu_per_call(lambda: s._write_outputs(plan))
+    out["outputs_c"] = _cpu_per_call(b.fast) if b.fast is not None else float("nan")
+    return out
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> float:
@@ -186,42 +243,71 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def main() -> int:
+    import os
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stop", type=float, default=10.0, help="simulated seconds")
     ap.add_argument("--sizes", type=int, nargs="*", default=[2, 6, 12, 24])
+    ap.add_argument("--no-split", action="store_true", help="skip the per-part split")
     args = ap.parse_args()
     try:
         import Basilisk  # noqa: F401
     except ImportError:
         print("Basilisk is not installed: pip install -e '.[bench]' (the bsk package)")
         return 0
-    rows = []
+    load0 = os.getloadavg()
+    rows, splits = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
             links = chain(n)
-            run_ours(links, 0.1, Path(tmp))  # warm-up: compiled outputs into the cache
+            run_ours(links, 0.1, Path(tmp))  # warm-up: compiled functions into the cache
             w_b, rv_b = run_basilisk(links, args.stop)
             w_o, rv_o = run_ours(links, args.stop, Path(tmp))
             rows.append((n, w_o / args.stop, w_b / args.stop, angle_between(rv_o, rv_b),
                          np.linalg.norm(rv_b)))
+            if not args.no_split:
+                splits[n] = split_ours(links, Path(tmp))
+    load1 = os.getloadavg()
     print(f"hub + N-link arm, RK4 at {DT * 1e3:.0f} ms, {args.stop:g} s simulated, "
-          "constant joint torques")
+          "constant joint torques; CPU time of this process (process_time); load average "
+          f"{load0[0]:.2f} before, {load1[0]:.2f} after (2-core machine: above 2 the cores "
+          "are shared)")
     print(f"{'N':>3} {'ours ms/s':>10} {'Basilisk ms/s':>14} {'ratio':>7} "
           f"{'base rotation rad':>18} {'difference rad':>15}")
     for n, o, b, d, mag in rows:
         print(f"{n:>3} {1e3 * o:>10.2f} {1e3 * b:>14.2f} {o / b:>7.2f} {mag:>18.6e} "
               f"{d:>15.2e}")
-    for n, o, b, _, _ in rows:
+    if splits:
+        steps = 1.0 / DT  # steps per simulated second
+        print("\nwhere our time goes, ms per simulated second (parts timed alone, least of "
+              "15 rounds; master = ours - slave)")
+        print(f"{'N':>3} {'ours':>8} {'master':>8} {'slave':>8} {'DART':>8} {'J^T w':>8} "
+              f"{'outputs':>8} {'(C fn)':>8} {'RK4 glue':>9} {'slave/DART':>11}")
+        for n, o, *_ in rows:
+            sp = {k: 1e3 * steps * v for k, v in splits[n].items()}
+            glue = sp["slave"] - sp["dart"] - sp["force"] - sp["outputs"]
+            print(f"{n:>3} {1e3 * o:>8.2f} {1e3 * o - sp['slave']:>8.2f} {sp['slave']:>8.2f} "
+                  f"{sp['dart']:>8.2f} {sp['force']:>8.2f} {sp['outputs']:>8.2f} "
+                  f"{sp['outputs_c']:>8.2f} {glue:>9.2f} {sp['slave'] / sp['dart']:>11.2f}")
+    tol = 1e-6  # rad: far above the RK4 error at 10 ms over 10 s, far below any model error
+    for n, o, b, d, _ in rows:
         if n in (2, 6):
             print(f"target 2, N = {n}: ours / Basilisk = {o / b:.2f} (<= 1.0: "
-                  f"{'holds' if o <= b else 'does not hold'})")
+                  f"{'holds' if o <= b else 'does not hold'}); final base attitudes differ "
+                  f"by {d:.1e} rad (<= {tol:g}: {'holds' if d <= tol else 'does not hold'})")
     if len(rows) >= 2:
         ns = np.array([r[0] for r in rows], float)
         cost = np.array([r[1] for r in rows])
         slope = np.polyfit(np.log(ns), np.log(cost), 1)[0]
+        # the cost added per link between consecutive sizes: constant if the growth is
+        # linear (the log-log exponent alone is < 1 for any fixed overhead)
+        per_link = np.diff(cost) / np.diff(ns)
         print(f"target 3: cost ~ N^{slope:.2f} over N = {[r[0] for r in rows]} "
               f"(linear: exponent <= 1.0 {'holds' if slope <= 1.05 else 'does not hold'}); "
-              f"per added link {1e3 * (cost[-1] - cost[0]) / (ns[-1] - ns[0]):.2f} ms/s")
+              "added cost per link between sizes "
+              + ", ".join(f"{1e3 * c:.2f}" for c in per_link) + " ms/s"
+              + (f" (last / first {per_link[-1] / per_link[0]:.2f}: 1 for linear growth)"
+                 if len(per_link) >= 2 and per_link[0] > 0 else ""))
     return 0
 
 

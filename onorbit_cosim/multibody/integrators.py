@@ -131,7 +131,8 @@ def _build(kind: str, dofs: tuple[int, ...]):
     ``x = x0 (+) e``, ``dn = [dexp_e^-1 v_rot; v_rest]`` (the rate of the next stage).
     ``final(x0, v0, a1..a4, d2..d4, h6) -> (x, v, qb)``:
     ``delta = h6 (v0 + 2 d2 + 2 d3 + d4)``, ``v = v0 + h6 (a1 + 2 a2 + 2 a3 + a4)``,
-    ``x = x0 (+) delta``, ``qb`` the base quaternions of ``x`` (``quat_from_rotvec``)."""
+    ``x = x0 (+) delta``, ``qb`` the base quaternions of ``x`` (``quat_from_rotvec``),
+    ``vsum`` the sum of ``v`` (not finite if an entry of ``v`` is not: a one-number check)."""
     import casadi as ca
 
     n = sum(dofs)
@@ -164,7 +165,10 @@ def _build(kind: str, dofs: tuple[int, ...]):
         v = [v0[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(n)]
         x = retract(delta)
         qb = [c for o in offsets for c in _sx_quat_from_rotvec(ca, *x[o:o + 3])]
-        outs = {"x": x, "v": v, "qb": qb}
+        vsum = v[0]
+        for vi in v[1:]:
+            vsum = vsum + vi
+        outs = {"x": x, "v": v, "qb": qb, "vsum": [vsum]}
     return ca.Function(f"rkmk4_{kind}_{'_'.join(map(str, dofs))}", list(sym.values()),
                        [ca.vertcat(*o) for o in outs.values()], list(sym), list(outs))
 
@@ -205,6 +209,7 @@ class _Plan:
                                 "a2": self.A[1], "a3": self.A[2], "a4": self.A[3],
                                 "d2": self.D[1], "d3": self.D[2], "d4": self.D[3]},
                         outputs={"x": self.x, "v": self.v, "qb": self.qb})
+        self.vsum = self.final.outputs["vsum"]
         self.h = None
         ends = np.cumsum(dofs).tolist()
         self.items = []  # per skeleton: (skeleton, views of x0, v0, xs, vs, A[0..3], x, v)
@@ -256,7 +261,7 @@ class RK4Lie:
     def step_many(self, skels, h: float, taus) -> _Plan:
         """One RKMK4 step of every skeleton; returns the plan, whose ``x``, ``v``
         (concatenated, skeleton order) and ``qb`` (base quaternions ``[x, y, z, w]``
-        of ``x``, 4 per skeleton) hold the new state."""
+        of ``x``, 4 per skeleton) hold the new state, ``vsum[0]`` the sum of ``v``."""
         p = self.plan(skels)
         if p.h != h:
             p.set_step(h)

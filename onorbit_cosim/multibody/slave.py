@@ -429,7 +429,7 @@ class DartSlave(Slave):
         w = b.wrench
         if u is self.u and b.gather_idx is not None:  # the flat input buffer
             g = b.g_root
-            np.take(self._u_all, b.gather_idx, out=b.gathered, mode="clip")
+            self._u_all.take(b.gather_idx, out=b.gathered, mode="clip")
             np.add(g, b.g_base, out=g)  # the base wrench on the root link's
             jt = b.u_joint_torque
         elif u is self.u:  # the bound input views (no interpolated copies)
@@ -471,7 +471,8 @@ class DartSlave(Slave):
                              f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
                              "finite; the inputs are too large for the model" + self._sizes()
                              + f" (internal_step = {self.p['internal_step']} s)") from None
-        if plan is None or not np.isfinite(plan.v).all():
+        # (a sum is non-finite if any term is, or if it overflows: then the per-body test)
+        if plan is None or not math.isfinite(plan.vsum[0]):
             for b in self._bodies:
                 if not np.isfinite(b.skel.getVelocities()).all():
                     raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
@@ -540,7 +541,7 @@ class DartSlave(Slave):
             if self._plan_fast:
                 for f, res, idx, y_block, y_bq in self._plan_fast:
                     f()
-                    np.take(res, idx, out=y_block, mode="clip")  # base pose and twist, q, qd
+                    res.take(idx, out=y_block, mode="clip")  # base pose and twist, q, qd
                     if y_bq[3] < 0.0:
                         np.negative(y_bq, out=y_bq)  # w >= 0
                 for b in self._bodies:

@@ -199,12 +199,14 @@ class CompiledFunction:
         for i, k in enumerate(self.out_names):
             self._res[i] = self.outputs[k].ctypes.data
         fn = getattr(lib, self.name)
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                       ctypes.c_int]
         fn.restype = ctypes.c_int
         self._fn = fn
-        self._args = (ctypes.addressof(self._arg), ctypes.addressof(self._res),
-                      self._iw.ctypes.data, self._w.ctypes.data, 0)
+        # the arguments as ready ctypes objects and no argtypes: no conversion per call
+        # (1.4 instead of 2.1 us per call measured); the pointer arrays behind the first
+        # two stay where they are (bind() changes their entries)
+        vp = ctypes.c_void_p
+        self._args = (vp(ctypes.addressof(self._arg)), vp(ctypes.addressof(self._res)),
+                      vp(self._iw.ctypes.data), vp(self._w.ctypes.data), ctypes.c_int(0))
 
     def __call__(self) -> None:
         """Evaluate with the current contents of ``inputs`` into ``outputs``."""
