@@ -230,8 +230,11 @@ def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
     out["dart"] = _cpu_per_call(dart_rk4)
     b = s._bodies[0]
     out["force"] = _cpu_per_call(lambda: s._generalised_force(b, s.u))
-    plan = s._integrator.plan(s._skels)
-    out["outputs"] = _cpu_per_call(lambda: s._write_outputs(plan))
+    if hasattr(s._integrator, "plan"):  # the outputs from the integrator's result buffers
+        plan = s._integrator.plan(s._skels)
+        out["outputs"] = _cpu_per_call(lambda: s._write_outputs(plan))
+    else:  # (the same script on an older tree, for before/after tables)
+        out["outputs"] = _cpu_per_call(s._write_outputs)
     out["outputs_c"] = _cpu_per_call(b.fast) if b.fast is not None else float("nan")
     return out
 

@@ -76,8 +76,9 @@ def dexp_inv_so3(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
 # dexp^-1 rate and the stage combinations) is one generated C function per stage
 # (CasADi, compiled once into the cache: symbolic/codegen.py) on flat preallocated
 # buffers: tens of numpy calls on 3-vectors per stage become one ctypes call. The
-# statements are those of the scalar helpers (rotations.py, _dexp_inv_so3_t) in the same
-# order, so the numbers are the same to the last bit (checked against them by
+# statements are those of the scalar helpers (rotations.py, _dexp_inv_so3_t) and of the
+# numpy stage combinations, in the same order, and no fused multiply-add is allowed, so
+# the numbers are the same to the last bit (checked against the helpers by
 # tests/multibody/test_integrators.py::test_generated_stages_equal_the_scalar_helpers).
 
 
@@ -137,40 +138,56 @@ def _build(kind: str, dofs: tuple[int, ...]):
 
     n = sum(dofs)
     offsets = np.cumsum((0,) + dofs[:-1]).tolist()
-    sym = {k: ca.SX.sym(k, 1 if k in ("c", "h6") else n)
+    # MX on whole vectors (the generated C loops over the coordinates) and one SX function
+    # for the rotation coordinates of one skeleton, called per skeleton: compact code,
+    # which matters more than the operation count here (the call runs between DART's
+    # forward dynamics, with the instruction cache cold)
+    sym = {k: ca.MX.sym(k, 1 if k in ("c", "h6") else n)
            for k in (_STAGE_IN if kind == "stage" else _FINAL_IN)}
     x0, v0 = sym["x0"], sym["v0"]
+    r0, r1, w = (ca.SX.sym(k, 3) for k in ("r0", "r1", "w"))
 
-    def retract(delta):
-        x = [x0[i] + delta[i] for i in range(n)]
-        for o in offsets:
-            q0 = _sx_quat_from_rotvec(ca, x0[o], x0[o + 1], x0[o + 2])
-            dq = _sx_quat_from_rotvec(ca, delta[o], delta[o + 1], delta[o + 2])
-            x[o:o + 3] = _sx_rotvec_from_unit_quat(ca, _sx_quat_mul(dq, q0))
-        return x
+    def retract_sx(th0, d):
+        q0 = _sx_quat_from_rotvec(ca, th0[0], th0[1], th0[2])
+        dq = _sx_quat_from_rotvec(ca, d[0], d[1], d[2])
+        return _sx_rotvec_from_unit_quat(ca, _sx_quat_mul(dq, q0))
+
+    def assemble(rot_parts, rest):
+        """The vector whose rotation coordinates are ``rot_parts`` (one per skeleton),
+        the others those of ``rest``."""
+        parts = []
+        for o, nd, r in zip(offsets, dofs, rot_parts, strict=True):
+            parts += [r, rest[o + 3:o + nd]] if nd > 3 else [r]
+        return ca.vertcat(*parts)
 
     if kind == "stage":
+        # the rotation coordinates of one skeleton: retraction and dexp^-1 rate
+        rot = ca.Function("rkmk4_rot", [r0, r1, w],
+                          [ca.vertcat(*retract_sx(r0, r1)),
+                           ca.vertcat(*_sx_dexp_inv(ca, r1[0], r1[1], r1[2],
+                                                    w[0], w[1], w[2]))])
         c, a, d = sym["c"], sym["a"], sym["d"]
-        v = [v0[i] + c * a[i] for i in range(n)]
-        e = [c * d[i] for i in range(n)]
-        dn = list(v)
-        for o in offsets:
-            dn[o:o + 3] = _sx_dexp_inv(ca, *e[o:o + 3], *v[o:o + 3])
-        outs = {"x": retract(e), "v": v, "dn": dn}
+        v = v0 + c * a
+        e = c * d
+        xl = x0 + e
+        res = [rot(x0[o:o + 3], e[o:o + 3], v[o:o + 3]) for o in offsets]
+        outs = {"x": assemble([r[0] for r in res], xl), "v": v,
+                "dn": assemble([r[1] for r in res], v)}
     else:
+        rx = ca.vertcat(*retract_sx(r0, r1))
+        q = _sx_quat_from_rotvec(ca, rx[0], rx[1], rx[2])
+        rot = ca.Function("rkmk4_rot_final", [r0, r1], [rx, ca.vertcat(*q)])
         h6 = sym["h6"]
         a1, a2, a3, a4 = (sym[k] for k in ("a1", "a2", "a3", "a4"))
         d2, d3, d4 = (sym[k] for k in ("d2", "d3", "d4"))
-        delta = [h6 * (v0[i] + 2.0 * d2[i] + 2.0 * d3[i] + d4[i]) for i in range(n)]
-        v = [v0[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(n)]
-        x = retract(delta)
-        qb = [c for o in offsets for c in _sx_quat_from_rotvec(ca, *x[o:o + 3])]
-        vsum = v[0]
-        for vi in v[1:]:
-            vsum = vsum + vi
-        outs = {"x": x, "v": v, "qb": qb, "vsum": [vsum]}
+        delta = h6 * (v0 + 2.0 * d2 + 2.0 * d3 + d4)
+        v = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        xl = x0 + delta
+        res = [rot(x0[o:o + 3], delta[o:o + 3]) for o in offsets]
+        outs = {"x": assemble([r[0] for r in res], xl), "v": v,
+                "qb": ca.vertcat(*[r[1] for r in res]), "vsum": ca.sum1(v)}
     return ca.Function(f"rkmk4_{kind}_{'_'.join(map(str, dofs))}", list(sym.values()),
-                       [ca.vertcat(*o) for o in outs.values()], list(sym), list(outs))
+                       list(outs.values()), list(sym), list(outs))
 
 
 def _compiled(kind: str, dofs: tuple[int, ...]):
