@@ -1,9 +1,17 @@
-"""Wall time per simulated second of the DART multibody slave (issue 5).
+"""CPU time per simulated second of the DART multibody slave (issue 5; process_time: the
+machine is shared).
 
 dt = 1 ms communication step = internal step, a wrench on every link at every step (7 for
 ETS-VII, 15 for the humanoid), both integrators; also the cost split into the integrator,
 the held generalised force (sum_k J_k^T w_k) and the output ports. Prints a table; no
 asserts (timings are not tests).
+
+Then issue 16's target for the slave of the visual-servoing scenario (humanoid + ISS
+handrail, rk4, 1 ms): its ``do_step`` at most 1.3x DART's own calls of the step, measured
+in the same run as CPU time (``time.process_time``, least of interleaved rounds: the
+machine is shared): per skeleton ``setForces`` and 4 x (``setPositions``,
+``setVelocities``, ``computeForwardDynamics``, ``getAccelerations``) on a changed state
+(DART skips the update when ``setPositions`` gets the values it holds).
 
     .venv/bin/python benchmarks/bench_multibody.py [--seconds 2]
 """
@@ -37,46 +45,96 @@ def bench(model, integrator, seconds):
     s = make(model, integrator)
     dt = 1e-3
     n = int(round(seconds / dt))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(n):
         s.do_step(k * dt, dt)
-    wall = (time.perf_counter() - t0) / seconds
+    wall = (time.process_time() - t0) / seconds
     state = s.get_state()
     # split: the pieces of one step, timed separately
     b = s._bodies[0]
     reps = 2000
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(reps):
         s._generalised_force(b, s.u)
-    t_force = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
+    t_force = (time.process_time() - t0) / reps
+    t0 = time.process_time()
     for _ in range(reps):
         s._write_outputs()
-    t_out = (time.perf_counter() - t0) / reps
+    t_out = (time.process_time() - t0) / reps
     tau = s._generalised_force(b, s.u).copy()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     if integrator == "rk4":
         for _ in range(reps):
             s._integrator.step(b.skel, dt, tau)
     else:
         for _ in range(reps):
             s._integrator.step_world(s._dw.world, [b.skel], dt, [tau])
-    t_int = (time.perf_counter() - t0) / reps
+    t_int = (time.process_time() - t0) / reps
     s.set_state(state)
     return wall, t_int, t_force, t_out, s.trees[0].n_links
+
+
+def _cpu(f, calls: int) -> float:
+    t0 = time.process_time()
+    for _ in range(calls):
+        f()
+    return (time.process_time() - t0) / calls
+
+
+def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
+    import os
+
+    s = DartSlave("robot", model="humanoid", integrator="rk4", internal_step=1e-3,
+                  target_model="iss_handrail", target_base_position0=[2.669105, 0.0, -0.956],
+                  target_base_velocity0=[0.0, 0.002, 0.001], target_base_omega0=[0.0, 0.0, 0.001])
+    s.setup_experiment(0.0, None)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    rng = np.random.default_rng(0)
+    for k, v in s.u.items():  # perturbation-sized wrenches, small joint torques
+        scale = 1e-3 if "link_force" in k else 1e-5 if "link_torque" in k else 1e-4
+        v[:] = rng.normal(size=v.size) * scale
+    for k in range(50):
+        s.do_step(k * 1e-3, 1e-3)
+    data = []
+    for sk in s.skeletons:
+        x, v = sk.getPositions(), sk.getVelocities()
+        data.append((sk, [x + 1e-9 * k for k in range(4)], [v + 1e-9 * k for k in range(4)],
+                     sk.getForces()))
+
+    def dart_calls():
+        for sk, xs, vs, f in data:
+            sk.setForces(f)
+            for k in range(4):
+                sk.setPositions(xs[k])
+                sk.setVelocities(vs[k])
+                sk.computeForwardDynamics()
+                sk.getAccelerations()
+
+    step = dart = float("inf")
+    for _ in range(rounds):
+        step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
+        dart = min(dart, _cpu(dart_calls, calls))
+    ratio = step / dart
+    print(f"\nvisual-servoing slave (humanoid + ISS handrail, rk4, 1 ms), CPU time, load "
+          f"average {os.getloadavg()[0]:.2f}: do_step {1e6 * step:.1f} us, DART's own calls "
+          f"{1e6 * dart:.1f} us")
+    print(f"target (issue 16): do_step / DART's calls = {ratio:.2f} (<= 1.3: "
+          f"{'holds' if ratio <= 1.3 else 'does not hold'})")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per case")
     args = ap.parse_args()
-    print(f"{'model':10s} {'integrator':10s} {'links':>5s} {'wall/sim s':>11s} {'RTF':>7s} "
+    print(f"{'model':10s} {'integrator':10s} {'links':>5s} {'CPU/sim s':>11s} {'RTF':>7s} "
           f"{'integrator':>11s} {'J^T w':>8s} {'outputs':>8s}   (per 1 ms step)")
     for model in ("ets7", "humanoid"):
         for integrator in ("rk4", "dart"):
             wall, t_int, t_f, t_o, L = bench(model, integrator, args.seconds)
             print(f"{model:10s} {integrator:10s} {L:5d} {wall:10.3f}s {1.0 / wall:7.2f} "
                   f"{t_int * 1e6:9.1f}us {t_f * 1e6:6.1f}us {t_o * 1e6:6.1f}us")
+    visual_servoing_target()
 
 
 if __name__ == "__main__":
