@@ -133,7 +133,8 @@ def _build(kind: str, dofs: tuple[int, ...]):
     ``final(x0, v0, a1..a4, d2..d4, h6) -> (x, v, qb)``:
     ``delta = h6 (v0 + 2 d2 + 2 d3 + d4)``, ``v = v0 + h6 (a1 + 2 a2 + 2 a3 + a4)``,
     ``x = x0 (+) delta``, ``qb`` the base quaternions of ``x`` (``quat_from_rotvec``),
-    ``vsum`` the sum of ``v`` (not finite if an entry of ``v`` is not: a one-number check)."""
+    ``total`` the sum of ``x`` and ``v`` (not finite if an entry is not: a one-number
+    check of the new state)."""
     import casadi as ca
 
     n = sum(dofs)
@@ -184,8 +185,9 @@ def _build(kind: str, dofs: tuple[int, ...]):
         v = v0 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         xl = x0 + delta
         res = [rot(x0[o:o + 3], delta[o:o + 3]) for o in offsets]
-        outs = {"x": assemble([r[0] for r in res], xl), "v": v,
-                "qb": ca.vertcat(*[r[1] for r in res]), "vsum": ca.sum1(v)}
+        x = assemble([r[0] for r in res], xl)
+        outs = {"x": x, "v": v, "qb": ca.vertcat(*[r[1] for r in res]),
+                "total": ca.sum1(x) + ca.sum1(v)}
     return ca.Function(f"rkmk4_{kind}_{'_'.join(map(str, dofs))}", list(sym.values()),
                        list(outs.values()), list(sym), list(outs))
 
@@ -226,7 +228,7 @@ class _Plan:
                                 "a2": self.A[1], "a3": self.A[2], "a4": self.A[3],
                                 "d2": self.D[1], "d3": self.D[2], "d4": self.D[3]},
                         outputs={"x": self.x, "v": self.v, "qb": self.qb})
-        self.vsum = self.final.outputs["vsum"]
+        self.total = self.final.outputs["total"]
         self.h = None
         ends = np.cumsum(dofs).tolist()
         self.items = []  # per skeleton: (skeleton, views of x0, v0, xs, vs, A[0..3], x, v)
@@ -278,7 +280,8 @@ class RK4Lie:
     def step_many(self, skels, h: float, taus) -> _Plan:
         """One RKMK4 step of every skeleton; returns the plan, whose ``x``, ``v``
         (concatenated, skeleton order) and ``qb`` (base quaternions ``[x, y, z, w]``
-        of ``x``, 4 per skeleton) hold the new state, ``vsum[0]`` the sum of ``v``."""
+        of ``x``, 4 per skeleton) hold the new state, ``total[0]`` the sum of ``x`` and
+        ``v`` (finite if and only if the new state is, unless the sum overflows)."""
         p = self.plan(skels)
         if p.h != h:
             p.set_step(h)

@@ -472,9 +472,10 @@ class DartSlave(Slave):
                              "finite; the inputs are too large for the model" + self._sizes()
                              + f" (internal_step = {self.p['internal_step']} s)") from None
         # (a sum is non-finite if any term is, or if it overflows: then the per-body test)
-        if plan is None or not math.isfinite(plan.vsum[0]):
+        if plan is None or not math.isfinite(plan.total[0]):
             for b in self._bodies:
-                if not np.isfinite(b.skel.getVelocities()).all():
+                if not (np.isfinite(b.skel.getVelocities()).all()
+                        and np.isfinite(b.skel.getPositions()).all()):
                     raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
                                      f"non-finite at t = {t + h} s (inputs too large for "
                                      f"internal_step = {self.p['internal_step']} s?)"
