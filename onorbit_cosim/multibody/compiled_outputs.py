@@ -15,7 +15,13 @@ few microseconds.
 Conventions are those of ``dart_model.py`` (DART coordinates): inputs ``x = [theta; p; q]``
 (``theta`` is not read: the base attitude comes as the quaternion ``quat_b``, the one the
 slave already computes for its ``base_quaternion`` output), ``v = [omega_b; pdot; qdot]``,
-world axes. Outputs:
+world axes, and ``inertial`` (10L: each link's mass in kg, CoM in the link frame in m,
+inertia about the CoM in link axes in kg m^2, the layout of
+:func:`~onorbit_cosim.symbolic.dynamics.inertial_vector`; :func:`compiled_outputs` fills it
+from the tree). The masses and inertias are an input, not constants of the generated C, so
+the cache holds one library per kinematic structure (joints, frames, which links are
+massless): a plant with a dispersed payload or link masses loads the library of the nominal
+one (issue "Campaigns"). Outputs:
 
 =================  ===========  ==========================================================
 name               shape        meaning (F_g)
@@ -42,6 +48,8 @@ Tests against independent truths:
 
 - DART's own Jacobians, CoMs and momenta:
   ``tests/multibody/test_compiled_outputs.py::test_compiled_outputs_equal_darts_own``
+- the same of a plant with other masses, CoMs and inertias, from the nominal plant's library:
+  ``tests/multibody/test_compiled_outputs.py::test_mass_dispersed_plants_add_no_library``
 """
 
 from __future__ import annotations
@@ -54,7 +62,7 @@ from onorbit_cosim.model.kinematics import QuaternionChain
 from onorbit_cosim.model.tree import KinematicTree
 from onorbit_cosim.rotations import quat_mul, quat_rotate
 from onorbit_cosim.symbolic.codegen import CompiledFunction, compiled_function
-from onorbit_cosim.symbolic.dynamics import SymbolicModel
+from onorbit_cosim.symbolic.dynamics import SymbolicModel, inertial_vector
 from onorbit_cosim.symbolic.functions import model_fingerprint
 
 FUNCTION_NAME = "dart_outputs"
@@ -68,8 +76,10 @@ def _positive_w(qk):
 
 def outputs_function(tree: KinematicTree, chain: QuaternionChain) -> ca.Function:
     """The casadi.Function of one body: its tree and the quaternion chain data
-    (``QuaternionChain.of(tree)``) the slave's Python path uses."""
-    model = SymbolicModel(tree)
+    (``QuaternionChain.of(tree)``) the slave's Python path uses. Only the kinematic
+    structure of ``tree`` enters the expressions; its masses, CoMs and inertias are the
+    input ``inertial``."""
+    model = SymbolicModel(tree, inertial_input=True)
     s = model.sym
     L, n = tree.n_links, tree.n_dof
     theta = ca.SX.sym("theta", 3)
@@ -93,8 +103,9 @@ def outputs_function(tree: KinematicTree, chain: QuaternionChain) -> ca.Function
     omegas = [twist[6 * k:6 * k + 3] for k in range(L)]
     vcoms = [twist[6 * k + 3:6 * k + 6] for k in range(L)]
 
-    masses = [float(lk.inertial.mass) for lk in tree.links]
-    m_tot = sum(masses)
+    # symbols of sym.inertial (constant zero for the massless links: part of the structure)
+    masses, local_com, _ = model._inertials()
+    m_tot = sum(masses[1:], masses[0])
     P = sum((masses[k] * vcoms[k] for k in range(L)), ca.SX.zeros(3))
     c_sys = sum((masses[k] * com[k] for k in range(L)), ca.SX.zeros(3)) / m_tot
     Lc = ca.SX.zeros(3)
@@ -115,22 +126,29 @@ def outputs_function(tree: KinematicTree, chain: QuaternionChain) -> ca.Function
         "com_position": c_sys,
         "kinetic_energy": ke,
     }
-    for name, k, qf, r in chain.frame_data:
-        pos = [com[k][i] + c for i, c in enumerate(quat_rotate(quats[k], r))]
+    for name, k, qf, _ in chain.frame_data:
+        # the frame's origin relative to the link CoM (link axes), as the chain's numbers
+        # are made (QuaternionChain.of) but with the CoM an input
+        r = ca.DM(tree.frames[name].transform[:3, 3]) - local_com[k]
+        pos = [com[k][i] + r_rot for i, r_rot in
+               enumerate(quat_rotate(quats[k], [r[i] for i in range(3)]))]
         outs["frame_" + name] = ca.vertcat(*pos, *_positive_w(quat_mul(quats[k], qf)))
     outs = {key: ca.densify(val) for key, val in outs.items()}
-    return ca.Function(FUNCTION_NAME, [x, s.quat_b, v], list(outs.values()),
-                       ["x", "quat_b", "v"], list(outs), {"cse": True})
+    return ca.Function(FUNCTION_NAME, [x, s.quat_b, v, s.inertial], list(outs.values()),
+                       ["x", "quat_b", "v", "inertial"], list(outs), {"cse": True})
 
 
 def compiled_outputs(tree: KinematicTree, chain: QuaternionChain,
                      verbose: bool = True) -> CompiledFunction:
-    """The compiled :func:`outputs_function` of one body (from the cache when the model
-    was seen before). Without a C compiler the caller keeps DART's own outputs."""
-    key = {"model": model_fingerprint(tree), "what": FUNCTION_NAME,
-           "frames": [(nm, k, list(qf), list(r)) for nm, k, qf, r in chain.frame_data]}
+    """The compiled :func:`outputs_function` of one body, its ``inertial`` input set from
+    ``tree`` (from the cache when a tree of the same kinematic structure was seen before,
+    whatever its masses). Without a C compiler the caller keeps DART's own outputs."""
+    key = {"model": model_fingerprint(tree, inertials=False), "what": FUNCTION_NAME,
+           "inertial": "input"}
     # the expression is built by this file, the quaternion chain and the rotation helpers:
     # all of them enter the cache key, so an edit there can never load a stale library
-    return compiled_function(FUNCTION_NAME, lambda: outputs_function(tree, chain), key,
-                             verbose=verbose,
-                             sources=(__file__, kinematics.__file__, rotations.__file__))
+    f = compiled_function(FUNCTION_NAME, lambda: outputs_function(tree, chain), key,
+                          verbose=verbose,
+                          sources=(__file__, kinematics.__file__, rotations.__file__))
+    f.inputs["inertial"][:] = inertial_vector(tree)
+    return f

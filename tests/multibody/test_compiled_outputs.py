@@ -1,6 +1,7 @@
 """The DART slave's compiled per-step outputs (multibody/compiled_outputs.py) against DART's
 own kinematics (``output_kinematics='dart'``: getWorldJacobian, getCOM, getMassMatrix), at
-random states of every bundled model and of a test model with fixed and prismatic joints."""
+random states of every bundled model and of a test model with fixed and prismatic joints,
+and of that model with other masses, CoMs and inertias from the same library."""
 
 from __future__ import annotations
 
@@ -46,7 +47,10 @@ def _random_state(s, rng):
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_compiled_outputs_equal_darts_own(case):
-    fast, ref = _pair(CASES[case])
+    _assert_equal_at_random_states(*_pair(CASES[case]), case)
+
+
+def _assert_equal_at_random_states(fast, ref, case):
     assert all(b.fast is not None for b in fast._bodies)
     assert all(b.fast is None for b in ref._bodies)
     rng = np.random.default_rng(7)
@@ -68,6 +72,39 @@ def test_compiled_outputs_equal_darts_own(case):
             b_r.update_jacobians()
             assert b_f.J_valid
             assert np.allclose(b_f.J, b_r.J, rtol=0, atol=1e-13 * max(1.0, np.abs(b_r.J).max()))
+
+
+def test_mass_dispersed_plants_add_no_library(tmp_path, monkeypatch):
+    """Masses, CoM offsets and inertias are an input of the generated function (issue
+    "Campaigns"): two plants of the nominal model's structure with other inertials (a
+    heavier, shifted payload; a lighter arm) load the nominal plant's library (no new .so
+    in the cache), and their outputs still equal DART's own for those inertials."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(cache))
+    nominal = DATA / "welded_payload.urdf"
+    first, _ = _pair(dict(model=str(nominal)))
+    libs = sorted(p.name for p in cache.rglob("*.so"))
+    assert len(libs) == 1 and not first._bodies[0].fast.info["cache_hit"]
+    text = nominal.read_text()
+    edits = [  # (nominal text, dispersed text): payload and arm inertials of the test model
+        [('<origin xyz="0 0.05 0" rpy="0.2 0.1 0"/><mass value="5"/>',
+          '<origin xyz="0.03 0.08 -0.02" rpy="0.2 0.1 0"/><mass value="7.5"/>'),
+         ('ixx="0.3" ixy="0" ixz="0.01" iyy="0.2"', 'ixx="0.45" ixy="0.02" ixz="0.01" iyy="0.3"')],
+        [('<origin xyz="0.2 0 0"/><mass value="3"/>',
+          '<origin xyz="0.25 0.01 0"/><mass value="2.2"/>'),
+         ('<mass value="20"/>', '<mass value="26"/>')],
+    ]
+    for i, pairs in enumerate(edits):
+        dispersed = text
+        for a, b in pairs:
+            assert a in dispersed
+            dispersed = dispersed.replace(a, b)
+        path = tmp_path / f"dispersed{i}.urdf"
+        path.write_text(dispersed)
+        fast, ref = _pair(dict(model=str(path)))
+        assert fast._bodies[0].fast.info["cache_hit"], i
+        assert sorted(p.name for p in cache.rglob("*.so")) == libs, i
+        _assert_equal_at_random_states(fast, ref, f"dispersed{i}")
 
 
 def test_compiled_outputs_track_darts_own_over_a_run():
