@@ -1,20 +1,27 @@
 """Campaign throughput: the same N-run campaign in this process, on 1 and on 2 Dask workers.
 
 The campaign is the coupled-oscillators scenario (two linear slaves, 10 substeps each),
-``--stop`` simulated seconds per run (default 20 s: about 1 s of CPU per run here), with
-its initial state dispersed, N = ``--runs`` (default 40). Three executions of the same
-campaign, each into a fresh folder, one after the other in this one process:
+``--stop`` simulated seconds per run (default 20 s: about 1 s of CPU per run), with its
+initial state dispersed, N = ``--runs`` (default 40). Three executions of the same campaign
+(the same ``run_one`` per run), each into a fresh folder, one after the other:
 
     sequential  workers=0: the runs one after another in this process (no Dask)
-    dask x1     a LocalCluster of 1 single-threaded worker process
-    dask x2     a LocalCluster of 2 single-threaded worker processes (target: >= 1.8x the
-                sequential throughput, issue "Campaigns")
+    dask x1     this process's local cluster of 1 single-threaded worker process
+    dask x2     the same with 2 workers (target: >= 1.8x the sequential throughput, issue
+                "Campaigns")
 
-and prints wall time, runs per second, the speed-up over sequential and the scheduler's
-overhead per run, ``(T_dask1 - T_sequential) / N`` (cluster start-up included, and also
-shown without it: the start-up alone is timed separately). Shared machines vary by up to 2x
-within an hour: compare only the figures of one run of this script.
-No assertion: this script only prints figures.
+Steady state: before each timed execution its processes are warm (this process made one
+short run; each worker made one short run: imports, the scenario's first build), as a
+cluster that is already up is (``--scheduler``, or the local cluster, which a process keeps
+for its next campaigns). The cluster's start-up and the workers' warm-up are timed apart,
+and the cold figure (start-up + warm-up + campaign) is printed too.
+
+Load-independent figures: the CPU time of each run's own thread (the table's
+``cpu_time_s``) in the workers against this process, and the CPU time of every process
+(this one with the scheduler, the workers) during each execution: their difference per run
+is the Dask overhead in CPU seconds, and ``N * cpu(sequential) / (cpu(dask x2) / 2)`` is the
+speed-up two free cores would give. Wall-time figures need two free cores: the load average
+is printed beside them. No assertion: this script only prints figures.
 """
 
 from __future__ import annotations
@@ -26,7 +33,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import psutil
+
 import onorbit_cosim
+from onorbit_cosim.campaign import load_campaign, plan
+from onorbit_cosim.campaign.run import close_local_cluster, local_client, run_one
 
 
 def _campaign(runs: int, stop: float) -> dict:
@@ -41,6 +52,36 @@ def _campaign(runs: int, stop: float) -> dict:
     }
 
 
+def _tree_cpu() -> float:
+    """CPU seconds (user + system) of this process and all its children so far."""
+    me = psutil.Process()
+    total = 0.0
+    for p in [me, *me.children(recursive=True)]:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def _warm(root: Path, client=None) -> float:
+    """One short run in this process (client None) or on every worker; its wall time."""
+    camp = load_campaign(_campaign(1, 1.0))
+    r = plan(camp)[0]
+    args = (camp.scenario_ref(), r, camp.spec.metrics)
+    t0 = time.perf_counter()
+    if client is None:
+        run_one(args[0], str(root / "warm-local"), *args[1:])
+    else:
+        futs = [client.submit(run_one, args[0], str(root / f"warm-{i}"), *args[1:],
+                              workers=[w], allow_other_workers=False, pure=False)
+                for i, w in enumerate(client.scheduler_info()["workers"])]
+        for f in futs:
+            f.result()
+    return time.perf_counter() - t0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=40)
@@ -48,39 +89,55 @@ def main() -> int:
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     camp = _campaign(args.runs, args.stop)
+    n = args.runs
     root = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
+    figures: dict[str, dict] = {}
     try:
-        from dask.distributed import Client, LocalCluster
-
-        t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
-        startup = time.perf_counter() - t0
-        client.close()
-        cluster.close()
-
-        figures = {}
-        for label, kw in (("sequential", {"workers": 0}), ("dask x1", {"workers": 1}),
-                          ("dask x2", {"workers": 2})):
-            t0 = time.perf_counter()
-            res = onorbit_cosim.campaign(camp, out=root / label.replace(" ", ""), **kw)
-            wall = time.perf_counter() - t0
+        _warm(root)
+        for label, workers in (("sequential", 0), ("dask x1", 1), ("dask x2", 2)):
+            f: dict = {}
+            if workers:
+                t0 = time.perf_counter()
+                client = local_client(workers)
+                f["startup"] = time.perf_counter() - t0
+                f["warmup"] = _warm(root, client)
+            load0 = os.getloadavg()[0]
+            c0, t0 = _tree_cpu(), time.perf_counter()
+            res = onorbit_cosim.campaign(camp, out=root / label.replace(" ", ""),
+                                         workers=workers)
+            f["wall"] = time.perf_counter() - t0
+            f["cpu"] = _tree_cpu() - c0
+            f["run_cpu"] = float(res.table["cpu_time_s"].mean())
+            f["load"] = (load0, os.getloadavg()[0])
             ok = int((res.table["status"] == "ok").sum())
-            figures[label] = wall
-            print(f"{label:10s}  {wall:7.2f} s wall  {args.runs / wall:6.2f} runs/s  "
-                  f"({ok}/{args.runs} ok, mean run {res.table['wall_time_s'].mean():.3f} s)")
-        seq = figures["sequential"]
-        speed = seq / figures["dask x2"]
-        per_run = (figures["dask x1"] - seq) / args.runs
-        print(f"\nLocalCluster start-up (1 worker): {startup:.2f} s")
-        print(f"scheduler overhead per run: {1e3 * per_run:.1f} ms with start-up, "
-              f"{1e3 * (per_run - startup / args.runs):.1f} ms without")
-        print(f"speed-up on 2 workers over sequential: {speed:.2f}x "
-              f"(target >= 1.8x: {'holds' if speed >= 1.8 else 'does not hold'}; "
-              f"{os.cpu_count()} cores)")
+            figures[label] = f
+            cold = (f" (cold, with start-up {f['startup']:.2f} s and warm-up "
+                    f"{f['warmup']:.2f} s: {f['wall'] + f['startup'] + f['warmup']:.2f} s)"
+                    if workers else "")
+            print(f"{label:10s}  {f['wall']:7.2f} s wall  {n / f['wall']:6.2f} runs/s  "
+                  f"{ok}/{n} ok; CPU per run: {f['run_cpu']:.3f} s in the run's thread, "
+                  f"{f['cpu'] / n:.3f} s of all processes; load average "
+                  f"{f['load'][0]:.1f} -> {f['load'][1]:.1f}{cold}")
     finally:
+        close_local_cluster()
         shutil.rmtree(root, ignore_errors=True)
+    seq, d1, d2 = figures["sequential"], figures["dask x1"], figures["dask x2"]
+    print(f"\nlocal cluster start-up: {d1['startup']:.2f} s (1 worker), {d2['startup']:.2f} s "
+          f"(2 workers); first short run per worker (imports, first build): "
+          f"{d1['warmup']:.2f} s, {d2['warmup']:.2f} s")
+    print(f"Dask overhead per run, wall (1 worker vs sequential): "
+          f"{1e3 * (d1['wall'] - seq['wall']) / n:.1f} ms")
+    print(f"Dask overhead per run, CPU of all processes: "
+          f"{1e3 * (d1['cpu'] - seq['cpu']) / n:.1f} ms (1 worker), "
+          f"{1e3 * (d2['cpu'] - seq['cpu']) / n:.1f} ms (2 workers); in the run's own thread: "
+          f"{1e3 * (d1['run_cpu'] - seq['run_cpu']):.1f} ms, "
+          f"{1e3 * (d2['run_cpu'] - seq['run_cpu']):.1f} ms")
+    speed = seq["wall"] / d2["wall"]
+    cold = seq["wall"] / (d2["wall"] + d2["startup"] + d2["warmup"])
+    bound = seq["cpu"] / (d2["cpu"] / 2)
+    print(f"speed-up on 2 workers over sequential: {speed:.2f}x steady, {cold:.2f}x cold "
+          f"(target >= 1.8x: {'holds' if speed >= 1.8 else 'does not hold'} steady; "
+          f"{os.cpu_count()} cores); from CPU time (two free cores): {bound:.2f}x")
     return 0
 
 

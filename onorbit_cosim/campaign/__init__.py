@@ -13,7 +13,7 @@ import types as _types
 
 from .plan import RunPlan, plan
 from .report import mean_interval, ranking, summarize
-from .run import CampaignResult, campaign, read_table
+from .run import CampaignResult, campaign, close_local_cluster, read_table
 from .spec import Campaign, CampaignError, load_campaign
 
 
@@ -28,4 +28,5 @@ class _CallableModule(_types.ModuleType):
 _sys.modules[__name__].__class__ = _CallableModule
 
 __all__ = ["Campaign", "CampaignError", "CampaignResult", "RunPlan", "campaign",
-           "load_campaign", "mean_interval", "plan", "ranking", "read_table", "summarize"]
+           "close_local_cluster", "load_campaign", "mean_interval", "plan", "ranking",
+           "read_table", "summarize"]

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-META_COLUMNS = ("run_id", "grid_index", "sample", "status", "error", "wall_time_s", "folder",
-                "digest")
+META_COLUMNS = ("run_id", "grid_index", "sample", "status", "error", "wall_time_s",
+                "cpu_time_s", "folder", "digest")
 
 
 def metric_columns(table: pd.DataFrame, plan_keys: list[str]) -> list[str]:

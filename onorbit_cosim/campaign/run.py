@@ -7,7 +7,9 @@ A campaign folder holds::
     runs/<id>/           each run's results folder (signals, summary.json, ...) and
       run.json           its row of the metrics table (written last, atomically)
     metrics.parquet      one row per run: run_id, grid_index, sample, the sampled values,
-                         the metrics, status, error, wall_time_s, folder
+                         the metrics, status, error, wall_time_s, cpu_time_s (the CPU time
+                         of the thread that made the run: a figure the machine's load
+                         hardly changes), folder
 
 Execution: ``client=`` (a ``dask.distributed.Client``) or ``scheduler=`` (an address such as
 ``tcp://10.0.0.5:8786``) runs the tasks on that cluster; by default a ``LocalCluster`` with
@@ -15,6 +17,16 @@ one single-threaded worker process per core of this machine; ``workers=0`` runs 
 after another in this process (no Dask). On a remote cluster the workers need this package
 installed and the campaign folder on a file system they share with the client (each run
 writes its own folder there); the metrics table is always written by the client.
+
+The local cluster is started at the first campaign that needs it and kept for the next
+campaigns of this process (closed at exit, or by :func:`close_local_cluster`; another
+number of workers replaces it): a worker process pays its imports (numpy, pandas, pyarrow,
+and dartpy, CasADi or OpenCV for the scenarios that use them) and the loading of compiled
+laws and FMUs once, not once per campaign. Its workers and scheduler are set up for
+throughput on a machine with no core to spare: one thread per worker (with the
+OpenMP/OpenBLAS/MKL thread counts at 1, Dask's default for worker processes), no
+statistical profiler in the workers, and the event-loop health checks and system and
+memory monitors at longer intervals (see :data:`LOCAL_CLUSTER_CONFIG`).
 
 A run whose ``run.json`` exists, says ``ok`` or ``failed`` and has the same overrides
 (digest) is finished: running the campaign again runs only the others (resume). A failing
@@ -24,6 +36,7 @@ finished run and writes the table of those.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import re
@@ -76,6 +89,7 @@ def run_one(scenario_ref: str, run_dir: str, run: RunPlan, metrics: list[str] | 
     row: dict[str, Any] = {"run_id": run.run_id, "grid_index": run.grid_index,
                            "sample": run.sample, **run.values}
     t0 = time.perf_counter()
+    c0 = time.thread_time()
     status, error, found = "ok", None, {}
     try:
         result = run_scenario(scenario_ref, out=folder, set=list(run.overrides))
@@ -90,7 +104,7 @@ def run_one(scenario_ref: str, run_dir: str, run: RunPlan, metrics: list[str] | 
     for m in names:
         row[m] = _finite_or_none(found.get(m))
     row.update(status=status, error=error, wall_time_s=time.perf_counter() - t0,
-               folder=str(folder), digest=run.digest())
+               cpu_time_s=time.thread_time() - c0, folder=str(folder), digest=run.digest())
     folder.mkdir(parents=True, exist_ok=True)
     _write_json_atomic(folder / "run.json", row)
     return row
@@ -227,12 +241,60 @@ def campaign(
                           wall_time_s=time.perf_counter() - t0)
 
 
-def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, workers):
-    from dask.distributed import Client, LocalCluster, as_completed
+#: Dask settings of the local cluster (read when it starts). No statistical profiler in the
+#: workers: it samples the running task's stack every 10 ms under the GIL, and a run is
+#: Python-heavy (coupled-oscillator benchmark: 4.7 s per run in a worker against 2.8 s in
+#: this process with it on, 3.23 s against 3.20 s with it off). Dask's event-loop health
+#: check (every 20 ms), system monitor (0.5 s) and memory monitor (0.1 s) wake the
+#: scheduler, the nannies and every worker: an idle 2-worker cluster used 8 % of a core
+#: with the defaults, 1.5 % with these intervals.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
-    own = client is None
-    cluster = None
-    if own:
+_local: dict[str, Any] = {}  # the local cluster of this process: n, cluster, client
+
+
+def local_client(n: int):
+    """A client of this process's local cluster of ``n`` single-threaded worker processes:
+    the running one when it has ``n`` workers, else a new one (the old one closed)."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    if _local.get("n") == n and _local["client"].status == "running":
+        return _local["client"]
+    close_local_cluster()
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+        client = Client(cluster)
+    _local.update(n=n, cluster=cluster, client=client)
+    return client
+
+
+def close_local_cluster() -> None:
+    """Close this process's local cluster, if one is running (also done at exit)."""
+    client, cluster = _local.pop("client", None), _local.pop("cluster", None)
+    _local.clear()
+    for x in (client, cluster):
+        if x is not None:
+            try:
+                x.close()
+            except Exception:  # already gone (its event loop stopped at interpreter exit)
+                pass
+
+
+atexit.register(close_local_cluster)
+
+
+def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, workers):
+    from dask.distributed import Client, as_completed
+
+    own = client is None and bool(scheduler)
+    if client is None:
         if scheduler:
             try:
                 client = Client(scheduler, timeout="20s")
@@ -240,17 +302,7 @@ def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, 
                 raise CampaignError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
                                     f"there ({e})") from None
         else:
-            import dask
-
-            n = workers or os.cpu_count() or 1
-            # No statistical profiler in the workers: it samples the running task's stack
-            # every 10 ms under the GIL, and a run is Python-heavy (coupled-oscillator
-            # benchmark: 4.7 s per run in a worker against 2.8 s in this process with it
-            # on, 3.23 s against 3.20 s with it off).
-            with dask.config.set({"distributed.worker.profile.enabled": False}):
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)
-            client = Client(cluster)
+            client = local_client(workers or os.cpu_count() or 1)
     futures = {}
     try:
         for r in todo:
@@ -270,6 +322,7 @@ def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, 
                 row = {"run_id": r.run_id, "grid_index": r.grid_index, "sample": r.sample,
                        **r.values, "status": "failed",
                        "error": f"worker lost: {type(e).__name__}: {e}", "wall_time_s": None,
+                       "cpu_time_s": None,
                        "folder": str(folder / "runs" / r.run_id), "digest": r.digest()}
             rows[r.run_id] = row
             bar.update(row, running)
@@ -279,5 +332,3 @@ def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, 
                 fut.cancel()
         if own:
             client.close()
-            if cluster is not None:
-                cluster.close()
