@@ -42,6 +42,7 @@ import os
 import re
 import shutil
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -303,11 +304,15 @@ def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, 
                                     f"there ({e})") from None
         else:
             client = local_client(workers or os.cpu_count() or 1)
+    local = client is _local.get("client")
+    aborted = False
     futures = {}
+    token = uuid.uuid4().hex[:8]  # keys unique to this call: a reused cluster may still
+    # hold the (cancelled) tasks of an earlier call for the same runs
     try:
         for r in todo:
             fut = client.submit(run_one, scen_ref, str(folder / "runs" / r.run_id), r, metrics,
-                                key=f"onorbit-run-{folder.name}-{r.run_id}-{r.digest()}",
+                                key=f"onorbit-run-{folder.name}-{r.run_id}-{token}",
                                 pure=False)
             futures[fut] = r
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
@@ -326,9 +331,14 @@ def _run_on_dask(todo, scen_ref, folder, metrics, rows, bar, client, scheduler, 
                        "folder": str(folder / "runs" / r.run_id), "digest": r.digest()}
             rows[r.run_id] = row
             bar.update(row, running)
+    except BaseException:
+        aborted = True
+        raise
     finally:
         for fut in futures:
             if not fut.done():
                 fut.cancel()
         if own:
             client.close()
+        if aborted and local:  # Ctrl-C: stop the runs in progress too (a cancelled task
+            close_local_cluster()  # that has started runs on in its worker)
