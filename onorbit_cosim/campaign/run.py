@@ -194,7 +194,8 @@ def campaign(
 
     ``out``: campaign folder (default ``results/campaigns/<name>``). ``client``: an existing
     ``dask.distributed.Client``; ``scheduler``: the address of a running Dask scheduler;
-    ``workers``: size of the local cluster (default: the machine's cores; 0 = no Dask).
+    ``workers``: size of the local cluster (default: the machine's cores; 0 = no Dask; the
+    cluster stays up for the next campaigns of this process, :func:`close_local_cluster`).
     ``progress``: True for a bar, or a callable ``(done, failed, running, total)``.
     """
     camp = campaign_file if isinstance(campaign_file, Campaign) else load_campaign(campaign_file)

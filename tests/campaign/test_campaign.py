@@ -63,6 +63,18 @@ def test_dask_runs_equal_the_same_runs_made_one_by_one(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
     assert again.table.drop(columns=["wall_time_s"]).equals(t.drop(columns=["wall_time_s"]))
 
+    # the next campaign of this process runs on the same (warm) local cluster, with the
+    # same numbers as in this process
+    from onorbit_cosim.campaign.run import _local
+
+    client = _local["client"]
+    g = _write(tmp_path, dict(BASE, set=["master.stop_time=0.25"]), "g.yaml")
+    on_dask = onorbit_cosim.campaign(g, out=tmp_path / "g2", workers=2).table
+    here = onorbit_cosim.campaign(g, out=tmp_path / "g0", workers=0).table
+    assert _local["client"] is client
+    for m in ("x1_final", "x2_final"):
+        assert np.array_equal(on_dask[m], here[m]), m
+
 
 def test_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     data = dict(BASE, samples=1, dispersions={}, grid={"master.step": [0.01, -1.0, 0.005]})
