@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import json
 import math
 import os
@@ -80,6 +81,14 @@ def os_error_text(e: OSError, path: str | os.PathLike | None = None) -> str:
 
 
 def package_versions() -> dict[str, str]:
+    """Versions of the packages a result depends on (for ``summary.json``)."""
+    return dict(_package_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> dict[str, str]:
+    # importlib.metadata scans every installed distribution per lookup (about 0.16 s for
+    # these nine): once per process, as the installed versions do not change under a run
     import importlib.metadata as md
 
     out = {}
