@@ -56,7 +56,12 @@ class _Body:
         self.ndof = 6 + self.n
         self.frame_names = sorted(tree.frames)
         self.force = np.zeros(self.ndof)
-        self.wrench = np.zeros((self.L, 6))  # [torque; force] per link, F_g
+        # [torque; force] per link (F_g), then [base torque; base force]: gathered from
+        # the inputs in one np.take (bind), the base wrench then added to the root's
+        self.gathered = np.zeros(6 * self.L + 6)
+        self.wrench = self.gathered[:6 * self.L].reshape(self.L, 6)
+        self.w_flat = self.gathered[:6 * self.L]
+        self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
         # whether they belong to the skeleton's current configuration
         self.J = np.zeros((6 * self.L, self.ndof))
@@ -69,10 +74,24 @@ class _Body:
         self.local_com = self.chain.local_com
         self.frame_data = self.chain.frame_data
 
-    def bind(self, u: dict, y: dict, accel_mode: bool) -> None:
+    def bind(self, u: dict, y: dict, accel_mode: bool, u_all: np.ndarray | None) -> None:
         """Views of this body's port buffers (fixed after initialisation mode; the master
-        writes into them in place), so a step does no name look-ups or reshapes."""
+        writes into them in place), so a step does no name look-ups or reshapes. ``u_all``:
+        the flat buffer the inputs are views of (None: they are not)."""
         pre, L = self.prefix, self.L
+        if u_all is not None:
+            a0 = u_all.__array_interface__["data"][0]
+
+            def at(name):
+                return (u[pre + name].__array_interface__["data"][0] - a0) // 8
+
+            t, f, bt, bf = at("link_torque"), at("link_force"), at("base_torque"), \
+                at("base_force")
+            k3 = np.arange(3)
+            self.gather_idx = np.concatenate(
+                [np.r_[t + 3 * k + k3, f + 3 * k + k3] for k in range(L)]
+                + [bt + k3, bf + k3]).astype(np.intp)
+        self.g_root, self.g_base = self.gathered[0:6], self.gathered[6 * L:]
         self.u_link_torque = u[pre + "link_torque"].reshape(L, 3)
         self.u_link_force = u[pre + "link_force"].reshape(L, 3)
         self.u_base_torque = u[pre + "base_torque"]
@@ -299,6 +318,21 @@ class DartSlave(Slave):
         return out
 
     # ------------------------------------------------------------------- life-cycle
+    def enter_initialization_mode(self) -> None:
+        super().enter_initialization_mode()
+        # the input derivatives as views of one buffer (before the master takes its views
+        # of them): one count_nonzero per step tells whether the master supplies any
+        # (the inputs likewise: a body's link and base wrenches are gathered in one call)
+        for table, key in ((self.du, "_du_all"), (self.u, "_u_all")):
+            flat = np.zeros(sum(d.size for d in table.values()))
+            setattr(self, key, flat)
+            k = 0
+            for name, d in table.items():
+                view = flat[k:k + d.size]
+                view[:] = d
+                table[name] = view
+                k += d.size
+
     def initialize(self, t0: float) -> None:
         p = self.p
         if not p["internal_step"] > 0.0:
@@ -312,6 +346,10 @@ class DartSlave(Slave):
         self._bodies = [
             _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
             for i, tree in enumerate(trees)]
+        self._skels = tuple(b.skel for b in self._bodies)
+        self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
+        self._plan_seen, self._plan_views, self._plan_fast = None, None, None
+        self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
             qkey = "q0" if i == 0 else "target_q0"
@@ -336,10 +374,15 @@ class DartSlave(Slave):
                 if j.getNumDofs() > 0:
                     j.setActuatorType(dart.dynamics.ActuatorType.ACCELERATION)
         self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
+        # the inputs still views of the flat buffer (then gathered with one np.take per body)
+        u_all = self._u_all if all(a.base is self._u_all for a in self.u.values()
+                                   if a.size) else None
         for b in self._bodies:
-            b.bind(self.u, self.y, self._accel_mode)
+            b.bind(self.u, self.y, self._accel_mode, u_all)
             b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
-        self._du_list = list(self.du.values())
+        if not all(d.base is self._du_all for d in self.du.values() if d.size):
+            raise SlaveError(f"slave {self.name!r}: the input derivative buffers were "
+                             "replaced after enter_initialization_mode; write into them")
         self._write_outputs()
 
     def _compiled_outputs(self, b: _Body):
@@ -384,7 +427,12 @@ class DartSlave(Slave):
         stacked CoM Jacobians of the current configuration (one matrix product)."""
         F = b.force
         w = b.wrench
-        if u is self.u:  # the bound input views (no interpolated copies)
+        if u is self.u and b.gather_idx is not None:  # the flat input buffer
+            g = b.g_root
+            self._u_all.take(b.gather_idx, out=b.gathered, mode="clip")
+            np.add(g, b.g_base, out=g)  # the base wrench on the root link's
+            jt = b.u_joint_torque
+        elif u is self.u:  # the bound input views (no interpolated copies)
             b.w_torque[:] = b.u_link_torque
             b.w_force[:] = b.u_link_force
             b.w_torque0 += b.u_base_torque
@@ -397,10 +445,11 @@ class DartSlave(Slave):
             b.w_torque0 += u[pre + "base_torque"]
             b.w_force0 += u[pre + "base_force"]
             jt = None if b.u_joint_torque is None else u[pre + "joint_torque"]
-        if np.count_nonzero(w):  # (cheaper than w.any() on small arrays)
-            if not b.J_valid:
-                b.update_jacobians()
-            np.dot(w.reshape(-1), b.J, out=F)
+        if b.J_valid:  # (J^T 0 = 0: no test for a zero wrench needed)
+            np.dot(b.w_flat, b.J, out=F)
+        elif np.count_nonzero(w):  # (cheaper than w.any() on small arrays)
+            b.update_jacobians()
+            np.dot(b.w_flat, b.J, out=F)
         else:
             F[:] = 0.0
         if jt is not None:
@@ -410,22 +459,28 @@ class DartSlave(Slave):
     def step(self, t: float, h: float):
         if h <= 0.0:
             return True
-        nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
-        dt = h / nsub
-        self._interp = any(np.count_nonzero(d) for d in self._du_list)
+        if h != self._split[0]:
+            nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
+            self._split = (h, nsub, h / nsub)
+        _, nsub, dt = self._split
+        self._interp = bool(np.count_nonzero(self._du_all))
         try:
-            self._substeps(nsub, dt)
+            plan = self._substeps(nsub, dt)
         except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
             raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
                              f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
                              "finite; the inputs are too large for the model" + self._sizes()
                              + f" (internal_step = {self.p['internal_step']} s)") from None
-        for b in self._bodies:
-            if not np.isfinite(b.skel.getVelocities()).all():
-                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                 f"non-finite at t = {t + h} s (inputs too large for "
-                                 f"internal_step = {self.p['internal_step']} s?)" + self._sizes())
-        self._write_outputs()
+        # (a sum is non-finite if any term is, or if it overflows: then the per-body test)
+        if plan is None or not math.isfinite(plan.total[0]):
+            for b in self._bodies:
+                if not (np.isfinite(b.skel.getVelocities()).all()
+                        and np.isfinite(b.skel.getPositions()).all()):
+                    raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                     f"non-finite at t = {t + h} s (inputs too large for "
+                                     f"internal_step = {self.p['internal_step']} s?)"
+                                     + self._sizes())
+        self._write_outputs(plan)
         return True
 
     def _sizes(self) -> str:
@@ -435,8 +490,21 @@ class DartSlave(Slave):
         return "; largest inputs: " + ", ".join(f"|{k}| = {m:.3g} {units.get(k, '')}".rstrip()
                                                 for m, k in big) if big else ""
 
-    def _substeps(self, nsub: int, dt: float) -> None:
+    def _substeps(self, nsub: int, dt: float):
+        """``nsub`` sub-steps of ``dt``; returns the RK4 integrator's plan holding the final
+        state (None for the dart integrator)."""
         rk4 = isinstance(self._integrator, RK4Lie)
+        plan = None
+        if rk4 and not self._interp and not self._accel_mode:
+            # the common case, held inputs: the forces into the bodies' own buffers
+            gf, u, bodies, taus = self._generalised_force, self.u, self._bodies, self._taus
+            for _ in range(nsub):
+                for b in bodies:
+                    gf(b, u)
+                plan = self._integrator.step_many(self._skels, dt, taus)
+                for b in bodies:
+                    b.J_valid = False
+            return plan
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
             u = self._inputs_at((i + 0.5) * dt)
@@ -446,7 +514,7 @@ class DartSlave(Slave):
                 # the skeletons are independent: all generalised forces (each from its own
                 # configuration), then one RKMK4 step of all of them
                 taus = [self._generalised_force(b, u) for b in self._bodies]  # own buffers
-                self._integrator.step_many([b.skel for b in self._bodies], dt, taus)
+                plan = self._integrator.step_many(self._skels, dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
             else:
@@ -455,6 +523,7 @@ class DartSlave(Slave):
                                             dt, taus)
                 for b in self._bodies:
                     b.J_valid = False
+        return plan
 
     @staticmethod
     def _set_joint_accelerations(skel, qdd):
@@ -464,13 +533,29 @@ class DartSlave(Slave):
             skel.setCommand(6 + i, float(a))
 
     # ------------------------------------------------------------------------ outputs
-    def _write_outputs(self) -> None:
-        for b in self._bodies:
+    def _write_outputs(self, plan=None) -> None:
+        """All outputs from the skeletons' state, or from ``plan`` (the RK4 integrator's
+        buffers holding the state it has just set, and its base quaternions)."""
+        if plan is not None:
+            if plan is not self._plan_seen:
+                self._bind_plan(plan)
+            if self._plan_fast:
+                for f, res, idx, y_block, y_bq in self._plan_fast:
+                    f()
+                    res.take(idx, out=y_block, mode="clip")  # base pose and twist, q, qd
+                    if y_bq[3] < 0.0:
+                        np.negative(y_bq, out=y_bq)  # w >= 0
+                for b in self._bodies:
+                    b.J_valid = True
+                return
+        for i, b in enumerate(self._bodies):
             skel = b.skel
-            x = skel.getPositions()
-            v = skel.getVelocities()
+            if plan is None:
+                x, v, bq = skel.getPositions(), skel.getVelocities(), None
+            else:
+                x, v, bq = self._plan_views[i]
             if b.fast is not None:
-                self._write_compiled(b, x, v)
+                self._write_compiled(b, x, v, bq)
                 continue
             # link velocities from the stacked CoM Jacobians, which the next step reuses
             # for the generalised force of the link wrenches (same configuration)
@@ -503,16 +588,54 @@ class DartSlave(Slave):
                 qq = quat_mul(qk, qf)
                 out[3:] = qq if qq[3] >= 0.0 else [-c for c in qq]
 
+    def _bind_plan(self, plan) -> None:
+        """Output path from the RK4 plan's result buffers: each body's compiled output
+        function reads the plan's views of ``x``, ``v`` and the base quaternion directly,
+        and the base and joint outputs (contiguous in the output buffer, port order
+        base_position, base_quaternion, base_velocity, base_omega, q, qd) are gathered
+        from ``plan.res`` with one ``np.take``. Without compiled outputs (or another
+        layout) the per-port copies of :meth:`_write_compiled` / the DART path are used."""
+        self._plan_seen = plan
+        self._plan_views = [(it[6], it[7], plan.qb[4 * i:4 * i + 4])
+                            for i, it in enumerate(plan.items)]
+        def addr(a):
+            return a.__array_interface__["data"][0]
+
+        fast = []
+        n_all = plan.x.size
+        for i, (b, (x, v, bq)) in enumerate(zip(self._bodies, self._plan_views, strict=True)):
+            blocks = [*b.y_base[0:4], *(b.y_joint or ())]
+            ends = [addr(a) + 8 * a.size for a in blocks]
+            if b.fast is None or any(addr(a) != e for a, e in zip(blocks[1:], ends,
+                                                                  strict=False)):
+                fast = None
+                break
+            k0 = (addr(blocks[0]) - addr(self._y_all)) // 8
+            y_block = self._y_all[k0:k0 + sum(a.size for a in blocks)]
+            o = (addr(x) - addr(plan.res)) // 8  # this skeleton's offset in x (and v)
+            n, ov, oq = b.ndof, n_all + o, 2 * n_all + 4 * i
+            idx = np.r_[o + 3:o + 6, oq:oq + 4, ov + 3:ov + 6, ov:ov + 3, o + 6:o + n,
+                        ov + 6:ov + n].astype(np.intp)
+            try:
+                b.fast.bind(inputs={"x": x, "v": v, "quat_b": bq})
+            except (KeyError, ValueError):
+                fast = None
+                break
+            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
+        self._plan_fast = fast
+
     @staticmethod
-    def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray) -> None:
+    def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
         """:meth:`_write_outputs` of one body through its compiled function: the link and
         system outputs and ``J`` straight into their buffers, the base and joint outputs
-        copied here."""
+        copied here. ``bq``: the base quaternion of ``x`` if known (``quat_from_rotvec``)."""
         f = b.fast
-        bq = quat_from_rotvec(x[0:3])
-        f.inputs["x"][:] = x
-        f.inputs["v"][:] = v
-        f.inputs["quat_b"][:] = bq
+        if bq is None:
+            bq = quat_from_rotvec(x[0:3])
+        fi = f.inputs
+        fi["x"][:] = x
+        fi["v"][:] = v
+        fi["quat_b"][:] = bq
         f()
         b.J_valid = True
         DartSlave._write_base(b, x, v, bq)
