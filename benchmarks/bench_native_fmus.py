@@ -1,7 +1,8 @@
 """Native (C) FMUs against their pythonfmu exports: one co-simulation step through FmuSlave.
 
-    python benchmarks/bench_native_fmus.py [--fmu-dir build/fmus] [-n 2000] [--no-callgrind]
-        [--previous-dir DIR] [--no-controller] [--callgrind-python]
+    python benchmarks/bench_native_fmus.py [--fmu-dir build/fmus] [-n 2000] [-r 7] [--cpu 1]
+        [--no-callgrind] [--previous-dir DIR] [--old-rev REV] [--no-controller]
+        [--callgrind-python]
 
 A step is what the master does per communication step: the inputs pushed (setReal of every
 input element), doStep, the outputs pulled (getReal of every output element). Targets
@@ -15,8 +16,15 @@ Where the time goes: the same FMI calls from Python without FmuSlave's logic (co
 (``fmu_step_harness.c``, compiled here: the FMU's own code, no Python), and the
 instructions per step of that loop counted by callgrind (``valgrind``, if installed): a
 count does not depend on the machine's load, unlike every time here. All times are
-process CPU time, best of 5; on a shared machine even CPU time grows with the load (caches,
-hyper-threads), so the bare ctypes call printed first is the scale.
+process CPU time of ``-r`` repetitions of ``-n`` steps, printed as minimum / median; on a
+shared machine even CPU time grows with the load (caches, hyper-threads), so the bare ctypes
+call printed first is the scale. ``--cpu N``: every timed process pinned to core N (as
+``taskset -c N``).
+
+``--old-rev REV``: FmuSlave's code (``onorbit_cosim``) of revision REV (``git archive``),
+timed on the same FMU files in the same run (column "old path"), e.g. ``--old-rev ae64ca2``
+(fmpy's function objects, whose ``argtypes`` convert every argument at every call, before
+the call path of fmu_buffers.c_function). With ``--callgrind-python`` it is counted too.
 
 ``--previous-dir``: FMUs of an earlier revision, timed in the same run (column
 "previous"), e.g. those of b241046 (outputs evaluated twice per step)::
@@ -82,9 +90,12 @@ def _controller_inputs():
             "link_force": rng.normal(size=21) * 1e-3}
 
 
-def _time_step(kind: str, path: str, n: int, count: int | None = None) -> float:
-    """Process CPU us per step. ``kind`` ``X:raw``: the same FMI calls that FmuSlave makes,
-    from its bound call lists (no FmuSlave logic): what any Python host pays."""
+def _time_step(kind: str, path: str, n: int, count: int | None = None,
+               reps: int = 5) -> list[float]:
+    """Process CPU us per step, one figure per repetition. ``kind`` ``X:raw``: the same FMI
+    calls that FmuSlave makes, from its bound call lists (no FmuSlave logic): what any
+    Python host pays. ``count``: run exactly that many steps between a callgrind zero
+    (libc ``ffs``) and dump (``llabs``), untimed (see ``_python_instructions``)."""
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
@@ -121,10 +132,10 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None) -> float:
     if raw:
         try:
             push, pull = s._push_calls, s._pull_calls
-            do, comp = s._do_step_fn, s._component
-            ptrs = s._step_ptrs if s.fmi3 else ()
+            do, dargs = s._do_step_fn, s._step_args[True]
+            c_t, c_h = s._c_t, s._c_h
         except AttributeError:  # FmuSlave's internals changed: no raw figure
-            return float("nan")
+            return [float("nan")]
         u = s.u.get("link_com_position")
 
         def step(t):
@@ -132,28 +143,35 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None) -> float:
                 u[0] += 1e-6
             for fn, args, _conv in push:
                 fn(*args)
-            do(comp, t, 1e-3, 1, *ptrs)
+            c_t.value = t
+            c_h.value = 1e-3
+            do(*dargs)
             for fn, args, _conv in pull:
                 fn(*args)
 
     k = 0  # communication points k * 1 ms, continuous (the FMUs check the step's start)
-    if count is not None:  # exactly `count` steps, untimed (callgrind counts the process)
-        for _ in range(count):
-            step(k * 1e-3)
-            k += 1
-        return 0.0
     for _ in range(50):
         step(k * 1e-3)
         k += 1
-    best = float("inf")
-    for _ in range(5):
+    if count is not None:  # exactly `count` steps between a callgrind zero and dump, untimed
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.ffs(0)  # --zero-before=ffs
+        for _ in range(count):
+            step(k * 1e-3)
+            k += 1
+        libc.llabs(0)  # --dump-before=llabs
+        return [0.0]
+    times = []
+    for _ in range(reps):
         t0 = time.process_time()  # CPU time: waiting for a busy machine's cores not counted
         for _ in range(n):
             step(k * 1e-3)
             k += 1
-        best = min(best, (time.process_time() - t0) / n)
+        times.append((time.process_time() - t0) / n * 1e6)
     s.terminate()
-    return best * 1e6
+    return times
 
 
 def _ctypes_call_us(n: int = 200_000) -> float:
@@ -259,26 +277,50 @@ def _c_figures(exe: Path, kind: str, fmu: Path, folder: Path, n: int,
     return us, ir
 
 
-def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000) -> str:
-    """Instructions per step of FmuSlave's whole step (Python, ctypes, the FMU), from two
-    callgrind runs of this script (0 and ``steps`` steps after the same set-up)."""
-    totals = []
-    for n in (0, steps):
-        out = folder / f"py-{fmu.parent.name}-{fmu.stem}-{n}.callgrind"
-        run = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-                              sys.executable, __file__, "--one", kind, str(fmu), "--count",
-                              str(n)], capture_output=True, text=True, cwd=ROOT)
-        if run.returncode != 0 or not out.is_file():
-            return "failed"
-        totals += [int(ln.split()[1]) for ln in out.read_text().splitlines()
-                   if ln.startswith("summary:")][:1]
-    return f"{(totals[1] - totals[0]) / steps:,.0f}" if len(totals) == 2 else "failed"
+def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000,
+                         env: dict | None = None) -> str:
+    """Instructions per step of FmuSlave's whole step (Python, ctypes, the FMU): one
+    callgrind run of this script, the costs zeroed before and dumped after ``steps`` steps
+    (libc ``ffs`` / ``llabs`` called around the loop; the two calls are in the count, a few
+    hundred instructions over all the steps)."""
+    tag = f"py-{abs(hash((str(fmu), str(env)))):x}"
+    out = folder / f"{tag}.callgrind"
+    run = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                          "--zero-before=ffs", "--dump-before=llabs", sys.executable,
+                          __file__, "--one", kind, str(fmu), "--count", str(steps)],
+                         capture_output=True, text=True, cwd=ROOT, env=env)
+    dump = folder / f"{tag}.callgrind.1"  # the first dump: at llabs, after the loop
+    if run.returncode != 0 or not dump.is_file():
+        return "failed"
+    total = [int(ln.split()[1]) for ln in dump.read_text().splitlines()
+             if ln.startswith(("summary:", "totals:"))][:1]
+    return f"{total[0] / steps:,.0f}" if total else "failed"
+
+
+def _stats(times: list[float]) -> str:
+    """``min / median`` of the repetitions, us."""
+    import statistics
+
+    return f"{min(times):.1f}/{statistics.median(times):.1f}"
+
+
+def _old_source(rev: str, folder: Path) -> Path:
+    """``onorbit_cosim`` of revision ``rev`` unpacked into ``folder`` (git archive)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "onorbit_cosim"],
+                         capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=tar, check=True)
+    return folder
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fmu-dir", default=str(ROOT / "build" / "fmus"))
-    ap.add_argument("-n", type=int, default=2000, help="steps per repetition (best of 5)")
+    ap.add_argument("-n", type=int, default=2000, help="steps per repetition")
+    ap.add_argument("-r", "--reps", type=int, default=7, help="repetitions (min / median)")
+    ap.add_argument("--cpu", type=int, help="pin the timed processes to this core")
+    ap.add_argument("--old-rev", help="FmuSlave of this git revision timed on the same "
+                    "FMUs (column 'old path'), e.g. ae64ca2")
     ap.add_argument("--no-callgrind", action="store_true", help="skip the callgrind counts")
     ap.add_argument("--no-controller", action="store_true", help="skip the controller FMU "
                     "(built here for ETS-VII, law 3: about 10 s)")
@@ -290,8 +332,13 @@ def main(argv=None) -> int:
     ap.add_argument("--one", nargs=2, metavar=("KIND", "PATH"), help=argparse.SUPPRESS)
     ap.add_argument("--count", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.cpu is not None:  # this process and the timed ones it starts
+        import os
+
+        os.sched_setaffinity(0, {args.cpu})
     if args.one:
-        print(json.dumps(_time_step(args.one[0], args.one[1], args.n, args.count)))
+        print(json.dumps(_time_step(args.one[0], args.one[1], args.n, args.count,
+                                    args.reps)))
         return 0
     import shutil
     import tempfile
@@ -299,34 +346,45 @@ def main(argv=None) -> int:
     d = Path(args.fmu_dir)
     print(f"a bare ctypes call (libc labs), the floor of any FMI call from Python: "
           f"{_ctypes_call_us():.2f} us (0.1-0.2 us on an idle machine; scale the rest by it)")
-    print("set + doStep + get, one communication step (us of process CPU time, best of 5): "
-          "through FmuSlave, and (FMI 2) from a C loop with its instructions per step")
-    print(f"  {'FMU':34s} {'native C':>9s} {'previous':>9s} {'pythonfmu':>10s} {'target':>7s}"
-          f" {'raw':>5s} {'C loop':>7s} {'prev':>6s} {'instr/step':>11s} {'prev':>9s}")
+    print(f"set + doStep + get, one communication step (us of process CPU time, min/median "
+          f"of {args.reps} x {args.n} steps): through FmuSlave, and (FMI 2) from a C loop with "
+          f"its instructions per step" + (f"; pinned to core {args.cpu}"
+                                          if args.cpu is not None else ""))
+    print(f"  {'FMU':34s} {'native C':>10s} {'old path':>10s} {'previous':>10s} "
+          f"{'pythonfmu':>12s} {'target':>6s} {'raw':>10s} {'C loop':>7s} {'prev':>6s} "
+          f"{'instr/step':>11s} {'prev':>9s}")
     prev_dir = Path(args.previous_dir) if args.previous_dir else None
 
-    def timed(kind, f, n):
+    def timed(kind, f, n, env=None, reps=args.reps):
         if not f.is_file():
             return "not built"
-        out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n)],
-                             capture_output=True, text=True, cwd=ROOT)
-        return (f"{json.loads(out.stdout):.1f}" if out.returncode == 0
+        out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n),
+                              "-r", str(reps)], capture_output=True, text=True, cwd=ROOT,
+                             env=env)
+        return (_stats(json.loads(out.stdout)) if out.returncode == 0
                 else f"failed ({out.stderr.strip().splitlines()[-1][:40]})")
 
     with tempfile.TemporaryDirectory(prefix="bench-native-") as tmp:
         folder = Path(tmp)
+        old_env = None
+        if args.old_rev:
+            import os
+
+            old_env = dict(os.environ, PYTHONPATH=str(_old_source(args.old_rev,
+                                                                  folder / "old")))
         exe = _compile_harness(folder)
         for kind, native, py, target in (("pert", "Perturbation", "PerturbationPy", 10.0),
                                          ("orbit", "SimpleOrbit", "SimpleOrbitPy", 5.0)):
             for i, sub in enumerate(("fmi2", "fmi3")):
                 f = d / sub / f"{native}.fmu"
                 now = timed(kind, f, args.n)
+                old = timed(kind, f, args.n, env=old_env) if old_env else "-"
                 raw = timed(kind + ":raw", f, args.n)
                 if prev_dir is not None:
                     prev = timed(kind, prev_dir / sub / f"{native}.fmu", args.n)
                 else:
                     prev = f"({PREVIOUS[native][i]:.1f})"
-                pyf = timed(kind, d / sub / f"{py}.fmu", max(args.n // 20, 50))
+                pyf = timed(kind, d / sub / f"{py}.fmu", max(args.n // 20, 50), reps=5)
                 c = ["-"] * 4
                 if sub == "fmi2" and exe is not None:
                     cg = not args.no_callgrind
@@ -337,27 +395,35 @@ def main(argv=None) -> int:
                         c[1], c[3] = _c_figures(exe, kind, pf, folder / "prev", args.n * 10,
                                                 cg)
                 what = f"{sub}/{native}" + (f" ({L} links of 32)" if kind == "pert" else "")
-                print(f"  {what:34s} {now:>9s} {prev:>9s} {pyf:>10s} {target:7.1f} {raw:>5s} "
-                      f"{c[0]:>7s} {c[1]:>6s} {c[2]:>11s} {c[3]:>9s}", flush=True)
+                print(f"  {what:34s} {now:>10s} {old:>10s} {prev:>10s} {pyf:>12s} "
+                      f"{target:6.1f} {raw:>10s} {c[0]:>7s} {c[1]:>6s} {c[2]:>11s} "
+                      f"{c[3]:>9s}", flush=True)
         if not args.no_controller:  # the controller FMU against the Python slave
             from onorbit_cosim.fmu_build import controller
 
             f = folder / "Ets7Law3.fmu"
             controller.build(f, ETS7, "end_effector", CTRL_LAW, model_name="Ets7Law3")
             fmu_us, py_us = timed("ctrl", f, args.n), timed("ctrl-py", ETS7, args.n)
-            print(f"  {'fmi2/Controller (ETS-VII, law 3)':34s} {fmu_us:>9s} {'':9s} "
+            print(f"  {'fmi2/Controller (ETS-VII, law 3)':34s} {fmu_us:>10s} {'':10s} "
                   f"{'Python slave':>12s} {py_us}")
         if args.callgrind_python and shutil.which("valgrind"):
-            print("instructions per FmuSlave step (Python, ctypes and the FMU; callgrind, "
-                  "FMI 2):")
+            print("instructions per FmuSlave step (Python, ctypes and the FMU; callgrind):")
+            print(f"  {'FMU':22s} {'now':>10s} {'old path':>10s} {'previous':>10s}")
             for kind, native in (("pert", "Perturbation"), ("orbit", "SimpleOrbit")):
-                for label, base in (("now", d), ("previous", prev_dir)):
-                    f = base / "fmi2" / f"{native}.fmu" if base is not None else None
-                    if f is not None and f.is_file():
-                        print(f"  {native:14s} {label:9s} "
-                              f"{_python_instructions(kind, f, folder):>10s}", flush=True)
+                for sub in ("fmi2", "fmi3"):
+                    f = d / sub / f"{native}.fmu"
+                    row = [_python_instructions(kind, f, folder) if f.is_file() else "-"]
+                    row.append(_python_instructions(kind, f, folder, env=old_env)
+                               if old_env and f.is_file() else "-")
+                    pf = prev_dir / sub / f"{native}.fmu" if prev_dir is not None else None
+                    row.append(_python_instructions(kind, pf, folder)
+                               if pf is not None and pf.is_file() else "-")
+                    print(f"  {sub + '/' + native:22s} {row[0]:>10s} {row[1]:>10s} "
+                          f"{row[2]:>10s}", flush=True)
     print("raw: the same FMI calls without FmuSlave's logic (its bound call lists); C loop: "
           "the same calls from C (the FMU's own code); instr/step: callgrind, C loop")
+    if args.old_rev:
+        print(f"old path: FmuSlave of {args.old_rev} on the same FMUs, timed in this run")
     if prev_dir is None:
         print("(previous): last session's native figures (another run, load about 9, outputs "
               "evaluated twice per step)")

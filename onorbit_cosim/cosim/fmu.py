@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from .fmu_archive import extracted, guard_process_exit
-from .fmu_buffers import TypedBuffer, fn_suffix
+from .fmu_buffers import TypedBuffer, c_function, fn_suffix
 from .fmu_description import (
     FMI_CTYPES,
     PORT_TYPE,
@@ -494,7 +494,8 @@ class FmuSlave(Slave):
                 by_type.setdefault(g.type_name, []).append(g)
             for type_name, gs in by_type.items():
                 elements = [e for g in gs for e in g.elements]
-                buf = TypedBuffer(self._lib, self.fmi3, type_name, direction, elements)
+                buf = TypedBuffer(self._lib, self._component, self.fmi3, type_name,
+                                  direction, elements)
                 bufs.append(buf)
                 i = 0
                 for g in gs:
@@ -515,14 +516,14 @@ class FmuSlave(Slave):
             if real_in:
                 elements = [e for g in real_in for e in g.elements]
                 n = len(elements)
-                self._der_fn = self._lib.fmi2SetRealInputDerivatives
+                self._der_fn = c_function(self._lib, "fmi2SetRealInputDerivatives")
                 self._der_vr = (ctypes.c_uint * n)(*[e.variable.valueReference
                                                      for e in elements])
                 self._der_order = (ctypes.c_int * n)(*([1] * n))
                 self._der_buf = (ctypes.c_double * n)()
                 self._der_n = n
-                self._der_args = (self._component, self._der_vr, n, self._der_order,
-                                  self._der_buf)
+                self._der_args = (self._component, self._der_vr, ctypes.c_size_t(n),
+                                  self._der_order, self._der_buf)
                 self._has_der = True
                 view = np.ctypeslib.as_array(self._der_buf)
                 i = 0
@@ -531,27 +532,34 @@ class FmuSlave(Slave):
                     i += g.size
         for p in self.inputs():  # non-interpolated inputs still get a du array
             self.du.setdefault(p.name, np.zeros(p.size))
-        self._do_step_fn = self._lib.fmi3DoStep if self.fmi3 else self._lib.fmi2DoStep
+        # fmi?DoStep(instance, currentCommunicationPoint, communicationStepSize,
+        # noSetFMUStatePriorToCurrentPoint[, the FMI 3 out-pointers]) through c_function:
+        # every argument a ctypes object built here, the two times c_double objects whose
+        # value is set before each call (the flag: fmi2Boolean = int, fmi3Boolean = C bool);
+        # _step_args[noSetFMUStatePriorToCurrentPoint] is the whole argument tuple
+        self._do_step_fn = c_function(self._lib, "fmi3DoStep" if self.fmi3 else "fmi2DoStep")
+        self._c_t, self._c_h = ctypes.c_double(), ctypes.c_double()
+        flag = ctypes.c_bool if self.fmi3 else ctypes.c_int
+        ptrs: tuple = ()
         if self.fmi3:
             self._flags = [ctypes.c_bool() for _ in range(3)]
             self._terminate_flag = self._flags[1]
             self._last_time = ctypes.c_double()
-            self._step_ptrs = (*(ctypes.pointer(f) for f in self._flags),
-                               ctypes.pointer(self._last_time))
-        self._push_calls = [b.bind(self._component, "Set") for b in self._in]
-        self._pull_calls = [b.bind(self._component, "Get") for b in self._out]
+            ptrs = (*(ctypes.pointer(f) for f in self._flags), ctypes.pointer(self._last_time))
+        self._step_args = tuple((self._component, self._c_t, self._c_h, flag(no_prior), *ptrs)
+                                for no_prior in (False, True))
+        self._push_calls = [b.call for b in self._in]
+        self._pull_calls = [b.call for b in self._out]
 
     def _push_inputs(self, t: float) -> None:
-        comp = self._component
         for buf in self._in:
-            st = buf.push(comp)
+            st = buf.push()
             if st > 1:
                 self._fail(buf.fn.__name__, st, self._n_logged, t)
 
     def _pull_outputs(self, t: float) -> None:
-        comp = self._component
         for buf in self._out:
-            st = buf.pull(comp)
+            st = buf.pull()
             if st > 1:
                 self._fail(buf.fn.__name__, st, self._n_logged, t)
 
@@ -595,14 +603,14 @@ class FmuSlave(Slave):
         # state (rollback, adaptive step doubling)
         no_prior = not self.may_restore_state
         t_end = t + h
-        if self.fmi3:
-            h1 = h  # up to a time event inside the step (nextEventTime, Event Mode only)
+        h1 = h
+        if self.fmi3:  # up to a time event inside the step (nextEventTime, Event Mode only)
             nxt = self._next_event
             if nxt is not None and t < nxt < t_end:
                 h1 = nxt - t
-            st = self._do_step_fn(self._component, t, h1, no_prior, *self._step_ptrs)
-        else:
-            st = self._do_step_fn(self._component, t, h, int(no_prior))
+        self._c_t.value = t
+        self._c_h.value = h1
+        st = self._do_step_fn(*self._step_args[no_prior])
         if st > 1:
             if st == 2:
                 # FMI 2: fmi2Discard + fmi2Terminated asks to end the simulation at
@@ -695,7 +703,9 @@ class FmuSlave(Slave):
             nxt = self._next_event
             to_end = not (nxt is not None and t_cur < nxt < t_end)
             h_cur = (t_end if to_end else nxt) - t_cur
-            st = self._do_step_fn(self._component, t_cur, h_cur, no_prior, *self._step_ptrs)
+            self._c_t.value = t_cur
+            self._c_h.value = h_cur
+            st = self._do_step_fn(*self._step_args[no_prior])
             if st == 2:
                 self.terminate_requested = False
                 return None

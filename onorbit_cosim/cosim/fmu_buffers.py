@@ -3,8 +3,13 @@
 
 Value references and ``ctypes`` buffers are built once (at ``enter_initialization_mode``);
 the ports' arrays are numpy views into them, so one step is one ``fmi?Set*`` / ``fmi?Get*``
-call per variable type and no Python-level copy (the raw C functions are called directly
-with preallocated arguments)."""
+call per variable type and no Python-level copy.
+
+The FMU's C functions are called directly (:func:`c_function`: function objects of our own,
+not fmpy's), with argument tuples built once: the instance handle (``c_void_p``), the
+value-reference and value arrays, the counts as ``c_size_t``. ctypes passes ctypes objects
+as they are; fmpy's functions have ``argtypes``, which convert every argument at every call
+(about half the cost of an ``fmi2GetReal`` from Python, benchmarks/bench_native_fmus.py)."""
 
 from __future__ import annotations
 
@@ -23,6 +28,20 @@ def ctype_of(fmi3: bool, type_name: str):
     return FMI_CTYPES[type_name][0]
 
 
+def c_function(lib, name: str):
+    """The FMU library's C function ``name`` as a ctypes function object of its own, without
+    ``argtypes`` (``restype``: the FMI status, an int); fmpy's object of the same function
+    keeps its ``argtypes`` for fmpy's own calls. It must be called with ctypes objects of
+    the C parameter types only (pointer parameters: ctypes arrays, ``pointer()`` or
+    ``byref()``; ``size_t``: ``c_size_t``; ``double``: ``c_double``; the handle: ``c_void_p``),
+    which ctypes passes unconverted and unchecked: only this module and
+    :class:`~onorbit_cosim.cosim.fmu.FmuSlave` build those arguments."""
+    fn = lib._FuncPtr((name, lib))
+    fn.restype = ctypes.c_int
+    fn.__name__ = name  # error messages name the FMI function
+    return fn
+
+
 def fn_suffix(fmi3: bool, type_name: str) -> str:
     """The ``fmi?Get<suffix>`` name of a variable type."""
     if not fmi3:
@@ -39,11 +58,13 @@ class TypedBuffer:
     an object array of ``str`` / ``bytes``, converted at the call (the encoded values are
     kept alive until the next call, as the FMI functions only borrow them)."""
 
-    def __init__(self, lib, fmi3: bool, type_name: str, direction: str, elements):
+    def __init__(self, lib, component: ctypes.c_void_p, fmi3: bool, type_name: str,
+                 direction: str, elements):
         suffix = fn_suffix(fmi3, type_name)
         prefix = "fmi3" if fmi3 else "fmi2"
-        self.fn = getattr(lib, f"{prefix}{direction}{suffix}")
+        self.fn = c_function(lib, f"{prefix}{direction}{suffix}")
         self.fmi3 = fmi3
+        self.direction = direction
         vrs = [e.variable.valueReference for e in elements]
         self.n_vr = len(vrs)
         self.n_values = sum(e.count for e in elements)
@@ -64,6 +85,7 @@ class TypedBuffer:
             self.values = np.empty(self.n_values, dtype=object)
             self.values[:] = [fill] * self.n_values
             self.typed = None
+            self._bind(component)
             return
         ctype = ctype_of(fmi3, type_name)
         self.cbuf = (ctype * self.n_values)()
@@ -75,21 +97,25 @@ class TypedBuffer:
         else:
             self.values = np.zeros(self.n_values)
             self.typed = typed
+        self._bind(component)
 
-    def bind(self, component, direction: str) -> tuple:
-        """(C function, its arguments, converter or None) for the hot path."""
+    def _bind(self, component: ctypes.c_void_p) -> None:
+        """``self.args``: the C function's arguments (ctypes objects, built once);
+        ``self.call``: (C function, its arguments, converter or None) for the hot path."""
+        n_vr, n_values = ctypes.c_size_t(self.n_vr), ctypes.c_size_t(self.n_values)
         if self.sizes is not None:
-            args = (component, self.vr, self.n_vr, self.sizes, self.cbuf, self.n_values)
+            args = (component, self.vr, n_vr, self.sizes, self.cbuf, n_values)
         else:
-            args = (component, self.vr, self.n_vr, self.cbuf)
+            args = (component, self.vr, n_vr, self.cbuf)
             if self.fmi3:
-                args += (self.n_values,)
+                args += (n_values,)
         conv = None
         if self.kind in ("string", "binary"):
-            conv = self._to_c if direction == "Set" else self._from_c
+            conv = self._to_c if self.direction == "Set" else self._from_c
         elif self.typed is not None:
-            conv = self._to_typed if direction == "Set" else self._from_typed
-        return self.fn, args, conv
+            conv = self._to_typed if self.direction == "Set" else self._from_typed
+        self.args = args
+        self.call = (self.fn, args, conv)
 
     def _to_typed(self) -> None:
         if self.kind == "bool":
@@ -126,22 +152,15 @@ class TypedBuffer:
             ptr, n = self.cbuf[i], self.sizes[i]
             self.values[i] = ctypes.string_at(ptr, n) if (n and ptr) else b""
 
-    def _args(self, component) -> tuple:
-        if self.sizes is not None:
-            return (component, self.vr, self.n_vr, self.sizes, self.cbuf, self.n_values)
-        if self.fmi3:
-            return (component, self.vr, self.n_vr, self.cbuf, self.n_values)
-        return (component, self.vr, self.n_vr, self.cbuf)
-
-    def push(self, component) -> int:
+    def push(self) -> int:
         if self.kind in ("string", "binary"):
             self._to_c()
         elif self.typed is not None:
             self._to_typed()
-        return self.fn(*self._args(component))
+        return self.fn(*self.args)
 
-    def pull(self, component) -> int:
-        st = self.fn(*self._args(component))
+    def pull(self) -> int:
+        st = self.fn(*self.args)
         if st <= 1:
             if self.kind in ("string", "binary"):
                 self._from_c()

@@ -250,7 +250,7 @@ def test_no_set_fmu_state_prior_to_current_point_is_truthful(tmp_path, fmus, rol
     def spy(self, t, h):
         fn = self._do_step_fn
 
-        def record(comp, t, h, flag, *rest):
+        def record(comp, t, h, flag, *rest):  # ctypes objects (FmuSlave._step_args)
             seen.append(bool(flag))
             return fn(comp, t, h, flag, *rest)
 
@@ -276,8 +276,8 @@ def _count_do_steps(monkeypatch):
     def spy(self, t, h):
         fn = self._do_step_fn
 
-        def record(comp, t, h, *rest):
-            calls.append((t, h))
+        def record(comp, t, h, *rest):  # ctypes objects (FmuSlave._step_args)
+            calls.append((t.value, h.value))
             return fn(comp, t, h, *rest)
 
         self._do_step_fn = record
