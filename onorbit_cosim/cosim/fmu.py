@@ -542,7 +542,11 @@ class FmuSlave(Slave):
         flag = ctypes.c_bool if self.fmi3 else ctypes.c_int
         ptrs: tuple = ()
         if self.fmi3:
-            self._flags = [ctypes.c_bool() for _ in range(3)]
+            # eventHandlingNeeded, terminateSimulation, earlyReturn: three bytes of one
+            # 4-byte word, read in one go after each step (_any_flag)
+            mem = (ctypes.c_bool * 4)()
+            self._flags = [ctypes.c_bool.from_buffer(mem, i) for i in range(3)]
+            self._any_flag = ctypes.c_uint32.from_buffer(mem)
             self._terminate_flag = self._flags[1]
             self._last_time = ctypes.c_double()
             ptrs = (*(ctypes.pointer(f) for f in self._flags), ctypes.pointer(self._last_time))
@@ -628,8 +632,8 @@ class FmuSlave(Slave):
                 self._fail(f"{'fmi3' if self.fmi3 else 'fmi2'}DoStep(t = {t!r}, h = {h!r})",
                            st, since, t)
         if self.fmi3:
-            f = self._flags  # eventHandlingNeeded, terminateSimulation, earlyReturn
-            if f[0].value or f[1].value or f[2].value or h1 != h:
+            # eventHandlingNeeded, terminateSimulation or earlyReturn set (_any_flag)
+            if self._any_flag.value or h1 != h:
                 reached = self._complete_step(t, h, h1, no_prior, since)
                 if reached is None:
                     return False  # a sub-step was discarded: the step is rejected
