@@ -364,6 +364,7 @@ def main(argv=None) -> int:
         return (_stats(json.loads(out.stdout)) if out.returncode == 0
                 else f"failed ({out.stderr.strip().splitlines()[-1][:40]})")
 
+    verdicts = []
     with tempfile.TemporaryDirectory(prefix="bench-native-") as tmp:
         folder = Path(tmp)
         old_env = None
@@ -395,6 +396,12 @@ def main(argv=None) -> int:
                         c[1], c[3] = _c_figures(exe, kind, pf, folder / "prev", args.n * 10,
                                                 cg)
                 what = f"{sub}/{native}" + (f" ({L} links of 32)" if kind == "pert" else "")
+                if "/" in now:
+                    best = float(now.split("/")[0])
+                    verdicts.append(f"{sub}/{native} through FmuSlave <= {target:g} us: "
+                                    f"{'holds' if best <= target else 'does not hold'} "
+                                    f"(min {best:.1f} us" + (f", old path {old}" if old_env
+                                                             else "") + ")")
                 print(f"  {what:34s} {now:>10s} {old:>10s} {prev:>10s} {pyf:>12s} "
                       f"{target:6.1f} {raw:>10s} {c[0]:>7s} {c[1]:>6s} {c[2]:>11s} "
                       f"{c[3]:>9s}", flush=True)
@@ -420,6 +427,8 @@ def main(argv=None) -> int:
                                if pf is not None and pf.is_file() else "-")
                     print(f"  {sub + '/' + native:22s} {row[0]:>10s} {row[1]:>10s} "
                           f"{row[2]:>10s}", flush=True)
+    for line in verdicts:
+        print(f"target (issue 15): {line}")
     print("raw: the same FMI calls without FmuSlave's logic (its bound call lists); C loop: "
           "the same calls from C (the FMU's own code); instr/step: callgrind, C loop")
     if args.old_rev:

@@ -8,7 +8,11 @@ Ports and parameters come from the model description
 (:mod:`onorbit_cosim.cosim.fmu_description`: structured names grouped into vector ports,
 every variable type carried exactly, structural parameters); the FMU file is unzipped once
 per process (:mod:`onorbit_cosim.cosim.fmu_archive`); inputs and outputs move through typed
-C buffers the ports view without copying (:mod:`onorbit_cosim.cosim.fmu_buffers`).
+C buffers the ports view without copying (:mod:`onorbit_cosim.cosim.fmu_buffers`). fmpy
+loads the library and makes the instance; a step's calls (``fmi?Set*``, ``fmi?DoStep``,
+``fmi?Get*``: one per variable type) go to the FMU's C functions directly, with arguments
+built once (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`), the other calls through
+fmpy.
 
 Life cycle
 ----------
