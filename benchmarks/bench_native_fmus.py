@@ -95,7 +95,7 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
     """Process CPU us per step, one figure per repetition. ``kind`` ``X:raw``: the same FMI
     calls that FmuSlave makes, from its bound call lists (no FmuSlave logic): what any
     Python host pays. ``count``: run exactly that many steps between a callgrind zero
-    (libc ``ffs``) and dump (``llabs``), untimed (see ``_python_instructions``)."""
+    (``os.getppid``) and dump (``os.getpgrp``), untimed (see ``_python_instructions``)."""
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
@@ -154,14 +154,15 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
         step(k * 1e-3)
         k += 1
     if count is not None:  # exactly `count` steps between a callgrind zero and dump, untimed
-        import ctypes
+        import os
 
-        libc = ctypes.CDLL(None)
-        libc.ffs(0)  # --zero-before=ffs
+        # libc getppid / getpgrp called from CPython's C (callgrind does not see the
+        # function a ctypes call enters through libffi as a function of its own)
+        os.getppid()  # --zero-before=getppid
         for _ in range(count):
             step(k * 1e-3)
             k += 1
-        libc.llabs(0)  # --dump-before=llabs
+        os.getpgrp()  # --dump-before=getpgrp
         return [0.0]
     times = []
     for _ in range(reps):
@@ -281,15 +282,15 @@ def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000,
                          env: dict | None = None) -> str:
     """Instructions per step of FmuSlave's whole step (Python, ctypes, the FMU): one
     callgrind run of this script, the costs zeroed before and dumped after ``steps`` steps
-    (libc ``ffs`` / ``llabs`` called around the loop; the two calls are in the count, a few
-    hundred instructions over all the steps)."""
+    (``os.getppid`` / ``os.getpgrp`` called around the loop; the two calls are in the count,
+    a few hundred instructions over all the steps)."""
     tag = f"py-{abs(hash((str(fmu), str(env)))):x}"
     out = folder / f"{tag}.callgrind"
     run = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-                          "--zero-before=ffs", "--dump-before=llabs", sys.executable,
+                          "--zero-before=getppid", "--dump-before=getpgrp", sys.executable,
                           __file__, "--one", kind, str(fmu), "--count", str(steps)],
                          capture_output=True, text=True, cwd=ROOT, env=env)
-    dump = folder / f"{tag}.callgrind.1"  # the first dump: at llabs, after the loop
+    dump = folder / f"{tag}.callgrind.1"  # the first dump: at getpgrp, after the loop
     if run.returncode != 0 or not dump.is_file():
         return "failed"
     total = [int(ln.split()[1]) for ln in dump.read_text().splitlines()
