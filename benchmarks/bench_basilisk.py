@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from bench_multibody import dart_rk4_calls  # this folder: the scripts' sys.path[0]
 
 TAU = 0.01  # N m, joint torque magnitude
 DT = 0.01  # s, integration and communication step of both
@@ -212,22 +213,8 @@ def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
     s.u["joint_torque"][:] = torques(len(links))
     s.do_step(0.0, DT)
     out = {"slave": _cpu_per_call(lambda: s.do_step(0.0, DT))}
-    sk = s.skeletons[0]
-    # DART's own calls of one RK4 step, each stage on a changed state (DART skips the
-    # update when setPositions gets the values it already holds)
-    x, v, f = sk.getPositions(), sk.getVelocities(), sk.getForces()
-    xs = [x + 1e-9 * k for k in range(4)]
-    vs = [v + 1e-9 * k for k in range(4)]
-
-    def dart_rk4():
-        sk.setForces(f)
-        for k in range(4):
-            sk.setPositions(xs[k])
-            sk.setVelocities(vs[k])
-            sk.computeForwardDynamics()
-            sk.getAccelerations()
-
-    out["dart"] = _cpu_per_call(dart_rk4)
+    # DART's own calls of one RK4 step, each stage on a changed state
+    out["dart"] = _cpu_per_call(dart_rk4_calls(s.skeletons[:1]))
     b = s._bodies[0]
     out["force"] = _cpu_per_call(lambda: s._generalised_force(b, s.u))
     if hasattr(s._integrator, "plan"):  # the outputs from the integrator's result buffers

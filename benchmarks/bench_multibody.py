@@ -81,6 +81,29 @@ def _cpu(f, calls: int) -> float:
     return (time.process_time() - t0) / calls
 
 
+def dart_rk4_calls(skeletons):
+    """DART's own calls of one RK4 step of ``skeletons`` (setForces, then four stages of
+    set + forward dynamics + get), as a function of no argument. Each stage is given a
+    changed state: DART skips its update when setPositions gets the values it holds, so a
+    floor timed on unchanged states would be too low."""
+    data = []
+    for sk in skeletons:
+        x, v = sk.getPositions(), sk.getVelocities()
+        data.append((sk, [x + 1e-9 * k for k in range(4)], [v + 1e-9 * k for k in range(4)],
+                     sk.getForces()))
+
+    def calls():
+        for sk, xs, vs, f in data:
+            sk.setForces(f)
+            for k in range(4):
+                sk.setPositions(xs[k])
+                sk.setVelocities(vs[k])
+                sk.computeForwardDynamics()
+                sk.getAccelerations()
+
+    return calls
+
+
 def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     import os
 
@@ -96,20 +119,7 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
         v[:] = rng.normal(size=v.size) * scale
     for k in range(50):
         s.do_step(k * 1e-3, 1e-3)
-    data = []
-    for sk in s.skeletons:
-        x, v = sk.getPositions(), sk.getVelocities()
-        data.append((sk, [x + 1e-9 * k for k in range(4)], [v + 1e-9 * k for k in range(4)],
-                     sk.getForces()))
-
-    def dart_calls():
-        for sk, xs, vs, f in data:
-            sk.setForces(f)
-            for k in range(4):
-                sk.setPositions(xs[k])
-                sk.setVelocities(vs[k])
-                sk.computeForwardDynamics()
-                sk.getAccelerations()
+    dart_calls = dart_rk4_calls(s.skeletons)
 
     step = dart = float("inf")
     for _ in range(rounds):

@@ -119,28 +119,14 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
 
 def bench_planner(steps: int = 3000) -> None:
     """The planner slave alone, as in the scenario: 1 kHz, a new goal every 33 steps (30 Hz
-    camera), re-planned from the desired state; CPU time per step."""
-    import numpy as np
+    camera), re-planned from the desired state; CPU time per step (bench_control.py's
+    case, where it is also compared with an older revision)."""
+    from bench_control import planner_steps  # this folder: the script's sys.path[0]
 
-    from onorbit_cosim.control.slave import PlannerSlave
+    from onorbit_cosim.control import slave
 
-    s = PlannerSlave("planner", duration=8.0)
-    s.setup_experiment(0.0, None)
-    s.enter_initialization_mode()
-    s.set_start_values({"pose_current": [0.3, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0],
-                        "pose_goal": [0.4, 0.3, -0.1, 0.1, 0.0, 0.0, 0.995]})
-    s.exit_initialization_mode()
-    rng = np.random.default_rng(0)
-    goals = [np.r_[0.4, 0.3, -0.1, 0.1, 0.0, 0.0, 0.995] + 1e-3 * rng.normal(size=7)
-             for _ in range(steps // 33 + 1)]
-    c0 = time.process_time()
-    for k in range(steps):
-        if k % 33 == 0:
-            s.u["pose_goal"][:] = goals[k // 33]
-        s.do_step(k * 1e-3, 1e-3)
-    dt = (time.process_time() - c0) / steps
-    print(f"planner slave alone: {1e6 * dt:.1f} us per 1 ms step (CPU), {s.n_plans} plans "
-          f"in {steps} steps")
+    dt, _ = planner_steps(slave, steps)()
+    print(f"planner slave alone: {1e6 * dt:.1f} us per 1 ms step (CPU), {steps} steps")
 
 
 def bench_physics_floor(n: int = 3000) -> float:

@@ -48,6 +48,8 @@ import math
 
 import numpy as np
 
+from onorbit_cosim.rotations import quat_mul
+
 
 def _dexp_inv_so3_t(a0, a1, a2, w0, w1, w2) -> tuple[float, float, float]:
     """:func:`dexp_inv_so3` on Python floats, as a tuple."""
@@ -87,16 +89,6 @@ def _sx_quat_from_rotvec(ca, a0, a1, a2):
     t = ca.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     k = ca.if_else(t < 1e-6, 0.5 - t * t / 48.0, ca.sin(0.5 * t) / t)
     return (k * a0, k * a1, k * a2, ca.cos(0.5 * t))
-
-
-def _sx_quat_mul(a, b):
-    """:func:`onorbit_cosim.rotations.quat_mul` on SX scalars."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
 
 
 def _sx_rotvec_from_unit_quat(ca, q):
@@ -151,7 +143,7 @@ def _build(kind: str, dofs: tuple[int, ...]):
     def retract_sx(th0, d):
         q0 = _sx_quat_from_rotvec(ca, th0[0], th0[1], th0[2])
         dq = _sx_quat_from_rotvec(ca, d[0], d[1], d[2])
-        return _sx_rotvec_from_unit_quat(ca, _sx_quat_mul(dq, q0))
+        return _sx_rotvec_from_unit_quat(ca, quat_mul(dq, q0))  # the Hamilton product on SX
 
     def assemble(rot_parts, rest):
         """The vector whose rotation coordinates are ``rot_parts`` (one per skeleton),
