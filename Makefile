@@ -43,7 +43,12 @@ test-fast: fmus
 book: fmus
 	$(BIN)/onorbit-cosim book --check
 
-bench: fmus
+# Basilisk (the optional extra `bench`) is the peer of benchmarks/bench_basilisk.py.
+$(VENV)/.bench-stamp: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	touch $@
+
+bench: fmus $(VENV)/.bench-stamp
 	$(BIN)/python benchmarks/run_all.py
 
 clean:
