@@ -9,6 +9,11 @@ initial state dispersed, N = ``--runs`` (default 40). Three executions of the sa
     dask x1     this process's local cluster of 1 single-threaded worker process
     dask x2     the same with 2 workers (target: >= 1.8x the sequential throughput, issue
                 "Campaigns")
+    procs x2    no Dask: the same runs on 2 plain worker processes of the standard library
+                (``concurrent.futures.ProcessPoolExecutor``, spawned like Dask's): this
+                machine's own ceiling for two runs at once (two busy cores share the L3 cache
+                and, on a virtual machine, what the host gives two vCPUs), against which the
+                Dask figure is set (``--no-ceiling`` skips it)
 
 Steady state: before each timed execution its processes are warm (this process made one
 short run; each worker made one short run: imports, the scenario's first build), as a
@@ -27,10 +32,12 @@ is printed beside them. No assertion: this script only prints figures.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import psutil
@@ -82,10 +89,42 @@ def _warm(root: Path, client=None) -> float:
     return time.perf_counter() - t0
 
 
+def _warm_process(root: str) -> None:
+    """Initializer of a plain worker process: the same warm-up as a Dask worker's."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    _warm(Path(root) / f"warm-pool-{os.getpid()}")
+
+
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _pool_campaign(camp: dict, out: Path, n: int, root: Path) -> tuple[float, float, list]:
+    """The campaign's runs on ``n`` warm plain processes: (wall time, CPU of all processes
+    during the runs, rows)."""
+    c = load_campaign(camp)
+    runs = plan(c)
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_warm_process, initargs=(str(root),)) as ex:
+        # every process started and warm before the clock starts: a task runs only after
+        # its process's initializer, so n distinct process IDs mean n warm processes
+        pids: set[int] = set()
+        while len(pids) < n:
+            pids |= {f.result() for f in [ex.submit(_pid_after, 0.2) for _ in range(n)]}
+        c0, t0 = _tree_cpu(), time.perf_counter()
+        futs = [ex.submit(run_one, c.scenario_ref(), str(out / r.run_id), r, c.spec.metrics)
+                for r in runs]
+        rows = [f.result() for f in futs]
+        return time.perf_counter() - t0, _tree_cpu() - c0, rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--stop", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--no-ceiling", action="store_true",
+                    help="skip the run on 2 plain processes (no Dask)")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
     camp = _campaign(args.runs, args.stop)
@@ -118,6 +157,22 @@ def main() -> int:
                   f"{ok}/{n} ok; CPU per run: {f['run_cpu']:.3f} s in the run's thread, "
                   f"{f['cpu'] / n:.3f} s of all processes; load average "
                   f"{f['load'][0]:.1f} -> {f['load'][1]:.1f}{cold}")
+        close_local_cluster()
+        if not args.no_ceiling:
+            load0 = os.getloadavg()[0]
+            wall, cpu, rows = _pool_campaign(camp, root / "procs2", 2, root)
+            f = figures["procs x2"] = {
+                "wall": wall, "cpu": cpu, "load": (load0, os.getloadavg()[0]),
+                "run_cpu": sum(r["cpu_time_s"] for r in rows) / len(rows)}
+            ok = sum(r["status"] == "ok" for r in rows)
+            on_dask = res.table.set_index("run_id")
+            same = all(r[m] == on_dask.loc[r["run_id"], m] for r in rows
+                       for m in ("x1_final", "x2_final"))
+            print(f"{'procs x2':10s}  {f['wall']:7.2f} s wall  {n / f['wall']:6.2f} runs/s  "
+                  f"{ok}/{n} ok; CPU per run: {f['run_cpu']:.3f} s in the run's thread, "
+                  f"{f['cpu'] / n:.3f} s of all processes; load average "
+                  f"{f['load'][0]:.1f} -> {f['load'][1]:.1f}; metrics "
+                  f"{'identical to' if same else 'DIFFERENT from'} dask x2")
     finally:
         close_local_cluster()
         shutil.rmtree(root, ignore_errors=True)
@@ -138,6 +193,12 @@ def main() -> int:
     print(f"speed-up on 2 workers over sequential: {speed:.2f}x steady, {cold:.2f}x cold "
           f"(target >= 1.8x: {'holds' if speed >= 1.8 else 'does not hold'} steady; "
           f"{os.cpu_count()} cores); from CPU time (two free cores): {bound:.2f}x")
+    if "procs x2" in figures:
+        p2 = figures["procs x2"]
+        ceil = seq["wall"] / p2["wall"]
+        print(f"this machine's ceiling for 2 runs at once, without Dask (2 plain processes): "
+              f"{ceil:.2f}x (a run's thread: {p2['run_cpu']:.3f} s CPU there, "
+              f"{seq['run_cpu']:.3f} s alone); Dask x2 reaches {speed / ceil:.0%} of it")
     return 0
 
 
