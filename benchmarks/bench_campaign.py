@@ -1,9 +1,10 @@
 """Campaign throughput: the same N-run campaign in this process, on 1 and on 2 Dask workers.
 
 The campaign is the coupled-oscillators scenario (two linear slaves, 10 substeps each),
-``--stop`` simulated seconds per run (default 20 s: about 1 s of CPU per run), with its
-initial state dispersed, N = ``--runs`` (default 40). Three executions of the same campaign
-(the same ``run_one`` per run), each into a fresh folder, one after the other:
+``--stop`` simulated seconds per run (default 20 s: about 2.8 s of CPU per run on a quiet
+machine), with its initial state dispersed, N = ``--runs`` (default 40). Four executions of
+the same campaign (the same ``run_one`` per run), each into a fresh folder, one after the
+other:
 
     sequential  workers=0: the runs one after another in this process (no Dask)
     dask x1     this process's local cluster of 1 single-threaded worker process
@@ -25,8 +26,13 @@ Load-independent figures: the CPU time of each run's own thread (the table's
 ``cpu_time_s``) in the workers against this process, and the CPU time of every process
 (this one with the scheduler, the workers) during each execution: their difference per run
 is the Dask overhead in CPU seconds, and ``N * cpu(sequential) / (cpu(dask x2) / 2)`` is the
-speed-up two free cores would give. Wall-time figures need two free cores: the load average
-is printed beside them. No assertion: this script only prints figures.
+speed-up two free cores would give if a run cost the same CPU whether the other core is idle
+or busy. On this machine it does not: a run's thread needs 25-40 % more CPU while the other
+vCPU is busy (with a second run, or with anyone's process), so that figure is reached only
+when the sequential execution had a busy neighbour too. The plain processes of ``procs x2``
+have the same neighbour as the Dask workers: the CPU of all processes per run there against
+``dask x2`` is Dask's own cost at equal contention. Wall-time figures need two free cores:
+the load average is printed beside them. No assertion: this script only prints figures.
 """
 
 from __future__ import annotations
@@ -199,6 +205,10 @@ def main() -> int:
         print(f"this machine's ceiling for 2 runs at once, without Dask (2 plain processes): "
               f"{ceil:.2f}x (a run's thread: {p2['run_cpu']:.3f} s CPU there, "
               f"{seq['run_cpu']:.3f} s alone); Dask x2 reaches {speed / ceil:.0%} of it")
+        print(f"at equal contention (2 runs at once), CPU of all processes per run: "
+              f"{d2['cpu'] / n:.3f} s on Dask, {p2['cpu'] / n:.3f} s on plain processes "
+              f"({d2['cpu'] / p2['cpu'] - 1:+.1%}); in the run's thread: {d2['run_cpu']:.3f} s "
+              f"and {p2['run_cpu']:.3f} s ({d2['run_cpu'] / p2['run_cpu'] - 1:+.1%})")
     return 0
 
 

@@ -26,7 +26,10 @@ laws and FMUs once, not once per campaign. Its workers and scheduler are set up 
 throughput on a machine with no core to spare: one thread per worker (with the
 OpenMP/OpenBLAS/MKL thread counts at 1, Dask's default for worker processes), no
 statistical profiler in the workers, and the event-loop health checks and system and
-memory monitors at longer intervals (see :data:`LOCAL_CLUSTER_CONFIG`).
+memory monitors at longer intervals (see :data:`LOCAL_CLUSTER_CONFIG`). These settings are
+applied to the local cluster only: a cluster given by ``client=`` or ``scheduler=`` keeps its
+own configuration (to get the same there, put the keys of :data:`LOCAL_CLUSTER_CONFIG` in
+that cluster's Dask configuration).
 
 A run whose ``run.json`` exists, says ``ok`` or ``failed`` and has the same overrides
 (digest) is finished: running the campaign again runs only the others (resume). A failing
