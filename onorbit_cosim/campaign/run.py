@@ -252,7 +252,13 @@ def campaign(
 #: this process with it on, 3.23 s against 3.20 s with it off). Dask's event-loop health
 #: check (every 20 ms), system monitor (0.5 s) and memory monitor (0.1 s) wake the
 #: scheduler, the nannies and every worker: an idle 2-worker cluster used 8 % of a core
-#: with the defaults, 1.5 % with these intervals.
+#: with the defaults, 1.5 % with these intervals. Kept as Dask has them, measured without
+#: effect on a run's CPU in its thread (paired against the same run in this process, 16-20
+#: pairs each, ratios 0.95-1.04 for all): the nanny's environment for workers
+#: (MALLOC_TRIM_THRESHOLD_=65536 costs 770 more page faults per run, 4 ms of system time
+#: either way), the spawn start method (forkserver the same), the nanny (a worker without
+#: one the same). With the profiler on, the run's thread costs the same too and the worker
+#: process 6 % more: the profiler's own thread, CPU that two busy cores take from the runs.
 LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
