@@ -3,36 +3,41 @@
 The campaign is the coupled-oscillators scenario (two linear slaves, 10 substeps each),
 ``--stop`` simulated seconds per run (default 20 s: about 2.8 s of CPU per run on a quiet
 machine), with its initial state dispersed, N = ``--runs`` (default 40). Four executions of
-the same campaign (the same ``run_one`` per run), each into a fresh folder, one after the
-other:
+the same runs (the same ``run_one`` per run), each into fresh folders. The runs are split into
+``--rounds`` rounds (default 4, each a campaign of its own seed) and every execution makes
+each round, in turn (the order rotates from round to round): a load that comes and goes on a
+shared machine, or a host that runs the vCPUs slower for a while, then meets every execution
+alike instead of the one that happened to run at that time.
 
     sequential  workers=0: the runs one after another in this process (no Dask)
     dask x1     this process's local cluster of 1 single-threaded worker process
     dask x2     the same with 2 workers (target: >= 1.8x the sequential throughput, issue
                 "Campaigns")
     procs x2    no Dask: the same runs on 2 plain worker processes of the standard library
-                (``concurrent.futures.ProcessPoolExecutor``, spawned like Dask's): this
-                machine's own ceiling for two runs at once (two busy cores share the L3 cache
-                and, on a virtual machine, what the host gives two vCPUs), against which the
-                Dask figure is set (``--no-ceiling`` skips it)
+                (``concurrent.futures.ProcessPoolExecutor``, spawned like Dask's): what two
+                runs at once give on this machine without Dask, its ceiling, against which
+                the Dask figure is set (``--no-ceiling`` skips it)
 
-Steady state: before each timed execution its processes are warm (this process made one
-short run; each worker made one short run: imports, the scenario's first build), as a
-cluster that is already up is (``--scheduler``, or the local cluster, which a process keeps
-for its next campaigns). The cluster's start-up and the workers' warm-up are timed apart,
-and the cold figure (start-up + warm-up + campaign) is printed too.
+Steady state: before the first round every process is warm (this process made one short
+run; each worker made one short run: imports, the scenario's first build), as a cluster that
+is already up is (``--scheduler``, or the local cluster, which a process keeps for its next
+campaigns). The two clusters (made as the local cluster is, ``new_local_cluster``) and the
+pool stay up for all rounds; the clusters' start-up and the workers' warm-up are timed apart,
+and the cold figure (start-up + warm-up + campaign) is printed too. The CPU of all processes
+during an execution includes the idle processes of the others (about 1 % of a core per
+cluster).
 
-Load-independent figures: the CPU time of each run's own thread (the table's
-``cpu_time_s``) in the workers against this process, and the CPU time of every process
-(this one with the scheduler, the workers) during each execution: their difference per run
-is the Dask overhead in CPU seconds, and ``N * cpu(sequential) / (cpu(dask x2) / 2)`` is the
-speed-up two free cores would give if a run cost the same CPU whether the other core is idle
-or busy. On this machine it does not: a run's thread needs 25-40 % more CPU while the other
-vCPU is busy (with a second run, or with anyone's process), so that figure is reached only
-when the sequential execution had a busy neighbour too. The plain processes of ``procs x2``
-have the same neighbour as the Dask workers: the CPU of all processes per run there against
-``dask x2`` is Dask's own cost at equal contention. Wall-time figures need two free cores:
-the load average is printed beside them. No assertion: this script only prints figures.
+CPU figures: the CPU time of each run's own thread (the table's ``cpu_time_s``) in the
+workers against this process, and the CPU time of every process (this one with the
+scheduler, the workers) during each execution: their difference per run is the Dask overhead
+in CPU seconds, and ``N * cpu(sequential) / (cpu(dask x2) / 2)`` the speed-up if the cores
+were free. They move with the load too, less than wall times: a run's thread needs more CPU
+when it shares its core with other processes (short runs here: 0.268 s with a core to
+itself, 0.325 s with 60-80 % of one, 0.338 s with 40-60 %; a busy *other* vCPU alone changed
+nothing, 0.259 s against 0.260 s). The plain processes of ``procs x2`` meet the same
+contention as the Dask workers: the CPU per run there against ``dask x2`` is Dask's own
+cost. Wall-time figures need two free cores: the load average is printed beside them. No
+assertion: this script only prints figures.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ import psutil
 
 import onorbit_cosim
 from onorbit_cosim.campaign import load_campaign, plan
-from onorbit_cosim.campaign.run import close_local_cluster, local_client, run_one
+from onorbit_cosim.campaign.run import close_local_cluster, new_local_cluster, run_one
 
 
 def _campaign(runs: int, stop: float) -> dict:
@@ -106,102 +111,113 @@ def _pid_after(seconds: float) -> int:
     return os.getpid()
 
 
-def _pool_campaign(camp: dict, out: Path, n: int, root: Path) -> tuple[float, float, list]:
-    """The campaign's runs on ``n`` warm plain processes: (wall time, CPU of all processes
-    during the runs, rows)."""
+def _warm_pool(n: int, root: Path) -> ProcessPoolExecutor:
+    """``n`` plain worker processes, started and warm: a task runs only after its process's
+    initializer, so ``n`` distinct process IDs mean ``n`` warm processes."""
+    ex = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_warm_process, initargs=(str(root),))
+    pids: set[int] = set()
+    while len(pids) < n:
+        pids |= {f.result() for f in [ex.submit(_pid_after, 0.2) for _ in range(n)]}
+    return ex
+
+
+def _on_pool(ex: ProcessPoolExecutor, camp: dict, out: Path) -> list[dict]:
     c = load_campaign(camp)
-    runs = plan(c)
-    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_warm_process, initargs=(str(root),)) as ex:
-        # every process started and warm before the clock starts: a task runs only after
-        # its process's initializer, so n distinct process IDs mean n warm processes
-        pids: set[int] = set()
-        while len(pids) < n:
-            pids |= {f.result() for f in [ex.submit(_pid_after, 0.2) for _ in range(n)]}
-        c0, t0 = _tree_cpu(), time.perf_counter()
-        futs = [ex.submit(run_one, c.scenario_ref(), str(out / r.run_id), r, c.spec.metrics)
-                for r in runs]
-        rows = [f.result() for f in futs]
-        return time.perf_counter() - t0, _tree_cpu() - c0, rows
+    futs = [ex.submit(run_one, c.scenario_ref(), str(out / r.run_id), r, c.spec.metrics)
+            for r in plan(c)]
+    return [f.result() for f in futs]
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--stop", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--rounds", type=int, default=4,
+                    help="the runs are split into this many rounds, each made by every "
+                         "execution in turn (a load that changes meets every execution)")
     ap.add_argument("--no-ceiling", action="store_true",
-                    help="skip the run on 2 plain processes (no Dask)")
+                    help="skip the execution on 2 plain processes (no Dask)")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
-    camp = _campaign(args.runs, args.stop)
     n = args.runs
+    rounds = max(1, min(args.rounds, n))
+    sizes = [n // rounds + (i < n % rounds) for i in range(rounds)]
+    labels = ["sequential", "dask x1", "dask x2"] + ([] if args.no_ceiling else ["procs x2"])
     root = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
-    figures: dict[str, dict] = {}
+    fig = {k: {"wall": [], "cpu": 0.0, "run_cpu": [], "ok": 0, "load": []} for k in labels}
+    metrics: dict[str, dict] = {k: {} for k in labels}
+    clients, closers, pool = {}, [], None
+    load_start = os.getloadavg()[0]
     try:
         _warm(root)
-        for label, workers in (("sequential", 0), ("dask x1", 1), ("dask x2", 2)):
-            f: dict = {}
-            if workers:
-                t0 = time.perf_counter()
-                client = local_client(workers)
-                f["startup"] = time.perf_counter() - t0
-                f["warmup"] = _warm(root, client)
-            load0 = os.getloadavg()[0]
-            c0, t0 = _tree_cpu(), time.perf_counter()
-            res = onorbit_cosim.campaign(camp, out=root / label.replace(" ", ""),
-                                         workers=workers)
-            f["wall"] = time.perf_counter() - t0
-            f["cpu"] = _tree_cpu() - c0
-            f["run_cpu"] = float(res.table["cpu_time_s"].mean())
-            f["load"] = (load0, os.getloadavg()[0])
-            ok = int((res.table["status"] == "ok").sum())
-            figures[label] = f
-            cold = (f" (cold, with start-up {f['startup']:.2f} s and warm-up "
-                    f"{f['warmup']:.2f} s: {f['wall'] + f['startup'] + f['warmup']:.2f} s)"
-                    if workers else "")
-            print(f"{label:10s}  {f['wall']:7.2f} s wall  {n / f['wall']:6.2f} runs/s  "
-                  f"{ok}/{n} ok; CPU per run: {f['run_cpu']:.3f} s in the run's thread, "
-                  f"{f['cpu'] / n:.3f} s of all processes; load average "
-                  f"{f['load'][0]:.1f} -> {f['load'][1]:.1f}{cold}")
-        close_local_cluster()
-        if not args.no_ceiling:
-            load0 = os.getloadavg()[0]
-            wall, cpu, rows = _pool_campaign(camp, root / "procs2", 2, root)
-            f = figures["procs x2"] = {
-                "wall": wall, "cpu": cpu, "load": (load0, os.getloadavg()[0]),
-                "run_cpu": sum(r["cpu_time_s"] for r in rows) / len(rows)}
-            ok = sum(r["status"] == "ok" for r in rows)
-            on_dask = res.table.set_index("run_id")
-            same = all(r[m] == on_dask.loc[r["run_id"], m] for r in rows
-                       for m in ("x1_final", "x2_final"))
-            print(f"{'procs x2':10s}  {f['wall']:7.2f} s wall  {n / f['wall']:6.2f} runs/s  "
-                  f"{ok}/{n} ok; CPU per run: {f['run_cpu']:.3f} s in the run's thread, "
-                  f"{f['cpu'] / n:.3f} s of all processes; load average "
-                  f"{f['load'][0]:.1f} -> {f['load'][1]:.1f}; metrics "
-                  f"{'identical to' if same else 'DIFFERENT from'} dask x2")
+        for label, workers in (("dask x1", 1), ("dask x2", 2)):
+            t0 = time.perf_counter()
+            cluster, client = new_local_cluster(workers)
+            closers += [client, cluster]
+            fig[label]["startup"] = time.perf_counter() - t0
+            fig[label]["warmup"] = _warm(root, client)
+            clients[label] = client
+        if "procs x2" in labels:
+            pool = _warm_pool(2, root)
+        for r, size in enumerate(sizes):
+            camp = dict(_campaign(size, args.stop), name=f"bench-{r}", seed=1 + r)
+            for label in labels[r % len(labels):] + labels[:r % len(labels)]:
+                out = root / f"{label.replace(' ', '')}-{r}"
+                f = fig[label]
+                f["load"].append(os.getloadavg()[0])
+                c0, t0 = _tree_cpu(), time.perf_counter()
+                if label == "procs x2":
+                    rows = _on_pool(pool, camp, out)
+                else:
+                    rows = onorbit_cosim.campaign(
+                        camp, out=out, workers=0 if label == "sequential" else None,
+                        client=clients.get(label)).table.to_dict("records")
+                f["wall"].append(time.perf_counter() - t0)
+                f["cpu"] += _tree_cpu() - c0
+                f["run_cpu"] += [row["cpu_time_s"] for row in rows]
+                f["ok"] += sum(row["status"] == "ok" for row in rows)
+                metrics[label].update({row["run_id"] + f"/{r}": (row["x1_final"], row["x2_final"])
+                                       for row in rows})
     finally:
+        if pool is not None:
+            pool.shutdown()
+        for x in reversed(closers):  # the last cluster made first: each restores the log
+            x.close()  # level it found when it started
         close_local_cluster()
         shutil.rmtree(root, ignore_errors=True)
-    seq, d1, d2 = figures["sequential"], figures["dask x1"], figures["dask x2"]
-    print(f"\nlocal cluster start-up: {d1['startup']:.2f} s (1 worker), {d2['startup']:.2f} s "
-          f"(2 workers); first short run per worker (imports, first build): "
-          f"{d1['warmup']:.2f} s, {d2['warmup']:.2f} s")
-    print(f"Dask overhead per run, wall (1 worker vs sequential): "
-          f"{1e3 * (d1['wall'] - seq['wall']) / n:.1f} ms")
+    same = all(metrics[k] == metrics["sequential"] for k in labels)
+    for label in labels:
+        f = fig[label]
+        f["run_cpu"] = sum(f["run_cpu"]) / len(f["run_cpu"])
+        wall = sum(f["wall"])
+        cold = (f" (start-up {f['startup']:.2f} s, warm-up {f['warmup']:.2f} s)"
+                if "startup" in f else "")
+        print(f"{label:10s}  {wall:7.2f} s wall  {n / wall:6.2f} runs/s  {f['ok']}/{n} ok; "
+              f"CPU per run: {f['run_cpu']:.3f} s in the run's thread, {f['cpu'] / n:.3f} s of "
+              f"all processes; load average {min(f['load']):.1f}-{max(f['load']):.1f}{cold}")
+    seq, d1, d2 = fig["sequential"], fig["dask x1"], fig["dask x2"]
+    sw, w1, w2 = sum(seq["wall"]), sum(d1["wall"]), sum(d2["wall"])
+    print(f"\n{n} runs of {args.stop:g} s in {rounds} rounds (each execution makes every round, "
+          f"in turn); load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at "
+          f"the end; metrics {'identical' if same else 'DIFFERENT'} in every execution")
+    print(f"Dask overhead per run, wall (1 worker vs sequential): {1e3 * (w1 - sw) / n:.1f} ms")
     print(f"Dask overhead per run, CPU of all processes: "
           f"{1e3 * (d1['cpu'] - seq['cpu']) / n:.1f} ms (1 worker), "
           f"{1e3 * (d2['cpu'] - seq['cpu']) / n:.1f} ms (2 workers); in the run's own thread: "
           f"{1e3 * (d1['run_cpu'] - seq['run_cpu']):.1f} ms, "
           f"{1e3 * (d2['run_cpu'] - seq['run_cpu']):.1f} ms")
-    speed = seq["wall"] / d2["wall"]
-    cold = seq["wall"] / (d2["wall"] + d2["startup"] + d2["warmup"])
+    speed = sw / w2
+    cold = sw / (w2 + d2["startup"] + d2["warmup"])
     bound = seq["cpu"] / (d2["cpu"] / 2)
-    print(f"speed-up on 2 workers over sequential: {speed:.2f}x steady, {cold:.2f}x cold "
-          f"(target >= 1.8x: {'holds' if speed >= 1.8 else 'does not hold'} steady; "
-          f"{os.cpu_count()} cores); from CPU time (two free cores): {bound:.2f}x")
-    if "procs x2" in figures:
-        p2 = figures["procs x2"]
-        ceil = seq["wall"] / p2["wall"]
+    per_round = [a / b for a, b in zip(seq["wall"], d2["wall"], strict=True)]
+    print(f"speed-up on 2 workers over sequential: {speed:.2f}x steady (rounds "
+          f"{min(per_round):.2f}-{max(per_round):.2f}x), {cold:.2f}x cold (target >= 1.8x: "
+          f"{'holds' if speed >= 1.8 else 'does not hold'} steady; {os.cpu_count()} cores); "
+          f"from CPU time: {bound:.2f}x")
+    if "procs x2" in fig:
+        p2 = fig["procs x2"]
+        ceil = sw / sum(p2["wall"])
         print(f"this machine's ceiling for 2 runs at once, without Dask (2 plain processes): "
               f"{ceil:.2f}x (a run's thread: {p2['run_cpu']:.3f} s CPU there, "
               f"{seq['run_cpu']:.3f} s alone); Dask x2 reaches {speed / ceil:.0%} of it")

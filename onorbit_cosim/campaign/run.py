@@ -269,19 +269,25 @@ LOCAL_CLUSTER_CONFIG = {
 _local: dict[str, Any] = {}  # the local cluster of this process: n, cluster, client
 
 
-def local_client(n: int):
-    """A client of this process's local cluster of ``n`` single-threaded worker processes:
-    the running one when it has ``n`` workers, else a new one (the old one closed)."""
+def new_local_cluster(n: int):
+    """A new ``(cluster, client)``: ``n`` single-threaded worker processes on this machine with
+    :data:`LOCAL_CLUSTER_CONFIG`, as the local cluster is made (the caller closes both)."""
     import dask
     from dask.distributed import Client, LocalCluster
 
-    if _local.get("n") == n and _local["client"].status == "running":
-        return _local["client"]
-    close_local_cluster()
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
+        return cluster, Client(cluster)
+
+
+def local_client(n: int):
+    """A client of this process's local cluster of ``n`` single-threaded worker processes:
+    the running one when it has ``n`` workers, else a new one (the old one closed)."""
+    if _local.get("n") == n and _local["client"].status == "running":
+        return _local["client"]
+    close_local_cluster()
+    cluster, client = new_local_cluster(n)
     _local.update(n=n, cluster=cluster, client=client)
     return client
 
