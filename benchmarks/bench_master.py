@@ -1,16 +1,43 @@
 """Master overhead per slave per communication step, with trivial slaves, in microseconds.
 
-For each configuration a chain of N slaves is stepped by :class:`Master` (no recorder) and,
-separately, by a bare loop that makes exactly the slave calls the master makes
-(``do_step`` for every slave, ``update_outputs`` for every direct-feedthrough slave) but
-does no coupling. Then
+What is measured, for each configuration (a chain of N slaves, one algorithm, one or two
+rates):
 
-    total    = CPU time of Master.run / (N * steps)
-    slaves   = CPU time of the bare loop / (N * steps)
-    overhead = total - slaves          (target, issue 16: <= 5 us per slave-step)
+- ``master``: the CPU time of :meth:`Master.run` (no recorder, no progress callback), after
+  the slaves are built and :meth:`Master.initialize` has run (neither is timed);
+- ``bare``: the CPU time of replaying the master's own slave calls: every ``do_step`` and
+  ``update_outputs`` call of a master run of the same length, logged once (in order, with
+  its arguments; a multi-rate run's deferred feedthrough refreshes included), replayed
+  as ``for f, args in log: f(*args)`` on slaves initialised by a master of the same wiring
+  and options. No copies, no records, no checks: what the slaves alone cost. (The replay
+  loop's own ~0.1 us per call counts as slave time: the overhead is, if anything, that much
+  too small.)
+
+Each is timed for a run of S steps and one of 2S steps, the four runs interleaved in
+one repeat loop (master S, bare S, master 2S, bare 2S; ``gc.collect()`` before each), and
+the best (smallest) time of each of the four over ``--repeat`` repeats is kept. Then, with
+k(S) the slave-steps (``do_step`` calls) of a run of S steps:
+
+    master   = (master(2S) - master(S)) / (k(2S) - k(S))   marginal, us per slave-step
+    bare     = (bare(2S) - bare(S)) / (k(2S) - k(S))        marginal, us per slave-step
+    overhead = master - bare           (target, issue 16: <= 5 us per slave-step)
+    fixed    = (master(S) - k(S) master) - (bare(S) - k(S) bare)             us per run
+
+``fixed`` is what a run of the master costs once, whatever its length, beyond the slaves:
+the multi-rate plan's trace and compilation (``_MultiRatePlan.build``), the single-rate
+loop's lists, the finite checks, the check at t0. It is printed in its own column and is
+not part of the overhead per slave-step. ``noise``: the second best master(2S) minus the
+best, per slave-step: how far apart two repeats were (the machine's noise; the overhead
+is meaningful to about that much). ``upd``: ``update_outputs`` calls per slave-step (the
+feedthrough refreshes the master makes, counted as slave time). One untimed master run of
+each configuration comes first (imports, the FMU's unzip, first calls); S is chosen so that
+the marginal part of the master's run of S steps takes about ``--budget`` s of CPU (from
+two more untimed runs of s0 and 3 s0 steps), at least 20 steps: many short repeats, so
+that the best of them falls in a quiet moment of a shared machine.
 
 CPU time of this process (``time.process_time``), not wall time: the figures are meant to
-be read on a shared machine, where wall time counts the other processes' work too.
+be read on a shared machine, where wall time counts the other processes' work too. The
+differences of best-of times still carry the machine's noise: compare figures of one run.
 
 Chains:
 
@@ -20,24 +47,31 @@ Chains:
 - ``fmu gain``: N C ``Gain`` FMUs (FMI 2, 3-vectors, direct feedthrough) through FmuSlave;
 - ``fmu dahlquist``: N C ``Dahlquist`` FMUs (FMI 2, no feedthrough) through FmuSlave.
 
+The N instances of one FMU share one loaded copy of its library (the FMU is unzipped once
+per process, :func:`onorbit_cosim.cosim.fmu_archive.extracted`; ``dlopen`` of the same
+path returns the same handle): the header prints the number of distinct library handles.
+
 Each chain runs on one rate (all slaves at 1 ms: the master's single-rate loop) and, in the
 rows marked ``multi``, with the last slave at 2 ms (the compiled multi-rate plan,
 ``_MultiRatePlan``: the general loop's histories and deferred feedthrough refreshes replayed
-once over the 2 ms hyperperiod); its bare loop steps that slave every other millisecond.
+once over the 2 ms hyperperiod).
 
 Run: ``python benchmarks/bench_master.py [--quick] [--profile]`` (needs ``make fmus``).
-``--profile`` prints the cProfile summary of the slowest configuration's master run.
-Timings are the best of ``--repeat`` runs. No assertion: this script only prints figures.
+``--profile`` prints the cProfile summary of the largest overhead's master run (2S steps).
+No assertion: this script only prints figures.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import gc
 import io
+import os
 import pstats
 import sys
 import time
+from fractions import Fraction
 from pathlib import Path
 
 from onorbit_cosim.cosim.graph import Connection
@@ -47,7 +81,7 @@ from onorbit_cosim.cosim.master import Master, MasterOptions
 REPO = Path(__file__).resolve().parents[1]
 FMU_DIR = REPO / "build" / "fmus" / "fmi2"
 TARGET_US = 5.0  # issue 16, target 4
-H = 1e-3
+H = 1e-3  # the step [s] (stop times: Fraction(steps, 1000), exact)
 
 
 def make_chain(kind: str, n: int):
@@ -76,89 +110,181 @@ def make_chain(kind: str, n: int):
     return slaves, conns
 
 
-def time_master(kind: str, n: int, steps: int, algorithm: str, profile: bool = False,
-                multi: bool = False):
-    slaves, conns = make_chain(kind, n)
-    opts = MasterOptions(algorithm=algorithm, step=H, stop_time=steps * H,
+_CHAINS: dict = {}
+
+
+def chain(kind: str, n: int):
+    """make_chain's slaves and connections, built once per (kind, n): a Master
+    re-initialises them (FmuSlave instantiates again after ``free``)."""
+    key = (kind, n)
+    if key not in _CHAINS:
+        _CHAINS.clear()
+        _CHAINS[key] = make_chain(kind, n)
+    return _CHAINS[key]
+
+
+def _master(kind: str, n: int, steps: int, algorithm: str, multi: bool) -> Master:
+    slaves, conns = chain(kind, n)
+    opts = MasterOptions(algorithm=algorithm, step=H, stop_time=Fraction(steps, 1000),
                          slave_steps={f"s{n - 1}": 2 * H} if multi else {})
     master = Master(slaves, conns, opts)
     master.initialize()
+    return master
+
+
+def time_master(kind: str, n: int, steps: int, algorithm: str, profile: bool = False,
+                multi: bool = False):
+    """(CPU time of Master.run, feedthrough slaves, profile or None, the master)."""
+    master = _master(kind, n, steps, algorithm, multi)
     prof = cProfile.Profile() if profile else None
+    gc.collect()
     t0 = time.process_time()
     if prof:
         prof.enable()
     master.run()
     if prof:
         prof.disable()
-    wall = time.process_time() - t0
+    cpu = time.process_time() - t0
     ft = set(master.ft_order)
     master.terminate()
-    return wall, ft, prof
+    return cpu, ft, prof, master
 
 
-def time_bare(kind: str, n: int, steps: int, feedthrough: set[str],
-              multi: bool = False) -> float:
-    """The slave calls of the same run without any coupling work."""
-    slaves, conns = make_chain(kind, n)
-    master = Master(slaves, conns, MasterOptions(step=H, stop_time=steps * H))
-    master.initialize()  # the same life-cycle and buffers
-    calls = [(s.do_step, s.update_outputs if name in feedthrough else None)
-             for name, s in slaves.items()]
-    slow = calls.pop() if multi else None
-    t = 0.0
+def call_log(kind: str, n: int, steps: int, algorithm: str, multi: bool) -> list:
+    """The slave calls of a master run, in order: ``[(bound method, args)]`` for every
+    ``do_step`` and ``update_outputs`` the master made (the calls are logged by wrappers;
+    the run itself is not timed)."""
+    master = _master(kind, n, steps, algorithm, multi)
+    log: list = []
+    for s in master.slaves.values():
+        step, update = s.do_step, s.update_outputs
+
+        def logged_step(t, h, f=step):
+            log.append((f, (t, h)))
+            return f(t, h)
+
+        def logged_update(t, f=update):
+            log.append((f, (t,)))
+            return f(t)
+
+        s.do_step, s.update_outputs = logged_step, logged_update
+    try:
+        master.run()
+    finally:
+        for s in master.slaves.values():  # the class's methods again
+            del s.do_step, s.update_outputs
+        master.terminate()
+    return log
+
+
+def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: list) -> float:
+    """CPU time of the slave calls of the master's run (``log``, :func:`call_log`) without
+    any coupling work, on slaves initialised by a master of the same wiring and options."""
+    master = _master(kind, n, steps, algorithm, multi)  # the same life-cycle and buffers
+    gc.collect()
     t0 = time.process_time()
-    for k in range(steps):
-        for step, update in calls:
-            if update is not None:
-                update(t)
-            step(t, H)
-        if slow is not None and not k & 1:
-            if slow[1] is not None:
-                slow[1](t)
-            slow[0](t, 2 * H)
-        t += H
-    wall = time.process_time() - t0
+    for f, args in log:
+        f(*args)
+    cpu = time.process_time() - t0
     master.terminate()
-    return wall
+    return cpu
+
+
+def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget: float):
+    """(S, master us, bare us, overhead us per slave-step, fixed us per run, noise us per
+    slave-step, update_outputs calls per slave-step, planned); see the module docstring."""
+    s0 = max(10, 400 // n)
+    time_master(kind, n, s0, algorithm, multi=multi)  # warm-up (untimed)
+    short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi)
+    long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi)
+    planned = m.planned
+    per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
+    steps = max(20, int(budget / per_step))
+    steps += steps & 1  # even: the slow slave's steps halve exactly
+    logs = {length: call_log(kind, n, length, algorithm, multi)
+            for length in (steps, 2 * steps)}
+    runs: dict[tuple[str, int], list[float]] = {}
+    for _ in range(repeat):
+        for length in (steps, 2 * steps):
+            cpu, _, _, _ = time_master(kind, n, length, algorithm, multi=multi)
+            runs.setdefault(("m", length), []).append(cpu)
+            cpu = time_bare(kind, n, length, algorithm, multi, logs[length])
+            runs.setdefault(("b", length), []).append(cpu)
+    best = {k: min(v) for k, v in runs.items()}
+
+    def n_steps(log):
+        return sum(1 for _, args in log if len(args) == 2)
+
+    k1, k2 = n_steps(logs[steps]), n_steps(logs[2 * steps])  # slave-steps of the runs
+    updates = (len(logs[2 * steps]) - k2) / k2
+    m_us = (best[("m", 2 * steps)] - best[("m", steps)]) / (k2 - k1) * 1e6
+    b_us = (best[("b", 2 * steps)] - best[("b", steps)]) / (k2 - k1) * 1e6
+    fixed = ((best[("m", steps)] - k1 * m_us * 1e-6) - (best[("b", steps)] - k1 * b_us * 1e-6))
+    # the noise: how far the second best of the master's long runs is from the best
+    two = sorted(runs[("m", 2 * steps)])[:2]
+    noise = (two[-1] - two[0]) / k2 * 1e6
+    return steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates, planned
+
+
+def library_handles(kind: str, n: int = 3) -> int | None:
+    """Distinct shared-library handles of n instances of one FMU (None: not an FMU)."""
+    if not kind.startswith("fmu"):
+        return None
+    m = _master(kind, n, 10, "jacobi", False)
+    handles = {s._lib._handle for s in m.slaves.values()}
+    m.terminate()
+    return len(handles)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
-    ap.add_argument("--repeat", type=int, default=3, help="best of this many runs")
-    ap.add_argument("--profile", action="store_true", help="cProfile the slowest case")
+    ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke run)")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="best of this many repeats (default 9, --quick 5)")
+    ap.add_argument("--budget", type=float, default=None,
+                    help="CPU s of the master's run of S steps (default 0.03, --quick 0.015)")
+    ap.add_argument("--profile", action="store_true", help="cProfile the largest overhead")
     ap.add_argument("--sizes", default="2,10,50", help="chain lengths N")
+    ap.add_argument("--kinds", default=None,
+                    help="comma-separated chains (default: all; e.g. 'fmu gain')")
     args = ap.parse_args(argv)
+    repeat = args.repeat or (5 if args.quick else 9)
+    budget = args.budget or (0.015 if args.quick else 0.03)
     sizes = [int(x) for x in args.sizes.split(",")]
-    work = 4_000 if args.quick else 20_000  # slave-steps per measurement
     kinds = ["python gain", "python integ"]
     if (FMU_DIR / "Gain.fmu").is_file() and (FMU_DIR / "Dahlquist.fmu").is_file():
         kinds += ["fmu gain", "fmu dahlquist"]
     else:
         print(f"(no C FMUs in {FMU_DIR}: run `make fmus`; FMU rows skipped)")
-    print(f"master overhead per slave per step [us CPU], best of {args.repeat}; "
-          f"target <= {TARGET_US:g} us\n")
-    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'N':>3s} {'steps':>6s} "
-            f"{'total':>8s} {'slaves':>8s} {'overhead':>9s}  ok")
+    if args.kinds:
+        kinds = [k.strip() for k in args.kinds.split(",") if k.strip() in kinds]
+    print(f"master overhead per slave per step [us CPU]: marginal (runs of S and 2S steps), "
+          f"best of {repeat}; target <= {TARGET_US:g} us; load average "
+          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    for kind in kinds:
+        h = library_handles(kind)
+        if h is not None:
+            print(f"  {kind}: 3 instances share {h} loaded library cop{'y' if h == 1 else 'ies'}")
+    print()
+    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'N':>3s} {'S':>6s} "
+            f"{'master':>8s} {'bare':>8s} {'overhead':>9s} {'fixed/run':>10s} {'noise':>6s} "
+            f"{'upd':>5s}  ok")
     print(head)
+    print(f"{'':14s} {'':13s} {'':6s} {'':>3s} {'steps':>6s} {'us':>8s} {'us':>8s} "
+          f"{'us':>9s} {'us':>10s} {'us':>6s} {'/step':>5s}")
     print("-" * len(head))
     worst = None
     for kind in kinds:
         for algorithm in ("jacobi", "gauss-seidel"):
             for multi in (False, True):
                 for n in sizes:
-                    steps = max(50, work // n)
-                    best_m = best_b = float("inf")
-                    for _ in range(args.repeat):
-                        wall, ft, _ = time_master(kind, n, steps, algorithm, multi=multi)
-                        best_m = min(best_m, wall)
-                        best_b = min(best_b, time_bare(kind, n, steps, ft, multi=multi))
-                    # slave-steps: the slow slave of a multi-rate chain steps every other ms
-                    scale = 1e6 / (n * steps - (steps // 2 if multi else 0))
-                    total, own = best_m * scale, best_b * scale
-                    over = total - own
+                    steps, m_us, b_us, over, fixed, noise, upd, planned = measure(
+                        kind, n, algorithm, multi, repeat, budget)
+                    if multi and not planned:
+                        print("  (the multi-rate plan did not apply: the general loop ran)")
                     print(f"{kind:14s} {algorithm:13s} {'multi' if multi else 'single':6s} "
-                          f"{n:3d} {steps:6d} {total:8.2f} {own:8.2f} {over:9.2f}  "
+                          f"{n:3d} {steps:6d} {m_us:8.2f} {b_us:8.2f} {over:9.2f} "
+                          f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
                           f"{'yes' if over <= TARGET_US else 'NO'}")
                     sys.stdout.flush()
                     if worst is None or over > worst[0]:
@@ -170,8 +296,9 @@ def main(argv=None) -> int:
               f"{'holds' if worst[0] <= TARGET_US else 'does not hold'}")
     if args.profile and worst is not None:
         over, kind, algorithm, n, steps, multi = worst
-        print(f"\ncProfile of the largest overhead ({kind}, {algorithm}, N = {n}):")
-        _, _, prof = time_master(kind, n, steps, algorithm, profile=True, multi=multi)
+        print(f"\ncProfile of the largest overhead ({kind}, {algorithm}, N = {n}, "
+              f"{2 * steps} steps):")
+        _, _, prof, _ = time_master(kind, n, 2 * steps, algorithm, profile=True, multi=multi)
         out = io.StringIO()
         pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(15)
         print(out.getvalue())

@@ -123,7 +123,7 @@ class _FiniteCheck:
     inf if a number is, and an overflow of finite numbers only sends the run to
     :meth:`find`, which then finds nothing."""
 
-    __slots__ = ("slave", "checks", "small", "one")
+    __slots__ = ("slave", "checks", "small", "one", "dot")
     SMALL = 16
 
     def __init__(self, slave: Slave):
@@ -143,6 +143,8 @@ class _FiniteCheck:
         # the one small buffer when that is all: ok() is isfinite(sum(one())) (inlined by
         # the multi-rate plan)
         self.one = self.small[0] if len(self.small) == 1 and not self.checks else None
+        # the one large buffer when that is all: ok() is dot[0](dot[1]) == 0.0 (inlined)
+        self.dot = self.checks[0] if len(self.checks) == 1 and not self.small else None
 
     def __bool__(self) -> bool:
         return bool(self.checks or self.small)
@@ -163,6 +165,25 @@ class _FiniteCheck:
                 if bad.size:
                     return name, int(bad[0]), float(a[bad[0]])
         return None
+
+
+def _finite_parts(chk: _FiniteCheck | None) -> tuple:
+    """``(kind, a, b)`` of a finite check, for the compiled loops to inline as
+    :meth:`_FiniteCheck.ok` computes it: kind 1, its one small buffer's ``tolist``
+    (finite iff ``isfinite(sum(a()))``); kind 2, its one large buffer's ``dot`` and zeros
+    (finite iff ``a(b) == 0.0``); kind 4, its two small buffers' ``tolist`` (an FMU's Real
+    and Integer outputs: finite iff ``isfinite(sum(a()) + sum(b()))``, which is not only
+    when a sum is NaN or inf, or both overflow: then :meth:`Master._check_finite` finds
+    nothing, as for one buffer); kind 3, ``ok`` itself; kind 0: no check."""
+    if chk is None:
+        return 0, None, None
+    if chk.one is not None:
+        return 1, chk.one, None
+    if chk.dot is not None:
+        return 2, chk.dot[0], chk.dot[1]
+    if len(chk.small) == 2 and not chk.checks:
+        return 4, chk.small[0], chk.small[1]
+    return 3, chk.ok, None
 
 
 def as_fraction(x: float | str | Fraction) -> Fraction:
@@ -617,15 +638,22 @@ class _MultiRatePlan:
     K = 3  # hyperperiods of prologue tried before giving up on a repeating body
     MAX_TRACE = 200_000  # ticks replayed at most
 
-    def __init__(self, segments, prev_saves, recording: bool):
+    def __init__(self, segments, prev_saves, recording):
         # [(shift, stride, count, [_Tick])] in run order: the ticks run ``count`` times, at
         # ``shift``, ``shift + stride``, ...
         self.segments = segments
         self.saves = prev_saves  # slave -> [(copy, output)]
+        # True / False: every slave's samples go to the recorder, or none; a set: the
+        # slaves the recorder keeps (Recorder.records: the others' samples are dropped
+        # there, so they are not handed over)
         self.recording = recording
 
+    def records(self, n: str) -> bool:
+        rec = self.recording
+        return rec if isinstance(rec, bool) else n in rec
+
     @classmethod
-    def build(cls, m: Master, n_stop: int, recording: bool) -> _MultiRatePlan | None:
+    def build(cls, m: Master, n_stop: int, recording) -> _MultiRatePlan | None:
         opt = m.options
         if m.single_rate or opt.adaptive or opt.rollback or not m.slaves or m.loop_slaves:
             return None
@@ -680,6 +708,8 @@ class _MultiRatePlan:
         links = m.links
         prev_of: dict[tuple[str, str], np.ndarray] = {}
         self.prev_view: dict[int, np.ndarray] = {}
+        self._spans: dict[tuple[int, bool], tuple] = {}  # (link, prev) -> _link_span
+        self._gathers: dict[tuple, list] = {}  # gather -> copies()
         for i in sorted(prev_reads):
             lk = links[i]
             key = (lk.src, lk.conn.src_port)
@@ -699,13 +729,18 @@ class _MultiRatePlan:
         copies whose destinations follow each other in one buffer and whose sources do so
         in one buffer too are one copy (the slaves' ports are views into one buffer per
         slave, so the links between two slaves in port order merge). The order of the
-        copies of one gather does not matter: they write distinct inputs from outputs."""
-        links = self.m.links
-        pairs = [(links[i].du_dst, self.prev_view[i] if prev else links[i].src_now)
-                 for i, prev in sym]
-        spans = [(_span(d), _span(s_), d, s_) for d, s_ in pairs]
-        if len(pairs) < 2 or any(d is None or s_ is None for d, s_, _, _ in spans):
-            return pairs
+        copies of one gather does not matter: they write distinct inputs from outputs.
+        The same gather (it repeats at every visited tick) gets the same list."""
+        key = tuple(sym)
+        got = self._gathers.get(key)
+        if got is None:
+            got = self._gathers[key] = self._merged(sym)
+        return got
+
+    def _merged(self, sym) -> list:
+        spans = [self._link_span(i, prev) for i, prev in sym]
+        if len(spans) < 2 or any(d is None or s_ is None for d, s_, _, _ in spans):
+            return [(d, s_) for _, _, d, s_ in spans]
         spans.sort(key=lambda x: (id(x[0][0]), x[0][1]))
         out = []
         run = None  # [dst base, dst start, dst stop, src base, src start, src stop]
@@ -720,13 +755,22 @@ class _MultiRatePlan:
         out.append(run)
         return [(db[d0:d1], sb[s0:s1]) for db, d0, d1, sb, s0, s1 in out]
 
+    def _link_span(self, i: int, prev: bool):
+        """``(span of the destination, span of the source, destination, source)`` of link
+        ``i``'s copy (from the source's previous output if ``prev``), computed once per
+        link: the views are fixed (:func:`_span` costs tens of microseconds, and a plan
+        compiles a few copies per slave and visited tick)."""
+        key = (i, prev)
+        got = self._spans.get(key)
+        if got is None:
+            lk = self.m.links[i]
+            d, s_ = lk.du_dst, self.prev_view[i] if prev else lk.src_now
+            got = self._spans[key] = (_span(d), _span(s_), d, s_)
+        return got
+
     def check(self, n: str):
-        """``(one, ok)`` of slave ``n``'s finite check (:class:`_FiniteCheck`): ``one`` its
-        one small buffer's ``tolist`` where that is all, else ``ok``; both None: none."""
-        chk = self._finite.get(n)
-        if chk is None:
-            return None, None
-        return (chk.one, None) if chk.one is not None else (None, chk.ok)
+        """Slave ``n``'s finite check, inlined (:func:`_finite_parts`)."""
+        return _finite_parts(self._finite.get(n))
 
     def settle(self, sym):
         """``(refreshes [(name, copies, update or None)], names to record, finite checks,
@@ -740,8 +784,8 @@ class _MultiRatePlan:
         work = [(n, self.copies(c), slaves[n].update_outputs if upd else None)
                 for n, c, upd in refresh if c or upd]
         checks = [self.check(n) for n, _, upd in refresh if upd]
-        checks = [c for c in checks if c[0] is not None or c[1] is not None]
-        record = names if self.recording else []
+        checks = [c for c in checks if c[0]]
+        record = [n for n in names if self.records(n)]
         if not (work or record or checks):
             return None
         return work, record, checks, names
@@ -753,11 +797,14 @@ class _MultiRatePlan:
         e.pre = self.copies(e.pre)
         offs = sorted({nt for _, _, nt, _, _ in e.steps})
         e.offs = offs
-        e.steps = [(n, slaves[n].do_step, self.copies(c), self.saves.get(n, ()),
+        # the input copies, then the copies of the previous outputs (independent: inputs
+        # are written, outputs read), as one list
+        e.steps = [(n, slaves[n].do_step, self.copies(c) + list(self.saves.get(n, ())),
                     offs.index(nt), self.copies(post),
                     slaves[n].update_outputs if upd else None)
                    for n, c, nt, post, upd in e.steps]
-        e.after = [(n, slaves[n], deferred, nt, offs.index(nt), *self.check(n))
+        e.after = [(n, slaves[n], not deferred and self.records(n), nt, offs.index(nt),
+                    *self.check(n))
                    for n, deferred, nt in e.after]
 
 
@@ -1256,7 +1303,7 @@ class Master:
 
         fast = self._single_rate_plan()
         planned = (None if fast is not None
-                   else _MultiRatePlan.build(self, n_stop, recorder is not None))
+                   else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
         try:
             if fast is not None:
@@ -1349,6 +1396,17 @@ class Master:
             progress(self.time(tick), stats)
         return stats
 
+    def _recorded(self, recorder):
+        """What the compiled loops hand to ``recorder``: False (no recorder), the set of
+        slaves it keeps (``recorder.records(name)``, :class:`~.results.Recorder`: it drops
+        the samples of the others), or True (every slave's samples)."""
+        if recorder is None:
+            return False
+        records = getattr(recorder, "records", None)
+        if records is None:
+            return True
+        return {n for n in self.slaves if records(n)}
+
     # ------------------------------------------------------ single-rate fast loop
     def _single_rate_plan(self):
         """The compiled call lists of :meth:`_run_single_rate`, or None where that loop
@@ -1415,7 +1473,10 @@ class Master:
         steps = plan["steps"]
         refresh = plan["refresh"]
         general_refresh = plan["general_refresh"]
-        slaves = [(n, s) for n, s, _, _, _ in steps]
+        recorded = self._recorded(recorder)
+        # per slave: whether its samples go to the recorder, its finite check inlined
+        slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
+                   *_finite_parts(finite.get(n))) for n, s, _, _, _ in steps]
         copyto = np.copyto
         tick = self._tick = 0
         last_report = wall0
@@ -1484,19 +1545,21 @@ class Master:
             if general_refresh is not None:
                 self._refresh_feedthrough(general_refresh, t1)
             ending = None
-            for n, s in slaves:
+            for n, s, record, fk, fa, fb in slaves:
                 counts[n] += 1
                 if s.terminate_requested:
                     if ending is None:
                         ending = n
-                    if recorder is not None:
+                    if record:
                         t_rec = s.terminated_at if s.terminated_at is not None else t1
                         recorder.sample(n, nxt, t_rec)
-                elif recorder is not None:
+                elif record:
                     recorder.sample(n, nxt, t1)
-                chk = finite.get(n)
-                if chk is not None and not chk.ok():
-                    self._check_finite((n,), nxt)
+                if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
+                    if (not _isfinite(sum(fa())) if fk == 1 else
+                            fa(fb) != 0.0 if fk == 2 else
+                            not _isfinite(sum(fa()) + sum(fb())) if fk == 4 else not fa()):
+                        self._check_finite((n,), nxt)
             tick = self._tick = nxt
             if ending is not None:
                 stats.ended_by = ending
@@ -1542,10 +1605,8 @@ class Master:
                     for dst, src in e.pre:
                         dst[...] = src
                     rejected = None
-                    for n, do_step, copies, saves, i, post, update in e.steps:
+                    for n, do_step, copies, i, post, update in e.steps:
                         for dst, src in copies:
-                            dst[...] = src
-                        for dst, src in saves:
                             dst[...] = src
                         t1 = ends[i]
                         try:
@@ -1576,7 +1637,7 @@ class Master:
                             time=t, slave=rejected[0][0],
                         )
                     ending = None
-                    for n, s, deferred, off, i, one, ok in e.after:
+                    for n, s, record, off, i, fk, fa, fb in e.after:
                         counts[n] += 1
                         if s.terminate_requested:
                             if ending is None:
@@ -1584,13 +1645,14 @@ class Master:
                             t_rec = s.terminated_at if s.terminated_at is not None else ends[i]
                         else:
                             t_rec = ends[i]
-                        if not deferred and recorder is not None:
+                        if record:
                             recorder.sample(n, tick + off, t_rec)
-                        if one is not None:  # (_FiniteCheck.ok, inlined)
-                            if not _isfinite(sum(one())):
+                        if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
+                            if (not _isfinite(sum(fa())) if fk == 1 else
+                                    fa(fb) != 0.0 if fk == 2 else
+                                    not _isfinite(sum(fa()) + sum(fb())) if fk == 4
+                                    else not fa()):
                                 self._check_finite((n,), tick + off)
-                        elif ok is not None and not ok():
-                            self._check_finite((n,), tick + off)
                     if ending is not None:
                         # a slave asked to end the simulation: every pending refresh, then stop
                         for rel, sym in e.ending:
@@ -1631,8 +1693,10 @@ class Master:
                     raise self._output_error(n, t, exc) from exc
         for n in record:
             recorder.sample(n, tick, t)
-        for one, ok in checks:
-            if not (_isfinite(sum(one())) if one is not None else ok()):
+        for fk, fa, fb in checks:  # (_FiniteCheck.ok, inlined: _finite_parts)
+            if (not _isfinite(sum(fa())) if fk == 1 else
+                    fa(fb) != 0.0 if fk == 2 else
+                    not _isfinite(sum(fa()) + sum(fb())) if fk == 4 else not fa()):
                 self._check_finite(names, tick)
                 break
 

@@ -335,6 +335,11 @@ class Recorder:
                                     self.metadata)
         self._deadline = _time.monotonic() + self.flush_seconds
 
+    def records(self, slave: str) -> bool:
+        """Whether :meth:`sample` keeps anything of ``slave`` (after :meth:`open`): the
+        master's compiled loops do not hand over the samples of the others."""
+        return slave in self.groups
+
     def sample(self, slave: str, tick: int, t: float) -> None:
         g = self.groups.get(slave)
         if g is None:

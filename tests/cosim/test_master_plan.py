@@ -182,3 +182,37 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
     assert hyper == 6 and repeats > 100  # the 6-tick hyperperiod repeated
     assert len(body) == 6  # every tick of it is visited ("sink" steps at 1 ms)
     assert len(prologue) + repeats * len(body) + len(tail) == 1000
+
+
+@pytest.mark.parametrize("sizes", [(3,), (20,), (3, 1), (2, 20)])
+def test_inlined_finite_checks_agree_with_the_check(sizes):
+    """The compiled loops' inlined NaN/inf test (``_finite_parts``) flags exactly the
+    outputs ``np.isfinite`` flags, for every buffer layout a slave can have (one small or
+    large contiguous buffer, two separate buffers as an FMU's Real and Integer outputs);
+    a flag that finds nothing (finite numbers whose sum overflows) is dropped by
+    ``find``, as for ``_FiniteCheck.ok``."""
+    class Outputs:  # separate arrays: the _FiniteCheck's buffers
+        y = {f"p{i}": np.zeros(n) for i, n in enumerate(sizes)}
+
+    chk = M._FiniteCheck(Outputs())
+    kind, a, b = M._finite_parts(chk)
+    assert kind == (1 if sizes == (3,) else 2 if sizes == (20,) else 4 if sizes == (3, 1)
+                    else 3)
+
+    def inlined_ok():
+        return (_isfinite(sum(a())) if kind == 1 else a(b) == 0.0 if kind == 2 else
+                _isfinite(sum(a()) + sum(b())) if kind == 4 else a())
+
+    from math import isfinite as _isfinite
+
+    rng = np.random.default_rng(len(sizes) * 7 + sizes[-1])
+    for _ in range(60):
+        for arr in Outputs.y.values():
+            arr[...] = rng.uniform(-1, 1, arr.size)
+            if rng.random() < 0.3:
+                arr[rng.integers(arr.size)] = rng.choice([np.nan, np.inf, -np.inf, 1e308])
+        truth = all(np.isfinite(arr).all() for arr in Outputs.y.values())
+        with np.errstate(invalid="ignore"):  # 0 * inf in the dots
+            flagged = not inlined_ok()
+            assert flagged == (not chk.ok()) or (flagged and chk.find() is None)
+        assert truth == (not flagged or chk.find() is None)
