@@ -27,13 +27,17 @@ k(S) the slave-steps (``do_step`` calls) of a run of S steps:
 the multi-rate plan's trace and compilation (``_MultiRatePlan.build``), the single-rate
 loop's lists, the finite checks, the check at t0. It is printed in its own column and is
 not part of the overhead per slave-step. ``noise``: the second best master(2S) minus the
-best, per slave-step: how far apart two repeats were (the machine's noise; the overhead
-is meaningful to about that much). ``upd``: ``update_outputs`` calls per slave-step (the
-feedthrough refreshes the master makes, counted as slave time). One untimed master run of
-each configuration comes first (imports, the FMU's unzip, first calls); S is chosen so that
-the marginal part of the master's run of S steps takes about ``--budget`` s of CPU (from
-two more untimed runs of s0 and 3 s0 steps), at least 20 steps: many short repeats, so
-that the best of them falls in a quiet moment of a shared machine.
+best, per slave-step: how far apart two repeats were (the machine's noise). ``upd``:
+``update_outputs`` calls per slave-step (the feedthrough refreshes the master makes,
+counted as slave time). One untimed master run of each configuration comes first (imports,
+the FMU's unzip, first calls); S is chosen so that the marginal part of the master's run
+of S steps takes about ``--budget`` s of CPU (from two more untimed runs of s0 and 3 s0
+steps), at least 20 steps and 1000 slave-steps: many short repeats, so that the best of
+them falls in a quiet moment of a shared machine. Where the slaves are expensive (``python
+integ``: about 70 us per step) the overhead is a small difference of two large figures,
+and the slaves' own run-to-run variation (several us per step on a loaded machine) shows
+in it as scatter of either sign: read those rows with that in mind, or raise ``--budget``
+and ``--repeat``.
 
 CPU time of this process (``time.process_time``), not wall time: the figures are meant to
 be read on a shared machine, where wall time counts the other processes' work too. The
@@ -69,6 +73,7 @@ import gc
 import io
 import os
 import pstats
+import statistics
 import sys
 import time
 from fractions import Fraction
@@ -199,7 +204,7 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
     long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi)
     planned = m.planned
     per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
-    steps = max(20, int(budget / per_step))
+    steps = max(20, -(-1000 // n), int(budget / per_step))  # >= 1000 slave-steps
     steps += steps & 1  # even: the slow slave's steps halve exactly
     logs = {length: call_log(kind, n, length, algorithm, multi)
             for length in (steps, 2 * steps)}
@@ -274,6 +279,7 @@ def main(argv=None) -> int:
           f"{'us':>9s} {'us':>10s} {'us':>6s} {'/step':>5s}")
     print("-" * len(head))
     worst = None
+    per_kind: dict[str, list[float]] = {}
     for kind in kinds:
         for algorithm in ("jacobi", "gauss-seidel"):
             for multi in (False, True):
@@ -287,10 +293,14 @@ def main(argv=None) -> int:
                           f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
                           f"{'yes' if over <= TARGET_US else 'NO'}")
                     sys.stdout.flush()
+                    per_kind.setdefault(kind, []).append(over)
                     if worst is None or over > worst[0]:
                         worst = (over, kind, algorithm, n, steps, multi)
+    if per_kind:
+        print("\nmedian overhead per chain [us per slave-step]: " + ", ".join(
+            f"{k} {statistics.median(v):.2f}" for k, v in per_kind.items()))
     if worst is not None:
-        print(f"\ntarget 4 (issue 16): largest overhead {worst[0]:.2f} us per slave-step "
+        print(f"target 4 (issue 16): largest overhead {worst[0]:.2f} us per slave-step "
               f"({worst[1]}, {worst[2]}, {'multi' if worst[5] else 'single'}-rate, "
               f"N = {worst[3]}); target <= {TARGET_US:g} us: "
               f"{'holds' if worst[0] <= TARGET_US else 'does not hold'}")
