@@ -119,12 +119,12 @@ class _FiniteCheck:
     outputs of Python slaves (and the Real outputs of an FMU) are views into one contiguous
     buffer. A large buffer is tested with one dot product against zeros (``0 * x`` is NaN
     exactly when ``x`` is NaN or inf); a small one (up to ``SMALL`` numbers) by summing its
-    numbers as Python floats, which is cheaper than a numpy call there: the sum is NaN or
-    inf if a number is, and an overflow of finite numbers only sends the run to
-    :meth:`find`, which then finds nothing."""
+    numbers as Python floats, read through a ``memoryview`` of it (no list made), which is
+    cheaper than a numpy call there: the sum is NaN or inf if a number is, and an overflow
+    of finite numbers only sends the run to :meth:`find`, which then finds nothing."""
 
     __slots__ = ("slave", "checks", "small", "one", "dot")
-    SMALL = 16
+    SMALL = 32
 
     def __init__(self, slave: Slave):
         self.slave = slave
@@ -136,12 +136,13 @@ class _FiniteCheck:
             use = b if (b is not None and b.ndim == 1 and b.dtype == np.float64
                         and b.flags.c_contiguous) else a
             bases[id(use)] = use
+        small = [b for b in bases.values() if b.size <= self.SMALL and b.dtype == np.float64
+                 and b.ndim == 1 and b.flags.c_contiguous]
         self.checks = [(b.dot, np.zeros(b.size)) for b in bases.values()
-                       if b.size > self.SMALL or b.dtype != np.float64]
-        self.small = [b.tolist for b in bases.values()
-                      if b.size <= self.SMALL and b.dtype == np.float64]
-        # the one small buffer when that is all: ok() is isfinite(sum(one())) (inlined by
-        # the multi-rate plan)
+                       if not any(b is c for c in small)]
+        self.small = [_float_view(b) for b in small]  # sum(view): the numbers as floats
+        # the one small buffer when that is all: ok() is isfinite(sum(one)) (inlined by
+        # the compiled loops, _finite_parts)
         self.one = self.small[0] if len(self.small) == 1 and not self.checks else None
         # the one large buffer when that is all: ok() is dot[0](dot[1]) == 0.0 (inlined)
         self.dot = self.checks[0] if len(self.checks) == 1 and not self.small else None
@@ -150,8 +151,8 @@ class _FiniteCheck:
         return bool(self.checks or self.small)
 
     def ok(self) -> bool:
-        for tolist in self.small:
-            if not _isfinite(sum(tolist())):
+        for view in self.small:
+            if not _isfinite(sum(view)):
                 return False
         for dot, zeros in self.checks:
             if dot(zeros) != 0.0:
@@ -167,12 +168,20 @@ class _FiniteCheck:
         return None
 
 
+def _float_view(b: np.ndarray) -> memoryview:
+    """A ``memoryview`` of a contiguous 1-D float64 array in the format ``'d'`` (iterated,
+    it gives the numbers as Python floats); arrays on ctypes memory export ``'<d'``, which
+    a memoryview cannot iterate: recast through bytes (still a view, no copy)."""
+    view = memoryview(b)
+    return view if view.format == "d" else view.cast("B").cast("d")
+
+
 def _finite_parts(chk: _FiniteCheck | None) -> tuple:
     """``(kind, a, b)`` of a finite check, for the compiled loops to inline as
-    :meth:`_FiniteCheck.ok` computes it: kind 1, its one small buffer's ``tolist``
-    (finite iff ``isfinite(sum(a()))``); kind 2, its one large buffer's ``dot`` and zeros
-    (finite iff ``a(b) == 0.0``); kind 4, its two small buffers' ``tolist`` (an FMU's Real
-    and Integer outputs: finite iff ``isfinite(sum(a()) + sum(b()))``, which is not only
+    :meth:`_FiniteCheck.ok` computes it: kind 1, its one small buffer's ``memoryview``
+    (finite iff ``isfinite(sum(a))``); kind 2, its one large buffer's ``dot`` and zeros
+    (finite iff ``a(b) == 0.0``); kind 4, its two small buffers' views (an FMU's Real
+    and Integer outputs: finite iff ``isfinite(sum(a) + sum(b))``, which is not only
     when a sum is NaN or inf, or both overflow: then :meth:`Master._check_finite` finds
     nothing, as for one buffer); kind 3, ``ok`` itself; kind 0: no check."""
     if chk is None:
@@ -1556,9 +1565,9 @@ class Master:
                 elif record:
                     recorder.sample(n, nxt, t1)
                 if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
-                    if (not _isfinite(sum(fa())) if fk == 1 else
+                    if (not _isfinite(sum(fa)) if fk == 1 else
                             fa(fb) != 0.0 if fk == 2 else
-                            not _isfinite(sum(fa()) + sum(fb())) if fk == 4 else not fa()):
+                            not _isfinite(sum(fa) + sum(fb)) if fk == 4 else not fa()):
                         self._check_finite((n,), nxt)
             tick = self._tick = nxt
             if ending is not None:
@@ -1648,9 +1657,9 @@ class Master:
                         if record:
                             recorder.sample(n, tick + off, t_rec)
                         if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
-                            if (not _isfinite(sum(fa())) if fk == 1 else
+                            if (not _isfinite(sum(fa)) if fk == 1 else
                                     fa(fb) != 0.0 if fk == 2 else
-                                    not _isfinite(sum(fa()) + sum(fb())) if fk == 4
+                                    not _isfinite(sum(fa) + sum(fb)) if fk == 4
                                     else not fa()):
                                 self._check_finite((n,), tick + off)
                     if ending is not None:
@@ -1694,9 +1703,9 @@ class Master:
         for n in record:
             recorder.sample(n, tick, t)
         for fk, fa, fb in checks:  # (_FiniteCheck.ok, inlined: _finite_parts)
-            if (not _isfinite(sum(fa())) if fk == 1 else
+            if (not _isfinite(sum(fa)) if fk == 1 else
                     fa(fb) != 0.0 if fk == 2 else
-                    not _isfinite(sum(fa()) + sum(fb())) if fk == 4 else not fa()):
+                    not _isfinite(sum(fa) + sum(fb)) if fk == 4 else not fa()):
                 self._check_finite(names, tick)
                 break
 

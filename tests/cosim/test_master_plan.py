@@ -184,7 +184,7 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
     assert len(prologue) + repeats * len(body) + len(tail) == 1000
 
 
-@pytest.mark.parametrize("sizes", [(3,), (20,), (3, 1), (2, 20)])
+@pytest.mark.parametrize("sizes", [(3,), (40,), (3, 1), (2, 40)])
 def test_inlined_finite_checks_agree_with_the_check(sizes):
     """The compiled loops' inlined NaN/inf test (``_finite_parts``) flags exactly the
     outputs ``np.isfinite`` flags, for every buffer layout a slave can have (one small or
@@ -196,12 +196,12 @@ def test_inlined_finite_checks_agree_with_the_check(sizes):
 
     chk = M._FiniteCheck(Outputs())
     kind, a, b = M._finite_parts(chk)
-    assert kind == (1 if sizes == (3,) else 2 if sizes == (20,) else 4 if sizes == (3, 1)
+    assert kind == (1 if sizes == (3,) else 2 if sizes == (40,) else 4 if sizes == (3, 1)
                     else 3)
 
     def inlined_ok():
-        return (_isfinite(sum(a())) if kind == 1 else a(b) == 0.0 if kind == 2 else
-                _isfinite(sum(a()) + sum(b())) if kind == 4 else a())
+        return (_isfinite(sum(a)) if kind == 1 else a(b) == 0.0 if kind == 2 else
+                _isfinite(sum(a) + sum(b)) if kind == 4 else a())
 
     from math import isfinite as _isfinite
 
