@@ -245,7 +245,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke run)")
     ap.add_argument("--repeat", type=int, default=None,
-                    help="best of this many repeats (default 9, --quick 5)")
+                    help="best of this many repeats (default 7, --quick 5)")
     ap.add_argument("--budget", type=float, default=None,
                     help="CPU s of the master's run of S steps (default 0.03, --quick 0.015)")
     ap.add_argument("--profile", action="store_true", help="cProfile the largest overhead")
@@ -253,7 +253,7 @@ def main(argv=None) -> int:
     ap.add_argument("--kinds", default=None,
                     help="comma-separated chains (default: all; e.g. 'fmu gain')")
     args = ap.parse_args(argv)
-    repeat = args.repeat or (5 if args.quick else 9)
+    repeat = args.repeat or (5 if args.quick else 7)
     budget = args.budget or (0.015 if args.quick else 0.03)
     sizes = [int(x) for x in args.sizes.split(",")]
     kinds = ["python gain", "python integ"]
