@@ -45,7 +45,8 @@ exactly: their histories keep their type and their inputs are always held (order
 inter-/extrapolated.
 
 Non-finite outputs: after every communication step the outputs of the slaves that stepped
-are checked for NaN and inf (one dot product over each contiguous output buffer). With
+are checked for NaN and inf (per contiguous output buffer one dot product with zeros, or
+for up to 32 numbers their sum as Python floats: :class:`_FiniteCheck`). With
 ``nonfinite='error'`` (the default) the run stops with a :class:`RunError` naming the
 slave, the port, the element and the time; with ``'warn'`` a :class:`NonFiniteWarning`
 is issued once per slave and the run goes on.
