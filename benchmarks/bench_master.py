@@ -32,8 +32,9 @@ best, per slave-step: how far apart two repeats were (the machine's noise). ``up
 counted as slave time). One untimed master run of each configuration comes first (imports,
 the FMU's unzip, first calls); S is chosen so that the marginal part of the master's run
 of S steps takes about ``--budget`` s of CPU (from two more untimed runs of s0 and 3 s0
-steps), at least 20 steps and 1000 slave-steps: many short repeats, so that the best of
-them falls in a quiet moment of a shared machine. Where the slaves are expensive (``python
+steps), at least 20 steps and 1000 slave-steps, and long enough that the marginal part is
+at least twice the fixed cost (N = 50 multi-rate: the plan's build): many short repeats,
+so that the best of them falls in a quiet moment of a shared machine. Where the slaves are expensive (``python
 integ``: about 70 us per step) the overhead is a small difference of two large figures,
 and the slaves' own run-to-run variation (several us per step on a loaded machine) shows
 in it as scatter of either sign: read those rows with that in mind, or raise ``--budget``
@@ -204,7 +205,9 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
     long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi)
     planned = m.planned
     per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
-    steps = max(20, -(-1000 // n), int(budget / per_step))  # >= 1000 slave-steps
+    fixed = max(0.0, short - s0 * per_step)  # and the fixed cost per run, roughly
+    # >= 1000 slave-steps, and a marginal part of at least twice the fixed cost
+    steps = max(20, -(-1000 // n), int(budget / per_step), int(2 * fixed / per_step))
     steps += steps & 1  # even: the slow slave's steps halve exactly
     logs = {length: call_log(kind, n, length, algorithm, multi)
             for length in (steps, 2 * steps)}
