@@ -34,11 +34,11 @@ the FMU's unzip, first calls); S is chosen so that the marginal part of the mast
 of S steps takes about ``--budget`` s of CPU (from two more untimed runs of s0 and 3 s0
 steps), at least 20 steps and 1000 slave-steps, and long enough that the marginal part is
 at least twice the fixed cost (N = 50 multi-rate: the plan's build): many short repeats,
-so that the best of them falls in a quiet moment of a shared machine. Where the slaves are expensive (``python
-integ``: about 70 us per step) the overhead is a small difference of two large figures,
-and the slaves' own run-to-run variation (several us per step on a loaded machine) shows
-in it as scatter of either sign: read those rows with that in mind, or raise ``--budget``
-and ``--repeat``.
+so that the best of them falls in a quiet moment of a shared machine. Where the slaves
+are expensive (``python integ``: about 70 us per step) the overhead is a small difference
+of two large figures, and the slaves' own run-to-run variation (several us per step on a
+loaded machine) shows in it as scatter of either sign: read those rows with that in mind,
+or raise ``--budget`` and ``--repeat``.
 
 CPU time of this process (``time.process_time``), not wall time: the figures are meant to
 be read on a shared machine, where wall time counts the other processes' work too. The
