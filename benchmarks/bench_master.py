@@ -199,7 +199,7 @@ def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: l
 def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget: float):
     """(S, master us, bare us, overhead us per slave-step, fixed us per run, noise us per
     slave-step, update_outputs calls per slave-step, planned); see the module docstring."""
-    s0 = max(10, 400 // n)
+    s0 = max(20, 400 // n)  # >= 12 ticks: a multi-rate plan traces the same ticks for all
     time_master(kind, n, s0, algorithm, multi=multi)  # warm-up (untimed)
     short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi)
     long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi)
