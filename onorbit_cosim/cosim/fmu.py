@@ -155,6 +155,10 @@ class FmuSlave(Slave):
     """
 
     type_name = "fmu"
+    #: a step as one call into C where the plan allows (:mod:`~onorbit_cosim.cosim.fmu_step`);
+    #: False (on the class or an instance, before ``enter_initialization_mode``): the Python
+    #: path, three ctypes calls per step (the same calls, for comparisons)
+    one_call_step = True
 
     def __init__(self, name: str = "fmu", path: str | os.PathLike | None = None, **params: Any):
         if path is None:
@@ -181,6 +185,7 @@ class FmuSlave(Slave):
         self._in: list[TypedBuffer] = []
         self._out: list[TypedBuffer] = []
         self._has_der = False
+        self._one_call = None  # the one-call step (_bind_one_call)
         self._time = 0.0
         # FMI 3 early return: allowed when the FMU says it might (mightReturnEarlyFromDoStep;
         # do_step then completes the step). Event Mode: used when the FMU has it and might
@@ -554,10 +559,44 @@ class FmuSlave(Slave):
             self._terminate_flag = self._flags[1]
             self._last_time = ctypes.c_double()
             ptrs = (*(ctypes.pointer(f) for f in self._flags), ctypes.pointer(self._last_time))
+            self._flag_mem = mem
         self._step_args = tuple((self._component, self._c_t, self._c_h, flag(no_prior), *ptrs)
                                 for no_prior in (False, True))
         self._push_calls = [b.call for b in self._in]
         self._pull_calls = [b.call for b in self._out]
+        self._bind_one_call()
+
+    def _bind_one_call(self) -> None:
+        """``self._one_call``: (``oc_fmu_step``, the (t, h) array its plans read, the plans'
+        addresses by ``noSetFMUStatePriorToCurrentPoint``) when a step can be one call into C
+        (:mod:`~onorbit_cosim.cosim.fmu_step`): every input and output buffer without a
+        converter (FMI 2 Real; FMI 3 Float64, Int64, UInt64: the ports view the C buffers),
+        :attr:`one_call_step` true and the helper library available; else None (the Python
+        path, the same calls)."""
+        self._one_call = None
+        if not self.one_call_step or any(b.call[2] is not None for b in self._in + self._out):
+            return
+        from . import fmu_step
+
+        step = fmu_step.library()
+        if step is None:
+            return
+        kind = fmu_step.FMI3 if self.fmi3 else fmu_step.FMI2
+        sets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._in]
+        names = [b.fn.__name__ for b in self._in]
+        if self._has_der:
+            sets.append((self._der_fn, fmu_step.FMI2_DER, self._der_vr, self._der_n,
+                         self._der_buf, self._der_n, self._der_order))
+            names.append("fmi2SetRealInputDerivatives")
+        gets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._out]
+        times, plans, self._one_keep = fmu_step.build_plans(
+            self._component, self._do_step_fn, self.fmi3, sets, gets,
+            getattr(self, "_flag_mem", None) if self.fmi3 else None,
+            self._last_time if self.fmi3 else None)
+        self._one_plans = plans
+        self._one_names = (names, [b.fn.__name__ for b in self._out])
+        self._one_call = (step, times,
+                          tuple(ctypes.c_void_p(ctypes.addressof(p)) for p in plans))
 
     def _push_inputs(self, t: float) -> None:
         for buf in self._in:
@@ -595,7 +634,27 @@ class FmuSlave(Slave):
 
     def do_step(self, t: float, h: float) -> bool:
         """``fmi?DoStep(t, h)`` after writing ``self.u`` (and ``self.du`` when the FMU can
-        interpolate inputs); ``self.y`` holds the outputs at ``t + h``. False on discard."""
+        interpolate inputs); ``self.y`` holds the outputs at ``t + h``. False on discard.
+
+        One call into C (``oc_fmu_step``, :mod:`~onorbit_cosim.cosim.fmu_step`) makes the
+        sets, the doStep and the gets when the instance has a plan (``self._one_call``) and
+        no FMI 3 time event falls inside the step; anything else than OK / Warning, or an
+        FMI 3 flag, returns to Python, which finishes the step as the Python path does."""
+        one = self._one_call
+        if one is not None:
+            nxt = self._next_event
+            if nxt is None or not t < nxt < t + h:
+                since = self._n_logged
+                step, times, plans = one
+                times[0] = t
+                times[1] = h
+                if step(plans[not self.may_restore_state]):
+                    return self._one_call_stopped(t, h, since)
+                t_end = t + h
+                if self.terminate_requested:
+                    self.terminated_at = t_end
+                self._time = t_end
+                return True
         since = self._n_logged
         for fn, args, conv in self._push_calls:
             if conv is not None:
@@ -610,15 +669,37 @@ class FmuSlave(Slave):
         # noSetFMUStatePriorToCurrentPoint: true unless the master may restore an earlier
         # state (rollback, adaptive step doubling)
         no_prior = not self.may_restore_state
-        t_end = t + h
         h1 = h
         if self.fmi3:  # up to a time event inside the step (nextEventTime, Event Mode only)
             nxt = self._next_event
-            if nxt is not None and t < nxt < t_end:
+            if nxt is not None and t < nxt < t + h:
                 h1 = nxt - t
         self._c_t.value = t
         self._c_h.value = h1
         st = self._do_step_fn(*self._step_args[no_prior])
+        return self._after_do_step(t, h, h1, no_prior, since, st)
+
+    def _one_call_stopped(self, t: float, h: float, since: int) -> bool:
+        """``oc_fmu_step`` stopped: a set or get failed (the same error as the Python path),
+        or the doStep needs Python (not OK / Warning, an FMI 3 flag): finish the step."""
+        no_prior = not self.may_restore_state
+        plan = self._one_plans[no_prior]
+        i, st = plan.stop_index, plan.stop_status
+        set_names, get_names = self._one_names
+        n_set = len(set_names)
+        if i < n_set:
+            self._fail(set_names[i], st, since, t)
+        if i == n_set:
+            return self._after_do_step(t, h, h, no_prior, since, st)
+        if self.terminate_requested:
+            self.terminated_at = t + h
+        self._fail(get_names[i - n_set - 1], st, since, t + h)
+
+    def _after_do_step(self, t: float, h: float, h1: float, no_prior: bool, since: int,
+                       st: int) -> bool:
+        """The step after ``fmi?DoStep(t, h1)`` returned ``st``: discard, errors, FMI 3
+        early return / events / terminate (:meth:`_complete_step`), then the gets."""
+        t_end = t + h
         if st > 1:
             if st == 2:
                 # FMI 2: fmi2Discard + fmi2Terminated asks to end the simulation at

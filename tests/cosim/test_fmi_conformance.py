@@ -261,10 +261,14 @@ def test_no_set_fmu_state_prior_to_current_point_is_truthful(tmp_path, fmus, rol
             self._do_step_fn = fn
 
     FmuSlave.do_step = spy
+    # the spy sees the Python path's doStep; the one-call path makes the same calls
+    # (tests/cosim/test_fmu_step.py)
+    FmuSlave.one_call_step = False
     try:
         _run(tmp_path, _one(fmus("Dahlquist", "3.0"), stop=0.3, step=0.1, rollback=rollback))
     finally:
         FmuSlave.do_step = original
+        FmuSlave.one_call_step = True
     assert seen and set(seen) == {expected}
 
 
@@ -287,6 +291,9 @@ def _count_do_steps(monkeypatch):
             self._do_step_fn = fn
 
     monkeypatch.setattr(FmuSlave, "do_step", spy)
+    # the Python path's doStep calls; the one-call path makes the same calls
+    # (tests/cosim/test_fmu_step.py)
+    monkeypatch.setattr(FmuSlave, "one_call_step", False)
     return calls
 
 

@@ -1,0 +1,107 @@
+/* One co-simulation step of an FMU in one call from Python. Written for onorbit-cosim.
+ *
+ * FmuSlave (onorbit_cosim/cosim/fmu.py) builds a plan once per instance: the FMU's own
+ * fmi?Set* / fmi?DoStep / fmi?Get* function pointers, the instance, and the value-reference
+ * and value buffers its TypedBuffers own. oc_fmu_step makes, in this order, every set call
+ * of the plan, the doStep, and (only when doStep returned OK or Warning and, FMI 3, no flag
+ * is set) every get call: the same calls with the same arguments as FmuSlave's Python path,
+ * in the same order. It stops at the first call that returns more than Warning, or after an
+ * FMI 3 doStep that set eventHandlingNeeded, terminateSimulation or earlyReturn, and says
+ * where (stop_index, stop_status); Python then finishes the step as it would have (errors,
+ * discard, early return, events: onorbit_cosim/cosim/fmu_step.py).
+ *
+ * Every function pointer is called with exactly its FMI signature. */
+#include <stddef.h>
+#include <stdbool.h>
+
+typedef int (*fmi2_values_fn)(void *, const unsigned int *, size_t, void *);
+typedef int (*fmi3_values_fn)(void *, const unsigned int *, size_t, void *, size_t);
+typedef int (*fmi2_der_fn)(void *, const unsigned int *, size_t, const int *, const double *);
+typedef int (*fmi2_step_fn)(void *, double, double, int);
+typedef int (*fmi3_step_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+
+/* kind of a call */
+enum {
+    OC_FMI2 = 0,     /* fmi2Set/GetX(instance, vr, nvr, values) */
+    OC_FMI3 = 1,     /* fmi3Set/GetX(instance, vr, nvr, values, nValues) */
+    OC_FMI2_DER = 2  /* fmi2SetRealInputDerivatives(instance, vr, nvr, order, values) */
+};
+
+typedef struct {
+    void *fn;
+    long long kind;
+    const unsigned int *vr;
+    size_t n_vr;
+    void *values;
+    size_t n_values;
+    const int *order; /* OC_FMI2_DER only */
+} oc_call;
+
+typedef struct {
+    void *instance;
+    void *do_step;
+    long long fmi3;
+    long long no_prior;     /* noSetFMUStatePriorToCurrentPoint */
+    unsigned char *flags;   /* FMI 3: eventHandlingNeeded, terminateSimulation, earlyReturn */
+    double *last_time;      /* FMI 3: lastSuccessfulTime */
+    const oc_call *set;     /* the set calls, in order (input derivatives last) */
+    size_t n_set;
+    const oc_call *get;     /* the get calls, in order */
+    size_t n_get;
+    const double *times;    /* the step: currentCommunicationPoint, communicationStepSize */
+    long long stop_index;   /* out: the call a step stopped at: set i, n_set (doStep), */
+    long long stop_status;  /* n_set + 1 + j (get j); and that call's status */
+} oc_plan;
+
+static int oc_call_one(void *instance, const oc_call *c) {
+    switch (c->kind) {
+    case OC_FMI2:
+        return ((fmi2_values_fn)c->fn)(instance, c->vr, c->n_vr, c->values);
+    case OC_FMI3:
+        return ((fmi3_values_fn)c->fn)(instance, c->vr, c->n_vr, c->values, c->n_values);
+    default:
+        return ((fmi2_der_fn)c->fn)(instance, c->vr, c->n_vr, c->order,
+                                    (const double *)c->values);
+    }
+}
+
+/* 0: every call made, each returned OK or Warning. 1: stopped (stop_index, stop_status). */
+int oc_fmu_step(oc_plan *p) {
+    const double t = p->times[0], h = p->times[1];
+    size_t i;
+    int st;
+    for (i = 0; i < p->n_set; i++) {
+        st = oc_call_one(p->instance, &p->set[i]);
+        if (st > 1) {
+            p->stop_index = (long long)i;
+            p->stop_status = st;
+            return 1;
+        }
+    }
+    if (p->fmi3) {
+        unsigned char *f = p->flags;
+        st = ((fmi3_step_fn)p->do_step)(p->instance, t, h, p->no_prior != 0, (bool *)&f[0],
+                                        (bool *)&f[1], (bool *)&f[2], p->last_time);
+        if (st > 1 || f[0] || f[1] || f[2]) {
+            p->stop_index = (long long)p->n_set;
+            p->stop_status = st;
+            return 1;
+        }
+    } else {
+        st = ((fmi2_step_fn)p->do_step)(p->instance, t, h, (int)p->no_prior);
+        if (st > 1) {
+            p->stop_index = (long long)p->n_set;
+            p->stop_status = st;
+            return 1;
+        }
+    }
+    for (i = 0; i < p->n_get; i++) {
+        st = oc_call_one(p->instance, &p->get[i]);
+        if (st > 1) {
+            p->stop_index = (long long)(p->n_set + 1 + i);
+            p->stop_status = st;
+            return 1;
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,152 @@
+"""An FMU's co-simulation step in one call from Python: the C helper ``fmu_step.c``.
+
+:class:`~onorbit_cosim.cosim.fmu.FmuSlave` crosses from Python into C once per step on its
+common path: ``oc_fmu_step(plan)`` makes every ``fmi?Set*`` call, the ``fmi?DoStep``
+and every ``fmi?Get*`` call of a plan built once per instance (:func:`build_plans`: the
+FMU's function pointers, the instance, the value-reference and value buffers of its
+:class:`~onorbit_cosim.cosim.fmu_buffers.TypedBuffer` objects), the same calls with the same
+arguments in the same order as the Python path. It stops at the first call returning more
+than Warning, or after an FMI 3 ``fmi3DoStep`` that set a flag (event, terminate, early
+return), and Python finishes that step as it would have. A bare ctypes call costs about as
+much as the FMU's work on a small FMU (1-1.5 us on a loaded machine), so one call instead of
+three (set, doStep, get) is most of a step's cost that Python can save.
+
+The library is compiled once per machine, like the CasADi code
+(:mod:`onorbit_cosim.symbolic.codegen`): ``fmu_step_<hash>.so`` in the same cache folder
+(``$ONORBIT_COSIM_CACHE``, else ``casadi/`` of the user cache), with the machine's C compiler
+(:func:`onorbit_cosim.toolchain.find_c_compiler`; the hash covers the source, the compiler
+and the flags), stored atomically (compiled to a temporary file, then ``os.replace``), so
+concurrent processes never load half a file. Without a compiler, with
+``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails, :func:`library` is None and
+FmuSlave keeps its Python path (three ctypes calls per step, the same results).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("fmu_step.c")
+FLAGS = ("-O2", "-fPIC", "-shared")
+
+#: kinds of a call (``oc_call.kind``)
+FMI2, FMI3, FMI2_DER = 0, 1, 2
+
+
+class OcCall(ctypes.Structure):
+    """``oc_call`` of fmu_step.c: one ``fmi?Set*`` / ``fmi?Get*`` call."""
+
+    _fields_ = [("fn", ctypes.c_void_p), ("kind", ctypes.c_longlong),
+                ("vr", ctypes.c_void_p), ("n_vr", ctypes.c_size_t),
+                ("values", ctypes.c_void_p), ("n_values", ctypes.c_size_t),
+                ("order", ctypes.c_void_p)]
+
+
+class OcPlan(ctypes.Structure):
+    """``oc_plan`` of fmu_step.c: one step's calls; ``stop_index`` / ``stop_status`` say
+    where a step stopped (set ``i``; ``n_set``: the doStep; ``n_set + 1 + j``: get ``j``)."""
+
+    _fields_ = [("instance", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("fmi3", ctypes.c_longlong), ("no_prior", ctypes.c_longlong),
+                ("flags", ctypes.c_void_p), ("last_time", ctypes.c_void_p),
+                ("set", ctypes.c_void_p), ("n_set", ctypes.c_size_t),
+                ("get", ctypes.c_void_p), ("n_get", ctypes.c_size_t),
+                ("times", ctypes.c_void_p),
+                ("stop_index", ctypes.c_longlong), ("stop_status", ctypes.c_longlong)]
+
+
+_UNSET = object()
+_LIB = _UNSET  # the loaded library (None: not available), once per process
+
+
+def library_path(cc: str) -> Path:
+    """The cache file of the library compiled by ``cc``."""
+    from onorbit_cosim.symbolic.codegen import cache_dir
+
+    h = hashlib.sha256(SOURCE.read_bytes())
+    h.update(f"|{os.path.realpath(cc)}|{' '.join(FLAGS)}|{sys.platform}".encode())
+    return cache_dir() / f"fmu_step_{h.hexdigest()[:16]}.so"
+
+
+def _compile(cc: str, lib: Path) -> None:
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        out = Path(tmp) / lib.name
+        proc = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", str(out)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {SOURCE} with {cc} failed:\n{proc.stderr[-2000:]}")
+        os.replace(out, lib)
+
+
+def library():
+    """The step function ``oc_fmu_step`` (a ctypes function: returns 0 when every call of
+    the plan was made, 1 when it stopped), compiled on first use; None without a compiler,
+    with ``ONORBIT_COSIM_NO_COMPILE`` or when compiling fails (a message on stderr)."""
+    global _LIB
+    if _LIB is not _UNSET:
+        return _LIB
+    from onorbit_cosim.symbolic.codegen import find_compiler
+
+    _LIB = None
+    cc = find_compiler()
+    if cc is None or not SOURCE.is_file():
+        return None
+    try:
+        lib = library_path(cc)
+        if not lib.is_file():
+            _compile(cc, lib)
+        fn = ctypes.CDLL(str(lib)).oc_fmu_step
+    except (OSError, RuntimeError) as e:
+        print(f"onorbit_cosim: FMU steps take the Python path (three ctypes calls per "
+              f"step): {e}", file=sys.stderr)
+        return None
+    fn.restype = ctypes.c_int
+    _LIB = fn
+    return fn
+
+
+def _calls(specs) -> ctypes.Array:
+    """An ``oc_call`` array of (function, kind, vr, n_vr, values, n_values, order)."""
+    arr = (OcCall * max(1, len(specs)))()
+    for c, (fn, kind, vr, n_vr, values, n_values, order) in zip(arr, specs, strict=False):
+        c.fn = ctypes.cast(fn, ctypes.c_void_p).value
+        c.kind = kind
+        c.vr = ctypes.addressof(vr)
+        c.n_vr = n_vr
+        c.values = ctypes.addressof(values)
+        c.n_values = n_values
+        c.order = ctypes.addressof(order) if order is not None else None
+    return arr
+
+
+def build_plans(instance: ctypes.c_void_p, do_step, fmi3: bool, sets, gets,
+                flags=None, last_time=None) -> tuple[ctypes.Array, tuple[OcPlan, OcPlan], tuple]:
+    """(``times``, the two plans, the memory they point to) of one instance: ``times`` the
+    two doubles (t, h) that both plans read; the plans for
+    ``noSetFMUStatePriorToCurrentPoint`` false, true; keep the memory alive as long as the
+    plans. ``sets`` / ``gets``: (C function, kind, vr array, n_vr, values array, n_values,
+    order array or None), in call order; ``flags``: FMI 3, the ctypes object of the three
+    flag bytes; ``last_time``: FMI 3, the ``c_double`` of ``lastSuccessfulTime``."""
+    set_arr, get_arr = _calls(sets), _calls(gets)
+    times = (ctypes.c_double * 2)()
+    plans = []
+    for no_prior in (False, True):
+        p = OcPlan()
+        p.instance = instance.value
+        p.do_step = ctypes.cast(do_step, ctypes.c_void_p).value
+        p.fmi3 = int(fmi3)
+        p.no_prior = int(no_prior)
+        p.flags = ctypes.addressof(flags) if flags is not None else None
+        p.last_time = ctypes.addressof(last_time) if last_time is not None else None
+        p.set, p.n_set = ctypes.addressof(set_arr), len(sets)
+        p.get, p.n_get = ctypes.addressof(get_arr), len(gets)
+        p.times = ctypes.addressof(times)
+        p.stop_index = p.stop_status = -1
+        plans.append(p)
+    return times, (plans[0], plans[1]), (set_arr, get_arr, list(sets), list(gets))

@@ -1,0 +1,320 @@
+"""FmuSlave's one-call step (onorbit_cosim/cosim/fmu_step.c) against its Python path.
+
+The truth is the Python path's own sequence of FMI calls: every call the FMU receives is
+recorded on both paths (the C helper's function pointers replaced by recording ctypes
+callbacks that forward to the FMU's functions; the Python path's ctypes function objects
+and fmpy calls wrapped the same way), with its arguments (times, step size,
+noSetFMUStatePriorToCurrentPoint, value references, the values' bytes) and its status.
+The two traces, the outputs, the return values, the errors and the FMU's log must be
+identical: on the C test FMUs of fmus/testfmus (FMI 2.0 and 3.0), including a discard, an
+error from doStep, a set and a get failing, input derivatives, ending the simulation
+(fmi2Terminated, terminateSimulation), FMI 3 early return and Event Mode."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from onorbit_cosim.cosim import fmu_step
+from onorbit_cosim.cosim.fmu import FmuSlave
+from onorbit_cosim.cosim.slave import SlaveError
+
+from .test_fmu import ROOT, _fmu_build_module
+
+NAMES = ("Dahlquist", "MassSpring", "FailAt", "Rejecting", "Terminator", "Gain",
+         "Structural", "EarlyReturn", "EarlyReturnEvents")
+
+c_int, c_uint, c_size_t, c_double, c_bool = (ctypes.c_int, ctypes.c_uint, ctypes.c_size_t,
+                                             ctypes.c_double, ctypes.c_bool)
+vp = ctypes.c_void_p
+PROTO = {  # the FMI signatures of the calls the plan makes
+    fmu_step.FMI2: ctypes.CFUNCTYPE(c_int, vp, vp, c_size_t, vp),
+    fmu_step.FMI3: ctypes.CFUNCTYPE(c_int, vp, vp, c_size_t, vp, c_size_t),
+    fmu_step.FMI2_DER: ctypes.CFUNCTYPE(c_int, vp, vp, c_size_t, vp, vp),
+    "fmi2DoStep": ctypes.CFUNCTYPE(c_int, vp, c_double, c_double, c_int),
+    "fmi3DoStep": ctypes.CFUNCTYPE(c_int, vp, c_double, c_double, c_bool, vp, vp, vp, vp),
+}
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    build = _fmu_build_module()
+    out = ROOT / "build" / "fmus"
+    for name in NAMES:
+        build.build_all(out, only=name, verbose=False)
+    return lambda name, v: build.fmu_path(name, v, out)
+
+
+def _values(kind, args) -> tuple:
+    """(vr list, values' bytes) of a set/get call's raw arguments (8-byte values only: the
+    plan takes Float64 / Int64 / UInt64 buffers; derivatives: order list too)."""
+    addr = [a if isinstance(a, int) or a is None else ctypes.addressof(a) for a in args]
+    n_vr = int(getattr(args[2], "value", args[2]))
+    vrs = list((c_uint * n_vr).from_address(addr[1])) if n_vr else []
+    if kind == fmu_step.FMI2_DER:
+        order = list((c_int * n_vr).from_address(addr[3]))
+        return vrs, order, ctypes.string_at(addr[4], 8 * n_vr)
+    n = int(getattr(args[4], "value", args[4])) if kind == fmu_step.FMI3 else n_vr
+    return vrs, ctypes.string_at(addr[3], 8 * n)
+
+
+def _step_record(name, t, h, flag, ptrs, st) -> tuple:
+    rec = (name, t, h, bool(flag), st)
+    if ptrs:  # FMI 3: the flags and lastSuccessfulTime the FMU returned
+        b = [ctypes.c_bool.from_address(p).value for p in ptrs[:3]]
+        rec += (tuple(b), ctypes.c_double.from_address(ptrs[3]).value if b[2] else None)
+    return rec
+
+
+def _spy(s: FmuSlave, trace: list) -> list:
+    """Record every FMI call of ``s`` into ``trace`` (both paths); returns what keeps the
+    callbacks alive."""
+    keep = []
+    kind = fmu_step.FMI3 if s.fmi3 else fmu_step.FMI2
+    step_name = "fmi3DoStep" if s.fmi3 else "fmi2DoStep"
+    real_step = s._do_step_fn
+
+    def py_step(comp, t, h, flag, *ptrs):  # the Python path's ctypes objects
+        st = real_step(comp, t, h, flag, *ptrs)
+        trace.append(_step_record(step_name, t.value, h.value, flag.value,
+                                  [ctypes.addressof(p.contents) for p in ptrs], st))
+        return st
+
+    s._do_step_fn = py_step
+
+    def py_call(fn, k, is_get):
+        def call(*args):
+            before = None if is_get else _values(k, args)
+            st = fn(*args)
+            trace.append((fn.__name__, st, _values(k, args) if is_get else before))
+            return st
+        call.__name__ = fn.__name__
+        return call
+
+    s._push_calls = [(py_call(f, kind, False), a, c) for f, a, c in s._push_calls]
+    s._pull_calls = [(py_call(f, kind, True), a, c) for f, a, c in s._pull_calls]
+    if s._has_der:
+        s._der_fn = py_call(s._der_fn, fmu_step.FMI2_DER, False)
+    for name in ("getBooleanStatus", "getRealStatus", "enterEventMode", "enterStepMode",
+                 "updateDiscreteStates", "terminate"):
+        fn = getattr(s._fmu, name, None)
+        if fn is not None:
+            def fmpy_call(*args, _fn=fn, _name=name):
+                out = _fn(*args)
+                trace.append((_name, args, out))
+                return out
+            setattr(s._fmu, name, fmpy_call)
+    if s._one_call is None:
+        return keep
+    # the C path: each function pointer of the plans replaced by a recording callback
+    set_arr, get_arr, sets, gets = s._one_keep
+    plans = s._one_plans
+    for arr, specs, is_get in ((set_arr, sets, False), (get_arr, gets, True)):
+        for c, spec in zip(arr, specs, strict=False):
+            fn, k = spec[0], spec[1]
+            real = PROTO[k](c.fn)
+
+            def c_call(*args, _real=real, _k=k, _name=fn.__name__, _get=is_get):
+                before = None if _get else _values(_k, args)
+                st = _real(*args)
+                trace.append((_name, st, _values(_k, args) if _get else before))
+                return st
+
+            cb = PROTO[k](c_call)
+            keep.append(cb)
+            c.fn = ctypes.cast(cb, vp).value
+    real_c_step = PROTO[step_name](plans[0].do_step)
+
+    def c_step(comp, t, h, flag, *ptrs):
+        st = real_c_step(comp, t, h, flag, *ptrs)
+        trace.append(_step_record(step_name, t, h, flag, ptrs, st))
+        return st
+
+    cb = PROTO[step_name](c_step)
+    keep.append(cb)
+    for p in plans:
+        p.do_step = ctypes.cast(cb, vp).value
+    return keep
+
+
+def _both(path, script, params=None, inputs=None, may_restore=False):
+    """``script(slave)`` on the Python path and on the one-call path: (trace, outcome) of
+    each; asserts the one-call path is taken where asked."""
+    runs = []
+    for one in (False, True):
+        s = FmuSlave("s", path, **(params or {}))
+        s.one_call_step = one
+        s.may_restore_state = may_restore
+        s.setup_experiment(0.0, 10.0)
+        s.enter_initialization_mode()
+        if inputs:
+            s.set_start_values(inputs)
+        s.exit_initialization_mode()
+        trace: list = []
+        keep = _spy(s, trace)
+        outcome = []
+        try:
+            script(s, outcome)
+        except SlaveError as e:
+            outcome.append(("error", str(e)))
+        outcome += [("y", {k: v.tobytes() for k, v in s.y.items()}),
+                    ("end", s.terminate_requested, s.terminated_at, s._time, s._fmi_state),
+                    ("log", s.log_messages)]
+        runs.append((s._one_call is not None, trace, outcome))
+        del keep
+        s.free()
+    assert runs[0][0] is False and runs[1][0] is True
+    return runs[0][1:], runs[1][1:]
+
+
+def _steps(h, n, t0=0.0, change=None):
+    def script(s, out):
+        for i in range(n):
+            if change is not None:
+                change(s, i)
+            out.append(s.do_step(t0 + i * h, h))
+    return script
+
+
+def _same(path, script, **kw):
+    (py_trace, py_out), (c_trace, c_out) = _both(path, script, **kw)
+    assert c_trace == py_trace
+    assert c_out == py_out
+    return py_trace, py_out
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+@pytest.mark.parametrize("may_restore", (False, True))
+def test_steps_make_the_same_calls(fmus, v, may_restore):
+    """Dahlquist with a changing input: the same sets, doSteps (noSetFMUStatePrior...
+    following may_restore_state) and gets, with the same values."""
+    def change(s, i):
+        s.u["u"][0] = 0.1 * i - 0.3
+
+    trace, out = _same(fmus("Dahlquist", v), _steps(0.05, 12, change=change),
+                       may_restore=may_restore)
+    steps = [r for r in trace if r[0].endswith("DoStep")]
+    assert len(steps) == 12 and {r[3] for r in steps} == {not may_restore}
+    assert len(trace) == 36  # set, doStep, get per step
+    assert out[:12] == [True] * 12
+
+
+def test_input_derivatives_are_in_the_plan(fmus):
+    """MassSpring (FMI 2, canInterpolateInputs): fmi2SetRealInputDerivatives after the
+    sets, in C as in Python."""
+    def change(s, i):
+        s.u["F"][0] = 0.5 * i
+        s.du["F"][0] = 0.5
+        s.u["x_c"][0] = 0.01 * i
+
+    trace, _ = _same(fmus("MassSpring", "2.0"), _steps(0.05, 6, change=change),
+                     params={"k_c": 2.0, "d_c": 0.1})
+    assert [r[0] for r in trace[:4]] == ["fmi2SetReal", "fmi2SetRealInputDerivatives",
+                                         "fmi2DoStep", "fmi2GetReal"]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_do_step_error_and_discard(fmus, v):
+    """FailAt: doStep returns fmiError at t_fail (the same message, with the FMU's log);
+    Rejecting: a discard, then doStep refused (illegal call sequence), a restored state."""
+    _, out = _same(fmus("FailAt", v), _steps(0.05, 10), params={"t_fail": 0.25})
+    assert out[5][0] == "error" and "at t = 0.25" in out[5][1]
+
+    def rejecting(s, out):
+        _steps(0.1, 3)(s, out)
+        saved = s.get_state()
+        out.append(s.do_step(0.3, 0.2))
+        try:
+            s.do_step(0.3, 0.1)
+        except SlaveError as e:
+            out.append(str(e))
+        s.set_state(saved)
+        _steps(0.1, 3, t0=0.3)(s, out)
+
+    _, out = _same(fmus("Rejecting", v), rejecting, params={"h_max": 0.1})
+    assert out[3] is False and "illegal call sequence" in out[4]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_set_and_get_errors(fmus, v):
+    """A set failing (Dahlquist after terminate) and a get failing (an output's value
+    reference made invalid, in the buffer both paths share): the same call, the same
+    message, on both paths."""
+    def after_terminate(s, out):
+        _steps(0.1, 2)(s, out)
+        s.terminate()
+        s.do_step(0.2, 0.1)
+
+    _, out = _same(fmus("Dahlquist", v), after_terminate)
+    assert "SetReal" in out[2][1] or "SetFloat64" in out[2][1]
+
+    def bad_get(s, out):
+        _steps(0.1, 2)(s, out)
+        s._out[0].vr[0] = 999
+        s.do_step(0.2, 0.1)
+
+    _, out = _same(fmus("Dahlquist", v), bad_get)
+    assert "Get" in out[2][1] and "at t = 0.30000000000000004" in out[2][1]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_end_of_simulation_requested(fmus, v):
+    """Terminator: FMI 2 fmi2Discard + fmi2Terminated, FMI 3 terminateSimulation."""
+    def until_end(s, out):
+        for i in range(8):
+            out.append(s.do_step(i * 0.125, 0.125))
+            if s.terminate_requested:
+                return
+
+    _, out = _same(fmus("Terminator", v), until_end, params={"t_end": 0.6})
+    # the step from 0.5 reaches t_end = 0.6: the FMU ends it at 0.625 and asks to stop
+    assert out[:5] == [True] * 5 and out[-2][1:3] == (True, 0.625)
+
+
+@pytest.mark.parametrize("name", ("EarlyReturn", "EarlyReturnEvents"))
+def test_early_return_and_events(fmus, name):
+    """FMI 3 early return (and Event Mode): the first fmi3DoStep of a step in C stops at
+    the flag, Python finishes the step; the same calls as the Python path."""
+    trace, _ = _same(fmus(name, "3.0"), _steps(0.125, 8), params={"t_event": 0.05})
+    assert sum(r[0] == "fmi3DoStep" for r in trace) == 24  # as the conformance test counts
+    if name == "EarlyReturnEvents":
+        assert any(r[0] == "enterEventMode" for r in trace)
+
+
+def test_structural_int_and_uint64(fmus):
+    """FMI 3 Structural (UInt64 structural parameter, Float64 arrays): the one-call path."""
+    def change(s, i):
+        s.u["u"][:] = [i, -2.5 * i, 0.125]
+
+    _same(fmus("Structural", "3.0"), _steps(0.1, 4, change=change), params={"n": 3})
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_buffers_with_converters_keep_the_python_path(fmus, v):
+    s = FmuSlave("g", fmus("Gain", v))  # n_steps: an Integer (Int32) output
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    assert s._one_call is None
+    s.free()
+
+
+def test_library_compiled_into_the_cache_or_absent(tmp_path, monkeypatch, fmus):
+    """Compiled into $ONORBIT_COSIM_CACHE on first use; ONORBIT_COSIM_NO_COMPILE: none,
+    and FmuSlave takes the Python path."""
+    monkeypatch.setattr(fmu_step, "_LIB", fmu_step._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(tmp_path))
+    assert fmu_step.library() is not None
+    assert [p.name[:9] for p in tmp_path.iterdir()] == ["fmu_step_"]
+    monkeypatch.setattr(fmu_step, "_LIB", fmu_step._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_NO_COMPILE", "1")
+    assert fmu_step.library() is None
+    s = FmuSlave("d", fmus("Dahlquist", "2.0"))
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    assert s._one_call is None and s.do_step(0.0, 0.1)
+    assert np.isfinite(s.y["x"][0])
+    s.free()
