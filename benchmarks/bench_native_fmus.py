@@ -11,8 +11,14 @@ input element), doStep, the outputs pulled (getReal of every output element). Ta
 ``Perturbation``, pythonfmu ``SimpleOrbitPy`` / ``PerturbationPy``); each pythonfmu FMU is
 timed in its own process (a pythonfmu FMU imports its slave module into the host Python).
 
-Where the time goes: the same FMI calls from Python without FmuSlave's logic (column
-"raw": the cost of ctypes, any Python host pays it), and (FMI 2.0) made from C
+Two paths through FmuSlave, timed alternately in one process (same load): "one call"
+(``do_step`` crosses into C once, ``onorbit_cosim/cosim/fmu_step.c`` makes every set, the
+doStep and every get) and "Python" (``one_call_step = False``: a ctypes call per FMI
+call, the path before the helper and the one without a C compiler).
+
+Where the time goes: the same FMI calls from Python without FmuSlave's logic (columns
+"raw 3": the Python path's three ctypes calls, any Python host pays them; "raw 1": the
+one ``oc_fmu_step`` call), and (FMI 2.0) made from C
 (``fmu_step_harness.c``, compiled here: the FMU's own code, no Python), and the
 instructions per step of that loop counted by callgrind (``valgrind``, if installed): a
 count does not depend on the machine's load, unlike every time here. All times are
@@ -90,12 +96,11 @@ def _controller_inputs():
             "link_force": rng.normal(size=21) * 1e-3}
 
 
-def _time_step(kind: str, path: str, n: int, count: int | None = None,
-               reps: int = 5) -> list[float]:
-    """Process CPU us per step, one figure per repetition. ``kind`` ``X:raw``: the same FMI
-    calls that FmuSlave makes, from its bound call lists (no FmuSlave logic): what any
-    Python host pays. ``count``: run exactly that many steps between a callgrind zero
-    (``os.getppid``) and dump (``os.getpgrp``), untimed (see ``_python_instructions``)."""
+def _make_step(kind: str, path: str, one_call: bool = True):
+    """(slave, step(t)) of one benchmark FMU set up as in a run. ``kind`` ``X:raw``: the
+    FMI calls FmuSlave makes, from its bound objects without FmuSlave's logic (what any
+    Python host pays): the three ctypes calls of the Python path, or (``one_call``) the one
+    ``oc_fmu_step`` call."""
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
@@ -111,6 +116,8 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
     else:
         params, start = _setup(kind)
         s = FmuSlave("bench", path=path, **params)
+    if hasattr(s, "one_call_step"):
+        s.one_call_step = one_call
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
     if start:
@@ -130,13 +137,27 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
             s.do_step(t, 1e-3)
 
     if raw:
+        u = s.u.get("link_com_position")
+        one = getattr(s, "_one_call", None)
+        if one_call:
+            if one is None:
+                return s, None
+            fn, times, plans = one
+            plan = plans[1]
+
+            def step(t):
+                if u is not None:
+                    u[0] += 1e-6
+                times[0] = t
+                times[1] = 1e-3
+                fn(plan)
+            return s, step
         try:
             push, pull = s._push_calls, s._pull_calls
             do, dargs = s._do_step_fn, s._step_args[True]
             c_t, c_h = s._c_t, s._c_h
         except AttributeError:  # FmuSlave's internals changed: no raw figure
-            return [float("nan")]
-        u = s.u.get("link_com_position")
+            return s, None
 
         def step(t):
             if u is not None:
@@ -148,14 +169,31 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
             do(*dargs)
             for fn, args, _conv in pull:
                 fn(*args)
+    return s, step
 
-    k = 0  # communication points k * 1 ms, continuous (the FMUs check the step's start)
-    for _ in range(50):
-        step(k * 1e-3)
-        k += 1
+
+def _time_step(kind: str, path: str, n: int, count: int | None = None,
+               reps: int = 5, paths: str = "one") -> dict[str, list[float]]:
+    """Process CPU us per step, one figure per repetition, by path: ``paths`` "one" (the
+    one-call step, or the only path an old revision has), "py" (FmuSlave's Python path),
+    "both" (the two slaves timed alternately in this process, repetition by repetition,
+    each continuing its own time). ``count``: run exactly that many steps of the first path
+    between a callgrind zero (``os.getppid``) and dump (``os.getpgrp``), untimed (see
+    ``_python_instructions``)."""
+    names = {"one": ["one"], "py": ["py"], "both": ["one", "py"]}[paths]
+    runs = {}
+    for name in names:
+        s, step = _make_step(kind, path, one_call=name == "one")
+        if step is None:
+            return {name: [float("nan")] for name in names}
+        runs[name] = [s, step, 0]  # continuous communication points k * 1 ms
+        for _ in range(50):
+            step(runs[name][2] * 1e-3)
+            runs[name][2] += 1
     if count is not None:  # exactly `count` steps between a callgrind zero and dump, untimed
         import os
 
+        s, step, k = runs[names[0]]
         # libc getppid / getpgrp called from CPython's C (callgrind does not see the
         # function a ctypes call enters through libffi as a function of its own)
         os.getppid()  # --zero-before=getppid
@@ -163,15 +201,20 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
             step(k * 1e-3)
             k += 1
         os.getpgrp()  # --dump-before=getpgrp
-        return [0.0]
-    times = []
+        return {names[0]: [0.0]}
+    times = {name: [] for name in names}
     for _ in range(reps):
-        t0 = time.process_time()  # CPU time: waiting for a busy machine's cores not counted
-        for _ in range(n):
-            step(k * 1e-3)
-            k += 1
-        times.append((time.process_time() - t0) / n * 1e6)
-    s.terminate()
+        for name in names:  # alternating: both paths see the same load
+            run = runs[name]
+            step, k = run[1], run[2]
+            t0 = time.process_time()  # CPU time: waiting for a busy machine's cores not counted
+            for _ in range(n):
+                step(k * 1e-3)
+                k += 1
+            times[name].append((time.process_time() - t0) / n * 1e6)
+            run[2] = k
+    for run in runs.values():
+        run[0].terminate()
     return times
 
 
@@ -279,16 +322,17 @@ def _c_figures(exe: Path, kind: str, fmu: Path, folder: Path, n: int,
 
 
 def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000,
-                         env: dict | None = None) -> str:
+                         env: dict | None = None, paths: str = "one") -> str:
     """Instructions per step of FmuSlave's whole step (Python, ctypes, the FMU): one
     callgrind run of this script, the costs zeroed before and dumped after ``steps`` steps
     (``os.getppid`` / ``os.getpgrp`` called around the loop; the two calls are in the count,
     a few hundred instructions over all the steps)."""
-    tag = f"py-{abs(hash((str(fmu), str(env)))):x}"
+    tag = f"py-{abs(hash((str(fmu), str(env), paths))):x}"
     out = folder / f"{tag}.callgrind"
     run = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
                           "--zero-before=getppid", "--dump-before=getpgrp", sys.executable,
-                          __file__, "--one", kind, str(fmu), "--count", str(steps)],
+                          __file__, "--one", kind, str(fmu), "--count", str(steps),
+                          "--paths", paths],
                          capture_output=True, text=True, cwd=ROOT, env=env)
     dump = folder / f"{tag}.callgrind.1"  # the first dump: at getpgrp, after the loop
     if run.returncode != 0 or not dump.is_file():
@@ -332,6 +376,7 @@ def main(argv=None) -> int:
                     "runs of a Python per FMU, minutes)")
     ap.add_argument("--one", nargs=2, metavar=("KIND", "PATH"), help=argparse.SUPPRESS)
     ap.add_argument("--count", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--paths", default="one", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.cpu is not None:  # this process and the timed ones it starts
         import os
@@ -339,7 +384,7 @@ def main(argv=None) -> int:
         os.sched_setaffinity(0, {args.cpu})
     if args.one:
         print(json.dumps(_time_step(args.one[0], args.one[1], args.n, args.count,
-                                    args.reps)))
+                                    args.reps, args.paths)))
         return 0
     import shutil
     import tempfile
@@ -348,22 +393,27 @@ def main(argv=None) -> int:
     print(f"a bare ctypes call (libc labs), the floor of any FMI call from Python: "
           f"{_ctypes_call_us():.2f} us (0.1-0.2 us on an idle machine; scale the rest by it)")
     print(f"set + doStep + get, one communication step (us of process CPU time, min/median "
-          f"of {args.reps} x {args.n} steps): through FmuSlave, and (FMI 2) from a C loop with "
+          f"of {args.reps} x {args.n} steps): through FmuSlave, its one-call step and its "
+          f"Python path timed alternately in one process, and (FMI 2) from a C loop with "
           f"its instructions per step" + (f"; pinned to core {args.cpu}"
                                           if args.cpu is not None else ""))
-    print(f"  {'FMU':34s} {'native C':>10s} {'old path':>10s} {'previous':>10s} "
-          f"{'pythonfmu':>12s} {'target':>6s} {'raw':>10s} {'C loop':>7s} {'prev':>6s} "
-          f"{'instr/step':>11s} {'prev':>9s}")
+    print(f"  {'FMU':34s} {'one call':>10s} {'Python':>10s} {'old path':>10s} "
+          f"{'previous':>10s} {'pythonfmu':>12s} {'target':>6s} {'raw 3':>10s} {'raw 1':>10s} "
+          f"{'C loop':>7s} {'prev':>6s} {'instr/step':>11s} {'prev':>9s}")
     prev_dir = Path(args.previous_dir) if args.previous_dir else None
 
-    def timed(kind, f, n, env=None, reps=args.reps):
+    def timed(kind, f, n, env=None, reps=args.reps, paths="one"):
+        """{path: 'min/median'} of one --one process."""
+        names = ["one", "py"] if paths == "both" else [paths]
         if not f.is_file():
-            return "not built"
+            return dict.fromkeys(names, "not built")
         out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n),
-                              "-r", str(reps)], capture_output=True, text=True, cwd=ROOT,
-                             env=env)
-        return (_stats(json.loads(out.stdout)) if out.returncode == 0
-                else f"failed ({out.stderr.strip().splitlines()[-1][:40]})")
+                              "-r", str(reps), "--paths", paths], capture_output=True,
+                             text=True, cwd=ROOT, env=env)
+        if out.returncode != 0:
+            return dict.fromkeys(names,
+                                 f"failed ({out.stderr.strip().splitlines()[-1][:40]})")
+        return {k: _stats(v) for k, v in json.loads(out.stdout).items()}
 
     verdicts = []
     with tempfile.TemporaryDirectory(prefix="bench-native-") as tmp:
@@ -379,14 +429,15 @@ def main(argv=None) -> int:
                                          ("orbit", "SimpleOrbit", "SimpleOrbitPy", 5.0)):
             for i, sub in enumerate(("fmi2", "fmi3")):
                 f = d / sub / f"{native}.fmu"
-                now = timed(kind, f, args.n)
-                old = timed(kind, f, args.n, env=old_env) if old_env else "-"
-                raw = timed(kind + ":raw", f, args.n)
+                both = timed(kind, f, args.n, paths="both")
+                now, pypath = both["one"], both["py"]
+                old = timed(kind, f, args.n, env=old_env)["one"] if old_env else "-"
+                raws = timed(kind + ":raw", f, args.n, paths="both")
                 if prev_dir is not None:
-                    prev = timed(kind, prev_dir / sub / f"{native}.fmu", args.n)
+                    prev = timed(kind, prev_dir / sub / f"{native}.fmu", args.n)["one"]
                 else:
                     prev = f"({PREVIOUS[native][i]:.1f})"
-                pyf = timed(kind, d / sub / f"{py}.fmu", max(args.n // 20, 50), reps=5)
+                pyf = timed(kind, d / sub / f"{py}.fmu", max(args.n // 20, 50), reps=5)["one"]
                 c = ["-"] * 4
                 if sub == "fmi2" and exe is not None:
                     cg = not args.no_callgrind
@@ -401,37 +452,44 @@ def main(argv=None) -> int:
                     best = float(now.split("/")[0])
                     verdicts.append(f"{sub}/{native} through FmuSlave <= {target:g} us: "
                                     f"{'holds' if best <= target else 'does not hold'} "
-                                    f"(min {best:.1f} us" + (f", old path {old}" if old_env
-                                                             else "") + ")")
-                print(f"  {what:34s} {now:>10s} {old:>10s} {prev:>10s} {pyf:>12s} "
-                      f"{target:6.1f} {raw:>10s} {c[0]:>7s} {c[1]:>6s} {c[2]:>11s} "
-                      f"{c[3]:>9s}", flush=True)
+                                    f"(one call {now}, Python path {pypath}"
+                                    + (f", old path {old}" if old_env else "") + ")")
+                print(f"  {what:34s} {now:>10s} {pypath:>10s} {old:>10s} {prev:>10s} "
+                      f"{pyf:>12s} {target:6.1f} {raws['py']:>10s} {raws['one']:>10s} "
+                      f"{c[0]:>7s} {c[1]:>6s} {c[2]:>11s} {c[3]:>9s}", flush=True)
         if not args.no_controller:  # the controller FMU against the Python slave
             from onorbit_cosim.fmu_build import controller
 
             f = folder / "Ets7Law3.fmu"
             controller.build(f, ETS7, "end_effector", CTRL_LAW, model_name="Ets7Law3")
-            fmu_us, py_us = timed("ctrl", f, args.n), timed("ctrl-py", ETS7, args.n)
+            fmu_us = timed("ctrl", f, args.n)["one"]
+            py_us = timed("ctrl-py", ETS7, args.n)["one"]
             print(f"  {'fmi2/Controller (ETS-VII, law 3)':34s} {fmu_us:>10s} {'':10s} "
                   f"{'Python slave':>12s} {py_us}")
         if args.callgrind_python and shutil.which("valgrind"):
             print("instructions per FmuSlave step (Python, ctypes and the FMU; callgrind):")
-            print(f"  {'FMU':22s} {'now':>10s} {'old path':>10s} {'previous':>10s}")
+            print(f"  {'FMU':22s} {'one call':>10s} {'Python':>10s} {'old path':>10s} "
+                  f"{'previous':>10s}")
             for kind, native in (("pert", "Perturbation"), ("orbit", "SimpleOrbit")):
                 for sub in ("fmi2", "fmi3"):
                     f = d / sub / f"{native}.fmu"
-                    row = [_python_instructions(kind, f, folder) if f.is_file() else "-"]
+                    row = [_python_instructions(kind, f, folder, paths=p) if f.is_file()
+                           else "-" for p in ("one", "py")]
                     row.append(_python_instructions(kind, f, folder, env=old_env)
                                if old_env and f.is_file() else "-")
                     pf = prev_dir / sub / f"{native}.fmu" if prev_dir is not None else None
                     row.append(_python_instructions(kind, pf, folder)
                                if pf is not None and pf.is_file() else "-")
                     print(f"  {sub + '/' + native:22s} {row[0]:>10s} {row[1]:>10s} "
-                          f"{row[2]:>10s}", flush=True)
+                          f"{row[2]:>10s} {row[3]:>10s}", flush=True)
     for line in verdicts:
         print(f"target (issue 15): {line}")
-    print("raw: the same FMI calls without FmuSlave's logic (its bound call lists); C loop: "
-          "the same calls from C (the FMU's own code); instr/step: callgrind, C loop")
+    print("one call: FmuSlave.do_step crossing into C once (fmu_step.c: every set, doStep, "
+          "every get); Python: FmuSlave's Python path (one_call_step = False: one ctypes "
+          "call each), timed alternately with it in one process")
+    print("raw 3 / raw 1: the same FMI calls without FmuSlave's logic, as the Python path "
+          "makes them (3 ctypes calls) / as one oc_fmu_step call; C loop: the same calls "
+          "from C (the FMU's own code); instr/step: callgrind, C loop")
     if args.old_rev:
         print(f"old path: FmuSlave of {args.old_rev} on the same FMUs, timed in this run")
     if prev_dir is None:

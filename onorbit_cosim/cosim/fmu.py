@@ -10,9 +10,16 @@ every variable type carried exactly, structural parameters); the FMU file is unz
 per process (:mod:`onorbit_cosim.cosim.fmu_archive`); inputs and outputs move through typed
 C buffers the ports view without copying (:mod:`onorbit_cosim.cosim.fmu_buffers`). fmpy
 loads the library and makes the instance; a step's calls (``fmi?Set*``, ``fmi?DoStep``,
-``fmi?Get*``: one per variable type) go to the FMU's C functions directly, with arguments
-built once (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`), the other calls through
-fmpy.
+``fmi?Get*``: one per variable type) go to the FMU's C functions directly, the other calls
+through fmpy. Where every input and output buffer is passed as it is (FMI 2 Real, FMI 3
+Float64 / Int64 / UInt64) and a C compiler is available, ``do_step`` crosses from Python
+into C once: a helper of ours (:mod:`~onorbit_cosim.cosim.fmu_step`, compiled once per
+machine into the cache) makes every set, the doStep and every get of a plan built at
+``enter_initialization_mode``, and returns to Python at anything but OK / Warning or an FMI
+3 flag, where the Python code finishes the step as before (the same calls in the same order,
+tests/cosim/test_fmu_step.py). Otherwise each call is a ctypes call with arguments built
+once (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`); ``one_call_step = False``
+chooses that path.
 
 Life cycle
 ----------
@@ -152,6 +159,11 @@ class FmuSlave(Slave):
     The FMU is instantiated at :meth:`setup_experiment` (or at
     :meth:`enter_initialization_mode` if that is called first); parameters set with
     :meth:`set_parameters` are written to the FMU before ``enterInitializationMode``.
+
+    :meth:`do_step` is one call into C where the FMU's buffers allow it (see the module
+    docstring and :attr:`one_call_step`): Perturbation on 15 links 5.8-8.5 us instead of
+    9.7-12.7 us, Simple Orbit 2.6-4.2 us instead of 5.3-7.3 us in one loaded run
+    (benchmarks/bench_native_fmus.py).
     """
 
     type_name = "fmu"
@@ -677,7 +689,19 @@ class FmuSlave(Slave):
         self._c_t.value = t
         self._c_h.value = h1
         st = self._do_step_fn(*self._step_args[no_prior])
-        return self._after_do_step(t, h, h1, no_prior, since, st)
+        if st > 1 or (self.fmi3 and (self._any_flag.value or h1 != h)):
+            return self._after_do_step(t, h, h1, no_prior, since, st)
+        t_end = t + h  # the common case, inline (the end of _after_do_step)
+        if self.terminate_requested:
+            self.terminated_at = t_end
+        for fn, args, conv in self._pull_calls:
+            st = fn(*args)
+            if st > 1:
+                self._fail(fn.__name__, st, since, t_end)
+            if conv is not None:
+                conv()
+        self._time = t_end
+        return True
 
     def _one_call_stopped(self, t: float, h: float, since: int) -> bool:
         """``oc_fmu_step`` stopped: a set or get failed (the same error as the Python path),
