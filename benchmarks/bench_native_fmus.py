@@ -24,8 +24,9 @@ instructions per step of that loop counted by callgrind (``valgrind``, if instal
 count does not depend on the machine's load, unlike every time here. All times are
 process CPU time of ``-r`` repetitions of ``-n`` steps, printed as minimum / median; on a
 shared machine even CPU time grows with the load (caches, hyper-threads), so the bare ctypes
-call printed first is the scale. ``--cpu N``: every timed process pinned to core N (as
-``taskset -c N``).
+call printed first is the scale. Every timed or counted process runs with BLAS and OpenMP
+on one thread (``OPENBLAS_NUM_THREADS=1``...: OpenBLAS's spinning worker threads would be
+counted too). ``--cpu N``: every timed process pinned to core N (as ``taskset -c N``).
 
 ``--old-rev REV``: FmuSlave's code (``onorbit_cosim``) of revision REV (``git archive``),
 timed on the same FMU files in the same run (column "old path"), e.g. ``--old-rev ae64ca2``
@@ -321,6 +322,17 @@ def _c_figures(exe: Path, kind: str, fmu: Path, folder: Path, n: int,
     return us, ir
 
 
+def _one_thread(env: dict | None) -> dict:
+    """``env`` (default: this process's) with BLAS / OpenMP on one thread: OpenBLAS's
+    worker threads spin for a while after each numpy call of the set-up, and process CPU
+    time and callgrind count them (callgrind's count per step of Simple Orbit: 17.4 k
+    instructions with them, 9.6 k without)."""
+    import os
+
+    return dict(env if env is not None else os.environ, OPENBLAS_NUM_THREADS="1",
+                OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+
+
 def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000,
                          env: dict | None = None, paths: str = "one") -> str:
     """Instructions per step of FmuSlave's whole step (Python, ctypes, the FMU): one
@@ -333,7 +345,7 @@ def _python_instructions(kind: str, fmu: Path, folder: Path, steps: int = 2000,
                           "--zero-before=getppid", "--dump-before=getpgrp", sys.executable,
                           __file__, "--one", kind, str(fmu), "--count", str(steps),
                           "--paths", paths],
-                         capture_output=True, text=True, cwd=ROOT, env=env)
+                         capture_output=True, text=True, cwd=ROOT, env=_one_thread(env))
     dump = folder / f"{tag}.callgrind.1"  # the first dump: at getpgrp, after the loop
     if run.returncode != 0 or not dump.is_file():
         return "failed"
@@ -409,7 +421,7 @@ def main(argv=None) -> int:
             return dict.fromkeys(names, "not built")
         out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n),
                               "-r", str(reps), "--paths", paths], capture_output=True,
-                             text=True, cwd=ROOT, env=env)
+                             text=True, cwd=ROOT, env=_one_thread(env))
         if out.returncode != 0:
             return dict.fromkeys(names,
                                  f"failed ({out.stderr.strip().splitlines()[-1][:40]})")
