@@ -196,9 +196,10 @@ def _compiled(kind: str, dofs: tuple[int, ...]):
 
 class _Plan:
     """Flat buffers, their per-skeleton views and the bound stage functions of one set of
-    skeletons (built once; a step then does no allocation and no look-ups)."""
+    skeletons (built once; a step then does no allocation and no look-ups); ``direct``: the
+    C driver of the whole step (dart_direct.py), None where dartpy's calls are used."""
 
-    def __init__(self, skels):
+    def __init__(self, skels, direct: bool = True):
         self.skels = tuple(skels)
         dofs = tuple(int(sk.getNumDofs()) for sk in skels)
         n = sum(dofs)
@@ -232,6 +233,11 @@ class _Plan:
         self.stage_items = [(f, [(it[0], it[3], it[4], it[5][k]) for it in self.items])
                             for k, f in enumerate(self.stages, start=1)]
         self.last = [(it[0], it[6], it[7]) for it in self.items]
+        self.direct = None
+        if direct:
+            from onorbit_cosim.multibody.dart_direct import direct_step
+
+            self.direct = direct_step(self)
 
     def set_step(self, h: float) -> None:
         hh = 0.5 * h
@@ -249,34 +255,43 @@ class RK4Lie:
     6 + n, or None: the skeleton's own forces) held constant; ``step(skel, h, tau)`` does
     it for one. Per stage: one generated C call for the arithmetic of all skeletons, then
     per skeleton DART's ``setPositions``, ``setVelocities``, ``computeForwardDynamics``,
-    ``getAccelerations``. After a step, :meth:`result` holds the new state in flat
-    buffers (the same numbers as the skeletons').
+    ``getAccelerations``. The whole step is one call of a C driver that calls the same
+    DART functions without dartpy's numpy <-> Eigen conversions (dart_direct.py; the same
+    numbers to the last bit), unless ``direct`` is false or the driver is not available:
+    then the calls go through dartpy. After a step, the plan that :meth:`step_many`
+    returns holds the new state in flat buffers (the same numbers as the skeletons').
     """
 
     name = "rk4"
     order = 4
 
-    def __init__(self):
+    def __init__(self, direct: bool = True):
         self._plan: _Plan | None = None
+        self.direct = direct
 
     def plan(self, skels) -> _Plan:
         p = self._plan
         if p is None or (p.skels is not skels and (len(p.skels) != len(skels) or any(
                 a is not b for a, b in zip(p.skels, skels, strict=True)))):
-            p = self._plan = _Plan(skels)
+            p = self._plan = _Plan(skels, self.direct)
         return p
 
     def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
         self.step_many((skel,), h, (tau,))
 
-    def step_many(self, skels, h: float, taus) -> _Plan:
+    def step_many(self, skels, h: float, taus, outputs: bool = False) -> _Plan:
         """One RKMK4 step of every skeleton; returns the plan, whose ``x``, ``v``
         (concatenated, skeleton order) and ``qb`` (base quaternions ``[x, y, z, w]``
         of ``x``, 4 per skeleton) hold the new state, ``total[0]`` the sum of ``x`` and
-        ``v`` (finite if and only if the new state is, unless the sum overflows)."""
+        ``v`` (finite if and only if the new state is, unless the sum overflows).
+        ``outputs``: then also the output work bound to ``plan.direct``
+        (``DirectStep.set_outputs``; only with the driver)."""
         p = self.plan(skels)
         if p.h != h:
             p.set_step(h)
+        if p.direct is not None:
+            p.direct.step(taus, outputs)
+            return p
         for (sk, x0, v0, a1), tau in zip(p.first, taus, strict=True):
             x0[:] = sk.getPositions()
             v0[:] = sk.getVelocities()

@@ -349,6 +349,7 @@ class DartSlave(Slave):
         self._skels = tuple(b.skel for b in self._bodies)
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
         self._plan_seen, self._plan_views, self._plan_fast = None, None, None
+        self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -480,7 +481,12 @@ class DartSlave(Slave):
                                      f"non-finite at t = {t + h} s (inputs too large for "
                                      f"internal_step = {self.p['internal_step']} s?)"
                                      + self._sizes())
-        self._write_outputs(plan)
+        if self._posted and plan is self._plan_seen:
+            # the RK4 driver has written the outputs after the step (set in _bind_plan)
+            for b in self._bodies:
+                b.J_valid = True
+        else:
+            self._write_outputs(plan)
         return True
 
     def _sizes(self) -> str:
@@ -495,15 +501,19 @@ class DartSlave(Slave):
         state (None for the dart integrator)."""
         rk4 = isinstance(self._integrator, RK4Lie)
         plan = None
+        self._posted = False
         if rk4 and not self._interp and not self._accel_mode:
-            # the common case, held inputs: the forces into the bodies' own buffers
+            # the common case, held inputs: the forces into the bodies' own buffers; after
+            # the last sub-step the driver also writes the outputs if they are bound to it
             gf, u, bodies, taus = self._generalised_force, self.u, self._bodies, self._taus
-            for _ in range(nsub):
+            step_many, last, post = self._integrator.step_many, nsub - 1, self._post
+            for i in range(nsub):
                 for b in bodies:
                     gf(b, u)
-                plan = self._integrator.step_many(self._skels, dt, taus)
+                plan = step_many(self._skels, dt, taus, post and i == last)
                 for b in bodies:
                     b.J_valid = False
+            self._posted = post
             return plan
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
@@ -623,6 +633,10 @@ class DartSlave(Slave):
                 break
             fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
         self._plan_fast = fast
+        # the same work done by the RK4 driver right after the step (dart_direct.py)
+        self._post = bool(fast) and plan.direct is not None
+        if self._post:
+            plan.direct.set_outputs(fast)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:

@@ -181,3 +181,42 @@ def test_generated_stages_equal_the_scalar_helpers():
                               v0 + h / 6.0 * (A[0] + 2.0 * A[1] + 2.0 * A[2] + A[3]))
         qb = [c for o in offsets for c in quat_from_rotvec(x[o:o + 3])]
         assert np.array_equal(got["qb"].ravel(), qb)
+
+
+def test_direct_step_equals_dartpy_calls():
+    """The C driver of the RK4 step (dart_direct.py: DART's functions called without
+    dartpy) gives bit for bit the states and outputs of the same step through dartpy's
+    calls (``setPositions``, ``computeForwardDynamics``, ``getAccelerations``...), for two
+    skeletons under link wrenches and joint torques; and ``RK4Lie.step`` with a new force
+    vector per call, and with none (the skeleton's own forces), agrees with dartpy's too."""
+    from onorbit_cosim.multibody.integrators import RK4Lie
+    from onorbit_cosim.symbolic.codegen import find_compiler
+
+    if find_compiler() is None:
+        pytest.skip("no C compiler: the driver is not built and dartpy's calls are used")
+    slaves = []
+    for direct in (True, False):
+        s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
+                   target_base_position0=[3.0, 0.2, -1.0], target_base_omega0=[0.0, 0.01, 0.02],
+                   q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6)
+        s._integrator.direct = direct
+        rng = np.random.default_rng(5)
+        for k, v in s.u.items():
+            v[:] = rng.normal(size=v.size) * (1e-2 if "joint" in k else 1e-3)
+        _run(s, 0.05, 1e-3)
+        slaves.append(s)
+    a, b = slaves
+    assert a._integrator._plan.direct is not None and b._integrator._plan.direct is None
+    for sa, sb in zip(a.skeletons, b.skeletons, strict=True):
+        assert np.array_equal(sa.getPositions(), sb.getPositions())
+        assert np.array_equal(sa.getVelocities(), sb.getVelocities())
+    for k in a.y:
+        assert np.array_equal(a.y[k], b.y[k]), k
+    sa, sb = a.skeletons[0], b.skeletons[0]
+    for direct, sk in ((True, sa), (False, sb)):
+        rk4 = RK4Lie(direct=direct)
+        for k in range(5):
+            rk4.step(sk, 1e-3, np.full(sk.getNumDofs(), 1e-3 * k) if k < 3 else None)
+        assert (rk4.plan((sk,)).direct is None) is not direct
+    assert np.array_equal(sa.getPositions(), sb.getPositions())
+    assert np.array_equal(sa.getVelocities(), sb.getVelocities())

@@ -1,0 +1,378 @@
+"""One RKMK4 step of DART skeletons in one C call: DART's own functions, without dartpy.
+
+Why: through dartpy every call of an RK4 stage converts its vector between numpy and Eigen
+(``setPositions``, ``setVelocities``: numpy -> a new ``Eigen::VectorXd``;
+``getAccelerations``: a new ``VectorXd`` -> a new numpy array), about 2.5 us each on this
+machine class, against 1-2 us of forward dynamics for a small skeleton: the conversions,
+not the dynamics, were most of "DART's own calls" of a step (issue 16). Here a small C
+driver (:data:`_SOURCE`, compiled once into the cache like the generated CasADi code) does
+what :meth:`~onorbit_cosim.multibody.integrators.RK4Lie.step_many` does from Python, in the
+same order, on the same buffers: per skeleton read the state, ``setForces``, forward
+dynamics, read the accelerations; per stage the generated stage function (through its
+CasADi entry point), then per skeleton ``setPositions``, ``setVelocities``,
+``computeForwardDynamics`` and the accelerations; the final combination; the new state
+into the skeletons. The functions called are DART's own, the ones dartpy's bindings call
+(``MetaSkeleton::setPositions(const Eigen::VectorXd&)`` and so on), so the numbers are the
+same to the last bit (``tests/multibody/test_integrators.py::
+test_direct_step_equals_dartpy_calls``).
+
+How the driver reaches DART: dartpy's extension exports DART's C++ symbols; their
+addresses are looked up by (Itanium-ABI mangled) name in the loaded extension
+(``RTLD_NOLOAD``: the very library dartpy runs) and called as C functions whose first
+argument is the object (how a non-virtual member function is compiled). An
+``Eigen::VectorXd`` argument is a ``{double *data; ptrdiff_t rows}`` pair (Eigen's dynamic
+vector storage) pointing into our numpy buffer. The ``Skeleton*`` is the value pointer of
+the pybind11 instance; before it is used it is checked against everything that can be
+checked without following a bad pointer: pybind11's simple layout (the value pointer equals
+the stored ``shared_ptr``'s), the object's vtable (its type_info is DART's ``Skeleton``'s,
+offset to top 0), the ``MetaSkeleton`` base's offset read from that type_info, the number
+of dofs and the state read back through the driver against dartpy's. Any mismatch (another
+dartpy build, another binding library, no C compiler, ``ONORBIT_COSIM_DART_DIRECT=0``):
+:func:`direct_step` returns None and the integrator keeps dartpy's calls.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import sys
+import tempfile
+from ctypes import c_char_p, c_size_t, c_ssize_t, c_uint32, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+_SOURCE = r"""
+/* onorbit_cosim/multibody/dart_direct.py: one RKMK4 step of DART skeletons. */
+#include <stddef.h>
+
+typedef struct { double *data; ptrdiff_t rows; } vecxd;  /* Eigen::VectorXd */
+typedef void (*set_vec_fn)(void *self, const vecxd *v);  /* MetaSkeleton::setX(VectorXd) */
+typedef void (*void_fn)(void *self);                      /* Skeleton::computeForwardDynamics */
+typedef double (*dof_get_fn)(const void *dof);            /* DegreeOfFreedom::getX() const */
+typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
+
+typedef struct {
+    set_vec_fn set_positions, set_velocities, set_forces;
+    void_fn forward_dynamics;
+    dof_get_fn get_position, get_velocity, get_acceleration;
+} dart_api;
+
+typedef struct {
+    casadi_fn f; const double **arg; double **res; long long *iw; double *w;
+} gen_call;
+
+typedef struct {
+    void *skel, *meta;       /* the Skeleton, the same object as MetaSkeleton */
+    const void **dofs;       /* DegreeOfFreedom of each coordinate */
+    ptrdiff_t n;
+    double *x0, *v0, *xs, *vs, *a[4], *x, *v;
+    double *tau;             /* generalised force, NULL: the skeleton's own */
+} skel_item;
+
+static void read_dofs(dof_get_fn get, const void **dofs, ptrdiff_t n, double *out) {
+    for (ptrdiff_t i = 0; i < n; ++i) out[i] = get(dofs[i]);
+}
+
+static void set_vec(set_vec_fn set, void *meta, double *data, ptrdiff_t n) {
+    vecxd v = {data, n};
+    set(meta, &v);
+}
+
+/* fill a (n) from the skeleton's state after setting x, v (NULL: keep) */
+static void stage(const dart_api *api, skel_item *it, double *x, double *v, double *a) {
+    if (x) set_vec(api->set_positions, it->meta, x, it->n);
+    if (v) set_vec(api->set_velocities, it->meta, v, it->n);
+    api->forward_dynamics(it->skel);
+    read_dofs(api->get_acceleration, it->dofs, it->n, a);
+}
+
+static int gen(const gen_call *c) { return c->f(c->arg, c->res, c->iw, c->w, 0); }
+
+/* after the step: a generated output function, then dst[i] = src[idx[i]] and the sign of
+   a quaternion [x, y, z, w] made w >= 0 (copies and negations: exact) */
+typedef struct {
+    gen_call call;
+    const double *src; const ptrdiff_t *idx; ptrdiff_t m; double *dst; double *quat;
+} post_item;
+
+int onorbit_rk4_step(const dart_api *api, skel_item *items, int nskel,
+                     const gen_call *stages, const gen_call *final,
+                     const post_item *posts, int npost) {
+    for (int s = 0; s < nskel; ++s) {
+        skel_item *it = &items[s];
+        read_dofs(api->get_position, it->dofs, it->n, it->x0);
+        read_dofs(api->get_velocity, it->dofs, it->n, it->v0);
+        if (it->tau) set_vec(api->set_forces, it->meta, it->tau, it->n);
+        stage(api, it, NULL, NULL, it->a[0]);
+    }
+    for (int k = 0; k < 3; ++k) {
+        if (gen(&stages[k]) != 0) return 1;
+        for (int s = 0; s < nskel; ++s)
+            stage(api, &items[s], items[s].xs, items[s].vs, items[s].a[k + 1]);
+    }
+    if (gen(final) != 0) return 1;
+    for (int s = 0; s < nskel; ++s) {
+        set_vec(api->set_positions, items[s].meta, items[s].x, items[s].n);
+        set_vec(api->set_velocities, items[s].meta, items[s].v, items[s].n);
+    }
+    for (int k = 0; k < npost; ++k) {
+        const post_item *p = &posts[k];
+        if (gen(&p->call) != 0) return 2;
+        for (ptrdiff_t i = 0; i < p->m; ++i) p->dst[i] = p->src[p->idx[i]];
+        if (p->quat[3] < 0.0)
+            for (int i = 0; i < 4; ++i) p->quat[i] = -p->quat[i];
+    }
+    return 0;
+}
+
+/* the state as the driver reads it (the set-up check) */
+void onorbit_read_state(const dart_api *api, const skel_item *it, double *x, double *v) {
+    read_dofs(api->get_position, it->dofs, it->n, x);
+    read_dofs(api->get_velocity, it->dofs, it->n, v);
+}
+"""
+
+# DART's functions the driver calls (mangled names, Itanium C++ ABI; dartpy 6.x exports them)
+_VEC = "ERKN5Eigen6MatrixIdLin1ELi1ELi0ELin1ELi1EEE"  # (const Eigen::VectorXd&)
+_API = (
+    ("set_positions", "_ZN4dart8dynamics12MetaSkeleton12setPositions" + _VEC),
+    ("set_velocities", "_ZN4dart8dynamics12MetaSkeleton13setVelocities" + _VEC),
+    ("set_forces", "_ZN4dart8dynamics12MetaSkeleton9setForces" + _VEC),
+    ("forward_dynamics", "_ZN4dart8dynamics8Skeleton22computeForwardDynamicsEv"),
+    ("get_position", "_ZNK4dart8dynamics15DegreeOfFreedom11getPositionEv"),
+    ("get_velocity", "_ZNK4dart8dynamics15DegreeOfFreedom11getVelocityEv"),
+    ("get_acceleration", "_ZNK4dart8dynamics15DegreeOfFreedom15getAccelerationEv"),
+)
+_GET_DOF = "_ZN4dart8dynamics8Skeleton6getDofEm"  # DegreeOfFreedom* Skeleton::getDof(size_t)
+_NUM_DOFS = "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"
+_TYPEINFO = "_ZTIN4dart8dynamics8SkeletonE"  # type_info of dart::dynamics::Skeleton
+
+
+class _Api(ctypes.Structure):
+    _fields_ = [(k, c_void_p) for k, _ in _API]
+
+
+class _GenCall(ctypes.Structure):
+    _fields_ = [(k, c_void_p) for k in ("f", "arg", "res", "iw", "w")]
+
+
+class _Post(ctypes.Structure):
+    _fields_ = [("call", _GenCall), ("src", c_void_p), ("idx", c_void_p), ("m", c_ssize_t),
+                ("dst", c_void_p), ("quat", c_void_p)]
+
+
+class _Item(ctypes.Structure):
+    _fields_ = [("skel", c_void_p), ("meta", c_void_p), ("dofs", c_void_p),
+                ("n", c_ssize_t), ("x0", c_void_p), ("v0", c_void_p), ("xs", c_void_p),
+                ("vs", c_void_p), ("a", c_void_p * 4), ("x", c_void_p), ("v", c_void_p),
+                ("tau", c_void_p)]
+
+
+_state: dict = {}  # the loaded driver and DART's API (once per process)
+
+
+def _disabled() -> bool:
+    return os.environ.get("ONORBIT_COSIM_DART_DIRECT", "1") == "0"
+
+
+def _driver():
+    """The compiled driver (ctypes, the GIL held as in dartpy's calls), None without a C
+    compiler."""
+    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
+
+    cc = find_compiler()
+    if cc is None:
+        return None
+    flags = ("-O2", "-fPIC", "-shared")
+    digest = hashlib.sha256((_SOURCE + " ".join(flags)).encode()).hexdigest()[:16]
+    d = cache_dir()
+    lib = d / f"dart_rk4_driver_{digest}.so"
+    if not lib.exists():
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            src = Path(tmp) / "dart_rk4_driver.c"
+            src.write_text(_SOURCE)
+            out = Path(tmp) / "driver.so"
+            proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
+                                  text=True)
+            if proc.returncode != 0:
+                print(f"onorbit_cosim: compiling the DART RK4 driver failed; dartpy's calls are "
+                      f"used:\n{proc.stderr[-1000:]}", file=sys.stderr)
+                return None
+            os.replace(out, lib)
+    drv = ctypes.PyDLL(str(lib))
+    drv.onorbit_rk4_step.restype = ctypes.c_int
+    drv.onorbit_read_state.restype = None
+    return drv
+
+
+def _dart():
+    """(DART's loaded extension, the function table), None if a symbol is missing."""
+    import dartpy
+
+    try:
+        dl = ctypes.CDLL(dartpy.__file__, mode=os.RTLD_NOW | os.RTLD_NOLOAD)
+        api = _Api(*(ctypes.cast(dl[name], c_void_p) for _, name in _API))
+        get_dof, num_dofs = dl[_GET_DOF], dl[_NUM_DOFS]
+        typeinfo = ctypes.addressof(ctypes.c_char.in_dll(dl, _TYPEINFO))
+    except (OSError, AttributeError, ValueError):
+        return None
+    get_dof.restype, get_dof.argtypes = c_void_p, [c_void_p, c_size_t]
+    num_dofs.restype, num_dofs.argtypes = c_size_t, [c_void_p]
+    return dl, api, get_dof, num_dofs, typeinfo
+
+
+def _loaded():
+    if "api" not in _state:
+        drv = None if _disabled() else _driver()
+        dart = _dart() if drv is not None else None
+        _state["api"] = None if dart is None else (drv, *dart)
+    return _state["api"]
+
+
+def _cstr(addr: int) -> bytes:
+    return c_char_p(addr).value or b""
+
+
+def skeleton_handles(skel):
+    """``(Skeleton*, MetaSkeleton*, [DegreeOfFreedom*])`` of a dartpy skeleton, or None when
+    the object is not laid out as expected (checked without following an unchecked
+    pointer: see the module docstring)."""
+    loaded = _loaded()
+    if loaded is None:
+        return None
+    _, _, _, get_dof, num_dofs, typeinfo = loaded
+    import dartpy
+
+    if type(skel) is not dartpy.dynamics.Skeleton or type(skel).__basicsize__ < 48:
+        return None
+    a = id(skel)  # pybind11 instance: PyObject head, value pointer, shared_ptr holder
+    value, held = (c_void_p.from_address(a + o).value for o in (16, 24))
+    if not value or value != held:
+        return None
+    vptr = c_void_p.from_address(value).value
+    if not vptr or c_void_p.from_address(vptr - 8).value != typeinfo \
+            or c_ssize_t.from_address(vptr - 16).value != 0:
+        return None
+    # __vmi_class_type_info: vptr, name, flags (4), base count (4), {base, offset_flags}
+    meta = None
+    for i in range(c_uint32.from_address(typeinfo + 20).value):
+        base = c_void_p.from_address(typeinfo + 24 + 16 * i).value
+        off = c_ssize_t.from_address(typeinfo + 32 + 16 * i).value
+        if _cstr(c_void_p.from_address(base + 8).value) == b"N4dart8dynamics12MetaSkeletonE" \
+                and not off & 1:  # a non-virtual base
+            meta = value + (off >> 8)
+    n = skel.getNumDofs()
+    if meta is None or num_dofs(value) != n:
+        return None
+    return value, meta, [get_dof(value, i) for i in range(n)]
+
+
+class DirectStep:
+    """The driver bound to an integrator plan (``integrators._Plan``): ``step(taus)`` is
+    one RKMK4 step of all its skeletons (the stage functions' inputs, ``c`` and ``h6``,
+    set by the plan)."""
+
+    def __init__(self, plan, drv, api, handles):
+        self._keep = [plan]
+        self._api = api
+        n = len(plan.skels)
+        self._items = (_Item * n)()
+        for item, it, (value, meta, dofs) in zip(self._items, plan.items, handles,
+                                                   strict=True):
+            arr = (c_void_p * max(len(dofs), 1))(*dofs)
+            self._keep.append(arr)
+            sk, x0, v0, xs, vs, A, x, v = it
+            item.skel, item.meta, item.dofs, item.n = value, meta, ctypes.addressof(arr), \
+                x0.size
+            for name, buf in (("x0", x0), ("v0", v0), ("xs", xs), ("vs", vs), ("x", x),
+                              ("v", v)):
+                setattr(item, name, buf.ctypes.data)
+            for k in range(4):
+                item.a[k] = A[k].ctypes.data
+        self._stages = (_GenCall * 3)(*(self._gen(f) for f in plan.stages))
+        self._final = self._gen(plan.final)
+        self._taus = None
+        self._fn = drv.onorbit_rk4_step
+        self._args = (ctypes.byref(self._api), self._items, ctypes.c_int(n), self._stages,
+                      ctypes.byref(self._final), None, ctypes.c_int(0))
+        self._args_post = self._args
+        self._read = drv.onorbit_read_state
+
+    def set_outputs(self, outputs) -> None:
+        """What ``step(taus, outputs=True)`` does after the step, in order: per entry
+        ``(f, src, idx, dst, quat)`` the compiled function ``f`` (its bound buffers), then
+        ``dst[:] = src[idx]`` (``src.take(idx, out=dst)``) and ``quat`` (4 values
+        ``[x, y, z, w]``) negated if ``w < 0``."""
+        posts = (_Post * max(len(outputs), 1))()
+        keep = []
+        for p, (f, src, idx, dst, quat) in zip(posts, outputs, strict=False):
+            idx = np.ascontiguousarray(idx, dtype=np.intp)
+            if not (f.info.get("compiled") and idx.size == dst.size and quat.size == 4
+                    and (idx.size == 0 or 0 <= idx.min() <= idx.max() < src.size)
+                    and all(a.dtype == np.float64 and a.flags.c_contiguous
+                            for a in (src, dst, quat))):
+                raise ValueError("an output entry does not fit the driver")
+            keep += [f, src, idx, dst, quat]
+            p.call = self._gen(f)
+            p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
+            p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
+        self._keep_post = (posts, keep)
+        self._args_post = (*self._args[:5], posts, ctypes.c_int(len(outputs)))
+
+    @staticmethod
+    def _gen(f) -> _GenCall:
+        return _GenCall(ctypes.cast(f._fn, c_void_p), ctypes.addressof(f._arg),
+                        ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data)
+
+    def set_taus(self, taus) -> None:
+        """Use ``taus`` (per skeleton a contiguous float64 vector of its dofs, or None)
+        from now on; they are read at every step (no copy)."""
+        for item, tau in zip(self._items, taus, strict=True):
+            if tau is None:
+                item.tau = None
+                continue
+            if not (isinstance(tau, np.ndarray) and tau.dtype == np.float64 and tau.ndim == 1
+                    and tau.flags.c_contiguous and tau.size == item.n):
+                raise ValueError(f"generalised force: a contiguous float64 vector of "
+                                 f"{item.n} values expected")
+            item.tau = tau.ctypes.data
+        self._taus = taus
+
+    def step(self, taus, outputs: bool = False) -> None:
+        """One step with the generalised forces ``taus``; then the outputs of
+        :meth:`set_outputs` if ``outputs``."""
+        if taus is not self._taus:
+            self.set_taus(taus)
+        if self._fn(*(self._args_post if outputs else self._args)) != 0:
+            raise RuntimeError("a generated function of the RKMK4 step returned an error")
+
+    def read_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Skeleton ``i``'s positions and velocities as the driver reads them."""
+        n = self._items[i].n
+        x, v = np.zeros(n), np.zeros(n)
+        self._read(ctypes.byref(self._api), ctypes.byref(self._items[i]),
+                   c_void_p(x.ctypes.data), c_void_p(v.ctypes.data))
+        return x, v
+
+
+def direct_step(plan) -> DirectStep | None:
+    """The C driver for ``plan``'s skeletons, or None (then dartpy's calls are used): no C
+    compiler, ``ONORBIT_COSIM_DART_DIRECT=0``, a stage function not compiled, or a
+    skeleton not laid out as this module expects."""
+    loaded = _loaded()
+    if loaded is None or not all(f.info.get("compiled") for f in (*plan.stages, plan.final)):
+        return None
+    drv, _, api = loaded[:3]
+    handles = [skeleton_handles(sk) for sk in plan.skels]
+    if any(h is None for h in handles):
+        return None
+    d = DirectStep(plan, drv, api, handles)
+    for i, sk in enumerate(plan.skels):  # the state read through the driver is dartpy's
+        x, v = d.read_state(i)
+        if not (np.array_equal(x, sk.getPositions()) and np.array_equal(v, sk.getVelocities())):
+            return None
+    return d
