@@ -98,10 +98,18 @@ typedef struct {
     const double *src; const ptrdiff_t *idx; ptrdiff_t m; double *dst; double *quat;
 } post_item;
 
-int onorbit_rk4_step(const dart_api *api, skel_item *items, int nskel,
-                     const gen_call *stages, const gen_call *final,
-                     const post_item *posts, int npost) {
-    for (int s = 0; s < nskel; ++s) {
+typedef struct {
+    const dart_api *api; skel_item *items; ptrdiff_t nskel;
+    const gen_call *stages; const gen_call *final; const post_item *posts; ptrdiff_t npost;
+} step_args;
+
+int onorbit_rk4_step(const step_args *args) {
+    const dart_api *api = args->api;
+    skel_item *items = args->items;
+    const ptrdiff_t nskel = args->nskel, npost = args->npost;
+    const gen_call *stages = args->stages, *final = args->final;
+    const post_item *posts = args->posts;
+    for (ptrdiff_t s = 0; s < nskel; ++s) {
         skel_item *it = &items[s];
         read_dofs(api->get_position, it->dofs, it->n, it->x0);
         read_dofs(api->get_velocity, it->dofs, it->n, it->v0);
@@ -110,15 +118,15 @@ int onorbit_rk4_step(const dart_api *api, skel_item *items, int nskel,
     }
     for (int k = 0; k < 3; ++k) {
         if (gen(&stages[k]) != 0) return 1;
-        for (int s = 0; s < nskel; ++s)
+        for (ptrdiff_t s = 0; s < nskel; ++s)
             stage(api, &items[s], items[s].xs, items[s].vs, items[s].a[k + 1]);
     }
     if (gen(final) != 0) return 1;
-    for (int s = 0; s < nskel; ++s) {
+    for (ptrdiff_t s = 0; s < nskel; ++s) {
         set_vec(api->set_positions, items[s].meta, items[s].x, items[s].n);
         set_vec(api->set_velocities, items[s].meta, items[s].v, items[s].n);
     }
-    for (int k = 0; k < npost; ++k) {
+    for (ptrdiff_t k = 0; k < npost; ++k) {
         const post_item *p = &posts[k];
         if (gen(&p->call) != 0) return 2;
         for (ptrdiff_t i = 0; i < p->m; ++i) p->dst[i] = p->src[p->idx[i]];
@@ -162,6 +170,12 @@ class _GenCall(ctypes.Structure):
 class _Post(ctypes.Structure):
     _fields_ = [("call", _GenCall), ("src", c_void_p), ("idx", c_void_p), ("m", c_ssize_t),
                 ("dst", c_void_p), ("quat", c_void_p)]
+
+
+class _StepArgs(ctypes.Structure):
+    _fields_ = [("api", c_void_p), ("items", c_void_p), ("nskel", c_ssize_t),
+                ("stages", c_void_p), ("final", c_void_p), ("posts", c_void_p),
+                ("npost", c_ssize_t)]
 
 
 class _Item(ctypes.Structure):
@@ -297,9 +311,12 @@ class DirectStep:
         self._final = self._gen(plan.final)
         self._taus = None
         self._fn = drv.onorbit_rk4_step
-        self._args = (ctypes.byref(self._api), self._items, ctypes.c_int(n), self._stages,
-                      ctypes.byref(self._final), None, ctypes.c_int(0))
-        self._args_post = self._args
+        ad = ctypes.addressof
+        self._sargs = _StepArgs(ad(self._api), ad(self._items), n, ad(self._stages),
+                                ad(self._final), None, 0)
+        self._sargs_post = _StepArgs.from_buffer_copy(self._sargs)
+        # (one ready pointer argument: the cheapest ctypes call)
+        self._arg, self._arg_post = (c_void_p(ad(a)) for a in (self._sargs, self._sargs_post))
         self._read = drv.onorbit_read_state
 
     def set_outputs(self, outputs) -> None:
@@ -321,7 +338,7 @@ class DirectStep:
             p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
             p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
         self._keep_post = (posts, keep)
-        self._args_post = (*self._args[:5], posts, ctypes.c_int(len(outputs)))
+        self._sargs_post.posts, self._sargs_post.npost = ctypes.addressof(posts), len(outputs)
 
     @staticmethod
     def _gen(f) -> _GenCall:
@@ -347,7 +364,7 @@ class DirectStep:
         :meth:`set_outputs` if ``outputs``."""
         if taus is not self._taus:
             self.set_taus(taus)
-        if self._fn(*(self._args_post if outputs else self._args)) != 0:
+        if self._fn(self._arg_post if outputs else self._arg) != 0:
             raise RuntimeError("a generated function of the RKMK4 step returned an error")
 
     def read_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:

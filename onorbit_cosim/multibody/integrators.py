@@ -210,16 +210,21 @@ class _Plan:
         # the result, one buffer [x; v; qb] (outputs are gathered from it in one call)
         self.res = z(2 * n + 4 * len(dofs))
         self.x, self.v, self.qb = self.res[:n], self.res[n:2 * n], self.res[2 * n:]
+        # the step coefficients c of the 3 stages and h/6 of the final combination in one
+        # buffer (set_step: one assignment)
+        self.coef = z(4)
         self.stages = []
         for k in range(3):
             f = _compiled("stage", dofs)
-            f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k]},
+            f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k],
+                           "c": self.coef[k:k + 1]},
                    outputs={"x": self.xs, "v": self.vs, "dn": self.D[k + 1]})
             self.stages.append(f)
         self.final = _compiled("final", dofs)
         self.final.bind(inputs={"x0": self.x0, "v0": self.v0, "a1": self.A[0],
                                 "a2": self.A[1], "a3": self.A[2], "a4": self.A[3],
-                                "d2": self.D[1], "d3": self.D[2], "d4": self.D[3]},
+                                "d2": self.D[1], "d3": self.D[2], "d4": self.D[3],
+                                "h6": self.coef[3:4]},
                         outputs={"x": self.x, "v": self.v, "qb": self.qb})
         self.total = self.final.outputs["total"]
         self.h = None
@@ -241,9 +246,7 @@ class _Plan:
 
     def set_step(self, h: float) -> None:
         hh = 0.5 * h
-        for f, c in zip(self.stages, (hh, hh, h), strict=True):
-            f.inputs["c"][0] = c
-        self.final.inputs["h6"][0] = h / 6.0
+        self.coef[:] = (hh, hh, h, h / 6.0)
         self.h = h
 
 

@@ -506,11 +506,17 @@ class DartSlave(Slave):
             # the common case, held inputs: the forces into the bodies' own buffers; after
             # the last sub-step the driver also writes the outputs if they are bound to it
             gf, u, bodies, taus = self._generalised_force, self.u, self._bodies, self._taus
-            step_many, last, post = self._integrator.step_many, nsub - 1, self._post
-            for i in range(nsub):
+            step_many, skels, post = self._integrator.step_many, self._skels, self._post
+            for _ in range(nsub - 1):
                 for b in bodies:
                     gf(b, u)
-                plan = step_many(self._skels, dt, taus, post and i == last)
+                step_many(skels, dt, taus)
+                for b in bodies:
+                    b.J_valid = False
+            for b in bodies:
+                gf(b, u)
+            plan = step_many(skels, dt, taus, post)
+            if not post:
                 for b in bodies:
                     b.J_valid = False
             self._posted = post
