@@ -14,12 +14,17 @@ under the same constant joint torques ``tau_i = 0.01 (-1)^i N m`` for ``--stop``
   process waits for a core; Basilisk's ``ExecuteSimulation``, our ``Master.run`` with a
   ``constant`` torque slave and the multibody slave, recording off), and the ratio
   ours / Basilisk; the load average before and after;
-- where our time goes (``--split``, default on): the multibody slave's ``do_step`` alone at
-  10 ms, of which DART's own calls of an RK4 step (``setForces``, 4 x ``setPositions``,
-  ``setVelocities``, ``computeForwardDynamics``, ``getAccelerations``), the generalised
-  force ``J^T w`` and the outputs (the compiled output function: per-link kinematics and
-  the stacked CoM Jacobian, ``6(N+1) x (6+N)``, so O(N^2), and the base/joint ports); the
-  rest of ``Master.run`` is the master and the torque slave;
+- the same run of ours with the torques as the robot's fixed inputs (``start`` values, no
+  torque slave: one slave for the master instead of two), which shows the master's share
+  (not the target's figure, which is the two-slave run);
+- where our time goes (``--split``, default on), per 10 ms step: the multibody slave's
+  ``do_step`` alone, of which the C driver's RK4 step (multibody/dart_direct.py: DART's
+  ``setForces``, 4 x ``setPositions``, ``setVelocities``, ``computeForwardDynamics`` and
+  the accelerations, and the generated stage arithmetic, one C call), the compiled output
+  function (per-link kinematics and the stacked CoM Jacobian, ``6(N+1) x (6+N)``, so
+  O(N^2)), the generalised force ``J^T w`` and the rest (Python); for reference DART's
+  calls of the step through dartpy (numpy <-> Eigen conversions included), what the slave
+  paid before the driver; the master (and the torque slave) is ``ours - slave``;
 - the final base (hub) attitude of each as a rotation vector, and the angle between them
   (they should agree to the order of the RK4 error at 10 ms, far below 1e-6 rad).
 
@@ -44,6 +49,11 @@ from pathlib import Path
 
 import numpy as np
 from bench_multibody import dart_rk4_calls  # this folder: the scripts' sys.path[0]
+
+try:
+    from bench_multibody import driver_step
+except ImportError:  # (an older tree, for before/after tables)
+    driver_step = None
 
 TAU = 0.01  # N m, joint torque magnitude
 DT = 0.01  # s, integration and communication step of both
@@ -154,8 +164,11 @@ def run_basilisk(links: list[LinkSpec], stop: float) -> tuple[float, np.ndarray]
     return wall, Rotation.from_matrix(dcm_BN.T).as_rotvec()  # B -> N
 
 
-def run_ours(links: list[LinkSpec], stop: float, folder: Path) -> tuple[float, np.ndarray]:
-    """(CPU seconds of Master.run, final base rotation vector base -> F_g)."""
+def run_ours(links: list[LinkSpec], stop: float, folder: Path,
+             torque_slave: bool = True) -> tuple[float, np.ndarray]:
+    """(CPU seconds of Master.run, final base rotation vector base -> F_g). The torques
+    come from a ``constant`` slave, or (``torque_slave`` false) are the robot's fixed
+    ``joint_torque`` input."""
     from scipy.spatial.transform import Rotation
 
     from onorbit_cosim.scenario import prepare
@@ -163,19 +176,21 @@ def run_ours(links: list[LinkSpec], stop: float, folder: Path) -> tuple[float, n
     model = folder / f"chain{len(links)}.urdf"
     model.write_text(urdf(links))
     n = len(links)
+    start = {"link_force": [0.0] * (3 * (n + 1)), "link_torque": [0.0] * (3 * (n + 1)),
+             "base_force": [0.0] * 3, "base_torque": [0.0] * 3}
+    slaves = {"robot": {"type": "dart_multibody", "step": DT,
+                        "parameters": {"model": str(model), "integrator": "rk4",
+                                       "internal_step": DT},
+                        "start": start}}
+    if torque_slave:
+        slaves["tau"] = {"type": "constant", "step": DT,
+                         "parameters": {"value": torques(n), "unit": "N m"}}
+    else:
+        start["joint_torque"] = torques(n)
     scenario = {
         "name": f"bench-chain-{n}",
-        "slaves": {
-            "tau": {"type": "constant", "parameters": {"value": torques(n), "unit": "N m"},
-                    "step": DT},
-            "robot": {"type": "dart_multibody", "step": DT,
-                      "parameters": {"model": str(model), "integrator": "rk4",
-                                     "internal_step": DT},
-                      "start": {"link_force": [0.0] * (3 * (n + 1)),
-                                "link_torque": [0.0] * (3 * (n + 1)),
-                                "base_force": [0.0] * 3, "base_torque": [0.0] * 3}},
-        },
-        "connections": ["tau.y -> robot.joint_torque"],
+        "slaves": slaves,
+        "connections": ["tau.y -> robot.joint_torque"] if torque_slave else [],
         "master": {"algorithm": "gauss-seidel", "step": DT, "stop_time": stop},
     }
     _, master = prepare(scenario)
@@ -212,16 +227,14 @@ def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
     s.exit_initialization_mode()
     s.u["joint_torque"][:] = torques(len(links))
     s.do_step(0.0, DT)
+    s.do_step(0.0, DT)
     out = {"slave": _cpu_per_call(lambda: s.do_step(0.0, DT))}
-    # DART's own calls of one RK4 step, each stage on a changed state
+    # DART's own calls of one RK4 step through dartpy, each stage on a changed state
     out["dart"] = _cpu_per_call(dart_rk4_calls(s.skeletons[:1]))
+    driver = driver_step(s) if driver_step is not None else None
+    out["driver"] = _cpu_per_call(driver) if driver is not None else float("nan")
     b = s._bodies[0]
     out["force"] = _cpu_per_call(lambda: s._generalised_force(b, s.u))
-    if hasattr(s._integrator, "plan"):  # the outputs from the integrator's result buffers
-        plan = s._integrator.plan(s._skels)
-        out["outputs"] = _cpu_per_call(lambda: s._write_outputs(plan))
-    else:  # (the same script on an older tree, for before/after tables)
-        out["outputs"] = _cpu_per_call(s._write_outputs)
     out["outputs_c"] = _cpu_per_call(b.fast) if b.fast is not None else float("nan")
     return out
 
@@ -253,8 +266,12 @@ def main() -> int:
             run_ours(links, 0.1, Path(tmp))  # warm-up: compiled functions into the cache
             w_b, rv_b = run_basilisk(links, args.stop)
             w_o, rv_o = run_ours(links, args.stop, Path(tmp))
+            w_1, rv_1 = run_ours(links, args.stop, Path(tmp), torque_slave=False)
+            if angle_between(rv_1, rv_o) != 0.0:
+                print(f"N = {n}: the run without the torque slave ends elsewhere "
+                      f"({angle_between(rv_1, rv_o):.1e} rad)")
             rows.append((n, w_o / args.stop, w_b / args.stop, angle_between(rv_o, rv_b),
-                         np.linalg.norm(rv_b)))
+                         np.linalg.norm(rv_b), w_1 / args.stop))
             if not args.no_split:
                 splits[n] = split_ours(links, Path(tmp))
     load1 = os.getloadavg()
@@ -263,24 +280,28 @@ def main() -> int:
           f"{load0[0]:.2f} before, {load1[0]:.2f} after (2-core machine: above 2 the cores "
           "are shared)")
     print(f"{'N':>3} {'ours ms/s':>10} {'Basilisk ms/s':>14} {'ratio':>7} "
-          f"{'base rotation rad':>18} {'difference rad':>15}")
-    for n, o, b, d, mag in rows:
+          f"{'base rotation rad':>18} {'difference rad':>15} {'ours, 1 slave':>14} "
+          f"{'ratio':>6}")
+    for n, o, b, d, mag, o1 in rows:
         print(f"{n:>3} {1e3 * o:>10.2f} {1e3 * b:>14.2f} {o / b:>7.2f} {mag:>18.6e} "
-              f"{d:>15.2e}")
+              f"{d:>15.2e} {1e3 * o1:>14.2f} {o1 / b:>6.2f}")
     if splits:
-        steps = 1.0 / DT  # steps per simulated second
-        print("\nwhere our time goes, ms per simulated second (parts timed alone, least of "
-              "15 rounds; master = ours - slave)")
-        print(f"{'N':>3} {'ours':>8} {'master':>8} {'slave':>8} {'DART':>8} {'J^T w':>8} "
-              f"{'outputs':>8} {'(C fn)':>8} {'RK4 glue':>9} {'slave/DART':>11}")
-        for n, o, *_ in rows:
-            sp = {k: 1e3 * steps * v for k, v in splits[n].items()}
-            glue = sp["slave"] - sp["dart"] - sp["force"] - sp["outputs"]
-            print(f"{n:>3} {1e3 * o:>8.2f} {1e3 * o - sp['slave']:>8.2f} {sp['slave']:>8.2f} "
-                  f"{sp['dart']:>8.2f} {sp['force']:>8.2f} {sp['outputs']:>8.2f} "
-                  f"{sp['outputs_c']:>8.2f} {glue:>9.2f} {sp['slave'] / sp['dart']:>11.2f}")
+        print("\nwhere our time goes, us per 10 ms step (parts timed alone, least of 15 "
+              "rounds; master = ours - slave, with the torque slave)")
+        print(f"{'N':>3} {'Basilisk':>9} {'ours':>8} {'master':>8} {'slave':>8} "
+              f"{'driver':>8} {'outputs':>8} {'J^T w':>8} {'Python':>8} "
+              f"{'(dartpy)':>9}")
+        for n, o, b, *_ in rows:
+            sp = {k: 1e6 * v for k, v in splits[n].items()}
+            ours, bsk = 1e6 * o * DT, 1e6 * b * DT
+            rest = sp["slave"] - sp["driver"] - sp["outputs_c"] - sp["force"]
+            print(f"{n:>3} {bsk:>9.1f} {ours:>8.1f} {ours - sp['slave']:>8.1f} "
+                  f"{sp['slave']:>8.1f} {sp['driver']:>8.1f} {sp['outputs_c']:>8.1f} "
+                  f"{sp['force']:>8.1f} {rest:>8.1f} {sp['dart']:>9.1f}")
+        print("(driver: DART's functions of the RK4 step and the generated stage arithmetic "
+              "in one C call; dartpy: the same DART calls through dartpy, for reference)")
     tol = 1e-6  # rad: far above the RK4 error at 10 ms over 10 s, far below any model error
-    for n, o, b, d, _ in rows:
+    for n, o, b, d, *_ in rows:
         if n in (2, 6):
             print(f"target 2, N = {n}: ours / Basilisk = {o / b:.2f} (<= 1.0: "
                   f"{'holds' if o <= b else 'does not hold'}); final base attitudes differ "

@@ -11,7 +11,11 @@ handrail, rk4, 1 ms): its ``do_step`` at most 1.3x DART's own calls of the step,
 in the same run as CPU time (``time.process_time``, least of interleaved rounds: the
 machine is shared): per skeleton ``setForces`` and 4 x (``setPositions``,
 ``setVelocities``, ``computeForwardDynamics``, ``getAccelerations``) on a changed state
-(DART skips the update when ``setPositions`` gets the values it holds).
+(DART skips the update when ``setPositions`` gets the values it holds), called through
+dartpy. Since the slave calls DART's functions from C (multibody/dart_direct.py) it no
+longer pays dartpy's numpy <-> Eigen conversions, so it is also printed against the
+driver's step alone (the same DART functions and the generated stage arithmetic in one C
+call, no outputs): that ratio is the slave's own cost beyond DART's work.
 
     .venv/bin/python benchmarks/bench_multibody.py [--seconds 2]
 """
@@ -120,17 +124,37 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     for k in range(50):
         s.do_step(k * 1e-3, 1e-3)
     dart_calls = dart_rk4_calls(s.skeletons)
+    driver = driver_step(s)
 
-    step = dart = float("inf")
+    step = dart = drv = float("inf")
     for _ in range(rounds):
         step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
         dart = min(dart, _cpu(dart_calls, calls))
+        if driver is not None:
+            drv = min(drv, _cpu(driver, calls))
     ratio = step / dart
     print(f"\nvisual-servoing slave (humanoid + ISS handrail, rk4, 1 ms), CPU time, load "
           f"average {os.getloadavg()[0]:.2f}: do_step {1e6 * step:.1f} us, DART's own calls "
-          f"{1e6 * dart:.1f} us")
+          f"through dartpy {1e6 * dart:.1f} us, the C driver's step alone "
+          + (f"{1e6 * drv:.1f} us" if driver is not None else "(not available)"))
     print(f"target (issue 16): do_step / DART's calls = {ratio:.2f} (<= 1.3: "
           f"{'holds' if ratio <= 1.3 else 'does not hold'})")
+    if driver is not None:
+        print(f"do_step / the driver's step (DART's functions + stage arithmetic) = "
+              f"{step / drv:.2f}; the rest (generalised force, outputs, Python) "
+              f"{1e6 * (step - drv):.1f} us")
+
+
+def driver_step(s):
+    """The C driver's RK4 step of slave ``s`` alone (DART's functions and the generated
+    stage arithmetic, no outputs) as a function of no argument, or None without the driver.
+    Each step changes the state, as in a run."""
+    plan = s._integrator.plan(s._skels)
+    d = plan.direct
+    if d is None:
+        return None
+    taus = s._taus
+    return lambda: d.step(taus)
 
 
 def main():

@@ -350,6 +350,7 @@ class DartSlave(Slave):
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
         self._plan_seen, self._plan_views, self._plan_fast = None, None, None
         self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
+        self._fast = None  # the common case's bound objects (_bind_plan)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -458,29 +459,48 @@ class DartSlave(Slave):
         return F
 
     def step(self, t: float, h: float):
-        if h <= 0.0:
-            return True
         if h != self._split[0]:
+            if h <= 0.0:
+                return True
             nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
             self._split = (h, nsub, h / nsub)
         _, nsub, dt = self._split
         self._interp = bool(np.count_nonzero(self._du_all))
+        fast = self._fast
+        if fast is not None and nsub == 1 and not self._interp:
+            # the common case: one sub-step, held inputs, the RK4 driver bound to the
+            # outputs (_bind_plan): _substeps' work with the look-ups done once
+            plan, bodies, gf = fast
+            try:
+                for take, idx, gathered, add, g, gb, dot, w, J, F, Fj, jt, b in bodies:
+                    if b.J_valid:  # (the same operations as _generalised_force)
+                        take(idx, out=gathered, mode="clip")
+                        add(g, gb, out=g)
+                        dot(w, J, out=F)
+                        if jt is not None:
+                            Fj += jt
+                    else:
+                        gf(b, self.u)
+                if plan.h != dt:
+                    plan.set_step(dt)
+                plan.direct.step(self._taus, True)
+            except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
+                raise self._overflow_error(t, e) from None
+            if math.isfinite(plan.total[0]):
+                for b in self._bodies:
+                    b.J_valid = True
+                return True
+            self._check_finite(t + h)  # (raises unless the sum alone overflowed)
+            for b in self._bodies:
+                b.J_valid = True
+            return True
         try:
             plan = self._substeps(nsub, dt)
         except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
-            raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
-                             f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
-                             "finite; the inputs are too large for the model" + self._sizes()
-                             + f" (internal_step = {self.p['internal_step']} s)") from None
+            raise self._overflow_error(t, e) from None
         # (a sum is non-finite if any term is, or if it overflows: then the per-body test)
         if plan is None or not math.isfinite(plan.total[0]):
-            for b in self._bodies:
-                if not (np.isfinite(b.skel.getVelocities()).all()
-                        and np.isfinite(b.skel.getPositions()).all()):
-                    raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                     f"non-finite at t = {t + h} s (inputs too large for "
-                                     f"internal_step = {self.p['internal_step']} s?)"
-                                     + self._sizes())
+            self._check_finite(t + h)
         if self._posted and plan is self._plan_seen:
             # the RK4 driver has written the outputs after the step (set in _bind_plan)
             for b in self._bodies:
@@ -488,6 +508,22 @@ class DartSlave(Slave):
         else:
             self._write_outputs(plan)
         return True
+
+    def _overflow_error(self, t: float, e: Exception) -> SlaveError:
+        return SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
+                          f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
+                          "finite; the inputs are too large for the model" + self._sizes()
+                          + f" (internal_step = {self.p['internal_step']} s)")
+
+    def _check_finite(self, t: float) -> None:
+        """SlaveError if the state of a skeleton is not finite at ``t``."""
+        for b in self._bodies:
+            if not (np.isfinite(b.skel.getVelocities()).all()
+                    and np.isfinite(b.skel.getPositions()).all()):
+                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                 f"non-finite at t = {t} s (inputs too large for "
+                                 f"internal_step = {self.p['internal_step']} s?)"
+                                 + self._sizes())
 
     def _sizes(self) -> str:
         big = sorted(((float(np.max(np.abs(v))), k) for k, v in self.u.items() if v.size),
@@ -641,8 +677,14 @@ class DartSlave(Slave):
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
+        self._fast = None
         if self._post:
             plan.direct.set_outputs(fast)
+            if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
+                self._fast = (plan, [(self._u_all.take, b.gather_idx, b.gathered, np.add,
+                                      b.g_root, b.g_base, np.dot, b.w_flat, b.J, b.force,
+                                      b.F_joint, b.u_joint_torque, b)
+                                     for b in self._bodies], self._generalised_force)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
