@@ -108,27 +108,37 @@ def dart_rk4_calls(skeletons):
     return calls
 
 
-def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
-    import os
-
+def _visual_servoing_slave(direct: bool = True) -> DartSlave:
     s = DartSlave("robot", model="humanoid", integrator="rk4", internal_step=1e-3,
                   target_model="iss_handrail", target_base_position0=[2.669105, 0.0, -0.956],
                   target_base_velocity0=[0.0, 0.002, 0.001], target_base_omega0=[0.0, 0.0, 0.001])
     s.setup_experiment(0.0, None)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
+    if hasattr(s._integrator, "direct"):
+        s._integrator.direct = direct
     rng = np.random.default_rng(0)
     for k, v in s.u.items():  # perturbation-sized wrenches, small joint torques
         scale = 1e-3 if "link_force" in k else 1e-5 if "link_torque" in k else 1e-4
         v[:] = rng.normal(size=v.size) * scale
     for k in range(50):
         s.do_step(k * 1e-3, 1e-3)
+    return s
+
+
+def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
+    import os
+
+    s = _visual_servoing_slave()
+    # the same slave with the RK4 step through dartpy's calls (the path before the driver)
+    s_py = _visual_servoing_slave(direct=False)
     dart_calls = dart_rk4_calls(s.skeletons)
     driver = driver_step(s)
 
-    step = dart = drv = float("inf")
+    step = step_py = dart = drv = float("inf")
     for _ in range(rounds):
         step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
+        step_py = min(step_py, _cpu(lambda: s_py.do_step(0.0, 1e-3), calls))
         dart = min(dart, _cpu(dart_calls, calls))
         if driver is not None:
             drv = min(drv, _cpu(driver, calls))
@@ -139,6 +149,8 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
           + (f"{1e6 * drv:.1f} us" if driver is not None else "(not available)"))
     print(f"target (issue 16): do_step / DART's calls = {ratio:.2f} (<= 1.3: "
           f"{'holds' if ratio <= 1.3 else 'does not hold'})")
+    print(f"do_step with the RK4 step through dartpy's calls instead of the driver: "
+          f"{1e6 * step_py:.1f} us ({step_py / step:.2f}x)")
     if driver is not None:
         print(f"do_step / the driver's step (DART's functions + stage arithmetic) = "
               f"{step / drv:.2f}; the rest (generalised force, outputs, Python) "

@@ -54,10 +54,13 @@ typedef void (*void_fn)(void *self);                      /* Skeleton::computeFo
 typedef double (*dof_get_fn)(const void *dof);            /* DegreeOfFreedom::getX() const */
 typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
 
+typedef size_t (*size_fn)(const void *self);              /* Skeleton::getNumDofs */
+
 typedef struct {
     set_vec_fn set_positions, set_velocities, set_forces;
     void_fn forward_dynamics;
     dof_get_fn get_position, get_velocity, get_acceleration;
+    size_fn num_dofs;
 } dart_api;
 
 typedef struct {
@@ -109,6 +112,8 @@ int onorbit_rk4_step(const step_args *args) {
     const ptrdiff_t nskel = args->nskel, npost = args->npost;
     const gen_call *stages = args->stages, *final = args->final;
     const post_item *posts = args->posts;
+    for (ptrdiff_t s = 0; s < nskel; ++s)  /* the skeletons as they were bound */
+        if ((ptrdiff_t)api->num_dofs(items[s].skel) != items[s].n) return 3;
     for (ptrdiff_t s = 0; s < nskel; ++s) {
         skel_item *it = &items[s];
         read_dofs(api->get_position, it->dofs, it->n, it->x0);
@@ -153,6 +158,7 @@ _API = (
     ("get_position", "_ZNK4dart8dynamics15DegreeOfFreedom11getPositionEv"),
     ("get_velocity", "_ZNK4dart8dynamics15DegreeOfFreedom11getVelocityEv"),
     ("get_acceleration", "_ZNK4dart8dynamics15DegreeOfFreedom15getAccelerationEv"),
+    ("num_dofs", "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"),
 )
 _GET_DOF = "_ZN4dart8dynamics8Skeleton6getDofEm"  # DegreeOfFreedom* Skeleton::getDof(size_t)
 _NUM_DOFS = "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"
@@ -364,8 +370,11 @@ class DirectStep:
         :meth:`set_outputs` if ``outputs``."""
         if taus is not self._taus:
             self.set_taus(taus)
-        if self._fn(self._arg_post if outputs else self._arg) != 0:
-            raise RuntimeError("a generated function of the RKMK4 step returned an error")
+        err = self._fn(self._arg_post if outputs else self._arg)
+        if err:
+            raise RuntimeError("the number of dofs of a skeleton changed after the RK4 plan "
+                               "was made" if err == 3 else
+                               "a generated function of the RKMK4 step returned an error")
 
     def read_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Skeleton ``i``'s positions and velocities as the driver reads them."""

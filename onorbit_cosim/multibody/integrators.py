@@ -27,7 +27,9 @@ Two integrators:
   dominated the momentum drift of long runs at small steps). DART evaluates each stage's
   accelerations (``computeForwardDynamics``, articulated-body algorithm); the arithmetic
   between the stages, for all skeletons at once, is one generated C function per stage
-  (:func:`_build`), the statements of the scalar helpers in their order.
+  (:func:`_build`), the statements of the scalar helpers in their order. The whole step
+  (DART's calls and the stage functions) is one call of a C driver (dart_direct.py) where
+  one can be built, else the same calls from Python through dartpy.
 - :class:`DartEuler`: DART's built-in ``World.step`` (semi-implicit Euler:
   ``v+ = v + h vdot(x, v)``, then ``x+ = x (+) h v+``), first order; it is what DART offers
   and what contacts need.
@@ -40,6 +42,8 @@ Tests against independent truths:
   ``tests/multibody/test_integrators.py::test_rk4_is_fourth_order``
 - the generated stages against the scalar helpers (rotations.py, bit for bit):
   ``tests/multibody/test_integrators.py::test_generated_stages_equal_the_scalar_helpers``
+- the C driver against the same step through dartpy's calls (bit for bit):
+  ``tests/multibody/test_integrators.py::test_direct_step_equals_dartpy_calls``
 """
 
 from __future__ import annotations
