@@ -220,3 +220,27 @@ def test_direct_step_equals_dartpy_calls():
         assert (rk4.plan((sk,)).direct is None) is not direct
     assert np.array_equal(sa.getPositions(), sb.getPositions())
     assert np.array_equal(sa.getVelocities(), sb.getVelocities())
+
+
+def test_direct_step_refuses_what_it_cannot_check():
+    """The driver is not used on an object that is not a dartpy Skeleton, and a skeleton
+    whose dofs changed after the plan was made gives an error, not a read of stale
+    pointers."""
+    import dartpy as dart
+
+    from onorbit_cosim.multibody.dart_direct import skeleton_handles
+    from onorbit_cosim.multibody.integrators import RK4Lie
+    from onorbit_cosim.symbolic.codegen import find_compiler
+
+    assert skeleton_handles(object()) is None
+    if find_compiler() is None:
+        pytest.skip("no C compiler: the driver is not built")
+    sk = dart.dynamics.Skeleton("probe")
+    _, body = sk.createFreeJointAndBodyNodePair(None, dart.dynamics.FreeJointProperties())
+    body.setMass(2.0)
+    rk4 = RK4Lie()
+    rk4.step(sk, 1e-3, np.ones(6))
+    assert rk4.plan((sk,)).direct is not None
+    sk.createRevoluteJointAndBodyNodePair(body, dart.dynamics.RevoluteJointProperties())
+    with pytest.raises(RuntimeError, match="number of dofs"):
+        rk4.step(sk, 1e-3, np.ones(6))
