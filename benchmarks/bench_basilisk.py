@@ -9,7 +9,8 @@ joint positions and axes, deterministic) is written both as a URDF for our
 under the same constant joint torques ``tau_i = 0.01 (-1)^i N m`` for ``--stop`` seconds
 (default 10 s). Printed per N:
 
-- cost per simulated second of each (CPU time of this process over the run loop only,
+- cost per simulated second of each (least CPU time of ``--repeat`` interleaved runs, default
+  3, of this process over the run loop only,
   ``time.process_time``: the machine is shared, and CPU time does not count the time the
   process waits for a core; Basilisk's ``ExecuteSimulation``, our ``Master.run`` with a
   ``constant`` torque slave and the multibody slave, recording off), and the ratio
@@ -252,6 +253,8 @@ def main() -> int:
     ap.add_argument("--stop", type=float, default=10.0, help="simulated seconds")
     ap.add_argument("--sizes", type=int, nargs="*", default=[2, 6, 12, 24])
     ap.add_argument("--no-split", action="store_true", help="skip the per-part split")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each, interleaved; the least CPU time counts")
     args = ap.parse_args()
     try:
         import Basilisk  # noqa: F401
@@ -264,9 +267,16 @@ def main() -> int:
         for n in args.sizes:
             links = chain(n)
             run_ours(links, 0.1, Path(tmp))  # warm-up: compiled functions into the cache
-            w_b, rv_b = run_basilisk(links, args.stop)
-            w_o, rv_o = run_ours(links, args.stop, Path(tmp))
-            w_1, rv_1 = run_ours(links, args.stop, Path(tmp), torque_slave=False)
+            # least CPU time of --repeat interleaved runs of each (a shared machine's
+            # other processes only ever add time)
+            w_b = w_o = w_1 = float("inf")
+            for _ in range(args.repeat):
+                w, rv_b = run_basilisk(links, args.stop)
+                w_b = min(w_b, w)
+                w, rv_o = run_ours(links, args.stop, Path(tmp))
+                w_o = min(w_o, w)
+                w, rv_1 = run_ours(links, args.stop, Path(tmp), torque_slave=False)
+                w_1 = min(w_1, w)
             if angle_between(rv_1, rv_o) != 0.0:
                 print(f"N = {n}: the run without the torque slave ends elsewhere "
                       f"({angle_between(rv_1, rv_o):.1e} rad)")
