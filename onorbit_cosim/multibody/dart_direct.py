@@ -315,7 +315,7 @@ class DirectStep:
                 item.a[k] = A[k].ctypes.data
         self._stages = (_GenCall * 3)(*(self._gen(f) for f in plan.stages))
         self._final = self._gen(plan.final)
-        self._taus = None
+        self._taus, self._tau_list = None, ()
         self._fn = drv.onorbit_rk4_step
         ad = ctypes.addressof
         self._sargs = _StepArgs(ad(self._api), ad(self._items), n, ad(self._stages),
@@ -362,14 +362,16 @@ class DirectStep:
                     and tau.flags.c_contiguous and tau.size == item.n):
                 raise ValueError(f"generalised force: a contiguous float64 vector of "
                                  f"{item.n} values expected")
-            item.tau = tau.ctypes.data
+            item.tau = tau.__array_interface__["data"][0]
         self._taus = taus
+        self._tau_list = tuple(taus)
 
     def step(self, taus, outputs: bool = False) -> None:
         """One step with the generalised forces ``taus``; then the outputs of
         :meth:`set_outputs` if ``outputs``."""
-        if taus is not self._taus:
-            self.set_taus(taus)
+        if taus is not self._taus and (len(taus) != len(self._tau_list) or any(
+                a is not b for a, b in zip(taus, self._tau_list, strict=False))):
+            self.set_taus(taus)  # (not for a new list of the same arrays)
         err = self._fn(self._arg_post if outputs else self._arg)
         if err:
             raise RuntimeError("the number of dofs of a skeleton changed after the RK4 plan "

@@ -46,6 +46,11 @@ _INITIAL_PARAMS = (
 )
 
 
+def _offset(a: np.ndarray, base: np.ndarray) -> int:
+    """Index of view ``a``'s first element in the float64 buffer ``base``."""
+    return (a.__array_interface__["data"][0] - base.__array_interface__["data"][0]) // 8
+
+
 class _Body:
     """One skeleton of the world with its port-name prefix ('' or 'target_')."""
 
@@ -62,6 +67,7 @@ class _Body:
         self.wrench = self.gathered[:6 * self.L].reshape(self.L, 6)
         self.w_flat = self.gathered[:6 * self.L]
         self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
+        self.ui_joint_torque = None  # joint_torque in the slave's interpolated inputs
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
         # whether they belong to the skeleton's current configuration
         self.J = np.zeros((6 * self.L, self.ndof))
@@ -386,6 +392,20 @@ class DartSlave(Slave):
         for b in self._bodies:
             b.bind(self.u, self.y, self._accel_mode, u_all)
             b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
+        # the inputs at a sub-step's midpoint (u + tau du) as views of one flat buffer laid
+        # out as the inputs', when the input derivatives are laid out the same way too
+        self._ui = self._ui_all = None
+        if u_all is not None and all(
+                d.size == self.u[k].size and (d.size == 0 or _offset(d, self._du_all)
+                                              == _offset(self.u[k], self._u_all))
+                for k, d in self.du.items()) and self.du.keys() == self.u.keys() \
+                and self._du_all.size == self._u_all.size:
+            self._ui_all = np.zeros_like(self._u_all)
+            self._ui = {k: self._ui_all[_offset(v, self._u_all):][:v.size] if v.size
+                        else np.zeros(0) for k, v in self.u.items()}
+            for b in self._bodies:
+                jt = b.u_joint_torque
+                b.ui_joint_torque = None if jt is None else self._ui[b.prefix + "joint_torque"]
         if not all(d.base is self._du_all for d in self.du.values() if d.size):
             raise SlaveError(f"slave {self.name!r}: the input derivative buffers were "
                              "replaced after enter_initialization_mode; write into them")
@@ -426,6 +446,10 @@ class DartSlave(Slave):
         master supplies input derivatives (FMI canInterpolateInputs), else ``u``."""
         if not self._interp:
             return self.u
+        if self._ui is not None:  # u + tau du on the flat buffers, into views of one
+            np.multiply(self._du_all, tau, out=self._ui_all)
+            np.add(self._u_all, self._ui_all, out=self._ui_all)
+            return self._ui
         return {k: v + tau * self.du[k] for k, v in self.u.items()}
 
     def _generalised_force(self, b: _Body, u: dict) -> np.ndarray:
@@ -433,11 +457,12 @@ class DartSlave(Slave):
         stacked CoM Jacobians of the current configuration (one matrix product)."""
         F = b.force
         w = b.wrench
-        if u is self.u and b.gather_idx is not None:  # the flat input buffer
+        if b.gather_idx is not None and (u is self.u or u is self._ui):  # a flat buffer
             g = b.g_root
-            self._u_all.take(b.gather_idx, out=b.gathered, mode="clip")
+            (self._u_all if u is self.u else self._ui_all).take(b.gather_idx, out=b.gathered,
+                                                                 mode="clip")
             np.add(g, b.g_base, out=g)  # the base wrench on the root link's
-            jt = b.u_joint_torque
+            jt = b.u_joint_torque if u is self.u else b.ui_joint_torque
         elif u is self.u:  # the bound input views (no interpolated copies)
             b.w_torque[:] = b.u_link_torque
             b.w_force[:] = b.u_link_force
@@ -568,11 +593,14 @@ class DartSlave(Slave):
                 self._set_joint_accelerations(self._bodies[0].skel, u["joint_acceleration"])
             if rk4:
                 # the skeletons are independent: all generalised forces (each from its own
-                # configuration), then one RKMK4 step of all of them
+                # configuration), then one RKMK4 step of all of them (and after the last,
+                # the outputs by the driver if they are bound to it)
                 taus = [self._generalised_force(b, u) for b in self._bodies]  # own buffers
-                plan = self._integrator.step_many(self._skels, dt, taus)
+                plan = self._integrator.step_many(self._skels, dt, taus,
+                                                  self._post and i == nsub - 1)
                 for b in self._bodies:
                     b.J_valid = False
+                self._posted = self._post
             else:
                 taus = [self._generalised_force(b, u).copy() for b in self._bodies]
                 self._integrator.step_world(self._dw.world, [b.skel for b in self._bodies],
