@@ -194,24 +194,37 @@ def test_direct_step_equals_dartpy_calls():
 
     if find_compiler() is None:
         pytest.skip("no C compiler: the driver is not built and dartpy's calls are used")
-    slaves = []
-    for direct in (True, False):
-        s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
-                   target_base_position0=[3.0, 0.2, -1.0], target_base_omega0=[0.0, 0.01, 0.02],
-                   q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6)
-        s._integrator.direct = direct
-        rng = np.random.default_rng(5)
-        for k, v in s.u.items():
-            v[:] = rng.normal(size=v.size) * (1e-2 if "joint" in k else 1e-3)
-        _run(s, 0.05, 1e-3)
-        slaves.append(s)
-    a, b = slaves
-    assert a._integrator._plan.direct is not None and b._integrator._plan.direct is None
-    for sa, sb in zip(a.skeletons, b.skeletons, strict=True):
-        assert np.array_equal(sa.getPositions(), sb.getPositions())
-        assert np.array_equal(sa.getVelocities(), sb.getVelocities())
-    for k in a.y:
-        assert np.array_equal(a.y[k], b.y[k]), k
+    # held inputs, one sub-step per step; then prescribed joint accelerations with input
+    # derivatives (inputs at the sub-step midpoints) and 3 sub-steps per step
+    for extra, interp, dt in (({}, False, 1e-3),
+                              ({"joint_actuation": "acceleration", "internal_step": 4e-4},
+                               True, 1e-3)):
+        slaves = []
+        for direct in (True, False):
+            s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
+                       target_base_position0=[3.0, 0.2, -1.0],
+                       target_base_omega0=[0.0, 0.01, 0.02],
+                       q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6, **extra)
+            s._integrator.direct = direct
+            rng = np.random.default_rng(5)
+            for k, v in s.u.items():
+                v[:] = rng.normal(size=v.size) * (1e-2 if "joint" in k else 1e-3)
+                if interp:
+                    s.du[k][:] = rng.normal(size=v.size) * 1e-2
+            _run(s, 0.02, dt)
+            slaves.append(s)
+        a, b = slaves
+        assert a._integrator._plan.direct is not None and b._integrator._plan.direct is None
+        for sa, sb in zip(a.skeletons, b.skeletons, strict=True):
+            assert np.array_equal(sa.getPositions(), sb.getPositions())
+            assert np.array_equal(sa.getVelocities(), sb.getVelocities())
+        for k in a.y:
+            assert np.array_equal(a.y[k], b.y[k]), k
+        if interp:  # the midpoint inputs on the flat buffers: u + tau du, port by port
+            assert a._ui is not None
+            got = a._inputs_at(3e-4)
+            for k, v in a.u.items():
+                assert np.array_equal(got[k], v + 3e-4 * a.du[k]), k
     sa, sb = a.skeletons[0], b.skeletons[0]
     for direct, sk in ((True, sa), (False, sb)):
         rk4 = RK4Lie(direct=direct)
