@@ -55,12 +55,14 @@ typedef double (*dof_get_fn)(const void *dof);            /* DegreeOfFreedom::ge
 typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
 
 typedef size_t (*size_fn)(const void *self);              /* Skeleton::getNumDofs */
+typedef void (*dof_set_fn)(void *dof, double value);      /* DegreeOfFreedom::setCommand */
 
 typedef struct {
     set_vec_fn set_positions, set_velocities, set_forces;
     void_fn forward_dynamics;
     dof_get_fn get_position, get_velocity, get_acceleration;
     size_fn num_dofs;
+    dof_set_fn set_command;
 } dart_api;
 
 typedef struct {
@@ -73,6 +75,8 @@ typedef struct {
     ptrdiff_t n;
     double *x0, *v0, *xs, *vs, *a[4], *x, *v;
     double *tau;             /* generalised force, NULL: the skeleton's own */
+    const double *cmd;       /* commands of dofs cmd0 .. cmd0 + ncmd - 1 (before the step) */
+    ptrdiff_t cmd0, ncmd;
 } skel_item;
 
 static void read_dofs(dof_get_fn get, const void **dofs, ptrdiff_t n, double *out) {
@@ -118,6 +122,8 @@ int onorbit_rk4_step(const step_args *args) {
         skel_item *it = &items[s];
         read_dofs(api->get_position, it->dofs, it->n, it->x0);
         read_dofs(api->get_velocity, it->dofs, it->n, it->v0);
+        for (ptrdiff_t i = 0; i < it->ncmd; ++i)
+            api->set_command((void *)it->dofs[it->cmd0 + i], it->cmd[i]);
         if (it->tau) set_vec(api->set_forces, it->meta, it->tau, it->n);
         stage(api, it, NULL, NULL, it->a[0]);
     }
@@ -159,6 +165,7 @@ _API = (
     ("get_velocity", "_ZNK4dart8dynamics15DegreeOfFreedom11getVelocityEv"),
     ("get_acceleration", "_ZNK4dart8dynamics15DegreeOfFreedom15getAccelerationEv"),
     ("num_dofs", "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"),
+    ("set_command", "_ZN4dart8dynamics15DegreeOfFreedom10setCommandEd"),
 )
 _GET_DOF = "_ZN4dart8dynamics8Skeleton6getDofEm"  # DegreeOfFreedom* Skeleton::getDof(size_t)
 _NUM_DOFS = "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"
@@ -188,7 +195,8 @@ class _Item(ctypes.Structure):
     _fields_ = [("skel", c_void_p), ("meta", c_void_p), ("dofs", c_void_p),
                 ("n", c_ssize_t), ("x0", c_void_p), ("v0", c_void_p), ("xs", c_void_p),
                 ("vs", c_void_p), ("a", c_void_p * 4), ("x", c_void_p), ("v", c_void_p),
-                ("tau", c_void_p)]
+                ("tau", c_void_p), ("cmd", c_void_p), ("cmd0", c_ssize_t),
+                ("ncmd", c_ssize_t)]
 
 
 _state: dict = {}  # the loaded driver and DART's API (once per process)
@@ -316,6 +324,7 @@ class DirectStep:
         self._stages = (_GenCall * 3)(*(self._gen(f) for f in plan.stages))
         self._final = self._gen(plan.final)
         self._taus, self._tau_list = None, ()
+        self.commands = [None] * n  # the buffers of set_commands (None: none)
         self._fn = drv.onorbit_rk4_step
         ad = ctypes.addressof
         self._sargs = _StepArgs(ad(self._api), ad(self._items), n, ad(self._stages),
@@ -365,6 +374,23 @@ class DirectStep:
             item.tau = tau.__array_interface__["data"][0]
         self._taus = taus
         self._tau_list = tuple(taus)
+
+    def set_commands(self, i: int, first: int, values) -> None:
+        """Before every step, ``setCommand`` of dofs ``first, first + 1, ...`` of skeleton
+        ``i`` from ``values`` (a contiguous float64 vector, read at each step; None: no
+        commands), as ``MetaSkeleton.setCommand`` per dof does."""
+        item = self._items[i]
+        if values is None:
+            item.cmd, item.ncmd = None, 0
+        else:
+            if not (isinstance(values, np.ndarray) and values.dtype == np.float64
+                    and values.ndim == 1 and values.flags.c_contiguous
+                    and 0 <= first and first + values.size <= item.n):
+                raise ValueError(f"commands: a contiguous float64 vector of at most "
+                                 f"{item.n - first} values expected")
+            item.cmd, item.cmd0, item.ncmd = values.__array_interface__["data"][0], first, \
+                values.size
+        self.commands[i] = values
 
     def step(self, taus, outputs: bool = False) -> None:
         """One step with the generalised forces ``taus``; then the outputs of

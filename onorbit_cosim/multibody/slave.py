@@ -590,7 +590,12 @@ class DartSlave(Slave):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
             u = self._inputs_at((i + 0.5) * dt)
             if self._accel_mode:
-                self._set_joint_accelerations(self._bodies[0].skel, u["joint_acceleration"])
+                qdd = u["joint_acceleration"]
+                d = self._integrator.plan(self._skels).direct if rk4 else None
+                if d is None:
+                    self._set_joint_accelerations(self._bodies[0].skel, qdd)
+                elif d.commands[0] is not qdd:  # set by the driver before the step
+                    d.set_commands(0, 6, qdd)
             if rk4:
                 # the skeletons are independent: all generalised forces (each from its own
                 # configuration), then one RKMK4 step of all of them (and after the last,
