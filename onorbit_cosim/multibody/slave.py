@@ -503,9 +503,9 @@ class DartSlave(Slave):
             try:
                 for take, idx, gathered, add, g, gb, dot, w, J, F, Fj, jt, b in bodies:
                     if b.J_valid:  # (the same operations as _generalised_force)
-                        take(idx, out=gathered, mode="clip")
-                        add(g, gb, out=g)
-                        dot(w, J, out=F)
+                        take(idx, None, gathered, "clip")  # (positional: no keyword parsing)
+                        add(g, gb, g)
+                        dot(w, J, F)
                         if jt is not None:
                             Fj += jt
                     else:
