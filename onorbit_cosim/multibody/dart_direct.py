@@ -25,7 +25,8 @@ vector storage) pointing into our numpy buffer. The ``Skeleton*`` is the value p
 the pybind11 instance; before it is used it is checked against everything that can be
 checked without following a bad pointer: pybind11's simple layout (the value pointer equals
 the stored ``shared_ptr``'s), the object's vtable (its type_info is DART's ``Skeleton``'s,
-offset to top 0), the ``MetaSkeleton`` base's offset read from that type_info, the number
+offset to top 0), the ``MetaSkeleton`` base's offset read from that type_info (a
+``__vmi_class_type_info``, recognised by its own vtable, listing the bases), the number
 of dofs and the state read back through the driver against dartpy's. Any mismatch (another
 dartpy build, another binding library, no C compiler, ``ONORBIT_COSIM_DART_DIRECT=0``):
 :func:`direct_step` returns None and the integrator keeps dartpy's calls.
@@ -170,6 +171,8 @@ _API = (
 _GET_DOF = "_ZN4dart8dynamics8Skeleton6getDofEm"  # DegreeOfFreedom* Skeleton::getDof(size_t)
 _NUM_DOFS = "_ZNK4dart8dynamics8Skeleton10getNumDofsEv"
 _TYPEINFO = "_ZTIN4dart8dynamics8SkeletonE"  # type_info of dart::dynamics::Skeleton
+# the vtable of the type_info class of a class with several bases (libstdc++'s)
+_VMI_VTABLE = "_ZTVN10__cxxabiv121__vmi_class_type_infoE"
 
 
 class _Api(ctypes.Structure):
@@ -246,7 +249,12 @@ def _dart():
         api = _Api(*(ctypes.cast(dl[name], c_void_p) for _, name in _API))
         get_dof, num_dofs = dl[_GET_DOF], dl[_NUM_DOFS]
         typeinfo = ctypes.addressof(ctypes.c_char.in_dll(dl, _TYPEINFO))
+        vmi = ctypes.addressof(ctypes.c_char.in_dll(dl, _VMI_VTABLE)) + 16
     except (OSError, AttributeError, ValueError):
+        return None
+    # the type_info lists the bases with their offsets (a __vmi_class_type_info)
+    if c_void_p.from_address(typeinfo).value != vmi \
+            or not 0 < c_uint32.from_address(typeinfo + 20).value <= 16:
         return None
     get_dof.restype, get_dof.argtypes = c_void_p, [c_void_p, c_size_t]
     num_dofs.restype, num_dofs.argtypes = c_size_t, [c_void_p]
