@@ -148,8 +148,11 @@ int onorbit_rk4_step(const step_args *args) {
     return 0;
 }
 
-/* the state as the driver reads it (the set-up check) */
-void onorbit_read_state(const dart_api *api, const skel_item *it, double *x, double *v) {
+/* the state as the driver reads it, after setting the positions to x_set if not NULL
+   (the set-up checks) */
+void onorbit_read_state(const dart_api *api, const skel_item *it, double *x_set, double *x,
+                        double *v) {
+    if (x_set) set_vec(api->set_positions, it->meta, x_set, it->n);
     read_dofs(api->get_position, it->dofs, it->n, x);
     read_dofs(api->get_velocity, it->dofs, it->n, v);
 }
@@ -412,12 +415,15 @@ class DirectStep:
                                "was made" if err == 3 else
                                "a generated function of the RKMK4 step returned an error")
 
-    def read_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Skeleton ``i``'s positions and velocities as the driver reads them."""
+    def read_state(self, i: int, x_set=None) -> tuple[np.ndarray, np.ndarray]:
+        """Skeleton ``i``'s positions and velocities as the driver reads them, after it has
+        set the positions to ``x_set`` (if given)."""
         n = self._items[i].n
         x, v = np.zeros(n), np.zeros(n)
+        xs = None if x_set is None else np.ascontiguousarray(x_set, dtype=float)
         self._read(ctypes.byref(self._api), ctypes.byref(self._items[i]),
-                   c_void_p(x.ctypes.data), c_void_p(v.ctypes.data))
+                   None if xs is None else c_void_p(xs.ctypes.data), c_void_p(x.ctypes.data),
+                   c_void_p(v.ctypes.data))
         return x, v
 
 
@@ -433,8 +439,16 @@ def direct_step(plan) -> DirectStep | None:
     if any(h is None for h in handles):
         return None
     d = DirectStep(plan, drv, api, handles)
-    for i, sk in enumerate(plan.skels):  # the state read through the driver is dartpy's
+    for i, sk in enumerate(plan.skels):
+        # the state read through the driver is dartpy's; positions set through it (the
+        # Eigen vector layout) are what dartpy then reads; then the state as it was
+        x0, v0 = sk.getPositions(), sk.getVelocities()
         x, v = d.read_state(i)
-        if not (np.array_equal(x, sk.getPositions()) and np.array_equal(v, sk.getVelocities())):
+        ok = np.array_equal(x, x0) and np.array_equal(v, v0)
+        probe = x0 + 0.125
+        ok = ok and np.array_equal(d.read_state(i, probe)[0], probe) \
+            and np.array_equal(sk.getPositions(), probe)
+        sk.setPositions(x0)
+        if not (ok and np.array_equal(sk.getPositions(), x0)):
             return None
     return d
