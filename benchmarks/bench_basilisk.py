@@ -21,9 +21,10 @@ under the same constant joint torques ``tau_i = 0.01 (-1)^i N m`` for ``--stop``
 - where our time goes (``--split``, default on), per 10 ms step: the multibody slave's
   ``do_step`` alone, of which the C driver's RK4 step (multibody/dart_direct.py: DART's
   ``setForces``, 4 x ``setPositions``, ``setVelocities``, ``computeForwardDynamics`` and
-  the accelerations, and the generated stage arithmetic, one C call), the compiled output
-  function (per-link kinematics and the stacked CoM Jacobian, ``6(N+1) x (6+N)``, so
-  O(N^2)), the generalised force ``J^T w`` and the rest (Python); for reference DART's
+  the accelerations, and the generated stage arithmetic, one C call), the generalised
+  force ``J^T w`` and the compiled output function (per-link kinematics and the stacked CoM
+  Jacobian, ``6(N+1) x (6+N)``, so O(N^2)), both in the same C call, and the rest of
+  ``do_step`` (Python); for reference DART's
   calls of the step through dartpy (numpy <-> Eigen conversions included), what the slave
   paid before the driver; the master (and the torque slave) is ``ours - slave``;
 - the final base (hub) attitude of each as a rotation vector, and the angle between them
@@ -235,8 +236,12 @@ def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
     driver = driver_step(s) if driver_step is not None else None
     out["driver"] = _cpu_per_call(driver) if driver is not None else float("nan")
     b = s._bodies[0]
-    out["force"] = _cpu_per_call(lambda: s._generalised_force(b, s.u))
-    out["outputs_c"] = _cpu_per_call(b.fast) if b.fast is not None else float("nan")
+    if getattr(s, "_fast_c", False):  # the generalised force and outputs in the driver too
+        d, taus = s._integrator.plan(s._skels).direct, s._taus
+        out["force_out"] = _cpu_per_call(lambda: d.step_forces(taus)) - out["driver"]
+    else:
+        out["force_out"] = _cpu_per_call(lambda: s._generalised_force(b, s.u)) + (
+            _cpu_per_call(b.fast) if b.fast is not None else float("nan"))
     return out
 
 
@@ -299,17 +304,18 @@ def main() -> int:
         print("\nwhere our time goes, us per 10 ms step (parts timed alone, least of 15 "
               "rounds; master = ours - slave, with the torque slave)")
         print(f"{'N':>3} {'Basilisk':>9} {'ours':>8} {'master':>8} {'slave':>8} "
-              f"{'driver':>8} {'outputs':>8} {'J^T w':>8} {'Python':>8} "
-              f"{'(dartpy)':>9}")
+              f"{'driver':>8} {'J^Tw+out':>8} {'Python':>8} {'(dartpy)':>9}")
         for n, o, b, *_ in rows:
             sp = {k: 1e6 * v for k, v in splits[n].items()}
             ours, bsk = 1e6 * o * DT, 1e6 * b * DT
-            rest = sp["slave"] - sp["driver"] - sp["outputs_c"] - sp["force"]
+            rest = sp["slave"] - sp["driver"] - sp["force_out"]
             print(f"{n:>3} {bsk:>9.1f} {ours:>8.1f} {ours - sp['slave']:>8.1f} "
-                  f"{sp['slave']:>8.1f} {sp['driver']:>8.1f} {sp['outputs_c']:>8.1f} "
-                  f"{sp['force']:>8.1f} {rest:>8.1f} {sp['dart']:>9.1f}")
+                  f"{sp['slave']:>8.1f} {sp['driver']:>8.1f} {sp['force_out']:>8.1f} "
+                  f"{rest:>8.1f} {sp['dart']:>9.1f}")
         print("(driver: DART's functions of the RK4 step and the generated stage arithmetic "
-              "in one C call; dartpy: the same DART calls through dartpy, for reference)")
+              "in one C call; J^Tw+out: the generalised force and the compiled output "
+              "function, in the same C call; Python: the rest of do_step; dartpy: DART's "
+              "calls of the step through dartpy, for reference)")
     tol = 1e-6  # rad: far above the RK4 error at 10 ms over 10 s, far below any model error
     for n, o, b, d, *_ in rows:
         if n in (2, 6):

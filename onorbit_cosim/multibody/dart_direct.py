@@ -3,7 +3,7 @@
 Why: through dartpy every call of an RK4 stage converts its vector between numpy and Eigen
 (``setPositions``, ``setVelocities``: numpy -> a new ``Eigen::VectorXd``;
 ``getAccelerations``: a new ``VectorXd`` -> a new numpy array), about 2.5 us each on this
-machine class, against 1-2 us of forward dynamics for a small skeleton: the conversions,
+machine class, against a few us of forward dynamics for a small skeleton: the conversions,
 not the dynamics, were most of "DART's own calls" of a step (issue 16). Here a small C
 driver (:data:`_SOURCE`, compiled once into the cache like the generated CasADi code) does
 what :meth:`~onorbit_cosim.multibody.integrators.RK4Lie.step_many` does from Python, in the
@@ -11,7 +11,12 @@ same order, on the same buffers: per skeleton read the state, ``setForces``, for
 dynamics, read the accelerations; per stage the generated stage function (through its
 CasADi entry point), then per skeleton ``setPositions``, ``setVelocities``,
 ``computeForwardDynamics`` and the accelerations; the final combination; the new state
-into the skeletons. The functions called are DART's own, the ones dartpy's bindings call
+into the skeletons. Bound by the slave, the same call also does what the slave did around
+the step from Python: before it, the prescribed joint accelerations (``setCommand``) and
+the generalised force (the gathered wrenches, and ``J^T w`` through the very BLAS call
+numpy's ``dot`` makes, used only if it gives numpy's numbers bit for bit at set-up); after
+it, the compiled output function and the copies of the base and joint outputs. The
+functions called are DART's own, the ones dartpy's bindings call
 (``MetaSkeleton::setPositions(const Eigen::VectorXd&)`` and so on), so the numbers are the
 same to the last bit (``tests/multibody/test_integrators.py::
 test_direct_step_equals_dartpy_calls``).
@@ -99,6 +104,34 @@ static void stage(const dart_api *api, skel_item *it, double *x, double *v, doub
 
 static int gen(const gen_call *c) { return c->f(c->arg, c->res, c->iw, c->w, 0); }
 
+/* before the step, per skeleton, the generalised force of slave.py's _generalised_force:
+   w[i] = src[idx[i]] (the link wrenches, then the base wrench), w[0:6] += w[l6:l6+6] (the
+   base wrench on the root's), F = J^T w by numpy's own BLAS call (cblas_dgemv as numpy's
+   dot calls it, F zeroed first as numpy does), F[6 + i] += jt[i] */
+typedef void (*dgemv_fn)(int order, int trans, long long m, long long n, double alpha,
+                         const double *a, long long lda, const double *x, long long incx,
+                         double beta, double *y, long long incy);
+
+typedef struct {
+    const double *src; const ptrdiff_t *idx; ptrdiff_t m; double *w; ptrdiff_t l6;
+    const double *J; ptrdiff_t ndof; double *F; const double *jt; ptrdiff_t njt;
+} force_item;
+
+static void forces(dgemv_fn dgemv, const force_item *f) {
+    for (ptrdiff_t i = 0; i < f->m; ++i) f->w[i] = f->src[f->idx[i]];
+    for (int i = 0; i < 6; ++i) f->w[i] = f->w[i] + f->w[f->l6 + i];
+    for (ptrdiff_t i = 0; i < f->ndof; ++i) f->F[i] = 0.0;
+    dgemv(101, 112, f->l6, f->ndof, 1.0, f->J, f->ndof, f->w, 1, 0.0, f->F, 1);
+    for (ptrdiff_t i = 0; i < f->njt; ++i) f->F[6 + i] = f->F[6 + i] + f->jt[i];
+}
+
+/* F = J^T w as forces() computes it (the set-up check against numpy's dot) */
+void onorbit_jtw(dgemv_fn dgemv, const double *w, ptrdiff_t l6, const double *J,
+                 ptrdiff_t ndof, double *F) {
+    for (ptrdiff_t i = 0; i < ndof; ++i) F[i] = 0.0;
+    dgemv(101, 112, l6, ndof, 1.0, J, ndof, w, 1, 0.0, F, 1);
+}
+
 /* after the step: a generated output function, then dst[i] = src[idx[i]] and the sign of
    a quaternion [x, y, z, w] made w >= 0 (copies and negations: exact) */
 typedef struct {
@@ -109,6 +142,7 @@ typedef struct {
 typedef struct {
     const dart_api *api; skel_item *items; ptrdiff_t nskel;
     const gen_call *stages; const gen_call *final; const post_item *posts; ptrdiff_t npost;
+    dgemv_fn dgemv; const force_item *forces; ptrdiff_t nforce;
 } step_args;
 
 int onorbit_rk4_step(const step_args *args) {
@@ -117,6 +151,7 @@ int onorbit_rk4_step(const step_args *args) {
     const ptrdiff_t nskel = args->nskel, npost = args->npost;
     const gen_call *stages = args->stages, *final = args->final;
     const post_item *posts = args->posts;
+    for (ptrdiff_t k = 0; k < args->nforce; ++k) forces(args->dgemv, &args->forces[k]);
     for (ptrdiff_t s = 0; s < nskel; ++s)  /* the skeletons as they were bound */
         if ((ptrdiff_t)api->num_dofs(items[s].skel) != items[s].n) return 3;
     for (ptrdiff_t s = 0; s < nskel; ++s) {
@@ -194,7 +229,14 @@ class _Post(ctypes.Structure):
 class _StepArgs(ctypes.Structure):
     _fields_ = [("api", c_void_p), ("items", c_void_p), ("nskel", c_ssize_t),
                 ("stages", c_void_p), ("final", c_void_p), ("posts", c_void_p),
-                ("npost", c_ssize_t)]
+                ("npost", c_ssize_t), ("dgemv", c_void_p), ("forces", c_void_p),
+                ("nforce", c_ssize_t)]
+
+
+class _Force(ctypes.Structure):
+    _fields_ = [("src", c_void_p), ("idx", c_void_p), ("m", c_ssize_t), ("w", c_void_p),
+                ("l6", c_ssize_t), ("J", c_void_p), ("ndof", c_ssize_t), ("F", c_void_p),
+                ("jt", c_void_p), ("njt", c_ssize_t)]
 
 
 class _Item(ctypes.Structure):
@@ -220,7 +262,7 @@ def _driver():
     cc = find_compiler()
     if cc is None:
         return None
-    flags = ("-O2", "-fPIC", "-shared")
+    flags = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
     digest = hashlib.sha256((_SOURCE + " ".join(flags)).encode()).hexdigest()[:16]
     d = cache_dir()
     lib = d / f"dart_rk4_driver_{digest}.so"
@@ -262,6 +304,30 @@ def _dart():
     get_dof.restype, get_dof.argtypes = c_void_p, [c_void_p, c_size_t]
     num_dofs.restype, num_dofs.argtypes = c_size_t, [c_void_p]
     return dl, api, get_dof, num_dofs, typeinfo
+
+
+def _blas():
+    """numpy's own ``cblas_dgemv`` (the ILP64 OpenBLAS of numpy's wheels, found in this
+    process's memory map), or None."""
+    import re
+
+    import numpy  # noqa: F401  (its BLAS is loaded with it)
+
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return None
+    for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so[.\d]*)$", maps, re.M))):
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOW | os.RTLD_NOLOAD)
+        except (OSError, AttributeError):
+            continue
+        for name in ("scipy_cblas_dgemv64_", "cblas_dgemv64_"):
+            try:
+                return ctypes.cast(lib[name], c_void_p).value
+            except AttributeError:
+                continue
+    return None
 
 
 def _loaded():
@@ -339,11 +405,13 @@ class DirectStep:
         self._fn = drv.onorbit_rk4_step
         ad = ctypes.addressof
         self._sargs = _StepArgs(ad(self._api), ad(self._items), n, ad(self._stages),
-                                ad(self._final), None, 0)
+                                ad(self._final), None, 0, None, None, 0)
         self._sargs_post = _StepArgs.from_buffer_copy(self._sargs)
         # (one ready pointer argument: the cheapest ctypes call)
         self._arg, self._arg_post = (c_void_p(ad(a)) for a in (self._sargs, self._sargs_post))
         self._read = drv.onorbit_read_state
+        self._jtw = drv.onorbit_jtw
+        self._sargs_fp, self._arg_fp = None, None  # forces + outputs (set_forces)
 
     def set_outputs(self, outputs) -> None:
         """What ``step(taus, outputs=True)`` does after the step, in order: per entry
@@ -364,7 +432,69 @@ class DirectStep:
             p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
             p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
         self._keep_post = (posts, keep)
-        self._sargs_post.posts, self._sargs_post.npost = ctypes.addressof(posts), len(outputs)
+        for a in (self._sargs_post, self._sargs_fp):
+            if a is not None:
+                a.posts, a.npost = ctypes.addressof(posts), len(outputs)
+
+    def set_forces(self, forces) -> bool:
+        """Let ``step_forces`` compute the generalised forces before the step, per entry
+        ``(src, idx, w, J, F, jt)``: ``w[:] = src[idx]``, ``w[:6] += w[-6:]``,
+        ``F = J^T w[:-6]`` (numpy's BLAS, the call numpy's ``dot`` makes), ``F[6:] += jt``
+        (jt None: nothing). Only if ``J^T w`` computed so equals ``np.dot`` bit for bit on
+        random numbers in these very buffers (which are then restored); returns whether it
+        does (else step_forces is not available)."""
+        dgemv = _state.get("dgemv", -1)
+        if dgemv == -1:
+            dgemv = _state["dgemv"] = _blas()
+        if dgemv is None or not forces:
+            return False
+        items = (_Force * len(forces))()
+        keep = []
+        rng = np.random.default_rng(0)
+        for f, (src, idx, w, J, F, jt) in zip(items, forces, strict=True):
+            idx = np.ascontiguousarray(idx, dtype=np.intp)
+            l6, ndof = J.shape
+            if not (idx.size == w.size == l6 + 6 and F.size == ndof
+                    and (jt is None or jt.size <= ndof - 6)
+                    and 0 <= idx.min() <= idx.max() < src.size
+                    and all(a.dtype == np.float64 and a.flags.c_contiguous
+                            for a in (src, w, J, F) + (() if jt is None else (jt,)))):
+                raise ValueError("a generalised-force entry does not fit the driver")
+            saved = [a.copy() for a in (w, J, F)]
+            try:
+                for _ in range(3):
+                    w[:] = rng.normal(size=w.size)
+                    J[:] = rng.normal(size=J.shape) * 10.0 ** rng.integers(-3, 3, size=J.shape)
+                    np.dot(w[:l6], J, out=F)
+                    ref = F.copy()
+                    F[:] = np.nan
+                    self._jtw(c_void_p(dgemv), c_void_p(w.ctypes.data), c_ssize_t(l6),
+                              c_void_p(J.ctypes.data), c_ssize_t(ndof), c_void_p(F.ctypes.data))
+                    if not np.array_equal(F, ref):
+                        return False
+            finally:
+                for a, b in zip((w, J, F), saved, strict=True):
+                    a[...] = b
+            keep += [src, idx, w, J, F, jt]
+            f.src, f.idx, f.m, f.w, f.l6 = src.ctypes.data, idx.ctypes.data, idx.size, \
+                w.ctypes.data, l6
+            f.J, f.ndof, f.F = J.ctypes.data, ndof, F.ctypes.data
+            f.jt, f.njt = (None, 0) if jt is None else (jt.ctypes.data, jt.size)
+        self._keep_forces = (items, keep)
+        self._sargs_fp = _StepArgs.from_buffer_copy(self._sargs_post)
+        self._sargs_fp.dgemv, self._sargs_fp.forces = dgemv, ctypes.addressof(items)
+        self._sargs_fp.nforce = len(forces)
+        self._arg_fp = c_void_p(ctypes.addressof(self._sargs_fp))
+        return True
+
+    def step_forces(self, taus) -> None:
+        """:meth:`step` with the generalised forces of :meth:`set_forces` (``taus`` their
+        ``F`` buffers) computed first, and the outputs of :meth:`set_outputs` after."""
+        if taus is not self._taus:
+            self.set_taus(taus)
+        if self._fn(self._arg_fp):
+            raise RuntimeError("the number of dofs of a skeleton changed, or a generated "
+                               "function of the RKMK4 step returned an error")
 
     @staticmethod
     def _gen(f) -> _GenCall:

@@ -361,6 +361,7 @@ class DartSlave(Slave):
         self._plan_seen, self._plan_views, self._plan_fast = None, None, None
         self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
         self._fast = None  # the common case's bound objects (_bind_plan)
+        self._fast_c = False  # ... with the generalised forces in the driver
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -501,6 +502,12 @@ class DartSlave(Slave):
             # outputs (_bind_plan): _substeps' work with the look-ups done once
             plan, bodies, gf = fast
             try:
+                if plan.h != dt:
+                    plan.set_step(dt)
+                if self._fast_c and all([b.J_valid for b in self._bodies]):
+                    # the generalised forces too in the driver (numpy's BLAS call)
+                    plan.direct.step_forces(self._taus)
+                    return self._finish(plan, t + h)
                 for take, idx, gathered, add, g, gb, dot, w, J, F, Fj, jt, b in bodies:
                     if b.J_valid:  # (the same operations as _generalised_force)
                         take(idx, None, gathered, "clip")  # (positional: no keyword parsing)
@@ -510,19 +517,10 @@ class DartSlave(Slave):
                             Fj += jt
                     else:
                         gf(b, self.u)
-                if plan.h != dt:
-                    plan.set_step(dt)
                 plan.direct.step(self._taus, True)
             except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
                 raise self._overflow_error(t, e) from None
-            if math.isfinite(plan.total[0]):
-                for b in self._bodies:
-                    b.J_valid = True
-                return True
-            self._check_finite(t + h)  # (raises unless the sum alone overflowed)
-            for b in self._bodies:
-                b.J_valid = True
-            return True
+            return self._finish(plan, t + h)
         try:
             plan = self._substeps(nsub, dt)
         except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
@@ -536,6 +534,15 @@ class DartSlave(Slave):
                 b.J_valid = True
         else:
             self._write_outputs(plan)
+        return True
+
+    def _finish(self, plan, t: float) -> bool:
+        """After a step of the fast path (the driver has written the outputs and the
+        Jacobians): the finite-state check, the Jacobians valid."""
+        if not math.isfinite(plan.total[0]):
+            self._check_finite(t)  # (raises unless the sum alone overflowed)
+        for b in self._bodies:
+            b.J_valid = True
         return True
 
     def _overflow_error(self, t: float, e: Exception) -> SlaveError:
@@ -722,6 +729,10 @@ class DartSlave(Slave):
                                       b.g_root, b.g_base, np.dot, b.w_flat, b.J, b.force,
                                       b.F_joint, b.u_joint_torque, b)
                                      for b in self._bodies], self._generalised_force)
+                # and the generalised forces in the driver, if its J^T w is numpy's
+                self._fast_c = plan.direct.set_forces(
+                    [(self._u_all, b.gather_idx, b.gathered, b.J, b.force, b.u_joint_torque)
+                     for b in self._bodies])
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:

@@ -215,6 +215,7 @@ def test_direct_step_equals_dartpy_calls():
             slaves.append(s)
         a, b = slaves
         assert a._integrator._plan.direct is not None and b._integrator._plan.direct is None
+        assert (a._fast is not None) is not interp  # the held-input path: forces in C too
         for sa, sb in zip(a.skeletons, b.skeletons, strict=True):
             assert np.array_equal(sa.getPositions(), sb.getPositions())
             assert np.array_equal(sa.getVelocities(), sb.getVelocities())
