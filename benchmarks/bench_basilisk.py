@@ -216,9 +216,10 @@ def _cpu_per_call(f, calls: int = 100, rounds: int = 15) -> float:
     return best
 
 
-def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
+def split_ours(links: list[LinkSpec], folder: Path, rounds: int = 25,
+               calls: int = 100) -> dict[str, float]:
     """CPU seconds per 10 ms step of the multibody slave's parts (same model and torques as
-    :func:`run_ours`; least of several rounds, so comparable across N)."""
+    :func:`run_ours`; least of several interleaved rounds, so comparable across N)."""
     from onorbit_cosim.multibody.slave import DartSlave
 
     model = folder / f"chain{len(links)}.urdf"
@@ -230,18 +231,32 @@ def split_ours(links: list[LinkSpec], folder: Path) -> dict[str, float]:
     s.u["joint_torque"][:] = torques(len(links))
     s.do_step(0.0, DT)
     s.do_step(0.0, DT)
-    out = {"slave": _cpu_per_call(lambda: s.do_step(0.0, DT))}
-    # DART's own calls of one RK4 step through dartpy, each stage on a changed state
-    out["dart"] = _cpu_per_call(dart_rk4_calls(s.skeletons[:1]))
+    parts = {"slave": lambda: s.do_step(0.0, DT),
+             # DART's own calls of one RK4 step through dartpy, each stage on a changed state
+             "dart": dart_rk4_calls(s.skeletons[:1])}
     driver = driver_step(s) if driver_step is not None else None
-    out["driver"] = _cpu_per_call(driver) if driver is not None else float("nan")
+    if driver is not None:
+        parts["driver"] = driver
     b = s._bodies[0]
     if getattr(s, "_fast_c", False):  # the generalised force and outputs in the driver too
         d, taus = s._integrator.plan(s._skels).direct, s._taus
-        out["force_out"] = _cpu_per_call(lambda: d.step_forces(taus)) - out["driver"]
+        parts["driver_all"] = lambda: d.step_forces(taus)
     else:
-        out["force_out"] = _cpu_per_call(lambda: s._generalised_force(b, s.u)) + (
-            _cpu_per_call(b.fast) if b.fast is not None else float("nan"))
+        parts["force"] = lambda: s._generalised_force(b, s.u)
+        if b.fast is not None:
+            parts["outputs"] = b.fast
+    # the parts interleaved round by round, the least per part (a burst of load on the
+    # shared machine then spoils one round of every part, not every round of one)
+    best = dict.fromkeys(parts, float("inf"))
+    for _ in range(rounds):
+        for k, f in parts.items():
+            best[k] = min(best[k], _cpu_per_call(f, calls, 1))
+    out = {"slave": best["slave"], "dart": best["dart"],
+           "driver": best.get("driver", float("nan"))}
+    if "driver_all" in best:
+        out["force_out"] = best["driver_all"] - out["driver"]
+    else:
+        out["force_out"] = best["force"] + best.get("outputs", float("nan"))
     return out
 
 
@@ -301,8 +316,8 @@ def main() -> int:
         print(f"{n:>3} {1e3 * o:>10.2f} {1e3 * b:>14.2f} {o / b:>7.2f} {mag:>18.6e} "
               f"{d:>15.2e} {1e3 * o1:>14.2f} {o1 / b:>6.2f}")
     if splits:
-        print("\nwhere our time goes, us per 10 ms step (parts timed alone, least of 15 "
-              "rounds; master = ours - slave, with the torque slave)")
+        print("\nwhere our time goes, us per 10 ms step (parts timed alone, least of 25 "
+              "interleaved rounds; master = ours - slave, with the torque slave)")
         print(f"{'N':>3} {'Basilisk':>9} {'ours':>8} {'master':>8} {'slave':>8} "
               f"{'driver':>8} {'J^Tw+out':>8} {'Python':>8} {'(dartpy)':>9}")
         for n, o, b, *_ in rows:
