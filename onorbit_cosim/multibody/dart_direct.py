@@ -492,9 +492,21 @@ class DirectStep:
         ``F`` buffers) computed first, and the outputs of :meth:`set_outputs` after."""
         if taus is not self._taus:
             self.set_taus(taus)
-        if self._fn(self._arg_fp):
-            raise RuntimeError("the number of dofs of a skeleton changed, or a generated "
-                               "function of the RKMK4 step returned an error")
+        err = self._fn(self._arg_fp)
+        if err:
+            raise self.error(err)
+
+    def forces_call(self):
+        """``(function, argument)``: ``function(argument)`` is :meth:`step_forces` with the
+        generalised forces as last set (:meth:`set_taus`), returning :meth:`error`'s code
+        (0: done)."""
+        return self._fn, self._arg_fp
+
+    @staticmethod
+    def error(err: int) -> RuntimeError:
+        return RuntimeError("the number of dofs of a skeleton changed after the RK4 plan "
+                            "was made" if err == 3 else
+                            "a generated function of the RKMK4 step returned an error")
 
     @staticmethod
     def _gen(f) -> _GenCall:
@@ -541,9 +553,7 @@ class DirectStep:
             self.set_taus(taus)  # (not for a new list of the same arrays)
         err = self._fn(self._arg_post if outputs else self._arg)
         if err:
-            raise RuntimeError("the number of dofs of a skeleton changed after the RK4 plan "
-                               "was made" if err == 3 else
-                               "a generated function of the RKMK4 step returned an error")
+            raise self.error(err)
 
     def read_state(self, i: int, x_set=None) -> tuple[np.ndarray, np.ndarray]:
         """Skeleton ``i``'s positions and velocities as the driver reads them, after it has

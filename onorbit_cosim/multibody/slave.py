@@ -362,6 +362,7 @@ class DartSlave(Slave):
         self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
         self._fast = None  # the common case's bound objects (_bind_plan)
         self._fast_c = False  # ... with the generalised forces in the driver
+        self._fast_call = None  # ... and its C call (do_step)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -487,6 +488,28 @@ class DartSlave(Slave):
         if jt is not None:
             b.F_joint += jt
         return F
+
+    def do_step(self, t: float, h: float) -> bool:
+        """``Slave.do_step``; the common case (the step of the last call, one sub-step,
+        held inputs, the Jacobians valid, the whole step in the RK4 driver: see step) is
+        one C call without step()'s look-ups."""
+        c = self._fast_call
+        if c is not None and h == self._split[0] and self._split[1] == 1 \
+                and not np.count_nonzero(self._du_all):
+            fn, arg, plan, bodies, error = c
+            for b in bodies:
+                if not b.J_valid:
+                    return self.step(t, h) is not False
+            self._interp = False
+            if plan.h != h:
+                plan.set_step(h)
+            err = fn(arg)
+            if err:
+                raise error(err)
+            if not math.isfinite(plan.total[0]):
+                self._check_finite(t + h)  # (raises unless the sum alone overflowed)
+            return True  # (the Jacobians stay valid: the driver has recomputed them)
+        return self.step(t, h) is not False
 
     def step(self, t: float, h: float):
         if h != self._split[0]:
@@ -721,7 +744,7 @@ class DartSlave(Slave):
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
-        self._fast = None
+        self._fast, self._fast_c, self._fast_call = None, False, None
         if self._post:
             plan.direct.set_outputs(fast)
             if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
@@ -733,6 +756,10 @@ class DartSlave(Slave):
                 self._fast_c = plan.direct.set_forces(
                     [(self._u_all, b.gather_idx, b.gathered, b.J, b.force, b.u_joint_torque)
                      for b in self._bodies])
+                if self._fast_c:
+                    plan.direct.set_taus(self._taus)
+                    self._fast_call = (*plan.direct.forces_call(), plan, self._bodies,
+                                       plan.direct.error)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
