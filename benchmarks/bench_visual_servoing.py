@@ -14,8 +14,10 @@ says how busy the machine was (other processes slow every figure down).
 
 Then the floor: what the libraries themselves cost per simulated second, before any of our
 code: OpenCV's rendering and ArUco detection of the camera frames (timed inside the run) and
-DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step). Their sum bounds
-the real-time factor any co-simulation of this scenario can reach on this machine. The last
+DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step), measured as the
+robot slave's C driver calls DART (no dartpy conversions; :func:`bench_physics_floor`).
+Their sum bounds the real-time factor any co-simulation of this scenario can reach on this
+machine. The last
 lines compare the run's CPU time per simulated second with that floor (the ratio, target
 <= 1.5) and give the real-time factor (wall, target >= 5; the wall time counts the other
 processes of a shared machine too, so the CPU real-time factor is printed beside it).
@@ -130,19 +132,22 @@ def bench_planner(steps: int = 3000) -> None:
 
 
 def bench_physics_floor(n: int = 3000) -> float:
-    """What DART itself costs per simulated millisecond in this scenario: the forward
-    dynamics of the humanoid and of the ISS after a state change (DART recomputes its
-    kinematics lazily, so an unchanged state would look cheaper), times the four RKMK4
-    stages of a 1 ms step. Its inverse is the real-time factor no co-simulation of this
-    scenario can beat with the rk4 integrator, before any other slave or the master."""
-    from onorbit_cosim.multibody.slave import DartSlave
+    """What DART itself costs per simulated millisecond in this scenario, returned as the
+    cost of one forward dynamics of every skeleton (a quarter of an RK4 step).
 
-    s = DartSlave("robot", model="models/humanoid/humanoid.urdf",
-                  target_model="models/iss_handrail/iss_handrail.urdf")
-    s.setup_experiment(0.0, None)
-    s.enter_initialization_mode()
-    s.exit_initialization_mode()
-    total = 0.0
+    The floor is the RK4 step of the robot slave's C driver alone
+    (:mod:`onorbit_cosim.multibody.dart_direct`, ``bench_multibody.driver_step``): DART's
+    own functions for the four stages of every skeleton (set the state, forward dynamics,
+    read the accelerations) plus the generated stage arithmetic, each step from a changed
+    state (DART recomputes its kinematics lazily, so an unchanged state would look cheaper).
+    That is the least the physics can cost; through dartpy the same calls cost more (numpy
+    <-> Eigen conversions), printed beside it for reference. The inverse of the floor is the
+    real-time factor no co-simulation of this scenario can beat with the rk4 integrator,
+    before any other slave or the master."""
+    from bench_multibody import _visual_servoing_slave, driver_step  # this folder
+
+    s = _visual_servoing_slave()  # the scenario's robot, moving, after 50 steps
+    dartpy_total = 0.0
     for sk in s.skeletons:
         x0 = sk.getPositions()
         xs = [x0, x0 + 1e-4]
@@ -152,9 +157,21 @@ def bench_physics_floor(n: int = 3000) -> float:
             sk.computeForwardDynamics()
             sk.getAccelerations()
         per = (time.process_time() - c0) / n
-        total += 4 * per
+        dartpy_total += 4 * per
         print(f"DART forward dynamics of {sk.getName()!r} ({sk.getNumDofs()} dofs) after a "
-              f"state change: {1e6 * per:.1f} us")
+              f"state change, through dartpy: {1e6 * per:.1f} us")
+    step = driver_step(s)
+    if step is None:  # no C driver on this machine: dartpy's calls are the floor
+        total = dartpy_total
+        print("(no C driver: the floor is DART through dartpy)")
+    else:
+        step()
+        c0 = time.process_time()
+        for _ in range(n):
+            step()
+        total = (time.process_time() - c0) / n
+        print(f"DART's functions for one RK4 step of both skeletons (C driver, 4 stages): "
+              f"{1e6 * total:.0f} us; through dartpy {1e6 * dartpy_total:.0f} us")
     print(f"DART alone, 4 RK4 stages per 1 ms step: {1e6 * total:.0f} us per simulated ms, "
           f"a ceiling of {1e-3 / total:.1f}x real time for the rk4 integrator")
     return total / 4  # one forward dynamics of every skeleton
