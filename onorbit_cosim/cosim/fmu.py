@@ -161,9 +161,9 @@ class FmuSlave(Slave):
     :meth:`set_parameters` are written to the FMU before ``enterInitializationMode``.
 
     :meth:`do_step` is one call into C where the FMU's buffers allow it (see the module
-    docstring and :attr:`one_call_step`): Perturbation on 15 links 5.8-8.5 us instead of
-    9.7-12.7 us, Simple Orbit 2.6-4.2 us instead of 5.3-7.3 us in one loaded run
-    (benchmarks/bench_native_fmus.py).
+    docstring and :attr:`one_call_step`): set + doStep + get of Perturbation on 15 links
+    6.1 / 5.6 us (FMI 2 / 3) instead of 8.5 / 9.1 us, Simple Orbit 2.6 / 2.7 us instead of
+    4.0 / 4.9 us, both paths timed in one run (benchmarks/bench_native_fmus.py, load 1.4).
     """
 
     type_name = "fmu"
