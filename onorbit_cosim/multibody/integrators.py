@@ -27,7 +27,9 @@ Two integrators:
   dominated the momentum drift of long runs at small steps). DART evaluates each stage's
   accelerations (``computeForwardDynamics``, articulated-body algorithm); the arithmetic
   between the stages, for all skeletons at once, is one generated C function per stage
-  (:func:`_build`), the statements of the scalar helpers in their order.
+  (:func:`_build`), the statements of the scalar helpers in their order. The whole step
+  (DART's calls and the stage functions) is one call of a C driver (dart_direct.py) where
+  one can be built, else the same calls from Python through dartpy.
 - :class:`DartEuler`: DART's built-in ``World.step`` (semi-implicit Euler:
   ``v+ = v + h vdot(x, v)``, then ``x+ = x (+) h v+``), first order; it is what DART offers
   and what contacts need.
@@ -40,6 +42,8 @@ Tests against independent truths:
   ``tests/multibody/test_integrators.py::test_rk4_is_fourth_order``
 - the generated stages against the scalar helpers (rotations.py, bit for bit):
   ``tests/multibody/test_integrators.py::test_generated_stages_equal_the_scalar_helpers``
+- the C driver against the same step through dartpy's calls (bit for bit):
+  ``tests/multibody/test_integrators.py::test_direct_step_equals_dartpy_calls``
 """
 
 from __future__ import annotations
@@ -196,9 +200,10 @@ def _compiled(kind: str, dofs: tuple[int, ...]):
 
 class _Plan:
     """Flat buffers, their per-skeleton views and the bound stage functions of one set of
-    skeletons (built once; a step then does no allocation and no look-ups)."""
+    skeletons (built once; a step then does no allocation and no look-ups); ``direct``: the
+    C driver of the whole step (dart_direct.py), None where dartpy's calls are used."""
 
-    def __init__(self, skels):
+    def __init__(self, skels, direct: bool = True):
         self.skels = tuple(skels)
         dofs = tuple(int(sk.getNumDofs()) for sk in skels)
         n = sum(dofs)
@@ -209,16 +214,21 @@ class _Plan:
         # the result, one buffer [x; v; qb] (outputs are gathered from it in one call)
         self.res = z(2 * n + 4 * len(dofs))
         self.x, self.v, self.qb = self.res[:n], self.res[n:2 * n], self.res[2 * n:]
+        # the step coefficients c of the 3 stages and h/6 of the final combination in one
+        # buffer (set_step: one assignment)
+        self.coef = z(4)
         self.stages = []
         for k in range(3):
             f = _compiled("stage", dofs)
-            f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k]},
+            f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k],
+                           "c": self.coef[k:k + 1]},
                    outputs={"x": self.xs, "v": self.vs, "dn": self.D[k + 1]})
             self.stages.append(f)
         self.final = _compiled("final", dofs)
         self.final.bind(inputs={"x0": self.x0, "v0": self.v0, "a1": self.A[0],
                                 "a2": self.A[1], "a3": self.A[2], "a4": self.A[3],
-                                "d2": self.D[1], "d3": self.D[2], "d4": self.D[3]},
+                                "d2": self.D[1], "d3": self.D[2], "d4": self.D[3],
+                                "h6": self.coef[3:4]},
                         outputs={"x": self.x, "v": self.v, "qb": self.qb})
         self.total = self.final.outputs["total"]
         self.h = None
@@ -232,12 +242,15 @@ class _Plan:
         self.stage_items = [(f, [(it[0], it[3], it[4], it[5][k]) for it in self.items])
                             for k, f in enumerate(self.stages, start=1)]
         self.last = [(it[0], it[6], it[7]) for it in self.items]
+        self.direct = None
+        if direct:
+            from onorbit_cosim.multibody.dart_direct import direct_step
+
+            self.direct = direct_step(self)
 
     def set_step(self, h: float) -> None:
         hh = 0.5 * h
-        for f, c in zip(self.stages, (hh, hh, h), strict=True):
-            f.inputs["c"][0] = c
-        self.final.inputs["h6"][0] = h / 6.0
+        self.coef[:] = (hh, hh, h, h / 6.0)
         self.h = h
 
 
@@ -249,34 +262,43 @@ class RK4Lie:
     6 + n, or None: the skeleton's own forces) held constant; ``step(skel, h, tau)`` does
     it for one. Per stage: one generated C call for the arithmetic of all skeletons, then
     per skeleton DART's ``setPositions``, ``setVelocities``, ``computeForwardDynamics``,
-    ``getAccelerations``. After a step, :meth:`result` holds the new state in flat
-    buffers (the same numbers as the skeletons').
+    ``getAccelerations``. The whole step is one call of a C driver that calls the same
+    DART functions without dartpy's numpy <-> Eigen conversions (dart_direct.py; the same
+    numbers to the last bit), unless ``direct`` is false or the driver is not available:
+    then the calls go through dartpy. After a step, the plan that :meth:`step_many`
+    returns holds the new state in flat buffers (the same numbers as the skeletons').
     """
 
     name = "rk4"
     order = 4
 
-    def __init__(self):
+    def __init__(self, direct: bool = True):
         self._plan: _Plan | None = None
+        self.direct = direct
 
     def plan(self, skels) -> _Plan:
         p = self._plan
         if p is None or (p.skels is not skels and (len(p.skels) != len(skels) or any(
                 a is not b for a, b in zip(p.skels, skels, strict=True)))):
-            p = self._plan = _Plan(skels)
+            p = self._plan = _Plan(skels, self.direct)
         return p
 
     def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
         self.step_many((skel,), h, (tau,))
 
-    def step_many(self, skels, h: float, taus) -> _Plan:
+    def step_many(self, skels, h: float, taus, outputs: bool = False) -> _Plan:
         """One RKMK4 step of every skeleton; returns the plan, whose ``x``, ``v``
         (concatenated, skeleton order) and ``qb`` (base quaternions ``[x, y, z, w]``
         of ``x``, 4 per skeleton) hold the new state, ``total[0]`` the sum of ``x`` and
-        ``v`` (finite if and only if the new state is, unless the sum overflows)."""
+        ``v`` (finite if and only if the new state is, unless the sum overflows).
+        ``outputs``: then also the output work bound to ``plan.direct``
+        (``DirectStep.set_outputs``; only with the driver)."""
         p = self.plan(skels)
         if p.h != h:
             p.set_step(h)
+        if p.direct is not None:
+            p.direct.step(taus, outputs)
+            return p
         for (sk, x0, v0, a1), tau in zip(p.first, taus, strict=True):
             x0[:] = sk.getPositions()
             v0[:] = sk.getVelocities()

@@ -46,6 +46,11 @@ _INITIAL_PARAMS = (
 )
 
 
+def _offset(a: np.ndarray, base: np.ndarray) -> int:
+    """Index of view ``a``'s first element in the float64 buffer ``base``."""
+    return (a.__array_interface__["data"][0] - base.__array_interface__["data"][0]) // 8
+
+
 class _Body:
     """One skeleton of the world with its port-name prefix ('' or 'target_')."""
 
@@ -62,6 +67,7 @@ class _Body:
         self.wrench = self.gathered[:6 * self.L].reshape(self.L, 6)
         self.w_flat = self.gathered[:6 * self.L]
         self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
+        self.ui_joint_torque = None  # joint_torque in the slave's interpolated inputs
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
         # whether they belong to the skeleton's current configuration
         self.J = np.zeros((6 * self.L, self.ndof))
@@ -186,7 +192,11 @@ class DartSlave(Slave):
     generated C function per body (``output_kinematics: compiled``, default;
     compiled_outputs.py, checked against DART's own calls in the tests), or from DART's
     ``getWorldJacobian``/``getCOM``/``getMassMatrix`` (``dart``, also used when no C
-    compiler is found). The dynamics are DART's either way.
+    compiler is found). The dynamics are DART's either way. With ``rk4`` a step is one C
+    call (multibody/dart_direct.py) that calls DART's functions of the four stages without
+    dartpy's numpy <-> Eigen conversions, the generated stage arithmetic and, after the
+    last sub-step, the compiled output function (the same numbers as through dartpy, bit
+    for bit); without a C compiler the calls go through dartpy.
 
     Named frames are the model's massless fixed leaf links (model/urdf.py): e.g. ETS-VII
     ``end_effector``; humanoid ``left_grasp``, ``right_grasp``, ``head_camera`` (OpenCV
@@ -349,6 +359,10 @@ class DartSlave(Slave):
         self._skels = tuple(b.skel for b in self._bodies)
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
         self._plan_seen, self._plan_views, self._plan_fast = None, None, None
+        self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
+        self._fast = None  # the common case's bound objects (_bind_plan)
+        self._fast_c = False  # ... with the generalised forces in the driver
+        self._fast_call = None  # ... and its C call (do_step)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -380,6 +394,20 @@ class DartSlave(Slave):
         for b in self._bodies:
             b.bind(self.u, self.y, self._accel_mode, u_all)
             b.fast = self._compiled_outputs(b) if p["output_kinematics"] == "compiled" else None
+        # the inputs at a sub-step's midpoint (u + tau du) as views of one flat buffer laid
+        # out as the inputs', when the input derivatives are laid out the same way too
+        self._ui = self._ui_all = None
+        if u_all is not None and all(
+                d.size == self.u[k].size and (d.size == 0 or _offset(d, self._du_all)
+                                              == _offset(self.u[k], self._u_all))
+                for k, d in self.du.items()) and self.du.keys() == self.u.keys() \
+                and self._du_all.size == self._u_all.size:
+            self._ui_all = np.zeros_like(self._u_all)
+            self._ui = {k: self._ui_all[_offset(v, self._u_all):][:v.size] if v.size
+                        else np.zeros(0) for k, v in self.u.items()}
+            for b in self._bodies:
+                jt = b.u_joint_torque
+                b.ui_joint_torque = None if jt is None else self._ui[b.prefix + "joint_torque"]
         if not all(d.base is self._du_all for d in self.du.values() if d.size):
             raise SlaveError(f"slave {self.name!r}: the input derivative buffers were "
                              "replaced after enter_initialization_mode; write into them")
@@ -420,6 +448,10 @@ class DartSlave(Slave):
         master supplies input derivatives (FMI canInterpolateInputs), else ``u``."""
         if not self._interp:
             return self.u
+        if self._ui is not None:  # u + tau du on the flat buffers, into views of one
+            np.multiply(self._du_all, tau, out=self._ui_all)
+            np.add(self._u_all, self._ui_all, out=self._ui_all)
+            return self._ui
         return {k: v + tau * self.du[k] for k, v in self.u.items()}
 
     def _generalised_force(self, b: _Body, u: dict) -> np.ndarray:
@@ -427,11 +459,12 @@ class DartSlave(Slave):
         stacked CoM Jacobians of the current configuration (one matrix product)."""
         F = b.force
         w = b.wrench
-        if u is self.u and b.gather_idx is not None:  # the flat input buffer
+        if b.gather_idx is not None and (u is self.u or u is self._ui):  # a flat buffer
             g = b.g_root
-            self._u_all.take(b.gather_idx, out=b.gathered, mode="clip")
+            (self._u_all if u is self.u else self._ui_all).take(b.gather_idx, out=b.gathered,
+                                                                 mode="clip")
             np.add(g, b.g_base, out=g)  # the base wrench on the root link's
-            jt = b.u_joint_torque
+            jt = b.u_joint_torque if u is self.u else b.ui_joint_torque
         elif u is self.u:  # the bound input views (no interpolated copies)
             b.w_torque[:] = b.u_link_torque
             b.w_force[:] = b.u_link_force
@@ -456,32 +489,100 @@ class DartSlave(Slave):
             b.F_joint += jt
         return F
 
+    def do_step(self, t: float, h: float) -> bool:
+        """``Slave.do_step``; the common case (the step of the last call, one sub-step,
+        held inputs, the Jacobians valid, the whole step in the RK4 driver: see step) is
+        one C call without step()'s look-ups."""
+        c = self._fast_call
+        if c is not None and h == self._split[0] and self._split[1] == 1 \
+                and not np.count_nonzero(self._du_all):
+            fn, arg, plan, bodies, error = c
+            for b in bodies:
+                if not b.J_valid:
+                    return self.step(t, h) is not False
+            self._interp = False
+            if plan.h != h:
+                plan.set_step(h)
+            err = fn(arg)
+            if err:
+                raise error(err)
+            if not math.isfinite(plan.total[0]):
+                self._check_finite(t + h)  # (raises unless the sum alone overflowed)
+            return True  # (the Jacobians stay valid: the driver has recomputed them)
+        return self.step(t, h) is not False
+
     def step(self, t: float, h: float):
-        if h <= 0.0:
-            return True
         if h != self._split[0]:
+            if h <= 0.0:
+                return True
             nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
             self._split = (h, nsub, h / nsub)
         _, nsub, dt = self._split
         self._interp = bool(np.count_nonzero(self._du_all))
+        fast = self._fast
+        if fast is not None and nsub == 1 and not self._interp:
+            # the common case: one sub-step, held inputs, the RK4 driver bound to the
+            # outputs (_bind_plan): _substeps' work with the look-ups done once
+            plan, bodies, gf = fast
+            try:
+                if plan.h != dt:
+                    plan.set_step(dt)
+                if self._fast_c and all([b.J_valid for b in self._bodies]):
+                    # the generalised forces too in the driver (numpy's BLAS call)
+                    plan.direct.step_forces(self._taus)
+                    return self._finish(plan, t + h)
+                for take, idx, gathered, add, g, gb, dot, w, J, F, Fj, jt, b in bodies:
+                    if b.J_valid:  # (the same operations as _generalised_force)
+                        take(idx, None, gathered, "clip")  # (positional: no keyword parsing)
+                        add(g, gb, g)
+                        dot(w, J, F)
+                        if jt is not None:
+                            Fj += jt
+                    else:
+                        gf(b, self.u)
+                plan.direct.step(self._taus, True)
+            except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
+                raise self._overflow_error(t, e) from None
+            return self._finish(plan, t + h)
         try:
             plan = self._substeps(nsub, dt)
         except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError) as e:
-            raise SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
-                             f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
-                             "finite; the inputs are too large for the model" + self._sizes()
-                             + f" (internal_step = {self.p['internal_step']} s)") from None
+            raise self._overflow_error(t, e) from None
         # (a sum is non-finite if any term is, or if it overflows: then the per-body test)
         if plan is None or not math.isfinite(plan.total[0]):
+            self._check_finite(t + h)
+        if self._posted and plan is self._plan_seen:
+            # the RK4 driver has written the outputs after the step (set in _bind_plan)
             for b in self._bodies:
-                if not (np.isfinite(b.skel.getVelocities()).all()
-                        and np.isfinite(b.skel.getPositions()).all()):
-                    raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
-                                     f"non-finite at t = {t + h} s (inputs too large for "
-                                     f"internal_step = {self.p['internal_step']} s?)"
-                                     + self._sizes())
-        self._write_outputs(plan)
+                b.J_valid = True
+        else:
+            self._write_outputs(plan)
         return True
+
+    def _finish(self, plan, t: float) -> bool:
+        """After a step of the fast path (the driver has written the outputs and the
+        Jacobians): the finite-state check, the Jacobians valid."""
+        if not math.isfinite(plan.total[0]):
+            self._check_finite(t)  # (raises unless the sum alone overflowed)
+        for b in self._bodies:
+            b.J_valid = True
+        return True
+
+    def _overflow_error(self, t: float, e: Exception) -> SlaveError:
+        return SlaveError(f"slave {self.name!r}: the dynamics overflowed in the step from "
+                          f"t = {t} s ({type(e).__name__}: {e}): the state is no longer "
+                          "finite; the inputs are too large for the model" + self._sizes()
+                          + f" (internal_step = {self.p['internal_step']} s)")
+
+    def _check_finite(self, t: float) -> None:
+        """SlaveError if the state of a skeleton is not finite at ``t``."""
+        for b in self._bodies:
+            if not (np.isfinite(b.skel.getVelocities()).all()
+                    and np.isfinite(b.skel.getPositions()).all()):
+                raise SlaveError(f"slave {self.name!r}: the state of {b.tree.name!r} became "
+                                 f"non-finite at t = {t} s (inputs too large for "
+                                 f"internal_step = {self.p['internal_step']} s?)"
+                                 + self._sizes())
 
     def _sizes(self) -> str:
         big = sorted(((float(np.max(np.abs(v))), k) for k, v in self.u.items() if v.size),
@@ -495,28 +596,46 @@ class DartSlave(Slave):
         state (None for the dart integrator)."""
         rk4 = isinstance(self._integrator, RK4Lie)
         plan = None
+        self._posted = False
         if rk4 and not self._interp and not self._accel_mode:
-            # the common case, held inputs: the forces into the bodies' own buffers
+            # the common case, held inputs: the forces into the bodies' own buffers; after
+            # the last sub-step the driver also writes the outputs if they are bound to it
             gf, u, bodies, taus = self._generalised_force, self.u, self._bodies, self._taus
-            for _ in range(nsub):
+            step_many, skels, post = self._integrator.step_many, self._skels, self._post
+            for _ in range(nsub - 1):
                 for b in bodies:
                     gf(b, u)
-                plan = self._integrator.step_many(self._skels, dt, taus)
+                step_many(skels, dt, taus)
                 for b in bodies:
                     b.J_valid = False
+            for b in bodies:
+                gf(b, u)
+            plan = step_many(skels, dt, taus, post)
+            if not post:
+                for b in bodies:
+                    b.J_valid = False
+            self._posted = post
             return plan
         for i in range(nsub):
             # inputs sampled at the sub-step midpoint (u itself unless du is given)
             u = self._inputs_at((i + 0.5) * dt)
             if self._accel_mode:
-                self._set_joint_accelerations(self._bodies[0].skel, u["joint_acceleration"])
+                qdd = u["joint_acceleration"]
+                d = self._integrator.plan(self._skels).direct if rk4 else None
+                if d is None:
+                    self._set_joint_accelerations(self._bodies[0].skel, qdd)
+                elif d.commands[0] is not qdd:  # set by the driver before the step
+                    d.set_commands(0, 6, qdd)
             if rk4:
                 # the skeletons are independent: all generalised forces (each from its own
-                # configuration), then one RKMK4 step of all of them
+                # configuration), then one RKMK4 step of all of them (and after the last,
+                # the outputs by the driver if they are bound to it)
                 taus = [self._generalised_force(b, u) for b in self._bodies]  # own buffers
-                plan = self._integrator.step_many(self._skels, dt, taus)
+                plan = self._integrator.step_many(self._skels, dt, taus,
+                                                  self._post and i == nsub - 1)
                 for b in self._bodies:
                     b.J_valid = False
+                self._posted = self._post
             else:
                 taus = [self._generalised_force(b, u).copy() for b in self._bodies]
                 self._integrator.step_world(self._dw.world, [b.skel for b in self._bodies],
@@ -623,6 +742,24 @@ class DartSlave(Slave):
                 break
             fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
         self._plan_fast = fast
+        # the same work done by the RK4 driver right after the step (dart_direct.py)
+        self._post = bool(fast) and plan.direct is not None
+        self._fast, self._fast_c, self._fast_call = None, False, None
+        if self._post:
+            plan.direct.set_outputs(fast)
+            if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
+                self._fast = (plan, [(self._u_all.take, b.gather_idx, b.gathered, np.add,
+                                      b.g_root, b.g_base, np.dot, b.w_flat, b.J, b.force,
+                                      b.F_joint, b.u_joint_torque, b)
+                                     for b in self._bodies], self._generalised_force)
+                # and the generalised forces in the driver, if its J^T w is numpy's
+                self._fast_c = plan.direct.set_forces(
+                    [(self._u_all, b.gather_idx, b.gathered, b.J, b.force, b.u_joint_torque)
+                     for b in self._bodies])
+                if self._fast_c:
+                    plan.direct.set_taus(self._taus)
+                    self._fast_call = (*plan.direct.forces_call(), plan, self._bodies,
+                                       plan.direct.error)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
