@@ -494,8 +494,15 @@ class DartSlave(Slave):
         held inputs, the Jacobians valid, the whole step in the RK4 driver: see step) is
         one C call without step()'s look-ups."""
         c = self._fast_call
-        if c is not None and h == self._split[0] and self._split[1] == 1 \
-                and not np.count_nonzero(self._du_all):
+        if c is None:
+            return self.step(t, h) is not False
+        sp = self._split
+        if h != sp[0] and h > 0.0:
+            # a new step size (the master's h = t_(k+1) - t_k varies in its last bits from
+            # step to step): split it as step() does, so that the fast path stays taken
+            nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
+            sp = self._split = (h, nsub, h / nsub)
+        if h == sp[0] and sp[1] == 1 and not np.count_nonzero(self._du_all):
             fn, arg, plan, bodies, error = c
             for b in bodies:
                 if not b.J_valid:
