@@ -6,9 +6,11 @@ Scenario ``humanoid-visual-servoing`` as bundled: DART humanoid + ISS at 1 kHz (
 law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 kHz),
 native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
 Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_visual_servoing.py
-[stop_time]``. Prints the real-time factor and where the wall time goes: every slave's
-``do_step`` and feedthrough ``update_outputs`` are timed, the rest is the master (gather,
-histories, recording). The ``us/step`` column is the slave's time per 1 ms master step
+[stop_time]``. Prints the real-time factor and CPU cost of a run without instrumentation
+(the figures of the targets), then where the time goes, from a second run in which every
+slave's ``do_step`` and feedthrough ``update_outputs`` are timed: the rest is the master
+(gather, histories, recording), less the timing wrappers' own cost (measured in the same
+process on a wrapped no-op). The ``us/step`` column is the slave's time per 1 ms master step
 (all its calls), the figure to compare between versions; the load average printed first
 says how busy the machine was (other processes slow every figure down).
 
@@ -39,9 +41,49 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "onorbit_cosim/scenarios/humanoid-visual-servoing.yaml"
 
 
+def clean_run(stop_time: float, law: int) -> tuple[float, dict]:
+    """CPU seconds of Master.run and the summary of the scenario run without any timing
+    wrapper (the figures of target 1)."""
+    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
+    run_cpu = [0.0]
+    master_run = master.run
+
+    def run(*a, **k):
+        c0 = time.process_time()
+        try:
+            return master_run(*a, **k)
+        finally:
+            run_cpu[0] += time.process_time() - c0
+
+    master.run = run
+    with tempfile.TemporaryDirectory() as out:
+        res = execute(built, master, Path(out))
+    return run_cpu[0], res.summary
+
+
+def wrapper_cost(timed, n: int = 20000) -> float:
+    """CPU seconds one timing wrapper adds to a call (a wrapped no-op against the bare one),
+    removed from the table's "master (rest)" line."""
+    def noop(*a):
+        return None
+
+    wrapped = timed(noop, "noop", defaultdict(float))
+    best = float("inf")
+    for _ in range(5):
+        c0 = time.process_time()
+        for _ in range(n):
+            noop(0.0, 1e-3)
+        c1 = time.process_time()
+        for _ in range(n):
+            wrapped(0.0, 1e-3)
+        best = min(best, (time.process_time() - c1) - (c1 - c0))
+    return max(best, 0.0) / n
+
+
 def main(stop_time: float = 2.0, law: int = 3) -> None:
     os.chdir(ROOT)  # the scenario's model paths are relative to the repository root
     print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
+    clean_cpu, clean = clean_run(stop_time, law)
     built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
@@ -92,15 +134,20 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
         res = execute(built, master, Path(out))
     cpu = run_cpu[0]
     sm = res.summary
-    wall = sm["run_wall_time"]
-    print(f"humanoid-visual-servoing, law {law}: {sm['simulated_time']:.2f} s simulated in "
-          f"{wall:.2f} s wall: real-time factor {sm['real_time_factor']:.3f} "
-          f"(target >= 5, goal 10)")
-    print(f"CPU time of the run: {cpu:.2f} s: CPU real-time factor "
-          f"{sm['simulated_time'] / cpu:.3f} (what one free core would give)")
+    wall = clean["run_wall_time"]
+    print(f"humanoid-visual-servoing, law {law}: {clean['simulated_time']:.2f} s simulated in "
+          f"{wall:.2f} s wall: real-time factor {clean['real_time_factor']:.3f} "
+          f"(target >= 5, goal 10; the run without timing wrappers)")
+    print(f"CPU time of the run: {clean_cpu:.2f} s: CPU real-time factor "
+          f"{clean['simulated_time'] / clean_cpu:.3f} (what one free core would give)")
     steps = sm["simulated_time"] / 1e-3
-    print(f"per 1 ms step: {wall / sm['simulated_time']:.3f} ms wall")
-    base = cpu  # shares and the "master (rest)" line: of the run's CPU time
+    print(f"per 1 ms step: {wall / clean['simulated_time']:.3f} ms wall")
+    w = wrapper_cost(timed)
+    n_wrapped = sum(n for k, n in calls.items() if isinstance(k, tuple))
+    print(f"per-call table: a second run with every slave call timed ({cpu:.2f} s CPU); the "
+          f"timing wrappers' own cost ({1e6 * w:.2f} us per call, "
+          f"{1e6 * w * n_wrapped / steps:.1f} us per step) is taken out of the master's line")
+    base = cpu - w * n_wrapped  # shares and "master (rest)": of the run's CPU time
     total = sum(spent.values())
     print(f"{'slave':10s} {'call':15s} {'calls':>7s} {'total s':>8s} {'us/call':>8s} "
           f"{'us/step':>8s} {'share':>6s}")
@@ -114,8 +161,10 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     print(f"camera: {cam.frames_taken} frames; per simulated s, rendering "
           f"{1e3 * per_s.get('render', 0.0):.1f} ms and ArUco detection + pose "
           f"{1e3 * per_s.get('detect', 0.0):.1f} ms of CPU")
-    return {"camera_per_s": sum(per_s.values()), "cpu_per_s": cpu / sm["simulated_time"],
-            "rtf_wall": sm["real_time_factor"], "rtf_cpu": sm["simulated_time"] / cpu}
+    return {"camera_per_s": sum(per_s.values()),
+            "cpu_per_s": clean_cpu / clean["simulated_time"],
+            "rtf_wall": clean["real_time_factor"],
+            "rtf_cpu": clean["simulated_time"] / clean_cpu}
 
 
 
