@@ -193,7 +193,11 @@ def run_ours(links: list[LinkSpec], stop: float, folder: Path,
         "name": f"bench-chain-{n}",
         "slaves": slaves,
         "connections": ["tau.y -> robot.joint_torque"] if torque_slave else [],
-        "master": {"algorithm": "gauss-seidel", "step": DT, "stop_time": stop},
+        # inputs held over a step (extrapolation 0), as Basilisk reads its messages (a
+        # zero-order hold); the scenario files' default, first-order extrapolation, would
+        # give the same torques here (constant) through the master's general loop
+        "master": {"algorithm": "gauss-seidel", "step": DT, "stop_time": stop,
+                   "extrapolation": 0},
     }
     _, master = prepare(scenario)
     master.initialize()
