@@ -3,15 +3,18 @@ flat resident memory after warm-up).
 
 Runs ``ets7-gravity-gradient`` to its stop time (``--stop`` for a longer run, e.g. 3600: one
 simulated hour) with recording on (into a temporary folder), samples the process's resident
-set size (``VmRSS`` of ``/proc/self/status``) every ``--every`` simulated seconds, and prints
-RSS before the run, at its start, after the warm-up (``--warmup`` simulated seconds: caches,
-compiled code, the first part files), at the end of the stepping loop, the growth per
-simulated hour from a least-squares line through the samples of the stepping loop after the
-warm-up, and whether it is flat (target: within +-5 MB per simulated hour). Also printed: RSS
-after ``execute`` returned, which holds the results read back for the scenario's metrics (the
-returned ``Result``'s tables, about 28 kB per simulated second here): memory of the answer,
-not growth of the run, so it is kept out of the trend, and the Recorder's part-file writes
-(CPU ms per flush). Linux only. No assertion: this script only prints figures.
+set size (``VmRSS`` of ``/proc/self/status``) every ``--every`` simulated seconds, and
+prints RSS before the run, at its start, after the warm-up (``--warmup`` simulated seconds,
+default the first quarter of the run: caches, compiled code, the first part files; in the
+850 s run RSS steps up once by about 8 MB somewhere between 50 and 200 s, with DART's calls
+through the C driver or through dartpy alike, and is flat to within 1 MB before and after),
+at the end of the stepping loop, the growth per simulated hour from a least-squares line
+through the samples of the stepping loop after the warm-up, and whether it is flat (target:
+within +-5 MB per simulated hour). Also printed: RSS after ``execute`` returned, which holds
+the results read back for the scenario's metrics (the returned ``Result``'s tables, about 28
+kB per simulated second here): memory of the answer, not growth of the run, so it is kept
+out of the trend, and the Recorder's part-file writes (CPU ms per flush). Linux only. No
+assertion: this script only prints figures.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ def main() -> int:
     ap.add_argument("--stop", type=float, default=None, help="master.stop_time [s]")
     ap.add_argument("--until", type=float, default=None, help="stop earlier [s]")
     ap.add_argument("--every", type=float, default=10.0, help="sampling interval [s sim]")
-    ap.add_argument("--warmup", type=float, default=50.0, help="warm-up [s sim]")
+    ap.add_argument("--warmup", type=float, default=None,
+                    help="warm-up [s sim] (default: the first quarter of the run)")
     args = ap.parse_args()
     from onorbit_cosim.api import execute
     from onorbit_cosim.cosim import results
@@ -91,7 +95,11 @@ def main() -> int:
     samples.append((end["t"], end["rss"]))
     ts = np.array([s[0] for s in samples])
     rs = np.array([s[1] for s in samples])
+    if args.warmup is None:  # a quarter of the run: the allocators' first steps fall in it
+        args.warmup = 0.25 * (ts[-1] - ts[0]) + ts[0]
     warm = ts >= args.warmup
+    jumps = np.diff(rs)
+    k = int(np.argmax(np.abs(jumps))) if jumps.size else 0
     print(f"{args.scenario}: {res.summary['simulated_time']:.0f} s simulated in {wall:.0f} s "
           f"wall, {len(samples)} RSS samples; {flush_cpu[1]} part-file flushes, "
           f"{1e3 * flush_cpu[0] / max(flush_cpu[1], 1):.2f} ms CPU each")
@@ -102,6 +110,9 @@ def main() -> int:
         print(f"after the {args.warmup:g} s warm-up: {rs[warm][0]:.1f} -> {rs[-1]:.1f} MB, "
               f"trend {slope:+.2f} MB per simulated hour (target: flat, |trend| <= "
               f"{FLAT_MB_PER_H:g}): {'holds' if abs(slope) <= FLAT_MB_PER_H else 'does not hold'}")
+    if jumps.size:
+        print(f"largest change between two samples: {jumps[k]:+.1f} MB from t = {ts[k]:.0f} "
+              f"to {ts[k + 1]:.0f} s ({'after' if ts[k] >= args.warmup else 'in'} the warm-up)")
     print(f"after execute returned: {after:.1f} MB (+{after - rs[-1]:.1f} MB: the results read "
           f"back for the metrics, held by the returned Result)")
     return 0
