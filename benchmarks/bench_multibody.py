@@ -11,7 +11,11 @@ handrail, rk4, 1 ms): its ``do_step`` at most 1.3x DART's own calls of the step,
 in the same run as CPU time (``time.process_time``, least of interleaved rounds: the
 machine is shared): per skeleton ``setForces`` and 4 x (``setPositions``,
 ``setVelocities``, ``computeForwardDynamics``, ``getAccelerations``) on a changed state
-(DART skips the update when ``setPositions`` gets the values it holds).
+(DART skips the update when ``setPositions`` gets the values it holds), called through
+dartpy. Since the slave calls DART's functions from C (multibody/dart_direct.py) it no
+longer pays dartpy's numpy <-> Eigen conversions, so it is also printed against the
+driver's step alone (the same DART functions and the generated stage arithmetic in one C
+call, no outputs): that ratio is the slave's own cost beyond DART's work.
 
     .venv/bin/python benchmarks/bench_multibody.py [--seconds 2]
 """
@@ -104,33 +108,65 @@ def dart_rk4_calls(skeletons):
     return calls
 
 
-def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
-    import os
-
+def _visual_servoing_slave(direct: bool = True) -> DartSlave:
     s = DartSlave("robot", model="humanoid", integrator="rk4", internal_step=1e-3,
                   target_model="iss_handrail", target_base_position0=[2.669105, 0.0, -0.956],
                   target_base_velocity0=[0.0, 0.002, 0.001], target_base_omega0=[0.0, 0.0, 0.001])
     s.setup_experiment(0.0, None)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
+    if hasattr(s._integrator, "direct"):
+        s._integrator.direct = direct
     rng = np.random.default_rng(0)
     for k, v in s.u.items():  # perturbation-sized wrenches, small joint torques
         scale = 1e-3 if "link_force" in k else 1e-5 if "link_torque" in k else 1e-4
         v[:] = rng.normal(size=v.size) * scale
     for k in range(50):
         s.do_step(k * 1e-3, 1e-3)
-    dart_calls = dart_rk4_calls(s.skeletons)
+    return s
 
-    step = dart = float("inf")
+
+def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
+    import os
+
+    s = _visual_servoing_slave()
+    # the same slave with the RK4 step through dartpy's calls (the path before the driver)
+    s_py = _visual_servoing_slave(direct=False)
+    dart_calls = dart_rk4_calls(s.skeletons)
+    driver = driver_step(s)
+
+    step = step_py = dart = drv = float("inf")
     for _ in range(rounds):
         step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
+        step_py = min(step_py, _cpu(lambda: s_py.do_step(0.0, 1e-3), calls))
         dart = min(dart, _cpu(dart_calls, calls))
+        if driver is not None:
+            drv = min(drv, _cpu(driver, calls))
     ratio = step / dart
     print(f"\nvisual-servoing slave (humanoid + ISS handrail, rk4, 1 ms), CPU time, load "
           f"average {os.getloadavg()[0]:.2f}: do_step {1e6 * step:.1f} us, DART's own calls "
-          f"{1e6 * dart:.1f} us")
+          f"through dartpy {1e6 * dart:.1f} us, the C driver's step alone "
+          + (f"{1e6 * drv:.1f} us" if driver is not None else "(not available)"))
     print(f"target (issue 16): do_step / DART's calls = {ratio:.2f} (<= 1.3: "
           f"{'holds' if ratio <= 1.3 else 'does not hold'})")
+    print(f"do_step with the RK4 step through dartpy's calls instead of the driver: "
+          f"{1e6 * step_py:.1f} us ({step_py / step:.2f}x)")
+    if driver is not None:
+        print(f"do_step / the driver's step (DART's functions + stage arithmetic) = "
+              f"{step / drv:.2f}; the rest (generalised force, outputs, Python) "
+              f"{1e6 * (step - drv):.1f} us")
+
+
+def driver_step(s):
+    """The C driver's RK4 step of slave ``s`` alone (DART's functions and the generated
+    stage arithmetic, no outputs) as a function of no argument, or None without the driver.
+    Each step changes the state, as in a run."""
+    plan = s._integrator.plan(s._skels)
+    d = plan.direct
+    if d is None:
+        return None
+    taus = s._taus
+    return lambda: d.step(taus)
 
 
 def main():

@@ -6,16 +6,20 @@ Scenario ``humanoid-visual-servoing`` as bundled: DART humanoid + ISS at 1 kHz (
 law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 kHz),
 native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
 Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_visual_servoing.py
-[stop_time]``. Prints the real-time factor and where the wall time goes: every slave's
-``do_step`` and feedthrough ``update_outputs`` are timed, the rest is the master (gather,
-histories, recording). The ``us/step`` column is the slave's time per 1 ms master step
+[stop_time]``. Prints the real-time factor and CPU cost of a run without instrumentation
+(the figures of the targets), then where the time goes, from a second run in which every
+slave's ``do_step`` and feedthrough ``update_outputs`` are timed: the rest is the master
+(gather, histories, recording), less the timing wrappers' own cost (measured in the same
+process on a wrapped no-op). The ``us/step`` column is the slave's time per 1 ms master step
 (all its calls), the figure to compare between versions; the load average printed first
 says how busy the machine was (other processes slow every figure down).
 
 Then the floor: what the libraries themselves cost per simulated second, before any of our
 code: OpenCV's rendering and ArUco detection of the camera frames (timed inside the run) and
-DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step). Their sum bounds
-the real-time factor any co-simulation of this scenario can reach on this machine. The last
+DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step), measured as the
+robot slave's C driver calls DART (no dartpy conversions; :func:`bench_physics_floor`).
+Their sum bounds the real-time factor any co-simulation of this scenario can reach on this
+machine. The last
 lines compare the run's CPU time per simulated second with that floor (the ratio, target
 <= 1.5) and give the real-time factor (wall, target >= 5; the wall time counts the other
 processes of a shared machine too, so the CPU real-time factor is printed beside it).
@@ -37,9 +41,49 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "onorbit_cosim/scenarios/humanoid-visual-servoing.yaml"
 
 
+def clean_run(stop_time: float, law: int) -> tuple[float, dict]:
+    """CPU seconds of Master.run and the summary of the scenario run without any timing
+    wrapper (the figures of target 1)."""
+    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
+    run_cpu = [0.0]
+    master_run = master.run
+
+    def run(*a, **k):
+        c0 = time.process_time()
+        try:
+            return master_run(*a, **k)
+        finally:
+            run_cpu[0] += time.process_time() - c0
+
+    master.run = run
+    with tempfile.TemporaryDirectory() as out:
+        res = execute(built, master, Path(out))
+    return run_cpu[0], res.summary
+
+
+def wrapper_cost(timed, n: int = 20000) -> float:
+    """CPU seconds one timing wrapper adds to a call (a wrapped no-op against the bare one),
+    removed from the table's "master (rest)" line."""
+    def noop(*a):
+        return None
+
+    wrapped = timed(noop, "noop", defaultdict(float))
+    best = float("inf")
+    for _ in range(5):
+        c0 = time.process_time()
+        for _ in range(n):
+            noop(0.0, 1e-3)
+        c1 = time.process_time()
+        for _ in range(n):
+            wrapped(0.0, 1e-3)
+        best = min(best, (time.process_time() - c1) - (c1 - c0))
+    return max(best, 0.0) / n
+
+
 def main(stop_time: float = 2.0, law: int = 3) -> None:
     os.chdir(ROOT)  # the scenario's model paths are relative to the repository root
     print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
+    clean_cpu, clean = clean_run(stop_time, law)
     built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
@@ -90,15 +134,20 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
         res = execute(built, master, Path(out))
     cpu = run_cpu[0]
     sm = res.summary
-    wall = sm["run_wall_time"]
-    print(f"humanoid-visual-servoing, law {law}: {sm['simulated_time']:.2f} s simulated in "
-          f"{wall:.2f} s wall: real-time factor {sm['real_time_factor']:.3f} "
-          f"(target >= 5, goal 10)")
-    print(f"CPU time of the run: {cpu:.2f} s: CPU real-time factor "
-          f"{sm['simulated_time'] / cpu:.3f} (what one free core would give)")
+    wall = clean["run_wall_time"]
+    print(f"humanoid-visual-servoing, law {law}: {clean['simulated_time']:.2f} s simulated in "
+          f"{wall:.2f} s wall: real-time factor {clean['real_time_factor']:.3f} "
+          f"(target >= 5, goal 10; the run without timing wrappers)")
+    print(f"CPU time of the run: {clean_cpu:.2f} s: CPU real-time factor "
+          f"{clean['simulated_time'] / clean_cpu:.3f} (what one free core would give)")
     steps = sm["simulated_time"] / 1e-3
-    print(f"per 1 ms step: {wall / sm['simulated_time']:.3f} ms wall")
-    base = cpu  # shares and the "master (rest)" line: of the run's CPU time
+    print(f"per 1 ms step: {wall / clean['simulated_time']:.3f} ms wall")
+    w = wrapper_cost(timed)
+    n_wrapped = sum(n for k, n in calls.items() if isinstance(k, tuple))
+    print(f"per-call table: a second run with every slave call timed ({cpu:.2f} s CPU); the "
+          f"timing wrappers' own cost ({1e6 * w:.2f} us per call, "
+          f"{1e6 * w * n_wrapped / steps:.1f} us per step) is taken out of the master's line")
+    base = cpu - w * n_wrapped  # shares and "master (rest)": of the run's CPU time
     total = sum(spent.values())
     print(f"{'slave':10s} {'call':15s} {'calls':>7s} {'total s':>8s} {'us/call':>8s} "
           f"{'us/step':>8s} {'share':>6s}")
@@ -112,8 +161,10 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     print(f"camera: {cam.frames_taken} frames; per simulated s, rendering "
           f"{1e3 * per_s.get('render', 0.0):.1f} ms and ArUco detection + pose "
           f"{1e3 * per_s.get('detect', 0.0):.1f} ms of CPU")
-    return {"camera_per_s": sum(per_s.values()), "cpu_per_s": cpu / sm["simulated_time"],
-            "rtf_wall": sm["real_time_factor"], "rtf_cpu": sm["simulated_time"] / cpu}
+    return {"camera_per_s": sum(per_s.values()),
+            "cpu_per_s": clean_cpu / clean["simulated_time"],
+            "rtf_wall": clean["real_time_factor"],
+            "rtf_cpu": clean["simulated_time"] / clean_cpu}
 
 
 
@@ -130,19 +181,22 @@ def bench_planner(steps: int = 3000) -> None:
 
 
 def bench_physics_floor(n: int = 3000) -> float:
-    """What DART itself costs per simulated millisecond in this scenario: the forward
-    dynamics of the humanoid and of the ISS after a state change (DART recomputes its
-    kinematics lazily, so an unchanged state would look cheaper), times the four RKMK4
-    stages of a 1 ms step. Its inverse is the real-time factor no co-simulation of this
-    scenario can beat with the rk4 integrator, before any other slave or the master."""
-    from onorbit_cosim.multibody.slave import DartSlave
+    """What DART itself costs per simulated millisecond in this scenario, returned as the
+    cost of one forward dynamics of every skeleton (a quarter of an RK4 step).
 
-    s = DartSlave("robot", model="models/humanoid/humanoid.urdf",
-                  target_model="models/iss_handrail/iss_handrail.urdf")
-    s.setup_experiment(0.0, None)
-    s.enter_initialization_mode()
-    s.exit_initialization_mode()
-    total = 0.0
+    The floor is the RK4 step of the robot slave's C driver alone
+    (:mod:`onorbit_cosim.multibody.dart_direct`, ``bench_multibody.driver_step``): DART's
+    own functions for the four stages of every skeleton (set the state, forward dynamics,
+    read the accelerations) plus the generated stage arithmetic, each step from a changed
+    state (DART recomputes its kinematics lazily, so an unchanged state would look cheaper).
+    That is the least the physics can cost; through dartpy the same calls cost more (numpy
+    <-> Eigen conversions), printed beside it for reference. The inverse of the floor is the
+    real-time factor no co-simulation of this scenario can beat with the rk4 integrator,
+    before any other slave or the master."""
+    from bench_multibody import _visual_servoing_slave, driver_step  # this folder
+
+    s = _visual_servoing_slave()  # the scenario's robot, moving, after 50 steps
+    dartpy_total = 0.0
     for sk in s.skeletons:
         x0 = sk.getPositions()
         xs = [x0, x0 + 1e-4]
@@ -152,9 +206,21 @@ def bench_physics_floor(n: int = 3000) -> float:
             sk.computeForwardDynamics()
             sk.getAccelerations()
         per = (time.process_time() - c0) / n
-        total += 4 * per
+        dartpy_total += 4 * per
         print(f"DART forward dynamics of {sk.getName()!r} ({sk.getNumDofs()} dofs) after a "
-              f"state change: {1e6 * per:.1f} us")
+              f"state change, through dartpy: {1e6 * per:.1f} us")
+    step = driver_step(s)
+    if step is None:  # no C driver on this machine: dartpy's calls are the floor
+        total = dartpy_total
+        print("(no C driver: the floor is DART through dartpy)")
+    else:
+        step()
+        c0 = time.process_time()
+        for _ in range(n):
+            step()
+        total = (time.process_time() - c0) / n
+        print(f"DART's functions for one RK4 step of both skeletons (C driver, 4 stages): "
+              f"{1e6 * total:.0f} us; through dartpy {1e6 * dartpy_total:.0f} us")
     print(f"DART alone, 4 RK4 stages per 1 ms step: {1e6 * total:.0f} us per simulated ms, "
           f"a ceiling of {1e-3 / total:.1f}x real time for the rk4 integrator")
     return total / 4  # one forward dynamics of every skeleton
