@@ -32,15 +32,15 @@ workers against this process, and the CPU time of every process (this one with t
 scheduler, the workers) during each execution: their difference per run is the Dask overhead
 in CPU seconds, and ``N * cpu(sequential) / (cpu(dask x2) / 2)`` the speed-up if the cores
 were free. They move with the load too, less than wall times: a run's thread needs more CPU
-when it shares its core with other processes (2 s runs: 0.268 s with a core to itself,
-0.325 s with 60-80 % of one, 0.338 s with 40-60 %), and on this virtual machine also when
-both vCPUs are busy at once: in a quiet minute (wall time = CPU time, no steal time), a 5 s
-run cost 0.64 s alone and 1.07 s (median; least 0.66 s) beside a second one, and a
-pure-Python loop 0.46-0.77 s alone; in another sitting a busy other vCPU changed nothing
-(0.259 s against 0.260 s). That is the machine, not Dask: the plain processes of ``procs x2``
-meet the same contention as the Dask workers, and the CPU per run there against ``dask x2``
-is Dask's own cost. Wall-time figures need two free cores: the load average is printed
-beside them. No assertion: this script only prints figures.
+when it shares its core with other processes (2 s runs: 0.268 s with a core to itself, 0.325
+s with 60-80 % of one, 0.338 s with 40-60 %), and on this virtual machine also when both
+vCPUs are busy at once: in a quiet minute (wall time = CPU time, no steal time), a 5 s run
+cost 0.64 s alone and 1.07 s (median; least 0.66 s) beside a second one, and a pure-Python
+loop 0.46-0.77 s alone; in other sittings the second run cost 3 % (0.649 s against 0.631 s)
+and a busy other vCPU nothing (0.259 s against 0.260 s). That is the machine, not Dask: the
+plain processes of ``procs x2`` meet the same contention as the Dask workers, and the CPU
+per run there against ``dask x2`` is Dask's own cost. Wall-time figures need two free cores:
+the load average is printed beside them. No assertion: this script only prints figures.
 """
 
 from __future__ import annotations
