@@ -197,7 +197,10 @@ class FmuSlave(Slave):
         self._in: list[TypedBuffer] = []
         self._out: list[TypedBuffer] = []
         self._has_der = False
+        self._push_calls: list = []  # (C function, arguments, converter) per buffer
+        self._pull_calls: list = []
         self._one_call = None  # the one-call step (_bind_one_call)
+        self._one_update = None  # the one-call update_outputs (_bind_one_call)
         self._time = 0.0
         # FMI 3 early return: allowed when the FMU says it might (mightReturnEarlyFromDoStep;
         # do_step then completes the step). Event Mode: used when the FMU has it and might
@@ -580,18 +583,22 @@ class FmuSlave(Slave):
 
     def _bind_one_call(self) -> None:
         """``self._one_call``: (``oc_fmu_step``, the (t, h) array its plans read, the plans'
-        addresses by ``noSetFMUStatePriorToCurrentPoint``) when a step can be one call into C
-        (:mod:`~onorbit_cosim.cosim.fmu_step`): every input and output buffer without a
-        converter (FMI 2 Real; FMI 3 Float64, Int64, UInt64: the ports view the C buffers),
+        addresses by ``noSetFMUStatePriorToCurrentPoint``, the set converters, the get
+        converters) and ``self._one_update``: (``oc_fmu_update``, its plan's address, the set
+        converters, the get converters) when a step can be one call into C
+        (:mod:`~onorbit_cosim.cosim.fmu_step`): no String or Binary buffer,
         :attr:`one_call_step` true and the helper library available; else None (the Python
-        path, the same calls)."""
-        self._one_call = None
-        if not self.one_call_step or any(b.call[2] is not None for b in self._in + self._out):
+        path, the same calls). A buffer of another type than its ports' (FMI 2 Integer /
+        Boolean; FMI 3 other than Float64, Int64, UInt64) is converted before the call
+        (sets) or after it (gets), as the Python path converts it next to its call."""
+        self._one_call = self._one_update = None
+        if not self.one_call_step or any(b.kind in ("string", "binary")
+                                         for b in self._in + self._out):
             return
         from . import fmu_step
 
-        step = fmu_step.library()
-        if step is None:
+        step, update = fmu_step.library(), fmu_step.update_function()
+        if step is None or update is None:
             return
         kind = fmu_step.FMI3 if self.fmi3 else fmu_step.FMI2
         sets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._in]
@@ -607,20 +614,26 @@ class FmuSlave(Slave):
             self._last_time if self.fmi3 else None)
         self._one_plans = plans
         self._one_names = (names, [b.fn.__name__ for b in self._out])
-        self._one_call = (step, times,
-                          tuple(ctypes.c_void_p(ctypes.addressof(p)) for p in plans))
+        set_convs = tuple(b.call[2] for b in self._in if b.call[2] is not None)
+        self._one_get_conv_list = [b.call[2] for b in self._out]  # by get, None: no converter
+        get_convs = tuple(c for c in self._one_get_conv_list if c is not None)
+        addr = tuple(ctypes.c_void_p(ctypes.addressof(p)) for p in plans)
+        self._one_call = (step, times, addr[:2], set_convs, get_convs)
+        self._one_update = (update, addr[2], set_convs, get_convs)
 
     def _push_inputs(self, t: float) -> None:
+        since = self._n_logged
         for buf in self._in:
             st = buf.push()
             if st > 1:
-                self._fail(buf.fn.__name__, st, self._n_logged, t)
+                self._fail(buf.fn.__name__, st, since, t)
 
     def _pull_outputs(self, t: float) -> None:
+        since = self._n_logged
         for buf in self._out:
             st = buf.pull()
             if st > 1:
-                self._fail(buf.fn.__name__, st, self._n_logged, t)
+                self._fail(buf.fn.__name__, st, since, t)
 
     def exit_initialization_mode(self) -> None:
         t0 = self.start_time
@@ -657,11 +670,15 @@ class FmuSlave(Slave):
             nxt = self._next_event
             if nxt is None or not t < nxt < t + h:
                 since = self._n_logged
-                step, times, plans = one
+                step, times, plans, set_convs, get_convs = one
                 times[0] = t
                 times[1] = h
+                for conv in set_convs:  # buffers of other types than the ports' (if any)
+                    conv()
                 if step(plans[not self.may_restore_state]):
                     return self._one_call_stopped(t, h, since)
+                for conv in get_convs:
+                    conv()
                 t_end = t + h
                 if self.terminate_requested:
                     self.terminated_at = t_end
@@ -717,7 +734,16 @@ class FmuSlave(Slave):
             return self._after_do_step(t, h, h, no_prior, since, st)
         if self.terminate_requested:
             self.terminated_at = t + h
-        self._fail(get_names[i - n_set - 1], st, since, t + h)
+        self._failed_get(i - n_set - 1, st, since, t + h)
+
+    def _failed_get(self, j: int, st: int, since: int, t: float):
+        """Get ``j`` of a one-call plan returned ``st``: the converters of the gets made
+        before it run (as on the Python path, which converts each get after its call), then
+        the error of the Python path."""
+        for conv in self._one_get_conv_list[:j]:
+            if conv is not None:
+                conv()
+        self._fail(self._one_names[1][j], st, since, t)
 
     def _after_do_step(self, t: float, h: float, h1: float, no_prior: bool, since: int,
                        st: int) -> bool:
@@ -874,9 +900,38 @@ class FmuSlave(Slave):
 
     def update_outputs(self, t: float) -> None:
         """Push the inputs and read the outputs again (direct feedthrough at ``t``; valid
-        at communication points in FMI 2 and in step mode in FMI 3)."""
-        self._push_inputs(t)
-        self._pull_outputs(t)
+        at communication points in FMI 2 and in step mode in FMI 3): the ``fmi?Set*`` calls
+        of ``do_step`` (not ``fmi2SetRealInputDerivatives``), then its ``fmi?Get*`` calls.
+        One call into C (``oc_fmu_update``) where ``do_step`` is one; an error names the
+        failing call, ``t`` and the messages the FMU logged since the first set (the last
+        three if none), on both paths."""
+        since = self._n_logged
+        upd = self._one_update
+        if upd is not None:
+            fn, plan, set_convs, get_convs = upd
+            for conv in set_convs:
+                conv()
+            if fn(plan):
+                p = self._one_plans[2]
+                i, st = p.stop_index, p.stop_status
+                if i < p.n_set:
+                    self._fail(self._one_names[0][i], st, since, t)
+                self._failed_get(i - p.n_set - 1, st, since, t)
+            for conv in get_convs:
+                conv()
+            return
+        for fn, args, conv in self._push_calls:
+            if conv is not None:
+                conv()
+            st = fn(*args)
+            if st > 1:
+                self._fail(fn.__name__, st, since, t)
+        for fn, args, conv in self._pull_calls:
+            st = fn(*args)
+            if st > 1:
+                self._fail(fn.__name__, st, since, t)
+            if conv is not None:
+                conv()
 
     def terminate(self) -> None:
         """``fmi?Terminate``, from the states that allow it only (FMI 2: stepComplete,

@@ -10,6 +10,11 @@
  * where (stop_index, stop_status); Python then finishes the step as it would have (errors,
  * discard, early return, events: onorbit_cosim/cosim/fmu_step.py).
  *
+ * oc_fmu_update makes a plan's sets and then its gets, without a doStep: FmuSlave's
+ * update_outputs (direct feedthrough), on a plan whose sets are the value sets only (no
+ * fmi2SetRealInputDerivatives, which update_outputs does not call); it stops at the first
+ * call that returns more than Warning, as oc_fmu_step does.
+ *
  * Every function pointer is called with exactly its FMI signature. */
 #include <stddef.h>
 #include <stdbool.h>
@@ -65,19 +70,27 @@ static int oc_call_one(void *instance, const oc_call *c) {
     }
 }
 
-/* 0: every call made, each returned OK or Warning. 1: stopped (stop_index, stop_status). */
-int oc_fmu_step(oc_plan *p) {
-    const double t = p->times[0], h = p->times[1];
+/* calls[0..n) in order; at the first status above Warning: stop_index = base + i, 1 */
+static int oc_calls(oc_plan *p, const oc_call *calls, size_t n, size_t base) {
     size_t i;
     int st;
-    for (i = 0; i < p->n_set; i++) {
-        st = oc_call_one(p->instance, &p->set[i]);
+    for (i = 0; i < n; i++) {
+        st = oc_call_one(p->instance, &calls[i]);
         if (st > 1) {
-            p->stop_index = (long long)i;
+            p->stop_index = (long long)(base + i);
             p->stop_status = st;
             return 1;
         }
     }
+    return 0;
+}
+
+/* 0: every call made, each returned OK or Warning. 1: stopped (stop_index, stop_status). */
+int oc_fmu_step(oc_plan *p) {
+    const double t = p->times[0], h = p->times[1];
+    int st;
+    if (oc_calls(p, p->set, p->n_set, 0))
+        return 1;
     if (p->fmi3) {
         unsigned char *f = p->flags;
         st = ((fmi3_step_fn)p->do_step)(p->instance, t, h, p->no_prior != 0, (bool *)&f[0],
@@ -95,13 +108,13 @@ int oc_fmu_step(oc_plan *p) {
             return 1;
         }
     }
-    for (i = 0; i < p->n_get; i++) {
-        st = oc_call_one(p->instance, &p->get[i]);
-        if (st > 1) {
-            p->stop_index = (long long)(p->n_set + 1 + i);
-            p->stop_status = st;
-            return 1;
-        }
-    }
-    return 0;
+    return oc_calls(p, p->get, p->n_get, p->n_set + 1);
+}
+
+/* The sets, then the gets, no doStep (stop_index as oc_fmu_step's: set i, n_set + 1 + j).
+ * 0: every call made, each returned OK or Warning. 1: stopped. */
+int oc_fmu_update(oc_plan *p) {
+    if (oc_calls(p, p->set, p->n_set, 0))
+        return 1;
+    return oc_calls(p, p->get, p->n_get, p->n_set + 1);
 }

@@ -10,6 +10,14 @@ than Warning, or after an FMI 3 ``fmi3DoStep`` that set a flag (event, terminate
 return), and Python finishes that step as it would have. A bare ctypes call costs about as
 much as the FMU's work on a small FMU (1-1.5 us on a loaded machine), so one call instead of
 three (set, doStep, get) is most of a step's cost that Python can save.
+``oc_fmu_update(plan)`` makes a plan's sets and then its gets, without a doStep: FmuSlave's
+``update_outputs`` (direct feedthrough), on a third plan whose sets are the value sets only
+(``update_outputs`` does not call ``fmi2SetRealInputDerivatives``).
+
+Buffers whose values the ports hold in another type (FMI 2 Integer / Boolean, FMI 3 types
+other than Float64 / Int64 / UInt64) take the plan too: FmuSlave runs their set converters
+before the call into C and their get converters after it (only the gets that were made,
+when one failed); String and Binary buffers keep the Python path.
 
 The library is compiled once per machine, like the CasADi code
 (:mod:`onorbit_cosim.symbolic.codegen`): ``fmu_step_<hash>.so`` in the same cache folder
@@ -62,6 +70,7 @@ class OcPlan(ctypes.Structure):
 
 _UNSET = object()
 _LIB = _UNSET  # the loaded library (None: not available), once per process
+_UPDATE = None  # its oc_fmu_update
 
 
 def library_path(cc: str) -> Path:
@@ -88,7 +97,7 @@ def library():
     """The step function ``oc_fmu_step`` (a ctypes function: returns 0 when every call of
     the plan was made, 1 when it stopped), compiled on first use; None without a compiler,
     with ``ONORBIT_COSIM_NO_COMPILE`` or when compiling fails (a message on stderr)."""
-    global _LIB
+    global _LIB, _UPDATE
     if _LIB is not _UNSET:
         return _LIB
     from onorbit_cosim.symbolic.codegen import find_compiler
@@ -101,14 +110,22 @@ def library():
         lib = library_path(cc)
         if not lib.is_file():
             _compile(cc, lib)
-        fn = ctypes.CDLL(str(lib)).oc_fmu_step
-    except (OSError, RuntimeError) as e:
+        dll = ctypes.CDLL(str(lib))
+        fn, update = dll.oc_fmu_step, dll.oc_fmu_update
+    except (OSError, RuntimeError, AttributeError) as e:
         print(f"onorbit_cosim: FMU steps take the Python path (three ctypes calls per "
               f"step): {e}", file=sys.stderr)
         return None
-    fn.restype = ctypes.c_int
+    fn.restype = update.restype = ctypes.c_int
+    _UPDATE = update
     _LIB = fn
     return fn
+
+
+def update_function():
+    """``oc_fmu_update`` (sets, then gets; 0 when every call was made, 1 when it stopped),
+    or None where :func:`library` is None."""
+    return _UPDATE if library() is not None else None
 
 
 def _calls(specs) -> ctypes.Array:
@@ -126,27 +143,32 @@ def _calls(specs) -> ctypes.Array:
 
 
 def build_plans(instance: ctypes.c_void_p, do_step, fmi3: bool, sets, gets,
-                flags=None, last_time=None) -> tuple[ctypes.Array, tuple[OcPlan, OcPlan], tuple]:
-    """(``times``, the two plans, the memory they point to) of one instance: ``times`` the
-    two doubles (t, h) that both plans read; the plans for
-    ``noSetFMUStatePriorToCurrentPoint`` false, true; keep the memory alive as long as the
-    plans. ``sets`` / ``gets``: (C function, kind, vr array, n_vr, values array, n_values,
-    order array or None), in call order; ``flags``: FMI 3, the ctypes object of the three
-    flag bytes; ``last_time``: FMI 3, the ``c_double`` of ``lastSuccessfulTime``."""
+                flags=None, last_time=None
+                ) -> tuple[ctypes.Array, tuple[OcPlan, OcPlan, OcPlan], tuple]:
+    """(``times``, the three plans, the memory they point to) of one instance: ``times`` the
+    two doubles (t, h) that the step plans read; the step plans for
+    ``noSetFMUStatePriorToCurrentPoint`` false, true, and the plan of ``oc_fmu_update``
+    (the same arrays, its sets without the input derivatives); keep the memory alive as
+    long as the plans. ``sets`` / ``gets``: (C function, kind, vr array, n_vr, values
+    array, n_values, order array or None), in call order (input derivatives last);
+    ``flags``: FMI 3, the ctypes object of the three flag bytes; ``last_time``: FMI 3, the
+    ``c_double`` of ``lastSuccessfulTime``."""
     set_arr, get_arr = _calls(sets), _calls(gets)
     times = (ctypes.c_double * 2)()
     plans = []
-    for no_prior in (False, True):
+    n_values = sum(1 for c in sets if c[1] != FMI2_DER)  # the derivatives come last
+    for no_prior in (False, True, None):
         p = OcPlan()
         p.instance = instance.value
         p.do_step = ctypes.cast(do_step, ctypes.c_void_p).value
         p.fmi3 = int(fmi3)
-        p.no_prior = int(no_prior)
+        p.no_prior = int(bool(no_prior))
         p.flags = ctypes.addressof(flags) if flags is not None else None
         p.last_time = ctypes.addressof(last_time) if last_time is not None else None
-        p.set, p.n_set = ctypes.addressof(set_arr), len(sets)
+        p.set = ctypes.addressof(set_arr)
+        p.n_set = len(sets) if no_prior is not None else n_values
         p.get, p.n_get = ctypes.addressof(get_arr), len(gets)
         p.times = ctypes.addressof(times)
         p.stop_index = p.stop_status = -1
         plans.append(p)
-    return times, (plans[0], plans[1]), (set_arr, get_arr, list(sets), list(gets))
+    return times, (plans[0], plans[1], plans[2]), (set_arr, get_arr, list(sets), list(gets))

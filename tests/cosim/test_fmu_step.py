@@ -8,7 +8,9 @@ noSetFMUStatePriorToCurrentPoint, value references, the values' bytes) and its s
 The two traces, the outputs, the return values, the errors and the FMU's log must be
 identical: on the C test FMUs of fmus/testfmus (FMI 2.0 and 3.0), including a discard, an
 error from doStep, a set and a get failing, input derivatives, ending the simulation
-(fmi2Terminated, terminateSimulation), FMI 3 early return and Event Mode."""
+(fmi2Terminated, terminateSimulation), FMI 3 early return and Event Mode; update_outputs
+(``oc_fmu_update``: the sets and the gets, no derivatives, no doStep); buffers with
+converters (FMI 2 Integer / Boolean, FMI 3 Float32 ... UInt32 and Boolean)."""
 
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ from onorbit_cosim.cosim.slave import SlaveError
 from .test_fmu import ROOT, _fmu_build_module
 
 NAMES = ("Dahlquist", "MassSpring", "FailAt", "Rejecting", "Terminator", "Gain",
-         "Structural", "EarlyReturn", "EarlyReturnEvents")
+         "Structural", "EarlyReturn", "EarlyReturnEvents", "Feedthrough")
 
 c_int, c_uint, c_size_t, c_double, c_bool = (ctypes.c_int, ctypes.c_uint, ctypes.c_size_t,
                                              ctypes.c_double, ctypes.c_bool)
@@ -47,9 +49,9 @@ def fmus():
     return lambda name, v: build.fmu_path(name, v, out)
 
 
-def _values(kind, args) -> tuple:
-    """(vr list, values' bytes) of a set/get call's raw arguments (8-byte values only: the
-    plan takes Float64 / Int64 / UInt64 buffers; derivatives: order list too)."""
+def _values(kind, args, size: int) -> tuple:
+    """(vr list, values' bytes) of a set/get call's raw arguments, ``size`` bytes per value
+    (derivatives: order list too)."""
     addr = [a if isinstance(a, int) or a is None else ctypes.addressof(a) for a in args]
     n_vr = int(getattr(args[2], "value", args[2]))
     vrs = list((c_uint * n_vr).from_address(addr[1])) if n_vr else []
@@ -57,7 +59,7 @@ def _values(kind, args) -> tuple:
         order = list((c_int * n_vr).from_address(addr[3]))
         return vrs, order, ctypes.string_at(addr[4], 8 * n_vr)
     n = int(getattr(args[4], "value", args[4])) if kind == fmu_step.FMI3 else n_vr
-    return vrs, ctypes.string_at(addr[3], 8 * n)
+    return vrs, ctypes.string_at(addr[3], size * n)
 
 
 def _step_record(name, t, h, flag, ptrs, st) -> tuple:
@@ -84,17 +86,20 @@ def _spy(s: FmuSlave, trace: list) -> list:
 
     s._do_step_fn = py_step
 
-    def py_call(fn, k, is_get):
+    def py_call(fn, k, is_get, size=8):
         def call(*args):
-            before = None if is_get else _values(k, args)
+            before = None if is_get else _values(k, args, size)
             st = fn(*args)
-            trace.append((fn.__name__, st, _values(k, args) if is_get else before))
+            trace.append((fn.__name__, st, _values(k, args, size) if is_get else before))
             return st
         call.__name__ = fn.__name__
         return call
 
-    s._push_calls = [(py_call(f, kind, False), a, c) for f, a, c in s._push_calls]
-    s._pull_calls = [(py_call(f, kind, True), a, c) for f, a, c in s._pull_calls]
+    def size(args):  # bytes per value of the buffer a call passes
+        return ctypes.sizeof(args[3]._type_)
+
+    s._push_calls = [(py_call(f, kind, False, size(a)), a, c) for f, a, c in s._push_calls]
+    s._pull_calls = [(py_call(f, kind, True, size(a)), a, c) for f, a, c in s._pull_calls]
     if s._has_der:
         s._der_fn = py_call(s._der_fn, fmu_step.FMI2_DER, False)
     for name in ("getBooleanStatus", "getRealStatus", "enterEventMode", "enterStepMode",
@@ -113,13 +118,13 @@ def _spy(s: FmuSlave, trace: list) -> list:
     plans = s._one_plans
     for arr, specs, is_get in ((set_arr, sets, False), (get_arr, gets, True)):
         for c, spec in zip(arr, specs, strict=False):
-            fn, k = spec[0], spec[1]
+            fn, k, n = spec[0], spec[1], ctypes.sizeof(spec[4]._type_)
             real = PROTO[k](c.fn)
 
-            def c_call(*args, _real=real, _k=k, _name=fn.__name__, _get=is_get):
-                before = None if _get else _values(_k, args)
+            def c_call(*args, _real=real, _k=k, _name=fn.__name__, _get=is_get, _n=n):
+                before = None if _get else _values(_k, args, _n)
                 st = _real(*args)
-                trace.append((_name, st, _values(_k, args) if _get else before))
+                trace.append((_name, st, _values(_k, args, _n) if _get else before))
                 return st
 
             cb = PROTO[k](c_call)
@@ -139,12 +144,12 @@ def _spy(s: FmuSlave, trace: list) -> list:
     return keep
 
 
-def _both(path, script, params=None, inputs=None, may_restore=False):
+def _both(path, script, params=None, inputs=None, may_restore=False, cls=FmuSlave):
     """``script(slave)`` on the Python path and on the one-call path: (trace, outcome) of
     each; asserts the one-call path is taken where asked."""
     runs = []
     for one in (False, True):
-        s = FmuSlave("s", path, **(params or {}))
+        s = cls("s", path, **(params or {}))
         s.one_call_step = one
         s.may_restore_state = may_restore
         s.setup_experiment(0.0, 10.0)
@@ -162,7 +167,7 @@ def _both(path, script, params=None, inputs=None, may_restore=False):
         outcome += [("y", {k: v.tobytes() for k, v in s.y.items()}),
                     ("end", s.terminate_requested, s.terminated_at, s._time, s._fmi_state),
                     ("log", s.log_messages)]
-        runs.append((s._one_call is not None, trace, outcome))
+        runs.append((s._one_call is not None and s._one_update is not None, trace, outcome))
         del keep
         s.free()
     assert runs[0][0] is False and runs[1][0] is True
@@ -292,12 +297,124 @@ def test_structural_int_and_uint64(fmus):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_buffers_with_converters_keep_the_python_path(fmus, v):
-    s = FmuSlave("g", fmus("Gain", v))  # n_steps: an Integer (Int32) output
+def test_update_outputs_make_the_same_calls(fmus, v):
+    """MassSpring's F_c = k_c (x - x_c) + d_c (v - v_c) (feedthrough from x_c, v_c) through
+    update_outputs before and after each step: the sets and the gets of do_step, without
+    fmi2SetRealInputDerivatives and without a doStep, in C as in Python."""
+    k_c, d_c = 2.0, 0.1
+
+    def script(s, out):
+        for i in range(3):
+            s.u["x_c"][0], s.u["v_c"][0], s.u["F"][0] = 0.01 * i, 0.2 - 0.1 * i, 0.5 * i
+            s.du["F"][0] = 0.5
+            s.update_outputs(i * 0.05)
+            out.append(s.do_step(i * 0.05, 0.05))
+            s.u["x_c"][0] += 0.03
+            s.update_outputs((i + 1) * 0.05)
+            y, u = s.y, s.u
+            f_c = k_c * (y["x"][0] - u["x_c"][0]) + d_c * (y["v"][0] - u["v_c"][0])
+            out.append(abs(y["F_c"][0] - f_c) <= 1e-14 * max(1.0, abs(f_c)))
+
+    trace, out = _same(fmus("MassSpring", v), script, params={"k_c": k_c, "d_c": d_c})
+    assert out[:6] == [True] * 6
+    names = [r[0] for r in trace]
+    if v == "2.0":
+        assert names[:8] == ["fmi2SetReal", "fmi2GetReal", "fmi2SetReal",
+                             "fmi2SetRealInputDerivatives", "fmi2DoStep", "fmi2GetReal",
+                             "fmi2SetReal", "fmi2GetReal"]
+        assert names.count("fmi2SetRealInputDerivatives") == 3  # from the steps only
+    else:
+        assert names[:7] == ["fmi3SetFloat64", "fmi3GetFloat64", "fmi3SetFloat64",
+                             "fmi3DoStep", "fmi3GetFloat64", "fmi3SetFloat64",
+                             "fmi3GetFloat64"]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_update_outputs_errors(fmus, v):
+    """update_outputs with a set failing (Dahlquist after terminate) and with a get failing
+    (an invalid value reference): the same call, the same message, the same log, on both
+    paths; the message names the failing function, the time and the FMU's log."""
+    def after_terminate(s, out):
+        _steps(0.1, 2)(s, out)
+        s.terminate()
+        s.update_outputs(0.2)
+
+    _, out = _same(fmus("Dahlquist", v), after_terminate)
+    err = out[2][1]
+    assert ("fmi2SetReal returned error" in err or "fmi3SetFloat64 returned error" in err)
+    assert "at t = 0.2:" in err and "FMU log" in err
+
+    def bad_get(s, out):
+        _steps(0.1, 2)(s, out)
+        s._out[0].vr[0] = 999
+        s.update_outputs(0.2)
+
+    _, out = _same(fmus("Dahlquist", v), bad_get)
+    err = out[2][1]
+    assert "Get" in err and "returned error" in err and "at t = 0.2:" in err
+
+
+class NumericFeedthrough(FmuSlave):
+    """The Feedthrough test FMU without its String and Binary ports (which keep the Python
+    path): every numeric type and Boolean, each a buffer with a converter but Float64 /
+    Int64 / UInt64."""
+
+    def ports(self):
+        return [p for p in super().ports() if p.type not in ("string", "binary")]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_buffers_with_converters_take_the_one_call_path(fmus, v):
+    """Gain (n_steps: an Integer / Int32 output) and the numeric Feedthrough (FMI 2 Integer,
+    Boolean; FMI 3 Float32, Int8 ... UInt32, Boolean inputs and outputs): the set converters
+    before the call into C, the get converters after it; the same calls with the same bytes
+    as the Python path, and the truth: y = k u, n_steps = the steps made, out = in in the
+    port's type (integers rounded to nearest, Boolean: not zero)."""
+    def gain(s, out):
+        for i in range(3):
+            s.u["u"][:] = [i, -0.5 * i, 0.25]
+            s.update_outputs(0.1 * i)
+            out.append(s.do_step(0.1 * i, 0.1))
+        out.append(list(s.y["y"]) == [3.0 * x for x in s.u["u"]])
+        out.append(int(s.y["n_steps"][0]) == 3)
+
+    _, out = _same(fmus("Gain", v), gain, params={"k": 3.0})
+    assert out[:5] == [True] * 5
+
+    ints = [p for p in NumericFeedthrough("f", fmus("Feedthrough", v)).ports()
+            if p.causality == "input" and p.name != "real_in"]
+
+    def feedthrough(s, out):
+        for i, x in enumerate((3.7, -1.2, 0.0)):
+            for p in ints:
+                s.u[p.name][0] = abs(x) if p.name.startswith("uint") else x
+            s.u["real_in"][0] = x / 3.0
+            s.update_outputs(0.1 * i)
+            for p in ints:
+                want = float(s.u[p.name][0] != 0.0) if p.name.startswith("boolean") else (
+                    float(np.float32(x)) if p.name.startswith("float32")
+                    else float(np.rint(s.u[p.name][0])))
+                out.append((p.name, float(s.y[p.name.replace("_in", "_out")][0]) == want))
+            out.append(bool(s.y["real_out"][0] == x / 3.0))
+            out.append(s.do_step(0.1 * i, 0.1))
+
+        s._out[-1].vr[0] = 999  # a get failing after gets with converters
+        s.u[ints[0].name][0] = 5.0
+        s.update_outputs(0.3)
+
+    _, out = _same(fmus("Feedthrough", v), feedthrough, cls=NumericFeedthrough)
+    checks = out[:-4]  # then the error, y, end, log
+    assert all(c is True or c[1] is True for c in checks), checks
+    assert "returned error" in out[-4][1] and "at t = 0.3:" in out[-4][1]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_string_and_binary_buffers_keep_the_python_path(fmus, v):
+    s = FmuSlave("f", fmus("Feedthrough", v))  # a String (FMI 3: and Binary) port
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
-    assert s._one_call is None
+    assert s._one_call is None and s._one_update is None
     s.free()
 
 
@@ -315,6 +432,6 @@ def test_library_compiled_into_the_cache_or_absent(tmp_path, monkeypatch, fmus):
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
-    assert s._one_call is None and s.do_step(0.0, 0.1)
+    assert s._one_call is None and s._one_update is None and s.do_step(0.0, 0.1)
     assert np.isfinite(s.y["x"][0])
     s.free()
