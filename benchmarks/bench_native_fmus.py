@@ -42,7 +42,12 @@ the call path of fmu_buffers.c_function). With ``--callgrind-python`` it is coun
 
 Without it, the column shows the figures noted last session (another run, another load).
 Last, the controller FMU (built here for ETS-VII, law 3) against the Python
-``task_space_controller`` slave, one step each with a changed input.
+``task_space_controller`` slave, one step each with a changed input; and ``update_outputs``
+(what a Gauss-Seidel master calls after each step of an FMU with direct feedthrough: every
+set, then every get, no doStep) of Perturbation on 15 links, and the test FMU Gain (an
+Integer / Int32 output: a buffer with a converter) through ``do_step`` and
+``update_outputs``, one call into C (``oc_fmu_update`` / ``oc_fmu_step``) against the Python
+path, timed alternately in one process (``--update-only``: that table alone).
 FMUs built before b241046's successor link no libm; the C loop preloads it for them.
 """
 
@@ -105,6 +110,7 @@ def _make_step(kind: str, path: str, one_call: bool = True):
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
+    kind, upd = kind.removesuffix("-upd"), kind.endswith("-upd")  # update_outputs, not a step
 
     if kind == "ctrl-py":  # the Python task_space_controller slave
         from onorbit_cosim.control.slave import ControllerSlave
@@ -114,6 +120,9 @@ def _make_step(kind: str, path: str, one_call: bool = True):
     elif kind == "ctrl":
         s = FmuSlave("bench", path=path)
         params, start = {}, _controller_inputs()
+    elif kind == "gain":  # the test FMU Gain: y = k u, n_steps an Integer / Int32 output
+        s = FmuSlave("bench", path=path, k=2.0)
+        params, start = {}, {"u": [0.1, 0.2, 0.3]}
     else:
         params, start = _setup(kind)
         s = FmuSlave("bench", path=path, **params)
@@ -125,7 +134,17 @@ def _make_step(kind: str, path: str, one_call: bool = True):
         s.set_start_values(start)
     s.exit_initialization_mode()
 
-    if kind in ("ctrl", "ctrl-py"):
+    if upd:  # a changed input, then update_outputs
+        u = s.u["link_com_position" if kind == "pert" else "u"]
+
+        def step(t):
+            u[0] += 1e-6
+            s.update_outputs(t)
+    elif kind == "gain":
+        def step(t):
+            s.u["u"][0] += 1e-6
+            s.do_step(t, 1e-3)
+    elif kind in ("ctrl", "ctrl-py"):
         def step(t):
             s.u["q"][0] += 1e-6  # a changed input: the law is evaluated every step
             s.do_step(t, 1e-3)
@@ -386,6 +405,8 @@ def main(argv=None) -> int:
     ap.add_argument("--callgrind-python", action="store_true", help="also count the "
                     "instructions of FmuSlave's whole step (Python included; 2 callgrind "
                     "runs of a Python per FMU, minutes)")
+    ap.add_argument("--update-only", action="store_true", help="only the table of "
+                    "update_outputs and of the Gain FMU (seconds)")
     ap.add_argument("--one", nargs=2, metavar=("KIND", "PATH"), help=argparse.SUPPRESS)
     ap.add_argument("--count", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--paths", default="one", help=argparse.SUPPRESS)
@@ -436,9 +457,11 @@ def main(argv=None) -> int:
 
             old_env = dict(os.environ, PYTHONPATH=str(_old_source(args.old_rev,
                                                                   folder / "old")))
-        exe = _compile_harness(folder)
-        for kind, native, py, target in (("pert", "Perturbation", "PerturbationPy", 10.0),
-                                         ("orbit", "SimpleOrbit", "SimpleOrbitPy", 5.0)):
+        exe = _compile_harness(folder) if not args.update_only else None
+        main_table = () if args.update_only else (
+            ("pert", "Perturbation", "PerturbationPy", 10.0),
+            ("orbit", "SimpleOrbit", "SimpleOrbitPy", 5.0))
+        for kind, native, py, target in main_table:
             for i, sub in enumerate(("fmi2", "fmi3")):
                 f = d / sub / f"{native}.fmu"
                 both = timed(kind, f, args.n, paths="both")
@@ -469,7 +492,19 @@ def main(argv=None) -> int:
                 print(f"  {what:34s} {now:>10s} {pypath:>10s} {old:>10s} {prev:>10s} "
                       f"{pyf:>12s} {target:6.1f} {raws['py']:>10s} {raws['one']:>10s} "
                       f"{c[0]:>7s} {c[1]:>6s} {c[2]:>11s} {c[3]:>9s}", flush=True)
-        if not args.no_controller:  # the controller FMU against the Python slave
+        print(f"update_outputs (every set, every get; {L} links of 32) and a buffer with a "
+              f"converter (Gain: n_steps Integer / Int32): one call into C and the Python "
+              f"path, timed alternately in one process, us of process CPU time, min/median "
+              f"of {args.reps} x {args.n} calls")
+        print(f"  {'FMU':34s} {'call':>15s} {'one call':>10s} {'Python':>10s}")
+        for kind, native, call in (("pert-upd", "Perturbation", "update_outputs"),
+                                   ("gain", "Gain", "do_step"),
+                                   ("gain-upd", "Gain", "update_outputs")):
+            for sub in ("fmi2", "fmi3"):
+                both = timed(kind, d / sub / f"{native}.fmu", args.n, paths="both")
+                print(f"  {sub + '/' + native:34s} {call:>15s} {both['one']:>10s} "
+                      f"{both['py']:>10s}", flush=True)
+        if not args.no_controller and not args.update_only:
             from onorbit_cosim.fmu_build import controller
 
             f = folder / "Ets7Law3.fmu"
@@ -478,7 +513,7 @@ def main(argv=None) -> int:
             py_us = timed("ctrl-py", ETS7, args.n)["one"]
             print(f"  {'fmi2/Controller (ETS-VII, law 3)':34s} {fmu_us:>10s} {'':10s} "
                   f"{'Python slave':>12s} {py_us}")
-        if args.callgrind_python and shutil.which("valgrind"):
+        if args.callgrind_python and shutil.which("valgrind") and not args.update_only:
             print("instructions per FmuSlave step (Python, ctypes and the FMU; callgrind):")
             print(f"  {'FMU':22s} {'one call':>10s} {'Python':>10s} {'old path':>10s} "
                   f"{'previous':>10s}")

@@ -11,15 +11,18 @@ per process (:mod:`onorbit_cosim.cosim.fmu_archive`); inputs and outputs move th
 C buffers the ports view without copying (:mod:`onorbit_cosim.cosim.fmu_buffers`). fmpy
 loads the library and makes the instance; a step's calls (``fmi?Set*``, ``fmi?DoStep``,
 ``fmi?Get*``: one per variable type) go to the FMU's C functions directly, the other calls
-through fmpy. Where every input and output buffer is passed as it is (FMI 2 Real, FMI 3
-Float64 / Int64 / UInt64) and a C compiler is available, ``do_step`` crosses from Python
-into C once: a helper of ours (:mod:`~onorbit_cosim.cosim.fmu_step`, compiled once per
-machine into the cache) makes every set, the doStep and every get of a plan built at
-``enter_initialization_mode``, and returns to Python at anything but OK / Warning or an FMI
-3 flag, where the Python code finishes the step as before (the same calls in the same order,
-tests/cosim/test_fmu_step.py). Otherwise each call is a ctypes call with arguments built
-once (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`); ``one_call_step = False``
-chooses that path.
+through fmpy. Where no input or output is a String or Binary and a C compiler is
+available, ``do_step`` crosses from Python into C once: a helper of ours
+(:mod:`~onorbit_cosim.cosim.fmu_step`, compiled once per machine into the cache) makes every
+set, the doStep and every get of a plan built at ``enter_initialization_mode``, and returns
+to Python at anything but OK / Warning or an FMI 3 flag, where the Python code finishes the
+step as before (the same calls in the same order, tests/cosim/test_fmu_step.py);
+``update_outputs`` (direct feedthrough) is one call too, the sets then the gets of the same
+plan. Buffers the ports see in another type (FMI 2 Integer / Enumeration / Boolean, FMI 3
+Float32, Int8 ... UInt32, Boolean, Enumeration) are converted in Python before the call
+(sets) and after it (gets). Otherwise each call is a ctypes call with arguments built once
+(:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`); ``one_call_step = False`` chooses
+that path.
 
 Life cycle
 ----------
@@ -160,10 +163,11 @@ class FmuSlave(Slave):
     :meth:`enter_initialization_mode` if that is called first); parameters set with
     :meth:`set_parameters` are written to the FMU before ``enterInitializationMode``.
 
-    :meth:`do_step` is one call into C where the FMU's buffers allow it (see the module
-    docstring and :attr:`one_call_step`): set + doStep + get of Perturbation on 15 links
-    6.1 / 5.6 us (FMI 2 / 3) instead of 8.5 / 9.1 us, Simple Orbit 2.6 / 2.7 us instead of
-    4.0 / 4.9 us, both paths timed in one run (benchmarks/bench_native_fmus.py, load 1.4).
+    :meth:`do_step` and :meth:`update_outputs` are one call into C where the FMU's buffers
+    allow it (see the module docstring and :attr:`one_call_step`): set + doStep + get of
+    Perturbation on 15 links 6.1 / 5.6 us (FMI 2 / 3) instead of 8.5 / 9.1 us, Simple Orbit
+    2.6 / 2.7 us instead of 4.0 / 4.9 us, both paths timed in one run
+    (benchmarks/bench_native_fmus.py, load 1.4); UPDATE_FIGURES.
     """
 
     type_name = "fmu"

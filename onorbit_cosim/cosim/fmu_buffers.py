@@ -3,10 +3,12 @@
 
 Value references and ``ctypes`` buffers are built once (at ``enter_initialization_mode``);
 the ports' arrays are numpy views into them, so one step is one ``fmi?Set*`` / ``fmi?Get*``
-call per variable type and no Python-level copy. When no buffer needs a converter (FMI 2
-Real; FMI 3 Float64, Int64, UInt64), FmuSlave hands these same buffers to the C helper of
-:mod:`~onorbit_cosim.cosim.fmu_step`, which makes a step's sets, doStep and gets in one call
-from Python; otherwise (and without a C compiler) the calls below are made one by one.
+call per variable type and no Python-level copy. When no buffer is a String or Binary one,
+FmuSlave hands these same buffers to the C helper of :mod:`~onorbit_cosim.cosim.fmu_step`,
+which makes a step's sets, doStep and gets (or ``update_outputs``' sets and gets) in one
+call from Python, with the converters of the other types (:attr:`TypedBuffer.call`'s third
+item) run before the call (sets) and after it (gets); otherwise (and without a C compiler)
+the calls below are made one by one.
 
 The FMU's C functions are called directly (:func:`c_function`: function objects of our own,
 not fmpy's), with argument tuples built once: the instance handle (``c_void_p``), the
