@@ -167,7 +167,9 @@ class FmuSlave(Slave):
     allow it (see the module docstring and :attr:`one_call_step`): set + doStep + get of
     Perturbation on 15 links 6.1 / 5.6 us (FMI 2 / 3) instead of 8.5 / 9.1 us, Simple Orbit
     2.6 / 2.7 us instead of 4.0 / 4.9 us, both paths timed in one run
-    (benchmarks/bench_native_fmus.py, load 1.4); UPDATE_FIGURES.
+    (benchmarks/bench_native_fmus.py, load 1.4); update_outputs of Perturbation 5.6 / 5.1 us
+    instead of 6.6 / 6.4 us, the Gain test FMU's step (an Integer output: a converter)
+    4.4 / 4.3 us instead of 7.3 / 8.6 us (the same benchmark, load 1.0).
     """
 
     type_name = "fmu"
