@@ -151,6 +151,20 @@ def _fmi2_log_dispatcher(logger_type):
     return _LOG_DISPATCHER
 
 
+def _converting(fn, set_convs: tuple, get_convs: tuple):
+    """``fn(plan)`` (``oc_fmu_step`` / ``oc_fmu_update``) with the set converters run before
+    it and, when it made every call (returned 0), the get converters after it."""
+    def call(plan):
+        for conv in set_convs:
+            conv()
+        stopped = fn(plan)
+        if not stopped:
+            for conv in get_convs:
+                conv()
+        return stopped
+    return call
+
+
 class FmuSlave(Slave):
     """A co-simulation FMU (FMI 2.0 or 3.0) run through fmpy.
 
@@ -589,14 +603,16 @@ class FmuSlave(Slave):
 
     def _bind_one_call(self) -> None:
         """``self._one_call``: (``oc_fmu_step``, the (t, h) array its plans read, the plans'
-        addresses by ``noSetFMUStatePriorToCurrentPoint``, the set converters, the get
-        converters) and ``self._one_update``: (``oc_fmu_update``, its plan's address, the set
-        converters, the get converters) when a step can be one call into C
+        addresses by ``noSetFMUStatePriorToCurrentPoint``) and ``self._one_update``:
+        (``oc_fmu_update``, its plan's address) when a step can be one call into C
         (:mod:`~onorbit_cosim.cosim.fmu_step`): no String or Binary buffer,
         :attr:`one_call_step` true and the helper library available; else None (the Python
         path, the same calls). A buffer of another type than its ports' (FMI 2 Integer /
         Boolean; FMI 3 other than Float64, Int64, UInt64) is converted before the call
-        (sets) or after it (gets), as the Python path converts it next to its call."""
+        (sets) and after it when every call was made (gets; :meth:`_failed_get` when one
+        failed), as the Python path converts it next to its call: the two C functions are
+        then wrapped in :func:`_converting`, else called as they are (nothing added to a
+        step of an FMU without converters)."""
         self._one_call = self._one_update = None
         if not self.one_call_step or any(b.kind in ("string", "binary")
                                          for b in self._in + self._out):
@@ -624,8 +640,11 @@ class FmuSlave(Slave):
         self._one_get_conv_list = [b.call[2] for b in self._out]  # by get, None: no converter
         get_convs = tuple(c for c in self._one_get_conv_list if c is not None)
         addr = tuple(ctypes.c_void_p(ctypes.addressof(p)) for p in plans)
-        self._one_call = (step, times, addr[:2], set_convs, get_convs)
-        self._one_update = (update, addr[2], set_convs, get_convs)
+        if set_convs or get_convs:
+            step, update = (_converting(step, set_convs, get_convs),
+                            _converting(update, set_convs, get_convs))
+        self._one_call = (step, times, addr[:2])
+        self._one_update = (update, addr[2])
 
     def _push_inputs(self, t: float) -> None:
         since = self._n_logged
@@ -676,15 +695,11 @@ class FmuSlave(Slave):
             nxt = self._next_event
             if nxt is None or not t < nxt < t + h:
                 since = self._n_logged
-                step, times, plans, set_convs, get_convs = one
+                step, times, plans = one
                 times[0] = t
                 times[1] = h
-                for conv in set_convs:  # buffers of other types than the ports' (if any)
-                    conv()
                 if step(plans[not self.may_restore_state]):
                     return self._one_call_stopped(t, h, since)
-                for conv in get_convs:
-                    conv()
                 t_end = t + h
                 if self.terminate_requested:
                     self.terminated_at = t_end
@@ -914,17 +929,13 @@ class FmuSlave(Slave):
         since = self._n_logged
         upd = self._one_update
         if upd is not None:
-            fn, plan, set_convs, get_convs = upd
-            for conv in set_convs:
-                conv()
+            fn, plan = upd
             if fn(plan):
                 p = self._one_plans[2]
                 i, st = p.stop_index, p.stop_status
                 if i < p.n_set:
                     self._fail(self._one_names[0][i], st, since, t)
                 self._failed_get(i - p.n_set - 1, st, since, t)
-            for conv in get_convs:
-                conv()
             return
         for fn, args, conv in self._push_calls:
             if conv is not None:
