@@ -320,3 +320,27 @@ def test_fmi2_log_messages_reach_their_own_slave(fmus):
     with pytest.raises(SlaveError):
         b.do_step(0.1, 0.1)  # logs after a later-made slave was freed and collected
     assert len(b.log_messages) > len(before_b)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("one_call", [True, False])
+def test_set_of_unchanged_values_keeps_outputs_right(fmus, version, one_call):
+    """Our C FMUs keep their outputs valid across a set of the values they already hold
+    (fmus/testfmus/common: a feedthrough refresh after a step then costs no evaluation),
+    and recompute them when any value's bits change. Truth: the Gain FMU's closed form
+    y = k u, bit for bit; -0.0 after +0.0 is the case an == comparison would miss (y keeps
+    the sign of u)."""
+    s = FmuSlave("g", fmus("Gain", version), k=1.5)
+    s.one_call_step = one_call
+    start(s)
+    cases = ([0.0, 2.0, np.nan], [0.0, 2.0, np.nan], [-0.0, 2.0, np.nan],
+             [-0.0, 2.0, np.nan], [0.0, -3.0, 1e-300], [0.0, -3.0, 1e-300])
+    for t, u in enumerate(cases):
+        s.u["u"][:] = u
+        s.update_outputs(float(t))
+        want = 1.5 * np.array(u)
+        assert s.y["y"].tobytes() == want.tobytes(), (t, u, s.y["y"])
+        s.do_step(float(t), 1.0)  # a step in between, as a master makes
+        assert s.y["y"].tobytes() == want.tobytes(), (t, u, s.y["y"])
+    s.terminate()
+    s.free()

@@ -165,27 +165,41 @@ fmi2Status fmi2Reset(fmi2Component c) {
         }                                                                                    \
         return fmi2OK;                                                                       \
     }
+/* BODY stores value[i]; it sets changed_ when it stored something new. A numeric set
+ * (NUM_BODY) stores a value only if its bits differ from the stored one, so that a set of
+ * the values already held (a Gauss-Seidel master's feedthrough refresh after a step) keeps
+ * the outputs valid and costs no model evaluation: they are those of the same inputs. */
 #define SETTER(NAME, T, TYPECH, BODY)                                                        \
     fmi2Status NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n,                \
                     const T value[]) {                                                       \
         REQUIRE(SET_MODES);                                                                  \
+        int changed_ = 0;                                                                    \
         for (size_t i = 0; i < n; ++i) {                                                     \
             if (!check_vr(k, vr[i], TYPECH, 1, __func__)) return fmi2Error;                 \
             size_t o = (size_t)VR_OFFSET[vr[i]];                                             \
             BODY;                                                                            \
         }                                                                                    \
-        k->m.outputs_valid = 0;                                                              \
+        if (changed_) k->m.outputs_valid = 0;                                                \
         return fmi2OK;                                                                       \
+    }
+#define NUM_BODY(EXPR)                                                                       \
+    {                                                                                        \
+        const double nv_ = (EXPR);                                                           \
+        if (memcmp(&k->m.s.v[o], &nv_, sizeof nv_) != 0) {                                   \
+            k->m.s.v[o] = nv_;                                                               \
+            changed_ = 1;                                                                    \
+        }                                                                                    \
     }
 
 GETTER(fmi2GetReal, fmi2Real, 'r', k->m.s.v[o])
 GETTER(fmi2GetInteger, fmi2Integer, 'i', (fmi2Integer)k->m.s.v[o])
 GETTER(fmi2GetBoolean, fmi2Boolean, 'b', k->m.s.v[o] != 0.0 ? fmi2True : fmi2False)
 GETTER(fmi2GetString, fmi2String, 's', k->m.s.str[o])
-SETTER(fmi2SetReal, fmi2Real, 'r', k->m.s.v[o] = value[i])
-SETTER(fmi2SetInteger, fmi2Integer, 'i', k->m.s.v[o] = (double)value[i])
-SETTER(fmi2SetBoolean, fmi2Boolean, 'b', k->m.s.v[o] = value[i] ? 1.0 : 0.0)
+SETTER(fmi2SetReal, fmi2Real, 'r', NUM_BODY(value[i]))
+SETTER(fmi2SetInteger, fmi2Integer, 'i', NUM_BODY((double)value[i]))
+SETTER(fmi2SetBoolean, fmi2Boolean, 'b', NUM_BODY(value[i] ? 1.0 : 0.0))
 SETTER(fmi2SetString, fmi2String, 's', {
+    changed_ = 1;
     const char *s = value[i] ? value[i] : "";
     if (strlen(s) >= MODEL_STR_CAP) {
         model_log(&k->m, MODEL_ERROR, "fmi2SetString: value reference %u: a String of %zu bytes "

@@ -104,6 +104,8 @@ static int settable(Inst *k, fmi3ValueReference r, const char *fn) {
                                          | S_EVENT), __func__))                              \
         return fmi3Error;                                                                    \
     if (GET) refresh(k);                                                                     \
+    int track_ = 0, changed_ = 0;                                                            \
+    (void)track_; (void)changed_;                                                            \
     size_t idx = 0;                                                                          \
     for (size_t i = 0; i < nvr; ++i) {                                                       \
         fmi3ValueReference r = vr[i];                                                        \
@@ -130,7 +132,9 @@ static int settable(Inst *k, fmi3ValueReference r, const char *fn) {
                   __func__, nValues, idx);                                                   \
         return fmi3Error;                                                                    \
     }                                                                                        \
-    if (!(GET)) k->m.outputs_valid = 0;                                                      \
+    /* a set invalidates the outputs unless it tracked its values (track_: numeric       \
+     * setters) and none changed bit for bit (changed_)                                  */ \
+    if (!(GET) && (!track_ || changed_)) k->m.outputs_valid = 0;                             \
     return fmi3OK;
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -244,10 +248,21 @@ fmi3Status fmi3Reset(fmi3Instance c) {
                     size_t nValues) {                                                        \
         ACCESS(1, TYPECH, values[idx] = (EXPR))                                              \
     }
-#define SETTER(NAME, T, TYPECH, LHS, EXPR)                                                   \
+/* A numeric set stores a value only if its bits differ from the stored one and keeps the
+ * outputs valid when no value changed: a feedthrough refresh that sets the inputs of the
+ * step just made (a Gauss-Seidel master's update after the step) then costs no model
+ * evaluation. The outputs are those of the same inputs, bit for bit. */
+#define SETTER(NAME, T, TYPECH, ST, LHS, EXPR)                                               \
     fmi3Status NAME(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,               \
                     const T values[], size_t nValues) {                                      \
-        ACCESS(0, TYPECH, LHS = (EXPR))                                                      \
+        ACCESS(0, TYPECH, {                                                                  \
+            const ST nv_ = (EXPR);                                                           \
+            track_ = 1;                                                                      \
+            if (memcmp(&(LHS), &nv_, sizeof nv_) != 0) {                                     \
+                LHS = nv_;                                                                   \
+                changed_ = 1;                                                                \
+            }                                                                                \
+        })                                                                                   \
     }
 
 GETTER(fmi3GetFloat64, fmi3Float64, 'r', VR_TYPE[r] == 't' ? k->m.s.time : k->m.s.v[o])
@@ -263,17 +278,17 @@ GETTER(fmi3GetUInt64, fmi3UInt64, 'L', k->m.s.u64[o])
 GETTER(fmi3GetBoolean, fmi3Boolean, 'b', k->m.s.v[o] != 0.0)
 GETTER(fmi3GetString, fmi3String, 's', k->m.s.str[o])
 
-SETTER(fmi3SetFloat64, fmi3Float64, 'r', k->m.s.v[o], values[idx])
-SETTER(fmi3SetFloat32, fmi3Float32, 'f', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetInt8, fmi3Int8, 'a', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetUInt8, fmi3UInt8, 'A', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetInt16, fmi3Int16, 'h', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetUInt16, fmi3UInt16, 'H', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetInt32, fmi3Int32, 'i', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetUInt32, fmi3UInt32, 'I', k->m.s.v[o], (double)values[idx])
-SETTER(fmi3SetInt64, fmi3Int64, 'l', k->m.s.i64[o], values[idx])
-SETTER(fmi3SetUInt64, fmi3UInt64, 'L', k->m.s.u64[o], values[idx])
-SETTER(fmi3SetBoolean, fmi3Boolean, 'b', k->m.s.v[o], values[idx] ? 1.0 : 0.0)
+SETTER(fmi3SetFloat64, fmi3Float64, 'r', double, k->m.s.v[o], values[idx])
+SETTER(fmi3SetFloat32, fmi3Float32, 'f', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt8, fmi3Int8, 'a', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt8, fmi3UInt8, 'A', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt16, fmi3Int16, 'h', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt16, fmi3UInt16, 'H', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt32, fmi3Int32, 'i', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetUInt32, fmi3UInt32, 'I', double, k->m.s.v[o], (double)values[idx])
+SETTER(fmi3SetInt64, fmi3Int64, 'l', fmi3Int64, k->m.s.i64[o], values[idx])
+SETTER(fmi3SetUInt64, fmi3UInt64, 'L', fmi3UInt64, k->m.s.u64[o], values[idx])
+SETTER(fmi3SetBoolean, fmi3Boolean, 'b', double, k->m.s.v[o], values[idx] ? 1.0 : 0.0)
 
 fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                          const fmi3String values[], size_t nValues) {
