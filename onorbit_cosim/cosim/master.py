@@ -412,6 +412,43 @@ class _Link:
         return ta, va, (va - self.src_rows[b]) / (ta - times[b])
 
 
+class _Ring:
+    """The last two samples of one source output, for the compiled single-rate loop with
+    first-order extrapolation (:meth:`Master._run_extrapolated`): what :class:`_History`
+    keeps of it that a single-rate run reads (:meth:`_History.locate` finds the newest
+    sample and the one before it there, see :meth:`Master._extrapolated_plan`). ``push``
+    is :meth:`_History.push` (the same time again rewrites the newest row); ``n`` counts
+    the samples up to 2."""
+
+    __slots__ = ("arr", "rows", "times", "head", "n")
+
+    def __init__(self, hist: _History):
+        self.arr = hist.arr
+        self.rows = list(np.zeros((2, hist.arr.size), dtype=hist.arr.dtype))
+        self.times = [-math.inf, -math.inf]
+        self.head = 0
+        self.n = 0
+        k = min(hist.n, 2)  # the newest samples of the history, oldest first
+        for j in range(k - 1, -1, -1):
+            i = (hist.head - j) % hist.depth
+            self.head = (k - 1 - j)
+            self.rows[self.head][...] = hist.rows[i]
+            self.times[self.head] = hist.times[i]
+        self.n = k
+
+    def push(self, t: float) -> None:
+        head = self.head
+        if self.n and self.times[head] == t:  # (as _History.push)
+            self.rows[head][...] = self.arr
+            return
+        head ^= 1
+        self.rows[head][...] = self.arr
+        self.times[head] = t
+        self.head = head
+        if self.n < 2:
+            self.n += 1
+
+
 def _span(a: np.ndarray):
     """``(base, start, stop)`` of a 1-D contiguous view into a 1-D contiguous buffer
     (``a`` is ``base[start:stop]``), else None."""
@@ -1312,17 +1349,25 @@ class Master:
                 self._check_finite(names, at)
 
         fast = self._single_rate_plan()
-        planned = (None if fast is not None
+        lined = self._extrapolated_plan(n_stop) if fast is None else None
+        planned = (None if fast is not None or lined is not None
                    else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
+        # which loop ran: "held" (_run_single_rate), "extrapolated" (_run_extrapolated),
+        # "multi-rate" (_run_planned) or "general"
+        self.loop = ("held" if fast is not None else "extrapolated" if lined is not None
+                     else "multi-rate" if planned is not None else "general")
         try:
             if fast is not None:
                 tick = self._run_single_rate(fast, n_stop, recorder, progress,
                                              progress_interval, wall0)
+            elif lined is not None:
+                tick = self._run_extrapolated(lined, n_stop, recorder, progress,
+                                              progress_interval, wall0)
             elif planned is not None:
                 tick = self._run_planned(planned, recorder, progress, progress_interval,
                                          wall0)
-            while fast is None and planned is None and tick < n_stop:
+            while self.loop == "general" and tick < n_stop:
                 if self.stop_reason is not None:
                     raise RunInterrupted(
                         f"{self.stop_reason} at t = {self.time(tick):g} s", time=self.time(tick))
@@ -1396,7 +1441,7 @@ class Master:
             stats.message = str(e)
             raise
         finally:
-            if fast is not None or planned is not None:
+            if self.loop != "general":
                 tick = self._tick
             stats.wall_time = _time.perf_counter() - wall0
             stats.simulated_time = self.time(tick) - float(self.t0)
@@ -1554,6 +1599,236 @@ class Master:
                     raise self._output_error(n, t1, e) from e
             if general_refresh is not None:
                 self._refresh_feedthrough(general_refresh, t1)
+            ending = None
+            for n, s, record, fk, fa, fb in slaves:
+                counts[n] += 1
+                if s.terminate_requested:
+                    if ending is None:
+                        ending = n
+                    if record:
+                        t_rec = s.terminated_at if s.terminated_at is not None else t1
+                        recorder.sample(n, nxt, t_rec)
+                elif record:
+                    recorder.sample(n, nxt, t1)
+                if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
+                    if (not _isfinite(sum(fa)) if fk == 1 else
+                            fa(fb) != 0.0 if fk == 2 else
+                            not _isfinite(sum(fa) + sum(fb)) if fk == 4 else not fa()):
+                        self._check_finite((n,), nxt)
+            tick = self._tick = nxt
+            if ending is not None:
+                stats.ended_by = ending
+                t_end = self.slaves[ending].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
+    # ------------------------------------ single-rate loop, first-order extrapolation
+    def _extrapolated_plan(self, n_stop: int):
+        """The compiled lists of :meth:`_run_extrapolated`, or None where it does not
+        apply: a single-rate run without rollback or adaptive stepping, with inputs
+        extrapolated to order 1 (some float link) and without algebraic loops.
+
+        It is the general loop (:meth:`_interval` with :meth:`_gather`,
+        :meth:`_gather_at` and the end-of-interval :meth:`_refresh_feedthrough`) with the
+        history lookups resolved once: on one rate every sample is pushed at the end of
+        the interval that computed it, so at each gather every source's newest sample is
+        at or before the time limit (Jacobi: all at ``t``; Gauss-Seidel: at about ``t`` or
+        at ``t + h``, the limit; the guard below keeps one tick far above
+        :meth:`_History.locate`'s tolerance), and ``locate`` returns the newest sample and
+        the one before it: the two samples a :class:`_Ring` keeps. The line through them
+        is evaluated with the same operations in the same order as :meth:`_gather`
+        (``(va - vb) / (ta - tb)``, then ``va + (t - ta) * slope`` or ``va + (t + 0.5 * h
+        - ta) * slope``, :meth:`_gather_at`'s ``va + (t + h - ta) * slope``), so the inputs,
+        and numpy's warnings, are the same to the last bit; pushes happen where the
+        general loop pushes, at the same float times (``t + h`` after a Gauss-Seidel step,
+        ``t(tick + n)`` otherwise). Typed (held) links copy the source's output: its newest
+        sample is that output whenever they are read (every change of an output is pushed
+        before the next gather; :meth:`_gather_at` re-reads nothing a held link has not
+        already got). Only the sources of float links keep samples."""
+        opt = self.options
+        if (not self.single_rate or opt.adaptive or opt.rollback or opt.extrapolation != 1
+                or self.loop_slaves or all(lk.held for lk in self.links)):
+            return None
+        span = max(abs(self.time(0)), abs(self.time(n_stop)))
+        period = self.period[self.order[0]]
+        if float(self.tick) * min(period, n_stop) <= 1e-12 * max(1.0, span):
+            return None
+        jacobi = opt.algorithm == "jacobi"
+        rings: dict[tuple[str, str], _Ring] = {}
+        for lk in self.links:
+            key = (lk.src, lk.conn.src_port)
+            if not lk.held and key not in rings:
+                rings[key] = _Ring(self.history[key])
+        rings_of = {n: [r for (src, _), r in rings.items() if src == n] for n in self.slaves}
+
+        def gathers(n):
+            """[(ring or None, (row views) or source, destination, derivative, temp,
+            interpolating)] of n's links, in _gather's order."""
+            interp = bool(self.slaves[n].can_interpolate_inputs)
+            out = []
+            for lk in self.links_into[n]:
+                if lk.held:
+                    out.append((None, lk.src_now, lk.du_dst, None, None, False))
+                    continue
+                r = rings[(lk.src, lk.conn.src_port)]
+                s0, s1 = lk.conn.src_slice or (0, r.arr.size)
+                out.append((r, [row[s0:s1] for row in r.rows], lk.du_dst, lk.dd_dst,
+                            np.empty(s1 - s0), interp))
+            return out
+
+        steps = []
+        for n in self.order:
+            s = self.slaves[n]
+            g = gathers(n)
+            post = not jacobi and n in self.ft_slaves
+            reread = [x for x in g if x[0] is not None] if post and n in self._reread else []
+            steps.append((n, s, g, s.update_outputs if post else None, reread, rings_of[n]))
+        refresh = []
+        for n in self.ft_order:
+            if n not in self.ft_end_refresh:
+                continue
+            g = gathers(n)
+            refresh.append((n, [(lk.du_dst, lk.src_now) for lk in self.links_into[n]],
+                            [x[3] for x in g if x[0] is not None and x[5]],
+                            self.slaves[n].update_outputs, rings_of[n]))
+        return {"jacobi": jacobi, "steps": steps, "refresh": refresh,
+                "rings": list(rings.values())}
+
+    @staticmethod
+    def _gather_line(g, t: float, h: float) -> None:
+        """:meth:`_gather` of one slave's inputs (compiled: :meth:`_extrapolated_plan`);
+        the same numpy operations in the same order (see there)."""
+        subtract, divide, multiply, add = np.subtract, np.divide, np.multiply, np.add
+        for r, v, du, dd, tmp, interp in g:
+            if r is None:
+                du[...] = v
+                continue
+            a = r.head
+            if r.n < 2:  # one sample: held (_History.locate returns no line)
+                du[...] = v[a]
+                if interp:
+                    dd.fill(0.0)
+                continue
+            times = r.times
+            ta = times[a]
+            va = v[a]
+            subtract(va, v[a ^ 1], out=tmp)
+            if interp:
+                divide(tmp, ta - times[a ^ 1], out=dd)
+                multiply(t - ta, dd, out=tmp)
+            else:
+                divide(tmp, ta - times[a ^ 1], out=tmp)
+                multiply(t + 0.5 * h - ta, tmp, out=tmp)
+            add(va, tmp, out=du)
+
+    @staticmethod
+    def _gather_line_at(g, t: float) -> None:
+        """:meth:`_gather_at` of one slave's float inputs after its own Gauss-Seidel step
+        (only its own outputs changed, and they are not pushed yet: the samples are those
+        of :meth:`_gather_line`, which wrote the held ones already)."""
+        for r, v, du, dd, tmp, interp in g:
+            a = r.head
+            if r.n < 2:
+                continue
+            times = r.times
+            ta = times[a]
+            va = v[a]
+            np.subtract(va, v[a ^ 1], out=tmp)
+            np.divide(tmp, ta - times[a ^ 1], out=tmp)
+            np.multiply(t - ta, tmp, out=tmp)
+            np.add(va, tmp, out=du)
+            if interp:
+                dd.fill(0.0)
+
+    def _run_extrapolated(self, plan, n_stop, recorder, progress, progress_interval,
+                          wall0) -> int:
+        """The loop of :meth:`run` for a single-rate run with first-order extrapolated
+        inputs (:meth:`_extrapolated_plan`); the same slave calls with the same values as
+        the general loop. Returns the tick reached (also kept in ``self._tick``)."""
+        stats = self.stats
+        counts = stats.steps
+        finite = self._finite
+        period = self.period[self.order[0]]
+        jacobi = plan["jacobi"]
+        steps = plan["steps"]
+        refresh = plan["refresh"]
+        rings = plan["rings"]
+        gather, gather_at = self._gather_line, self._gather_line_at
+        recorded = self._recorded(recorder)
+        slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
+                   *_finite_parts(finite.get(n))) for n, s, _, _, _, _ in steps]
+        tick = self._tick = 0
+        last_report = wall0
+        time = self.time
+        t0 = float(self.t0)
+        while tick < n_stop:
+            if self.stop_reason is not None:
+                raise RunInterrupted(
+                    f"{self.stop_reason} at t = {time(tick):g} s", time=time(tick))
+            nxt = tick + min(period, n_stop - tick)
+            t = time(tick)
+            t1 = time(nxt)
+            h = t1 - t
+            if jacobi:
+                for _, _, g, _, _, _ in steps:
+                    gather(g, t, h)
+            rejected = None
+            for n, s, g, post, reread, own in steps:
+                if not jacobi:
+                    gather(g, t, h)
+                try:
+                    ok = s.do_step(t, h)
+                except Exception as e:
+                    raise self._step_error(n, t, e) from e
+                if not ok:
+                    if rejected is None:
+                        rejected = []
+                    rejected.append(n)
+                    if jacobi:
+                        continue  # the others step too (as in _interval)
+                    break
+                if not jacobi:
+                    te = t + h
+                    if post is not None:
+                        if reread:
+                            gather_at(reread, te)
+                        try:
+                            post(te)
+                        except Exception as e:
+                            raise self._output_error(n, te, e) from e
+                    for r in own:
+                        r.push(te)
+            if rejected is not None:
+                self.rejected_by = rejected
+                who = (f"slave {rejected[0]!r}" if len(rejected) == 1
+                       else f"slaves {rejected}")
+                raise RunError(
+                    f"{who} rejected the step from t = {t:g} s (h = {h:g} s); "
+                    "enable master.rollback to retry with smaller steps",
+                    time=t, slave=rejected[0],
+                )
+            if jacobi:
+                for r in rings:
+                    r.push(t1)
+            for n, cp, dds, update, own in refresh:  # (_refresh_feedthrough, single rate)
+                for dst, src in cp:
+                    dst[...] = src
+                for dd in dds:
+                    dd.fill(0.0)
+                try:
+                    update(t1)
+                except Exception as e:
+                    raise self._output_error(n, t1, e) from e
+                for r in own:
+                    r.push(t1)
             ending = None
             for n, s, record, fk, fa, fb in slaves:
                 counts[n] += 1

@@ -52,8 +52,14 @@ class _Nan(Gain):
             self.y["y"][0] = float("nan")
 
 
-INPUTS = {"int": ["u"], "gain": ["u"], "sum": ["u1", "u2"], "lsys": ["u"], "ender": ["u"],
-          "rejector": ["u"], "nan": ["u"]}
+class _HoldingIntegrator(Integrator):
+    """An integrator that cannot interpolate its inputs (it gets the midpoint value)."""
+    type_name = "test_holding_integrator"
+    can_interpolate_inputs = False
+
+
+INPUTS = {"hint": ["u"], "int": ["u"], "gain": ["u"], "sum": ["u1", "u2"], "lsys": ["u"],
+          "ender": ["u"], "rejector": ["u"], "nan": ["u"]}
 
 
 def _wiring(seed: int, special: list[str]):
@@ -74,6 +80,7 @@ def _wiring(seed: int, special: list[str]):
             "ender": lambda n: _Ender(n, k=0.5, x0=[0.2]),
             "rejector": lambda n: _Rejector(n, k=0.5),
             "nan": lambda n: _Nan(n, k=0.5),
+            "hint": lambda n: _HoldingIntegrator(n, k=rng.uniform(-1, 1), x0=[0.4]),
         }[k](n)
         if k == "ender":
             slaves[n].end_at = rng.choice([0.013, 0.05])
@@ -93,7 +100,8 @@ def _wiring(seed: int, special: list[str]):
 
 def _log(make, planned: bool):
     """The call log of one run (``make()``: slaves, connections, master options), and
-    whether the plan ran."""
+    whether the plan ran (``m.loop``: which loop). ``planned`` False: every compiled loop
+    is turned off (the general loop runs)."""
     slaves, conns, kw = make()
     try:
         m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
@@ -123,6 +131,8 @@ def _log(make, planned: bool):
     build = M._MultiRatePlan.build
     if not planned:
         M._MultiRatePlan.build = classmethod(lambda cls, *a: None)
+        m._single_rate_plan = lambda *a: None
+        m._extrapolated_plan = lambda *a: None
     error = None
     try:
         with warnings.catch_warnings(record=True) as caught:
@@ -135,7 +145,7 @@ def _log(make, planned: bool):
         M._MultiRatePlan.build = build
     st = m.stats
     return (log, st.steps, st.simulated_time, st.ended_by, st.ended_at, st.status,
-            error), m.planned
+            error), m.loop
 
 
 @pytest.mark.parametrize("special, span", [
@@ -151,10 +161,38 @@ def test_plan_makes_the_general_loops_calls(special, span):
         ref = _log(make, planned=False)
         if ref is None:
             continue
-        got, planned = _log(make, planned=True)
+        got, loop = _log(make, planned=True)
         assert got == ref[0], f"seed {seed}"
-        ran += planned
+        ran += loop == "multi-rate"
     assert ran >= 6  # the multi-rate wirings took the plan
+
+
+@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan"]])
+def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
+    """The compiled single-rate loop with first-order extrapolation
+    (``Master._run_extrapolated``) against the general loop: every input value (lines
+    through the last two samples, at the midpoint for holding slaves, at t with the slope
+    for interpolating ones, re-read at t + h after a Gauss-Seidel feedthrough step),
+    every record, warning and error the same, to the last bit."""
+    ran = {"jacobi": 0, "gauss-seidel": 0}
+    for seed in range(22):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(100 + seed, special + ["hint", "lsys"])
+            step = random.Random(seed).choice([1, 2]) * 1e-3
+            kw["slave_steps"] = {n: step for n in slaves}
+            kw["extrapolation"] = 1
+            kw["algorithm"] = ("jacobi", "gauss-seidel")[seed % 2]
+            kw["stop_time"] = round(kw["start_time"] + 0.05 + 1e-3 * (seed % 3), 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        got, loop = _log(make, planned=True)
+        assert got == ref[0], f"seed {seed}"
+        if loop == "extrapolated":
+            ran[make()[2]["algorithm"]] += 1
+    assert min(ran.values()) >= 3, ran  # both algorithms took the compiled loop
 
 
 def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
@@ -170,8 +208,8 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
                                    slave_steps={"slow": 3e-3, "fast": 2e-3})
 
     ref, _ = _log(make, planned=False)
-    got, planned = _log(make, planned=True)
-    assert planned and got == ref
+    got, loop = _log(make, planned=True)
+    assert loop == "multi-rate" and got == ref
     slaves, conns, kw = make()
     m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
     m.initialize()
