@@ -56,12 +56,17 @@ The N instances of one FMU share one loaded copy of its library (the FMU is unzi
 per process, :func:`onorbit_cosim.cosim.fmu_archive.extracted`; ``dlopen`` of the same
 path returns the same handle): the header prints the number of distinct library handles.
 
-Each chain runs on one rate (all slaves at 1 ms: the master's single-rate loop) and, in the
-rows marked ``multi``, with the last slave at 2 ms (the compiled multi-rate plan,
-``_MultiRatePlan``: the general loop's histories and deferred feedthrough refreshes replayed
-once over the 2 ms hyperperiod).
+Each chain runs on one rate (all slaves at 1 ms) with held inputs (``ex`` 0: the master's
+single-rate loop, ``_run_single_rate``) and with first-order extrapolation (``ex`` 1, the
+scenario files' default: the single-rate loop for extrapolated links, ``_run_extrapolated``,
+lines through the last two samples of each source), and, in the rows marked ``multi``, with
+the last slave at 2 ms and held inputs (the compiled multi-rate plan, ``_MultiRatePlan``:
+the general loop's histories and deferred feedthrough refreshes replayed once over the 2 ms
+hyperperiod). The ``loop`` column names the loop that ran (``Master.loop``: ``held``,
+``extrap``, ``multi`` or ``general``).
 
-Run: ``python benchmarks/bench_master.py [--quick] [--profile]`` (needs ``make fmus``).
+Run: ``python benchmarks/bench_master.py [--quick] [--profile]`` (needs ``make fmus``);
+``--quick`` (a smoke run of about a minute): N = 2 and 10, best of 3, half the budget.
 ``--profile`` prints the cProfile summary of the largest overhead's master run (2S steps).
 No assertion: this script only prints figures.
 """
@@ -129,19 +134,24 @@ def chain(kind: str, n: int):
     return _CHAINS[key]
 
 
-def _master(kind: str, n: int, steps: int, algorithm: str, multi: bool) -> Master:
+MASTER = Master  # the class measured (a comparison script may put another one here)
+
+
+def _master(kind: str, n: int, steps: int, algorithm: str, multi: bool,
+            extrapolation: int = 0) -> Master:
     slaves, conns = chain(kind, n)
     opts = MasterOptions(algorithm=algorithm, step=H, stop_time=Fraction(steps, 1000),
-                         slave_steps={f"s{n - 1}": 2 * H} if multi else {})
-    master = Master(slaves, conns, opts)
+                         slave_steps={f"s{n - 1}": 2 * H} if multi else {},
+                         extrapolation=extrapolation)
+    master = MASTER(slaves, conns, opts)
     master.initialize()
     return master
 
 
 def time_master(kind: str, n: int, steps: int, algorithm: str, profile: bool = False,
-                multi: bool = False):
+                multi: bool = False, extrapolation: int = 0):
     """(CPU time of Master.run, feedthrough slaves, profile or None, the master)."""
-    master = _master(kind, n, steps, algorithm, multi)
+    master = _master(kind, n, steps, algorithm, multi, extrapolation)
     prof = cProfile.Profile() if profile else None
     gc.collect()
     t0 = time.process_time()
@@ -156,11 +166,12 @@ def time_master(kind: str, n: int, steps: int, algorithm: str, profile: bool = F
     return cpu, ft, prof, master
 
 
-def call_log(kind: str, n: int, steps: int, algorithm: str, multi: bool) -> list:
+def call_log(kind: str, n: int, steps: int, algorithm: str, multi: bool,
+             extrapolation: int = 0) -> list:
     """The slave calls of a master run, in order: ``[(bound method, args)]`` for every
     ``do_step`` and ``update_outputs`` the master made (the calls are logged by wrappers;
     the run itself is not timed)."""
-    master = _master(kind, n, steps, algorithm, multi)
+    master = _master(kind, n, steps, algorithm, multi, extrapolation)
     log: list = []
     for s in master.slaves.values():
         step, update = s.do_step, s.update_outputs
@@ -183,10 +194,11 @@ def call_log(kind: str, n: int, steps: int, algorithm: str, multi: bool) -> list
     return log
 
 
-def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: list) -> float:
+def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: list,
+              extrapolation: int = 0) -> float:
     """CPU time of the slave calls of the master's run (``log``, :func:`call_log`) without
     any coupling work, on slaves initialised by a master of the same wiring and options."""
-    master = _master(kind, n, steps, algorithm, multi)  # the same life-cycle and buffers
+    master = _master(kind, n, steps, algorithm, multi, extrapolation)  # the same buffers
     gc.collect()
     t0 = time.process_time()
     for f, args in log:
@@ -196,27 +208,39 @@ def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: l
     return cpu
 
 
-def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget: float):
+def loop_of(m) -> str:
+    """The loop a master ran (``Master.loop``; a master without that attribute: ``multi``
+    or ``?``)."""
+    loop = getattr(m, "loop", None)
+    if loop is None:
+        return "multi" if getattr(m, "planned", False) else "?"
+    return {"extrapolated": "extrap", "multi-rate": "multi"}.get(loop, loop)
+
+
+def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget: float,
+            extrapolation: int = 0):
     """(S, master us, bare us, overhead us per slave-step, fixed us per run, noise us per
-    slave-step, update_outputs calls per slave-step, planned); see the module docstring."""
+    slave-step, update_outputs calls per slave-step, loop); see the module docstring."""
     s0 = max(20, 400 // n)  # >= 12 ticks: a multi-rate plan traces the same ticks for all
-    time_master(kind, n, s0, algorithm, multi=multi)  # warm-up (untimed)
-    short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi)
-    long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi)
-    planned = m.planned
+    ex = extrapolation
+    time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)  # warm-up (untimed)
+    short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)
+    long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi, extrapolation=ex)
+    loop = loop_of(m)
     per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
     fixed = max(0.0, short - s0 * per_step)  # and the fixed cost per run, roughly
     # >= 1000 slave-steps, and a marginal part of at least twice the fixed cost
     steps = max(20, -(-1000 // n), int(budget / per_step), int(2 * fixed / per_step))
     steps += steps & 1  # even: the slow slave's steps halve exactly
-    logs = {length: call_log(kind, n, length, algorithm, multi)
+    logs = {length: call_log(kind, n, length, algorithm, multi, ex)
             for length in (steps, 2 * steps)}
     runs: dict[tuple[str, int], list[float]] = {}
     for _ in range(repeat):
         for length in (steps, 2 * steps):
-            cpu, _, _, _ = time_master(kind, n, length, algorithm, multi=multi)
+            cpu, _, _, _ = time_master(kind, n, length, algorithm, multi=multi,
+                                       extrapolation=ex)
             runs.setdefault(("m", length), []).append(cpu)
-            cpu = time_bare(kind, n, length, algorithm, multi, logs[length])
+            cpu = time_bare(kind, n, length, algorithm, multi, logs[length], ex)
             runs.setdefault(("b", length), []).append(cpu)
     best = {k: min(v) for k, v in runs.items()}
 
@@ -231,7 +255,7 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
     # the noise: how far the second best of the master's long runs is from the best
     two = sorted(runs[("m", 2 * steps)])[:2]
     noise = (two[-1] - two[0]) / k2 * 1e6
-    return steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates, planned
+    return steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates, loop
 
 
 def library_handles(kind: str, n: int = 3) -> int | None:
@@ -248,17 +272,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke run)")
     ap.add_argument("--repeat", type=int, default=None,
-                    help="best of this many repeats (default 7, --quick 5)")
+                    help="best of this many repeats (default 7, --quick 3)")
     ap.add_argument("--budget", type=float, default=None,
                     help="CPU s of the master's run of S steps (default 0.03, --quick 0.015)")
+    ap.add_argument("--configs", default="single0,multi0,single1",
+                    help="rates and extrapolation orders (default: all three rows)")
     ap.add_argument("--profile", action="store_true", help="cProfile the largest overhead")
-    ap.add_argument("--sizes", default="2,10,50", help="chain lengths N")
+    ap.add_argument("--sizes", default=None, help="chain lengths N (default 2,10,50; "
+                    "--quick 2,10)")
     ap.add_argument("--kinds", default=None,
                     help="comma-separated chains (default: all; e.g. 'fmu gain')")
     args = ap.parse_args(argv)
-    repeat = args.repeat or (5 if args.quick else 7)
+    repeat = args.repeat or (3 if args.quick else 7)
     budget = args.budget or (0.015 if args.quick else 0.03)
-    sizes = [int(x) for x in args.sizes.split(",")]
+    sizes = [int(x) for x in (args.sizes or ("2,10" if args.quick else "2,10,50")).split(",")]
+    configs = [(c.strip()[:-1] == "multi", int(c.strip()[-1]))
+               for c in args.configs.split(",") if c.strip()]
     kinds = ["python gain", "python integ"]
     if (FMU_DIR / "Gain.fmu").is_file() and (FMU_DIR / "Dahlquist.fmu").is_file():
         kinds += ["fmu gain", "fmu dahlquist"]
@@ -274,44 +303,46 @@ def main(argv=None) -> int:
         if h is not None:
             print(f"  {kind}: 3 instances share {h} loaded library cop{'y' if h == 1 else 'ies'}")
     print()
-    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'N':>3s} {'S':>6s} "
+    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'ex':>2s} {'loop':7s} "
+            f"{'N':>3s} {'S':>6s} "
             f"{'master':>8s} {'bare':>8s} {'overhead':>9s} {'fixed/run':>10s} {'noise':>6s} "
             f"{'upd':>5s}  ok")
     print(head)
-    print(f"{'':14s} {'':13s} {'':6s} {'':>3s} {'steps':>6s} {'us':>8s} {'us':>8s} "
+    print(f"{'':14s} {'':13s} {'':6s} {'':>2s} {'':7s} {'':>3s} {'steps':>6s} {'us':>8s} "
+          f"{'us':>8s} "
           f"{'us':>9s} {'us':>10s} {'us':>6s} {'/step':>5s}")
     print("-" * len(head))
     worst = None
     per_kind: dict[str, list[float]] = {}
     for kind in kinds:
         for algorithm in ("jacobi", "gauss-seidel"):
-            for multi in (False, True):
+            for multi, ex in configs:
                 for n in sizes:
-                    steps, m_us, b_us, over, fixed, noise, upd, planned = measure(
-                        kind, n, algorithm, multi, repeat, budget)
-                    if multi and not planned:
-                        print("  (the multi-rate plan did not apply: the general loop ran)")
+                    steps, m_us, b_us, over, fixed, noise, upd, loop = measure(
+                        kind, n, algorithm, multi, repeat, budget, ex)
                     print(f"{kind:14s} {algorithm:13s} {'multi' if multi else 'single':6s} "
+                          f"{ex:2d} {loop:7s} "
                           f"{n:3d} {steps:6d} {m_us:8.2f} {b_us:8.2f} {over:9.2f} "
                           f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
                           f"{'yes' if over <= TARGET_US else 'NO'}")
                     sys.stdout.flush()
                     per_kind.setdefault(kind, []).append(over)
                     if worst is None or over > worst[0]:
-                        worst = (over, kind, algorithm, n, steps, multi)
+                        worst = (over, kind, algorithm, n, steps, multi, ex)
     if per_kind:
         print("\nmedian overhead per chain [us per slave-step]: " + ", ".join(
             f"{k} {statistics.median(v):.2f}" for k, v in per_kind.items()))
     if worst is not None:
         print(f"target 4 (issue 16): largest overhead {worst[0]:.2f} us per slave-step "
               f"({worst[1]}, {worst[2]}, {'multi' if worst[5] else 'single'}-rate, "
-              f"N = {worst[3]}); target <= {TARGET_US:g} us: "
+              f"extrapolation {worst[6]}, N = {worst[3]}); target <= {TARGET_US:g} us: "
               f"{'holds' if worst[0] <= TARGET_US else 'does not hold'}")
     if args.profile and worst is not None:
-        over, kind, algorithm, n, steps, multi = worst
+        over, kind, algorithm, n, steps, multi, ex = worst
         print(f"\ncProfile of the largest overhead ({kind}, {algorithm}, N = {n}, "
               f"{2 * steps} steps):")
-        _, _, prof, _ = time_master(kind, n, 2 * steps, algorithm, profile=True, multi=multi)
+        _, _, prof, _ = time_master(kind, n, 2 * steps, algorithm, profile=True, multi=multi,
+                                    extrapolation=ex)
         out = io.StringIO()
         pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(15)
         print(out.getvalue())

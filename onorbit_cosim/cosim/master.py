@@ -420,11 +420,13 @@ class _Ring:
     is :meth:`_History.push` (the same time again rewrites the newest row); ``n`` counts
     the samples up to 2."""
 
-    __slots__ = ("arr", "rows", "times", "head", "n")
+    __slots__ = ("arr", "rows", "views", "times", "head", "n")
 
     def __init__(self, hist: _History):
         self.arr = hist.arr
         self.rows = list(np.zeros((2, hist.arr.size), dtype=hist.arr.dtype))
+        # the rows as memoryviews of Python floats (the scalar links read them)
+        self.views = [_float_view(row) for row in self.rows]
         self.times = [-math.inf, -math.inf]
         self.head = 0
         self.n = 0
@@ -1669,19 +1671,32 @@ class Master:
                 rings[key] = _Ring(self.history[key])
         rings_of = {n: [r for (src, _), r in rings.items() if src == n] for n in self.slaves}
 
+        # scalar links are computed in Python floats (the same IEEE operations, so the same
+        # bits) as long as every result is finite: then numpy would not have warned either
+        # (it warns of overflow, invalid and division by zero, not of underflow unless
+        # told to); otherwise (and for vectors) with numpy, as _gather
+        scalar_ok = np.geterr()["under"] == "ignore"
+
         def gathers(n):
             """[(ring or None, (row views) or source, destination, derivative, temp,
-            interpolating)] of n's links, in _gather's order."""
+            interpolating, scalar: (index in the source, destination view, derivative
+            view) or None)] of n's links, in _gather's order."""
             interp = bool(self.slaves[n].can_interpolate_inputs)
             out = []
             for lk in self.links_into[n]:
                 if lk.held:
-                    out.append((None, lk.src_now, lk.du_dst, None, None, False))
+                    out.append((None, lk.src_now, lk.du_dst, None, None, False, None))
                     continue
                 r = rings[(lk.src, lk.conn.src_port)]
                 s0, s1 = lk.conn.src_slice or (0, r.arr.size)
+                one = None
+                if scalar_ok and s1 - s0 == 1:
+                    try:
+                        one = (s0, _float_view(lk.du_dst), _float_view(lk.dd_dst))
+                    except (TypeError, ValueError):  # not a plain buffer: numpy
+                        one = None
                 out.append((r, [row[s0:s1] for row in r.rows], lk.du_dst, lk.dd_dst,
-                            np.empty(s1 - s0), interp))
+                            np.empty(s1 - s0), interp, one))
             return out
 
         steps = []
@@ -1707,7 +1722,7 @@ class Master:
         """:meth:`_gather` of one slave's inputs (compiled: :meth:`_extrapolated_plan`);
         the same numpy operations in the same order (see there)."""
         subtract, divide, multiply, add = np.subtract, np.divide, np.multiply, np.add
-        for r, v, du, dd, tmp, interp in g:
+        for r, v, du, dd, tmp, interp, one in g:
             if r is None:
                 du[...] = v
                 continue
@@ -1719,6 +1734,20 @@ class Master:
                 continue
             times = r.times
             ta = times[a]
+            if one is not None:  # in Python floats (see _extrapolated_plan)
+                i, du1, dd1 = one
+                rows = r.views
+                x = rows[a][i]
+                try:
+                    slope = (x - rows[a ^ 1][i]) / (ta - times[a ^ 1])
+                except ZeroDivisionError:
+                    slope = math.nan
+                x += ((t - ta) if interp else (t + 0.5 * h - ta)) * slope
+                if _isfinite(x + slope):
+                    du1[0] = x
+                    if interp:
+                        dd1[0] = slope
+                    continue
             va = v[a]
             subtract(va, v[a ^ 1], out=tmp)
             if interp:
@@ -1734,12 +1763,26 @@ class Master:
         """:meth:`_gather_at` of one slave's float inputs after its own Gauss-Seidel step
         (only its own outputs changed, and they are not pushed yet: the samples are those
         of :meth:`_gather_line`, which wrote the held ones already)."""
-        for r, v, du, dd, tmp, interp in g:
+        for r, v, du, dd, tmp, interp, one in g:
             a = r.head
             if r.n < 2:
                 continue
             times = r.times
             ta = times[a]
+            if one is not None:  # in Python floats (see _extrapolated_plan)
+                i, du1, dd1 = one
+                rows = r.views
+                x = rows[a][i]
+                try:
+                    slope = (x - rows[a ^ 1][i]) / (ta - times[a ^ 1])
+                except ZeroDivisionError:
+                    slope = math.nan
+                x += (t - ta) * slope
+                if _isfinite(x + slope):
+                    du1[0] = x
+                    if interp:
+                        dd1[0] = 0.0
+                    continue
             va = v[a]
             np.subtract(va, v[a ^ 1], out=tmp)
             np.divide(tmp, ta - times[a ^ 1], out=tmp)

@@ -58,8 +58,8 @@ class _HoldingIntegrator(Integrator):
     can_interpolate_inputs = False
 
 
-INPUTS = {"hint": ["u"], "int": ["u"], "gain": ["u"], "sum": ["u1", "u2"], "lsys": ["u"],
-          "ender": ["u"], "rejector": ["u"], "nan": ["u"]}
+INPUTS = {"big": ["u"], "hint": ["u"], "int": ["u"], "gain": ["u"], "sum": ["u1", "u2"],
+          "lsys": ["u"], "ender": ["u"], "rejector": ["u"], "nan": ["u"]}
 
 
 def _wiring(seed: int, special: list[str]):
@@ -81,6 +81,7 @@ def _wiring(seed: int, special: list[str]):
             "rejector": lambda n: _Rejector(n, k=0.5),
             "nan": lambda n: _Nan(n, k=0.5),
             "hint": lambda n: _HoldingIntegrator(n, k=rng.uniform(-1, 1), x0=[0.4]),
+            "big": lambda n: Gain(n, k=rng.choice([1e300, -1e300])),  # overflows: inf
         }[k](n)
         if k == "ender":
             slaves[n].end_at = rng.choice([0.013, 0.05])
@@ -105,7 +106,9 @@ def _log(make, planned: bool):
     slaves, conns, kw = make()
     try:
         m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
-        m.initialize()
+        with warnings.catch_warnings():  # (overflows at t0: the same in both runs)
+            warnings.simplefilter("ignore")
+            m.initialize()
     except M.MasterError:  # an algebraic loop: not this test's subject
         return None
     log = []
@@ -167,7 +170,7 @@ def test_plan_makes_the_general_loops_calls(special, span):
     assert ran >= 6  # the multi-rate wirings took the plan
 
 
-@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan"]])
+@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
 def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
     """The compiled single-rate loop with first-order extrapolation
     (``Master._run_extrapolated``) against the general loop: every input value (lines
@@ -193,6 +196,41 @@ def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
         if loop == "extrapolated":
             ran[make()[2]["algorithm"]] += 1
     assert min(ran.values()) >= 3, ran  # both algorithms took the compiled loop
+
+
+class _Flip(Sine):
+    """+-1e308, alternating every millisecond: the lines through its samples overflow."""
+    type_name = "test_flip"
+
+    def _value(self, t):
+        return 1e308 if round(t * 1e3) % 2 else -1e308
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
+    """Lines that overflow (numpy's warnings, in the same order) and vector links (3-vectors
+    through a feedthrough linear system that interpolates its inputs) in the compiled
+    extrapolating loop, against the general loop."""
+    def make():
+        eye = np.eye(3).tolist()
+        slaves = {"flip": _Flip("flip"), "g": Gain("g", k=2.0), "hold": _HoldingIntegrator(
+            "hold", k=1.0), "int": Integrator("int", k=1.0),
+            "c": Constant("c", value=[1.0, -2.0, 3.0]), "gv": Gain("gv", k=-1.5, size=3),
+            "lv": LinearSystem("lv", A=(-0.5 * np.eye(3)).tolist(), B=eye, C=eye,
+                               D=(0.5 * np.eye(3)).tolist(), x0=[0.1, 0.2, 0.3]),
+            "gv2": Gain("gv2", k=0.5, size=3)}
+        conns = [Connection("flip", "y", "g", "u"), Connection("g", "y", "hold", "u"),
+                 Connection("flip", "y", "int", "u"), Connection("c", "y", "gv", "u"),
+                 Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u")]
+        return slaves, conns, dict(algorithm=algorithm, extrapolation=1, stop_time=0.02,
+                                   nonfinite="warn")
+
+    ref, _ = _log(make, planned=False)
+    got, loop = _log(make, planned=True)
+    assert loop == "extrapolated" and got == ref
+    # the lines' own warnings (numpy's, in the master), not only the slaves'
+    assert any(e[0] == "warning" and e[1] == "overflow encountered in subtract"
+               for e in ref[0])
 
 
 def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
