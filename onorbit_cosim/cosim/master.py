@@ -420,13 +420,17 @@ class _Ring:
     is :meth:`_History.push` (the same time again rewrites the newest row); ``n`` counts
     the samples up to 2."""
 
-    __slots__ = ("arr", "rows", "views", "times", "head", "n")
+    __slots__ = ("arr", "rows", "views", "now", "times", "head", "n")
 
     def __init__(self, hist: _History):
         self.arr = hist.arr
         self.rows = list(np.zeros((2, hist.arr.size), dtype=hist.arr.dtype))
         # the rows as memoryviews of Python floats (the scalar links read them)
         self.views = [_float_view(row) for row in self.rows]
+        try:  # the output as one too: a push copies memoryview to memoryview (cheaper)
+            self.now = _float_view(hist.arr) if hist.arr.ndim == 1 else None
+        except (TypeError, ValueError):
+            self.now = None
         self.times = [-math.inf, -math.inf]
         self.head = 0
         self.n = 0
@@ -440,15 +444,16 @@ class _Ring:
 
     def push(self, t: float) -> None:
         head = self.head
-        if self.n and self.times[head] == t:  # (as _History.push)
+        if not (self.n and self.times[head] == t):  # (else rewritten: as _History.push)
+            head ^= 1
+            self.times[head] = t
+            self.head = head
+            if self.n < 2:
+                self.n += 1
+        if self.now is not None:
+            self.views[head][:] = self.now
+        else:
             self.rows[head][...] = self.arr
-            return
-        head ^= 1
-        self.rows[head][...] = self.arr
-        self.times[head] = t
-        self.head = head
-        if self.n < 2:
-            self.n += 1
 
 
 def _span(a: np.ndarray):
@@ -1671,32 +1676,38 @@ class Master:
                 rings[key] = _Ring(self.history[key])
         rings_of = {n: [r for (src, _), r in rings.items() if src == n] for n in self.slaves}
 
-        # scalar links are computed in Python floats (the same IEEE operations, so the same
-        # bits) as long as every result is finite: then numpy would not have warned either
-        # (it warns of overflow, invalid and division by zero, not of underflow unless
-        # told to); otherwise (and for vectors) with numpy, as _gather
+        # links of up to 8 numbers are computed in Python floats (the same IEEE operations
+        # on doubles, so the same bits) as long as every result is finite: then numpy would
+        # not have warned either (it warns of overflow, invalid and division by zero, not
+        # of underflow unless told to); otherwise (and for longer vectors) with numpy, as
+        # _gather (which then writes every element again)
         scalar_ok = np.geterr()["under"] == "ignore"
 
         def gathers(n):
             """[(ring or None, (row views) or source, destination, derivative, temp,
-            interpolating, scalar: (index in the source, destination view, derivative
-            view) or None)] of n's links, in _gather's order."""
+            interpolating, in Python: ((index in the source row, in the destination), ...),
+            destination view, derivative view) or None, temp 2, temp's memoryview or
+            None)] of n's links, in _gather's order."""
             interp = bool(self.slaves[n].can_interpolate_inputs)
             out = []
             for lk in self.links_into[n]:
                 if lk.held:
-                    out.append((None, lk.src_now, lk.du_dst, None, None, False, None))
+                    out.append((None, lk.src_now, lk.du_dst, None, None, False, None, None,
+                                None))
                     continue
                 r = rings[(lk.src, lk.conn.src_port)]
                 s0, s1 = lk.conn.src_slice or (0, r.arr.size)
                 one = None
-                if scalar_ok and s1 - s0 == 1:
+                if scalar_ok and s1 - s0 <= 8:
                     try:
-                        one = (s0, _float_view(lk.du_dst), _float_view(lk.dd_dst))
+                        one = (tuple((s0 + j, j) for j in range(s1 - s0)),
+                               _float_view(lk.du_dst), _float_view(lk.dd_dst))
                     except (TypeError, ValueError):  # not a plain buffer: numpy
                         one = None
+                tmp = np.empty(s1 - s0)
                 out.append((r, [row[s0:s1] for row in r.rows], lk.du_dst, lk.dd_dst,
-                            np.empty(s1 - s0), interp, one))
+                            tmp, interp, one, np.empty(s1 - s0),
+                            _float_view(tmp) if s1 - s0 <= 32 else None))
             return out
 
         steps = []
@@ -1722,7 +1733,7 @@ class Master:
         """:meth:`_gather` of one slave's inputs (compiled: :meth:`_extrapolated_plan`);
         the same numpy operations in the same order (see there)."""
         subtract, divide, multiply, add = np.subtract, np.divide, np.multiply, np.add
-        for r, v, du, dd, tmp, interp, one in g:
+        for r, v, du, dd, tmp, interp, one, tmp2, _ in g:
             if r is None:
                 du[...] = v
                 continue
@@ -1735,59 +1746,70 @@ class Master:
             times = r.times
             ta = times[a]
             if one is not None:  # in Python floats (see _extrapolated_plan)
-                i, du1, dd1 = one
-                rows = r.views
-                x = rows[a][i]
-                try:
-                    slope = (x - rows[a ^ 1][i]) / (ta - times[a ^ 1])
-                except ZeroDivisionError:
-                    slope = math.nan
-                x += ((t - ta) if interp else (t + 0.5 * h - ta)) * slope
-                if _isfinite(x + slope):
-                    du1[0] = x
-                    if interp:
-                        dd1[0] = slope
-                    continue
+                pairs, du1, dd1 = one
+                ra, rb = r.views[a], r.views[a ^ 1]
+                dt = ta - times[a ^ 1]
+                sc = (t - ta) if interp else (t + 0.5 * h - ta)
+                if dt != 0.0:
+                    for i, j in pairs:
+                        x = ra[i]
+                        q = (x - rb[i]) / dt
+                        x += sc * q
+                        if not _isfinite(x + q):
+                            break
+                        du1[j] = x
+                        if interp:
+                            dd1[j] = q
+                    else:
+                        continue
             va = v[a]
             subtract(va, v[a ^ 1], out=tmp)
+            divide(tmp, ta - times[a ^ 1], out=tmp)  # the slope, kept for _gather_line_at
             if interp:
-                divide(tmp, ta - times[a ^ 1], out=dd)
-                multiply(t - ta, dd, out=tmp)
+                dd[...] = tmp
+                multiply(t - ta, tmp, out=tmp2)
             else:
-                divide(tmp, ta - times[a ^ 1], out=tmp)
-                multiply(t + 0.5 * h - ta, tmp, out=tmp)
-            add(va, tmp, out=du)
+                multiply(t + 0.5 * h - ta, tmp, out=tmp2)
+            add(va, tmp2, out=du)
 
     @staticmethod
     def _gather_line_at(g, t: float) -> None:
         """:meth:`_gather_at` of one slave's float inputs after its own Gauss-Seidel step
         (only its own outputs changed, and they are not pushed yet: the samples are those
-        of :meth:`_gather_line`, which wrote the held ones already)."""
-        for r, v, du, dd, tmp, interp, one in g:
+        of :meth:`_gather_line`, which wrote the held ones already). A link computed with
+        numpy reuses the slope that gather left in its temp (from the same two samples, so
+        the same bits) where it is finite: its operations then set no floating-point flag,
+        so numpy's warnings are those of the general loop's recomputation too; otherwise
+        it is recomputed."""
+        for r, v, du, dd, tmp, interp, one, tmp2, tmpv in g:
             a = r.head
             if r.n < 2:
                 continue
             times = r.times
             ta = times[a]
             if one is not None:  # in Python floats (see _extrapolated_plan)
-                i, du1, dd1 = one
-                rows = r.views
-                x = rows[a][i]
-                try:
-                    slope = (x - rows[a ^ 1][i]) / (ta - times[a ^ 1])
-                except ZeroDivisionError:
-                    slope = math.nan
-                x += (t - ta) * slope
-                if _isfinite(x + slope):
-                    du1[0] = x
-                    if interp:
-                        dd1[0] = 0.0
-                    continue
+                pairs, du1, dd1 = one
+                ra, rb = r.views[a], r.views[a ^ 1]
+                dt = ta - times[a ^ 1]
+                sc = t - ta
+                if dt != 0.0:
+                    for i, j in pairs:
+                        x = ra[i]
+                        q = (x - rb[i]) / dt
+                        x += sc * q
+                        if not _isfinite(x + q):
+                            break
+                        du1[j] = x
+                        if interp:
+                            dd1[j] = 0.0
+                    else:
+                        continue
             va = v[a]
-            np.subtract(va, v[a ^ 1], out=tmp)
-            np.divide(tmp, ta - times[a ^ 1], out=tmp)
-            np.multiply(t - ta, tmp, out=tmp)
-            np.add(va, tmp, out=du)
+            if one is not None or tmpv is None or not _isfinite(sum(tmpv)):
+                np.subtract(va, v[a ^ 1], out=tmp)  # (recomputed, as _gather_at)
+                np.divide(tmp, ta - times[a ^ 1], out=tmp)
+            np.multiply(t - ta, tmp, out=tmp2)
+            np.add(va, tmp2, out=du)
             if interp:
                 dd.fill(0.0)
 
