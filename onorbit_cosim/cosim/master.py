@@ -54,19 +54,27 @@ is issued once per slave and the run goes on.
 Cost (issue 16): a single-rate run without rollback or adaptive stepping and with held
 inputs (extrapolation 0, or typed ports) takes a compiled loop (``_run_single_rate``) that
 copies inputs straight from the source outputs and keeps no histories: the same slave calls
-with the same values, in the same order (see ``_single_rate_plan`` for why). A multi-rate
-run with held inputs and without algebraic loops (``algebraic_loops: iterate`` with a
-cycle), from a start time >= 0, takes a compiled plan (``_MultiRatePlan``, run by
-``_run_planned``): the schedule repeats with the hyperperiod (the least common multiple of
-the slave steps), so the general loop is replayed once without data (``_Trace``) and each
-visited tick compiled into the copies, slave calls, records and finite checks it makes;
-again the same slave calls with the same values, in the same order. Everything else
-(inputs extrapolated to order 1, rollback, adaptive stepping, iterated loops, a negative
-start time, a hyperperiod of more than 33 000 base steps) runs the general loop, in which a link
-copies a history row only if the destination does not hold it already (row write stamps),
-and a deferred multi-rate feedthrough refresh whose inputs did not change since the slave's
-own update at that time is not repeated. ``benchmarks/bench_master.py`` prints the overhead
-per slave-step.
+with the same values, in the same order (see ``_single_rate_plan`` for why). A single-rate
+run without rollback, adaptive stepping or algebraic loops with inputs extrapolated to order
+1 (the scenario files' default) takes a compiled loop too (``_run_extrapolated``): each
+source of a float link keeps its last two samples (``_Ring``), the lines the general loop
+would draw through its history are drawn through them, with the same operations in the same
+order (links of up to 8 numbers in Python floats, which are the same IEEE operations, while
+every result is finite; numpy otherwise), so the inputs, records and warnings are the same to
+the last bit (see ``_extrapolated_plan``). A multi-rate run with held inputs and without
+algebraic loops (``algebraic_loops: iterate`` with a cycle), from a start time >= 0, takes
+a compiled plan (``_MultiRatePlan``, run by ``_run_planned``): the schedule repeats with the
+hyperperiod (the least common multiple of the slave steps), so the general loop is replayed
+once without data (``_Trace``) and each visited tick compiled into the copies, slave calls,
+records and finite checks it makes; again the same slave calls with the same values, in the
+same order. Everything else (multi-rate runs with extrapolated inputs, rollback, adaptive
+stepping, iterated loops, a multi-rate run from a negative start time or with a hyperperiod
+of more than 33 000 base steps) runs the general loop, in which a link copies a history row
+only if the destination does not hold it already (row write stamps), and a deferred
+multi-rate feedthrough refresh whose inputs did not change since the slave's own update at
+that time is not repeated. ``Master.loop`` names the loop a run took (``held``,
+``extrapolated``, ``multi-rate``, ``general``); ``benchmarks/bench_master.py`` prints the
+overhead per slave-step of each.
 
 Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
 run end at the next communication point with :class:`RunInterrupted`.
