@@ -1708,7 +1708,7 @@ class Master:
                 one = None
                 if scalar_ok and s1 - s0 <= 8:
                     try:
-                        one = (tuple((s0 + j, j) for j in range(s1 - s0)),
+                        one = (s0 if s1 - s0 == 1 else tuple((s0 + j, j) for j in range(s1 - s0)),
                                _float_view(lk.du_dst), _float_view(lk.dd_dst))
                     except (TypeError, ValueError):  # not a plain buffer: numpy
                         one = None
@@ -1758,7 +1758,17 @@ class Master:
                 ra, rb = r.views[a], r.views[a ^ 1]
                 dt = ta - times[a ^ 1]
                 sc = (t - ta) if interp else (t + 0.5 * h - ta)
-                if dt != 0.0:
+                if type(pairs) is int:  # one number: index pairs in the source row
+                    if dt != 0.0:
+                        x = ra[pairs]
+                        q = (x - rb[pairs]) / dt
+                        x += sc * q
+                        if _isfinite(x + q):
+                            du1[0] = x
+                            if interp:
+                                dd1[0] = q
+                            continue
+                elif dt != 0.0:
                     for i, j in pairs:
                         x = ra[i]
                         q = (x - rb[i]) / dt
@@ -1800,7 +1810,17 @@ class Master:
                 ra, rb = r.views[a], r.views[a ^ 1]
                 dt = ta - times[a ^ 1]
                 sc = t - ta
-                if dt != 0.0:
+                if type(pairs) is int:  # one number
+                    if dt != 0.0:
+                        x = ra[pairs]
+                        q = (x - rb[pairs]) / dt
+                        x += sc * q
+                        if _isfinite(x + q):
+                            du1[0] = x
+                            if interp:
+                                dd1[0] = 0.0
+                            continue
+                elif dt != 0.0:
                     for i, j in pairs:
                         x = ra[i]
                         q = (x - rb[i]) / dt
