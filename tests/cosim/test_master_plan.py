@@ -22,6 +22,7 @@ import pytest
 from onorbit_cosim.cosim import master as M
 from onorbit_cosim.cosim.graph import Connection
 from onorbit_cosim.cosim.library import Constant, Gain, Integrator, LinearSystem, Sine, Sum
+from onorbit_cosim.cosim.slave import Port, Slave
 
 
 class _Ender(Integrator):
@@ -206,11 +207,36 @@ class _Flip(Sine):
         return 1e308 if round(t * 1e3) % 2 else -1e308
 
 
+class _Count(Slave):
+    """Typed ports (held, never inter-/extrapolated): ``n`` (int64) counts the steps plus
+    the input ``k`` (int64, here its own ``n``: a held self-link); ``m`` = 2 k + 1 depends
+    directly on ``k`` (a feedthrough slave that is its own source); ``y`` = n / 2 (float)."""
+    type_name = "test_count"
+
+    def ports(self):
+        return [Port("k", "input", 1, "1", "count in", type="int64"),
+                Port("n", "output", 1, "1", "count", type="int64", depends_on=()),
+                Port("m", "output", 1, "1", "2 k + 1", type="int64", depends_on=("k",)),
+                Port("y", "output", 1, "1", "n / 2", depends_on=())]
+
+    def output(self, t):
+        self.y["m"][0] = 2 * self.u["k"][0] + 1
+
+    def initialize(self, t0):
+        self.output(t0)
+
+    def step(self, t, h):
+        self.y["n"][0] += 1 + self.u["k"][0] % 3
+        self.y["y"][0] = 0.5 * self.y["n"][0]
+        self.output(t + h)
+
+
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
-    """Lines that overflow (numpy's warnings, in the same order) and vector links (3-vectors
-    through a feedthrough linear system that interpolates its inputs) in the compiled
-    extrapolating loop, against the general loop."""
+    """Lines that overflow (numpy's warnings, in the same order), vector links (3-vectors
+    through a feedthrough linear system that interpolates its inputs) and typed (held)
+    links, one from a slave to itself, in the compiled extrapolating loop, against the
+    general loop."""
     def make():
         eye = np.eye(3).tolist()
         slaves = {"flip": _Flip("flip"), "g": Gain("g", k=2.0), "hold": _HoldingIntegrator(
@@ -218,10 +244,12 @@ def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
             "c": Constant("c", value=[1.0, -2.0, 3.0]), "gv": Gain("gv", k=-1.5, size=3),
             "lv": LinearSystem("lv", A=(-0.5 * np.eye(3)).tolist(), B=eye, C=eye,
                                D=(0.5 * np.eye(3)).tolist(), x0=[0.1, 0.2, 0.3]),
-            "gv2": Gain("gv2", k=0.5, size=3)}
+            "gv2": Gain("gv2", k=0.5, size=3), "count": _Count("count"),
+            "gc": Gain("gc", k=0.25)}
         conns = [Connection("flip", "y", "g", "u"), Connection("g", "y", "hold", "u"),
                  Connection("flip", "y", "int", "u"), Connection("c", "y", "gv", "u"),
-                 Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u")]
+                 Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u"),
+                 Connection("count", "n", "count", "k"), Connection("count", "y", "gc", "u")]
         return slaves, conns, dict(algorithm=algorithm, extrapolation=1, stop_time=0.02,
                                    nonfinite="warn")
 
