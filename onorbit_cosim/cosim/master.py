@@ -1691,11 +1691,12 @@ class Master:
         # _gather (which then writes every element again)
         scalar_ok = np.geterr()["under"] == "ignore"
 
-        def gathers(n):
+        def gathers(n, reread=False):
             """[(ring or None, (row views) or source, destination, derivative, temp,
-            interpolating, in Python: ((index in the source row, in the destination), ...),
-            destination view, derivative view) or None, temp 2, temp's memoryview or
-            None)] of n's links, in _gather's order."""
+            interpolating, in Python: (index in the source row, or ((index in the source
+            row, in the destination), ...), destination view, derivative view, [a one-number
+            link's value at t + h for the re-read] if ``reread``) or None, temp 2, temp's
+            memoryview or None)] of n's links, in _gather's order."""
             interp = bool(self.slaves[n].can_interpolate_inputs)
             out = []
             for lk in self.links_into[n]:
@@ -1709,7 +1710,8 @@ class Master:
                 if scalar_ok and s1 - s0 <= 8:
                     try:
                         one = (s0 if s1 - s0 == 1 else tuple((s0 + j, j) for j in range(s1 - s0)),
-                               _float_view(lk.du_dst), _float_view(lk.dd_dst))
+                               _float_view(lk.du_dst), _float_view(lk.dd_dst),
+                               [None] if reread and s1 - s0 == 1 else None)
                     except (TypeError, ValueError):  # not a plain buffer: numpy
                         one = None
                 tmp = np.empty(s1 - s0)
@@ -1721,8 +1723,8 @@ class Master:
         steps = []
         for n in self.order:
             s = self.slaves[n]
-            g = gathers(n)
             post = not jacobi and n in self.ft_slaves
+            g = gathers(n, post and n in self._reread)
             reread = [x for x in g if x[0] is not None] if post and n in self._reread else []
             steps.append((n, s, g, s.update_outputs if post else None, reread, rings_of[n]))
         refresh = []
@@ -1754,20 +1756,24 @@ class Master:
             times = r.times
             ta = times[a]
             if one is not None:  # in Python floats (see _extrapolated_plan)
-                pairs, du1, dd1 = one
+                pairs, du1, dd1, at = one
                 ra, rb = r.views[a], r.views[a ^ 1]
                 dt = ta - times[a ^ 1]
                 sc = (t - ta) if interp else (t + 0.5 * h - ta)
                 if type(pairs) is int:  # one number: index pairs in the source row
                     if dt != 0.0:
-                        x = ra[pairs]
-                        q = (x - rb[pairs]) / dt
-                        x += sc * q
+                        x0 = ra[pairs]
+                        q = (x0 - rb[pairs]) / dt
+                        x = x0 + sc * q
                         if _isfinite(x + q):
                             du1[0] = x
                             if interp:
                                 dd1[0] = q
+                            if at is not None:  # _gather_line_at's value, computed as there
+                                at[0] = x0 + (t + h - ta) * q
                             continue
+                    if at is not None:
+                        at[0] = None
                 elif dt != 0.0:
                     for i, j in pairs:
                         x = ra[i]
@@ -1806,7 +1812,14 @@ class Master:
             times = r.times
             ta = times[a]
             if one is not None:  # in Python floats (see _extrapolated_plan)
-                pairs, du1, dd1 = one
+                pairs, du1, dd1, at = one
+                if at is not None:
+                    x = at[0]  # computed by _gather_line from the same samples
+                    if x is not None and _isfinite(x):
+                        du1[0] = x
+                        if interp:
+                            dd1[0] = 0.0
+                        continue
                 ra, rb = r.views[a], r.views[a ^ 1]
                 dt = ta - times[a ^ 1]
                 sc = t - ta
