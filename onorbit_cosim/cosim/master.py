@@ -54,19 +54,27 @@ is issued once per slave and the run goes on.
 Cost (issue 16): a single-rate run without rollback or adaptive stepping and with held
 inputs (extrapolation 0, or typed ports) takes a compiled loop (``_run_single_rate``) that
 copies inputs straight from the source outputs and keeps no histories: the same slave calls
-with the same values, in the same order (see ``_single_rate_plan`` for why). A multi-rate
-run with held inputs and without algebraic loops (``algebraic_loops: iterate`` with a
-cycle), from a start time >= 0, takes a compiled plan (``_MultiRatePlan``, run by
-``_run_planned``): the schedule repeats with the hyperperiod (the least common multiple of
-the slave steps), so the general loop is replayed once without data (``_Trace``) and each
-visited tick compiled into the copies, slave calls, records and finite checks it makes;
-again the same slave calls with the same values, in the same order. Everything else
-(inputs extrapolated to order 1, rollback, adaptive stepping, iterated loops, a negative
-start time, a hyperperiod of more than 33 000 base steps) runs the general loop, in which a link
-copies a history row only if the destination does not hold it already (row write stamps),
-and a deferred multi-rate feedthrough refresh whose inputs did not change since the slave's
-own update at that time is not repeated. ``benchmarks/bench_master.py`` prints the overhead
-per slave-step.
+with the same values, in the same order (see ``_single_rate_plan`` for why). A single-rate
+run without rollback, adaptive stepping or algebraic loops with inputs extrapolated to order
+1 (the scenario files' default) takes a compiled loop too (``_run_extrapolated``): each
+source of a float link keeps its last two samples (``_Ring``), the lines the general loop
+would draw through its history are drawn through them, with the same operations in the same
+order (links of up to 8 numbers in Python floats, which are the same IEEE operations, while
+every result is finite; numpy otherwise), so the inputs, records and warnings are the same to
+the last bit (see ``_extrapolated_plan``). A multi-rate run with held inputs and without
+algebraic loops (``algebraic_loops: iterate`` with a cycle), from a start time >= 0, takes
+a compiled plan (``_MultiRatePlan``, run by ``_run_planned``): the schedule repeats with the
+hyperperiod (the least common multiple of the slave steps), so the general loop is replayed
+once without data (``_Trace``) and each visited tick compiled into the copies, slave calls,
+records and finite checks it makes; again the same slave calls with the same values, in the
+same order. Everything else (multi-rate runs with extrapolated inputs, rollback, adaptive
+stepping, iterated loops, a multi-rate run from a negative start time or with a hyperperiod
+of more than 33 000 base steps) runs the general loop, in which a link copies a history row
+only if the destination does not hold it already (row write stamps), and a deferred
+multi-rate feedthrough refresh whose inputs did not change since the slave's own update at
+that time is not repeated. ``Master.loop`` names the loop a run took (``held``,
+``extrapolated``, ``multi-rate``, ``general``); ``benchmarks/bench_master.py`` prints the
+overhead per slave-step of each.
 
 Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
 run end at the next communication point with :class:`RunInterrupted`.
@@ -410,6 +418,50 @@ class _Link:
         times = self.hist.times
         ta, va = times[a], self.src_rows[a]
         return ta, va, (va - self.src_rows[b]) / (ta - times[b])
+
+
+class _Ring:
+    """The last two samples of one source output, for the compiled single-rate loop with
+    first-order extrapolation (:meth:`Master._run_extrapolated`): what :class:`_History`
+    keeps of it that a single-rate run reads (:meth:`_History.locate` finds the newest
+    sample and the one before it there, see :meth:`Master._extrapolated_plan`). ``push``
+    is :meth:`_History.push` (the same time again rewrites the newest row); ``n`` counts
+    the samples up to 2."""
+
+    __slots__ = ("arr", "rows", "views", "now", "times", "head", "n")
+
+    def __init__(self, hist: _History):
+        self.arr = hist.arr
+        self.rows = list(np.zeros((2, hist.arr.size), dtype=hist.arr.dtype))
+        # the rows as memoryviews of Python floats (the scalar links read them)
+        self.views = [_float_view(row) for row in self.rows]
+        try:  # the output as one too: a push copies memoryview to memoryview (cheaper)
+            self.now = _float_view(hist.arr) if hist.arr.ndim == 1 else None
+        except (TypeError, ValueError):
+            self.now = None
+        self.times = [-math.inf, -math.inf]
+        self.head = 0
+        self.n = 0
+        k = min(hist.n, 2)  # the newest samples of the history, oldest first
+        for j in range(k - 1, -1, -1):
+            i = (hist.head - j) % hist.depth
+            self.head = (k - 1 - j)
+            self.rows[self.head][...] = hist.rows[i]
+            self.times[self.head] = hist.times[i]
+        self.n = k
+
+    def push(self, t: float) -> None:
+        head = self.head
+        if not (self.n and self.times[head] == t):  # (else rewritten: as _History.push)
+            head ^= 1
+            self.times[head] = t
+            self.head = head
+            if self.n < 2:
+                self.n += 1
+        if self.now is not None:
+            self.views[head][:] = self.now
+        else:
+            self.rows[head][...] = self.arr
 
 
 def _span(a: np.ndarray):
@@ -1312,17 +1364,25 @@ class Master:
                 self._check_finite(names, at)
 
         fast = self._single_rate_plan()
-        planned = (None if fast is not None
+        lined = self._extrapolated_plan(n_stop) if fast is None else None
+        planned = (None if fast is not None or lined is not None
                    else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
+        # which loop ran: "held" (_run_single_rate), "extrapolated" (_run_extrapolated),
+        # "multi-rate" (_run_planned) or "general"
+        self.loop = ("held" if fast is not None else "extrapolated" if lined is not None
+                     else "multi-rate" if planned is not None else "general")
         try:
             if fast is not None:
                 tick = self._run_single_rate(fast, n_stop, recorder, progress,
                                              progress_interval, wall0)
+            elif lined is not None:
+                tick = self._run_extrapolated(lined, n_stop, recorder, progress,
+                                              progress_interval, wall0)
             elif planned is not None:
                 tick = self._run_planned(planned, recorder, progress, progress_interval,
                                          wall0)
-            while fast is None and planned is None and tick < n_stop:
+            while self.loop == "general" and tick < n_stop:
                 if self.stop_reason is not None:
                     raise RunInterrupted(
                         f"{self.stop_reason} at t = {self.time(tick):g} s", time=self.time(tick))
@@ -1396,7 +1456,7 @@ class Master:
             stats.message = str(e)
             raise
         finally:
-            if fast is not None or planned is not None:
+            if self.loop != "general":
                 tick = self._tick
             stats.wall_time = _time.perf_counter() - wall0
             stats.simulated_time = self.time(tick) - float(self.t0)
@@ -1554,6 +1614,327 @@ class Master:
                     raise self._output_error(n, t1, e) from e
             if general_refresh is not None:
                 self._refresh_feedthrough(general_refresh, t1)
+            ending = None
+            for n, s, record, fk, fa, fb in slaves:
+                counts[n] += 1
+                if s.terminate_requested:
+                    if ending is None:
+                        ending = n
+                    if record:
+                        t_rec = s.terminated_at if s.terminated_at is not None else t1
+                        recorder.sample(n, nxt, t_rec)
+                elif record:
+                    recorder.sample(n, nxt, t1)
+                if fk:  # (_FiniteCheck.ok, inlined: _finite_parts)
+                    if (not _isfinite(sum(fa)) if fk == 1 else
+                            fa(fb) != 0.0 if fk == 2 else
+                            not _isfinite(sum(fa) + sum(fb)) if fk == 4 else not fa()):
+                        self._check_finite((n,), nxt)
+            tick = self._tick = nxt
+            if ending is not None:
+                stats.ended_by = ending
+                t_end = self.slaves[ending].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
+    # ------------------------------------ single-rate loop, first-order extrapolation
+    def _extrapolated_plan(self, n_stop: int):
+        """The compiled lists of :meth:`_run_extrapolated`, or None where it does not
+        apply: a single-rate run without rollback or adaptive stepping, with inputs
+        extrapolated to order 1 (some float link) and without algebraic loops.
+
+        It is the general loop (:meth:`_interval` with :meth:`_gather`,
+        :meth:`_gather_at` and the end-of-interval :meth:`_refresh_feedthrough`) with the
+        history lookups resolved once: on one rate every sample is pushed at the end of
+        the interval that computed it, so at each gather every source's newest sample is
+        at or before the time limit (Jacobi: all at ``t``; Gauss-Seidel: at about ``t`` or
+        at ``t + h``, the limit; the guard below keeps one tick far above
+        :meth:`_History.locate`'s tolerance), and ``locate`` returns the newest sample and
+        the one before it: the two samples a :class:`_Ring` keeps. The line through them
+        is evaluated with the same operations in the same order as :meth:`_gather`
+        (``(va - vb) / (ta - tb)``, then ``va + (t - ta) * slope`` or ``va + (t + 0.5 * h
+        - ta) * slope``, :meth:`_gather_at`'s ``va + (t + h - ta) * slope``), so the inputs,
+        and numpy's warnings, are the same to the last bit; pushes happen where the
+        general loop pushes, at the same float times (``t + h`` after a Gauss-Seidel step,
+        ``t(tick + n)`` otherwise). Typed (held) links copy the source's output: its newest
+        sample is that output whenever they are read (every change of an output is pushed
+        before the next gather; :meth:`_gather_at` re-reads nothing a held link has not
+        already got). Only the sources of float links keep samples."""
+        opt = self.options
+        if (not self.single_rate or opt.adaptive or opt.rollback or opt.extrapolation != 1
+                or self.loop_slaves or all(lk.held for lk in self.links)):
+            return None
+        span = max(abs(self.time(0)), abs(self.time(n_stop)))
+        period = self.period[self.order[0]]
+        if float(self.tick) * min(period, n_stop) <= 1e-12 * max(1.0, span):
+            return None
+        jacobi = opt.algorithm == "jacobi"
+        rings: dict[tuple[str, str], _Ring] = {}
+        for lk in self.links:
+            key = (lk.src, lk.conn.src_port)
+            if not lk.held and key not in rings:
+                rings[key] = _Ring(self.history[key])
+        rings_of = {n: [r for (src, _), r in rings.items() if src == n] for n in self.slaves}
+
+        # links of up to 8 numbers are computed in Python floats (the same IEEE operations
+        # on doubles, so the same bits) as long as every result is finite: then numpy would
+        # not have warned either (it warns of overflow, invalid and division by zero, not
+        # of underflow unless told to); otherwise (and for longer vectors) with numpy, as
+        # _gather (which then writes every element again)
+        scalar_ok = np.geterr()["under"] == "ignore"
+
+        def gathers(n, reread=False):
+            """[(ring or None, (row views) or source, destination, derivative, temp,
+            interpolating, in Python: (index in the source row, or ((index in the source
+            row, in the destination), ...), destination view, derivative view, [a one-number
+            link's value at t + h for the re-read] if ``reread``) or None, temp 2, temp's
+            memoryview or None)] of n's links, in _gather's order."""
+            interp = bool(self.slaves[n].can_interpolate_inputs)
+            out = []
+            for lk in self.links_into[n]:
+                if lk.held:
+                    out.append((None, lk.src_now, lk.du_dst, None, None, False, None, None,
+                                None))
+                    continue
+                r = rings[(lk.src, lk.conn.src_port)]
+                s0, s1 = lk.conn.src_slice or (0, r.arr.size)
+                one = None
+                if scalar_ok and s1 - s0 <= 8:
+                    try:
+                        one = (s0 if s1 - s0 == 1 else tuple((s0 + j, j) for j in range(s1 - s0)),
+                               _float_view(lk.du_dst), _float_view(lk.dd_dst),
+                               [None] if reread and s1 - s0 == 1 else None)
+                    except (TypeError, ValueError):  # not a plain buffer: numpy
+                        one = None
+                tmp = np.empty(s1 - s0)
+                out.append((r, [row[s0:s1] for row in r.rows], lk.du_dst, lk.dd_dst,
+                            tmp, interp, one, np.empty(s1 - s0),
+                            _float_view(tmp) if s1 - s0 <= 32 else None))
+            return out
+
+        steps = []
+        for n in self.order:
+            s = self.slaves[n]
+            post = not jacobi and n in self.ft_slaves
+            g = gathers(n, post and n in self._reread)
+            reread = [x for x in g if x[0] is not None] if post and n in self._reread else []
+            steps.append((n, s, g, s.update_outputs if post else None, reread, rings_of[n]))
+        refresh = []
+        for n in self.ft_order:
+            if n not in self.ft_end_refresh:
+                continue
+            g = gathers(n)
+            refresh.append((n, [(lk.du_dst, lk.src_now) for lk in self.links_into[n]],
+                            [x[3] for x in g if x[0] is not None and x[5]],
+                            self.slaves[n].update_outputs, rings_of[n]))
+        return {"jacobi": jacobi, "steps": steps, "refresh": refresh,
+                "rings": list(rings.values())}
+
+    @staticmethod
+    def _gather_line(g, t: float, h: float) -> None:
+        """:meth:`_gather` of one slave's inputs (compiled: :meth:`_extrapolated_plan`);
+        the same numpy operations in the same order (see there)."""
+        subtract, divide, multiply, add = np.subtract, np.divide, np.multiply, np.add
+        for r, v, du, dd, tmp, interp, one, tmp2, _ in g:
+            if r is None:
+                du[...] = v
+                continue
+            a = r.head
+            if r.n < 2:  # one sample: held (_History.locate returns no line)
+                du[...] = v[a]
+                if interp:
+                    dd.fill(0.0)
+                continue
+            times = r.times
+            ta = times[a]
+            if one is not None:  # in Python floats (see _extrapolated_plan)
+                pairs, du1, dd1, at = one
+                ra, rb = r.views[a], r.views[a ^ 1]
+                dt = ta - times[a ^ 1]
+                sc = (t - ta) if interp else (t + 0.5 * h - ta)
+                if type(pairs) is int:  # one number: index pairs in the source row
+                    if dt != 0.0:
+                        x0 = ra[pairs]
+                        q = (x0 - rb[pairs]) / dt
+                        x = x0 + sc * q
+                        if _isfinite(x + q):
+                            du1[0] = x
+                            if interp:
+                                dd1[0] = q
+                            if at is not None:  # _gather_line_at's value, computed as there
+                                at[0] = x0 + (t + h - ta) * q
+                            continue
+                    if at is not None:
+                        at[0] = None
+                elif dt != 0.0:
+                    for i, j in pairs:
+                        x = ra[i]
+                        q = (x - rb[i]) / dt
+                        x += sc * q
+                        if not _isfinite(x + q):
+                            break
+                        du1[j] = x
+                        if interp:
+                            dd1[j] = q
+                    else:
+                        continue
+            va = v[a]
+            subtract(va, v[a ^ 1], out=tmp)
+            divide(tmp, ta - times[a ^ 1], out=tmp)  # the slope, kept for _gather_line_at
+            if interp:
+                dd[...] = tmp
+                multiply(t - ta, tmp, out=tmp2)
+            else:
+                multiply(t + 0.5 * h - ta, tmp, out=tmp2)
+            add(va, tmp2, out=du)
+
+    @staticmethod
+    def _gather_line_at(g, t: float) -> None:
+        """:meth:`_gather_at` of one slave's float inputs after its own Gauss-Seidel step
+        (only its own outputs changed, and they are not pushed yet: the samples are those
+        of :meth:`_gather_line`, which wrote the held ones already). A link computed with
+        numpy reuses the slope that gather left in its temp (from the same two samples, so
+        the same bits) where it is finite: its operations then set no floating-point flag,
+        so numpy's warnings are those of the general loop's recomputation too; otherwise
+        it is recomputed."""
+        for r, v, du, dd, tmp, interp, one, tmp2, tmpv in g:
+            a = r.head
+            if r.n < 2:
+                continue
+            times = r.times
+            ta = times[a]
+            if one is not None:  # in Python floats (see _extrapolated_plan)
+                pairs, du1, dd1, at = one
+                if at is not None:
+                    x = at[0]  # computed by _gather_line from the same samples
+                    if x is not None and _isfinite(x):
+                        du1[0] = x
+                        if interp:
+                            dd1[0] = 0.0
+                        continue
+                ra, rb = r.views[a], r.views[a ^ 1]
+                dt = ta - times[a ^ 1]
+                sc = t - ta
+                if type(pairs) is int:  # one number
+                    if dt != 0.0:
+                        x = ra[pairs]
+                        q = (x - rb[pairs]) / dt
+                        x += sc * q
+                        if _isfinite(x + q):
+                            du1[0] = x
+                            if interp:
+                                dd1[0] = 0.0
+                            continue
+                elif dt != 0.0:
+                    for i, j in pairs:
+                        x = ra[i]
+                        q = (x - rb[i]) / dt
+                        x += sc * q
+                        if not _isfinite(x + q):
+                            break
+                        du1[j] = x
+                        if interp:
+                            dd1[j] = 0.0
+                    else:
+                        continue
+            va = v[a]
+            if one is not None or tmpv is None or not _isfinite(sum(tmpv)):
+                np.subtract(va, v[a ^ 1], out=tmp)  # (recomputed, as _gather_at)
+                np.divide(tmp, ta - times[a ^ 1], out=tmp)
+            np.multiply(t - ta, tmp, out=tmp2)
+            np.add(va, tmp2, out=du)
+            if interp:
+                dd.fill(0.0)
+
+    def _run_extrapolated(self, plan, n_stop, recorder, progress, progress_interval,
+                          wall0) -> int:
+        """The loop of :meth:`run` for a single-rate run with first-order extrapolated
+        inputs (:meth:`_extrapolated_plan`); the same slave calls with the same values as
+        the general loop. Returns the tick reached (also kept in ``self._tick``)."""
+        stats = self.stats
+        counts = stats.steps
+        finite = self._finite
+        period = self.period[self.order[0]]
+        jacobi = plan["jacobi"]
+        steps = plan["steps"]
+        refresh = plan["refresh"]
+        rings = plan["rings"]
+        gather, gather_at = self._gather_line, self._gather_line_at
+        recorded = self._recorded(recorder)
+        slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
+                   *_finite_parts(finite.get(n))) for n, s, _, _, _, _ in steps]
+        tick = self._tick = 0
+        last_report = wall0
+        time = self.time
+        t0 = float(self.t0)
+        while tick < n_stop:
+            if self.stop_reason is not None:
+                raise RunInterrupted(
+                    f"{self.stop_reason} at t = {time(tick):g} s", time=time(tick))
+            nxt = tick + min(period, n_stop - tick)
+            t = time(tick)
+            t1 = time(nxt)
+            h = t1 - t
+            if jacobi:
+                for _, _, g, _, _, _ in steps:
+                    gather(g, t, h)
+            rejected = None
+            for n, s, g, post, reread, own in steps:
+                if not jacobi:
+                    gather(g, t, h)
+                try:
+                    ok = s.do_step(t, h)
+                except Exception as e:
+                    raise self._step_error(n, t, e) from e
+                if not ok:
+                    if rejected is None:
+                        rejected = []
+                    rejected.append(n)
+                    if jacobi:
+                        continue  # the others step too (as in _interval)
+                    break
+                if not jacobi:
+                    te = t + h
+                    if post is not None:
+                        if reread:
+                            gather_at(reread, te)
+                        try:
+                            post(te)
+                        except Exception as e:
+                            raise self._output_error(n, te, e) from e
+                    for r in own:
+                        r.push(te)
+            if rejected is not None:
+                self.rejected_by = rejected
+                who = (f"slave {rejected[0]!r}" if len(rejected) == 1
+                       else f"slaves {rejected}")
+                raise RunError(
+                    f"{who} rejected the step from t = {t:g} s (h = {h:g} s); "
+                    "enable master.rollback to retry with smaller steps",
+                    time=t, slave=rejected[0],
+                )
+            if jacobi:
+                for r in rings:
+                    r.push(t1)
+            for n, cp, dds, update, own in refresh:  # (_refresh_feedthrough, single rate)
+                for dst, src in cp:
+                    dst[...] = src
+                for dd in dds:
+                    dd.fill(0.0)
+                try:
+                    update(t1)
+                except Exception as e:
+                    raise self._output_error(n, t1, e) from e
+                for r in own:
+                    r.push(t1)
             ending = None
             for n, s, record, fk, fa, fb in slaves:
                 counts[n] += 1

@@ -22,6 +22,7 @@ import pytest
 from onorbit_cosim.cosim import master as M
 from onorbit_cosim.cosim.graph import Connection
 from onorbit_cosim.cosim.library import Constant, Gain, Integrator, LinearSystem, Sine, Sum
+from onorbit_cosim.cosim.slave import Port, Slave
 
 
 class _Ender(Integrator):
@@ -52,8 +53,14 @@ class _Nan(Gain):
             self.y["y"][0] = float("nan")
 
 
-INPUTS = {"int": ["u"], "gain": ["u"], "sum": ["u1", "u2"], "lsys": ["u"], "ender": ["u"],
-          "rejector": ["u"], "nan": ["u"]}
+class _HoldingIntegrator(Integrator):
+    """An integrator that cannot interpolate its inputs (it gets the midpoint value)."""
+    type_name = "test_holding_integrator"
+    can_interpolate_inputs = False
+
+
+INPUTS = {"big": ["u"], "hint": ["u"], "int": ["u"], "gain": ["u"], "sum": ["u1", "u2"],
+          "lsys": ["u"], "ender": ["u"], "rejector": ["u"], "nan": ["u"]}
 
 
 def _wiring(seed: int, special: list[str]):
@@ -74,6 +81,8 @@ def _wiring(seed: int, special: list[str]):
             "ender": lambda n: _Ender(n, k=0.5, x0=[0.2]),
             "rejector": lambda n: _Rejector(n, k=0.5),
             "nan": lambda n: _Nan(n, k=0.5),
+            "hint": lambda n: _HoldingIntegrator(n, k=rng.uniform(-1, 1), x0=[0.4]),
+            "big": lambda n: Gain(n, k=rng.choice([1e300, -1e300])),  # overflows: inf
         }[k](n)
         if k == "ender":
             slaves[n].end_at = rng.choice([0.013, 0.05])
@@ -93,11 +102,14 @@ def _wiring(seed: int, special: list[str]):
 
 def _log(make, planned: bool):
     """The call log of one run (``make()``: slaves, connections, master options), and
-    whether the plan ran."""
+    whether the plan ran (``m.loop``: which loop). ``planned`` False: every compiled loop
+    is turned off (the general loop runs)."""
     slaves, conns, kw = make()
     try:
         m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
-        m.initialize()
+        with warnings.catch_warnings():  # (overflows at t0: the same in both runs)
+            warnings.simplefilter("ignore")
+            m.initialize()
     except M.MasterError:  # an algebraic loop: not this test's subject
         return None
     log = []
@@ -123,6 +135,8 @@ def _log(make, planned: bool):
     build = M._MultiRatePlan.build
     if not planned:
         M._MultiRatePlan.build = classmethod(lambda cls, *a: None)
+        m._single_rate_plan = lambda *a: None
+        m._extrapolated_plan = lambda *a: None
     error = None
     try:
         with warnings.catch_warnings(record=True) as caught:
@@ -135,7 +149,7 @@ def _log(make, planned: bool):
         M._MultiRatePlan.build = build
     st = m.stats
     return (log, st.steps, st.simulated_time, st.ended_by, st.ended_at, st.status,
-            error), m.planned
+            error), m.loop
 
 
 @pytest.mark.parametrize("special, span", [
@@ -151,10 +165,100 @@ def test_plan_makes_the_general_loops_calls(special, span):
         ref = _log(make, planned=False)
         if ref is None:
             continue
-        got, planned = _log(make, planned=True)
+        got, loop = _log(make, planned=True)
         assert got == ref[0], f"seed {seed}"
-        ran += planned
+        ran += loop == "multi-rate"
     assert ran >= 6  # the multi-rate wirings took the plan
+
+
+@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
+def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
+    """The compiled single-rate loop with first-order extrapolation
+    (``Master._run_extrapolated``) against the general loop: every input value (lines
+    through the last two samples, at the midpoint for holding slaves, at t with the slope
+    for interpolating ones, re-read at t + h after a Gauss-Seidel feedthrough step),
+    every record, warning and error the same, to the last bit."""
+    ran = {"jacobi": 0, "gauss-seidel": 0}
+    for seed in range(22):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(100 + seed, special + ["hint", "lsys"])
+            step = random.Random(seed).choice([1, 2]) * 1e-3
+            kw["slave_steps"] = {n: step for n in slaves}
+            kw["extrapolation"] = 1
+            kw["algorithm"] = ("jacobi", "gauss-seidel")[seed % 2]
+            kw["stop_time"] = round(kw["start_time"] + 0.05 + 1e-3 * (seed % 3), 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        got, loop = _log(make, planned=True)
+        assert got == ref[0], f"seed {seed}"
+        if loop == "extrapolated":
+            ran[make()[2]["algorithm"]] += 1
+    assert min(ran.values()) >= 3, ran  # both algorithms took the compiled loop
+
+
+class _Flip(Sine):
+    """+-1e308, alternating every millisecond: the lines through its samples overflow."""
+    type_name = "test_flip"
+
+    def _value(self, t):
+        return 1e308 if round(t * 1e3) % 2 else -1e308
+
+
+class _Count(Slave):
+    """Typed ports (held, never inter-/extrapolated): ``n`` (int64) counts the steps plus
+    the input ``k`` (int64, here its own ``n``: a held self-link); ``m`` = 2 k + 1 depends
+    directly on ``k`` (a feedthrough slave that is its own source); ``y`` = n / 2 (float)."""
+    type_name = "test_count"
+
+    def ports(self):
+        return [Port("k", "input", 1, "1", "count in", type="int64"),
+                Port("n", "output", 1, "1", "count", type="int64", depends_on=()),
+                Port("m", "output", 1, "1", "2 k + 1", type="int64", depends_on=("k",)),
+                Port("y", "output", 1, "1", "n / 2", depends_on=())]
+
+    def output(self, t):
+        self.y["m"][0] = 2 * self.u["k"][0] + 1
+
+    def initialize(self, t0):
+        self.output(t0)
+
+    def step(self, t, h):
+        self.y["n"][0] += 1 + self.u["k"][0] % 3
+        self.y["y"][0] = 0.5 * self.y["n"][0]
+        self.output(t + h)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
+    """Lines that overflow (numpy's warnings, in the same order), vector links (3-vectors
+    through a feedthrough linear system that interpolates its inputs) and typed (held)
+    links, one from a slave to itself, in the compiled extrapolating loop, against the
+    general loop."""
+    def make():
+        eye = np.eye(3).tolist()
+        slaves = {"flip": _Flip("flip"), "g": Gain("g", k=2.0), "hold": _HoldingIntegrator(
+            "hold", k=1.0), "int": Integrator("int", k=1.0),
+            "c": Constant("c", value=[1.0, -2.0, 3.0]), "gv": Gain("gv", k=-1.5, size=3),
+            "lv": LinearSystem("lv", A=(-0.5 * np.eye(3)).tolist(), B=eye, C=eye,
+                               D=(0.5 * np.eye(3)).tolist(), x0=[0.1, 0.2, 0.3]),
+            "gv2": Gain("gv2", k=0.5, size=3), "count": _Count("count"),
+            "gc": Gain("gc", k=0.25)}
+        conns = [Connection("flip", "y", "g", "u"), Connection("g", "y", "hold", "u"),
+                 Connection("flip", "y", "int", "u"), Connection("c", "y", "gv", "u"),
+                 Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u"),
+                 Connection("count", "n", "count", "k"), Connection("count", "y", "gc", "u")]
+        return slaves, conns, dict(algorithm=algorithm, extrapolation=1, stop_time=0.02,
+                                   nonfinite="warn")
+
+    ref, _ = _log(make, planned=False)
+    got, loop = _log(make, planned=True)
+    assert loop == "extrapolated" and got == ref
+    # the lines' own warnings (numpy's, in the master), not only the slaves'
+    assert any(e[0] == "warning" and e[1] == "overflow encountered in subtract"
+               for e in ref[0])
 
 
 def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
@@ -170,8 +274,8 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
                                    slave_steps={"slow": 3e-3, "fast": 2e-3})
 
     ref, _ = _log(make, planned=False)
-    got, planned = _log(make, planned=True)
-    assert planned and got == ref
+    got, loop = _log(make, planned=True)
+    assert loop == "multi-rate" and got == ref
     slaves, conns, kw = make()
     m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
     m.initialize()
