@@ -1858,7 +1858,13 @@ class Master:
                           wall0) -> int:
         """The loop of :meth:`run` for a single-rate run with first-order extrapolated
         inputs (:meth:`_extrapolated_plan`); the same slave calls with the same values as
-        the general loop. Returns the tick reached (also kept in ``self._tick``)."""
+        the general loop. Returns the tick reached (also kept in ``self._tick``).
+
+        Its per-slave bookkeeping (records, finite checks) and end of tick (the first slave
+        to ask for the end, progress) are :meth:`_run_single_rate`'s, written out in both
+        loops on purpose (per slave-step code of a 1 kHz loop): a change to one belongs in
+        the other, and ``tests/cosim/test_master_plan.py`` compares both with the general
+        loop."""
         stats = self.stats
         counts = stats.steps
         finite = self._finite
