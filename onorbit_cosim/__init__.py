@@ -21,6 +21,24 @@ def _version() -> str:
 __version__ = _version()
 
 
+def _native_build_settings():
+    """(C compiler or None, cache folder) for the engine's C helper (cosim/fmu_step.py): the
+    same as for the generated CasADi code."""
+    from .symbolic.codegen import cache_dir, find_compiler
+
+    return find_compiler(), cache_dir()
+
+
+def _configure_engine() -> None:
+    # the engine (cosim/) imports nothing above it; the package tells it how to compile
+    from .cosim import fmu_step
+
+    fmu_step.build_settings = _native_build_settings
+
+
+_configure_engine()
+
+
 def run(scenario, **kwargs):
     """Run a scenario (bundled name, path, dict or Scenario); see :func:`onorbit_cosim.api.run`."""
     from .api import run as _run

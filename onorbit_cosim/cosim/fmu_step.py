@@ -22,9 +22,10 @@ when one failed); String and Binary buffers keep the Python path.
 The library is compiled once per machine, like the CasADi code
 (:mod:`onorbit_cosim.symbolic.codegen`): ``fmu_step_<hash>.so`` in the same cache folder
 (``$ONORBIT_COSIM_CACHE``, else ``casadi/`` of the user cache), with the machine's C compiler
-(:func:`onorbit_cosim.toolchain.find_c_compiler`; the hash covers the source, the compiler
-and the flags), stored atomically (compiled to a temporary file, then ``os.replace``), so
-concurrent processes never load half a file. Without a compiler, with
+(:func:`onorbit_cosim.toolchain.find_c_compiler`, handed to the engine by the package:
+:data:`build_settings`; the hash covers the source, the compiler and the flags), stored
+atomically (compiled to a temporary file, then ``os.replace``), so concurrent processes
+never load half a file. Without a compiler, with
 ``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails, :func:`library` is None and
 FmuSlave keeps its Python path (three ctypes calls per step, the same results).
 """
@@ -72,14 +73,20 @@ _UNSET = object()
 _LIB = _UNSET  # the loaded library (None: not available), once per process
 _UPDATE = None  # its oc_fmu_update
 
+#: Where the library is built: a function of no argument returning (the C compiler, or None
+#: for the Python path; the cache folder). The engine imports nothing of the package above it
+#: (``tests/test_layers.py``), so the package fills this in when it is imported
+#: (``onorbit_cosim/__init__.py``: the compiler and cache folder of the generated CasADi code,
+#: :func:`onorbit_cosim.symbolic.codegen.find_compiler` and ``cache_dir``). None: FMU steps
+#: take the Python path.
+build_settings = None
 
-def library_path(cc: str) -> Path:
-    """The cache file of the library compiled by ``cc``."""
-    from onorbit_cosim.symbolic.codegen import cache_dir
 
+def library_path(cc: str, folder: Path) -> Path:
+    """The file in ``folder`` of the library compiled by ``cc``."""
     h = hashlib.sha256(SOURCE.read_bytes())
     h.update(f"|{os.path.realpath(cc)}|{' '.join(FLAGS)}|{sys.platform}".encode())
-    return cache_dir() / f"fmu_step_{h.hexdigest()[:16]}.so"
+    return Path(folder) / f"fmu_step_{h.hexdigest()[:16]}.so"
 
 
 def _compile(cc: str, lib: Path) -> None:
@@ -96,18 +103,19 @@ def _compile(cc: str, lib: Path) -> None:
 def library():
     """The step function ``oc_fmu_step`` (a ctypes function: returns 0 when every call of
     the plan was made, 1 when it stopped), compiled on first use; None without a compiler,
-    with ``ONORBIT_COSIM_NO_COMPILE`` or when compiling fails (a message on stderr)."""
+    with ``ONORBIT_COSIM_NO_COMPILE``, without :data:`build_settings` or when compiling
+    fails (a message on stderr)."""
     global _LIB, _UPDATE
     if _LIB is not _UNSET:
         return _LIB
-    from onorbit_cosim.symbolic.codegen import find_compiler
-
     _LIB = None
-    cc = find_compiler()
+    if build_settings is None:
+        return None
+    cc, folder = build_settings()
     if cc is None or not SOURCE.is_file():
         return None
     try:
-        lib = library_path(cc)
+        lib = library_path(cc, folder)
         if not lib.is_file():
             _compile(cc, lib)
         dll = ctypes.CDLL(str(lib))

@@ -18,8 +18,8 @@ numpy's ``dot`` makes, used only if it gives numpy's numbers bit for bit at set-
 it, the compiled output function and the copies of the base and joint outputs. The
 functions called are DART's own, the ones dartpy's bindings call
 (``MetaSkeleton::setPositions(const Eigen::VectorXd&)`` and so on), so the numbers are the
-same to the last bit (``tests/multibody/test_integrators.py::
-test_direct_step_equals_dartpy_calls``).
+same to the last bit: checked against dartpy's own calls by
+``tests/multibody/test_integrators.py::test_direct_step_equals_dartpy_calls``.
 
 How the driver reaches DART: dartpy's extension exports DART's C++ symbols; their
 addresses are looked up by (Itanium-ABI mangled) name in the loaded extension
