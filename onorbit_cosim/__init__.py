@@ -31,8 +31,10 @@ def _native_build_settings():
 
 def _configure_engine() -> None:
     # the engine (cosim/) imports nothing above it; the package tells it how to compile
-    from .cosim import fmu_step
-
+    try:
+        from .cosim import fmu_step
+    except ImportError:  # the partial copy of the package inside a Python FMU (fmu_export)
+        return
     fmu_step.build_settings = _native_build_settings
 
 
