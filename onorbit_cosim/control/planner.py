@@ -69,6 +69,19 @@ def _quintic(x0, v0, a0, x1, T) -> tuple[float, ...]:
     return (x0, v0, 0.5 * a0, c3, c4, c5)
 
 
+def _quintic_terms(x0, v0, a0, x1, T, T3, T4, T5) -> tuple[float, ...]:
+    """:func:`_horner_terms` of :func:`_quintic` in one call, with ``T**3``, ``T**4``,
+    ``T**5`` computed once per plan by the caller (the same numbers: the same operations)."""
+    d = x1 - x0 - v0 * T - 0.5 * a0 * T * T
+    dv = -v0 - a0 * T
+    da = -a0
+    c2 = 0.5 * a0
+    c3 = (10 * d - 4 * dv * T + 0.5 * da * T * T) / T3
+    c4 = (-15 * d + 7 * dv * T - da * T * T) / T4
+    c5 = (6 * d - 3 * dv * T + 0.5 * da * T * T) / T5
+    return (x0, v0, c2, c3, c4, c5, 2 * c2, 3 * c3, 4 * c4, 6 * c3, 12 * c4)
+
+
 def _horner_terms(c) -> tuple[float, ...]:
     """The per-plan constants of Horner's scheme for ``sum_k c[k] t^k`` and its first two
     derivatives: ``c0..c5, 2 c2, 3 c3, 4 c4, 6 c3, 12 c4`` (each product as the per-step
@@ -135,9 +148,20 @@ class PoseTrajectory:
         qx, qy, qz, qw = quat_normalized(pg[3:7])
         phi1 = rotvec_from_unit_quat(quat_mul((qx, qy, qz, qw),
                                               (-q0[0], -q0[1], -q0[2], q0[3])))
-        cp = [_quintic(p0[k], w0[k], a0[k], pg[k], T) for k in range(3)]
-        cr = [_quintic(0.0, w0[3 + k], a0[3 + k], phi1[k], T) for k in range(3)]
-        return cls(t0, T, cp, cr, q0, pg)
+        # (the re-plan of every camera frame: the coefficients straight into Horner's
+        # constants, T's powers once, no __init__ conversions; the same numbers as
+        # cls(t0, T, [_quintic(...)], ...))
+        T3, T4, T5 = T**3, T**4, T**5
+        self = cls.__new__(cls)
+        self.t0 = float(t0)
+        self.T = T
+        self._cp = [_quintic_terms(p0[k], w0[k], a0[k], pg[k], T, T3, T4, T5)
+                    for k in range(3)]
+        self._cr = [_quintic_terms(0.0, w0[3 + k], a0[3 + k], phi1[k], T, T3, T4, T5)
+                    for k in range(3)]
+        self._q0 = q0
+        self.goal_list = pg
+        return self
 
     def evaluate_lists(self, t) -> tuple[list, list, list]:
         """:meth:`evaluate` as plain lists of floats (pose 7, twist 6, accel 6)."""

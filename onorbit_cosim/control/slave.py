@@ -68,6 +68,7 @@ Tests against independent truths:
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 
 import numpy as np
@@ -111,6 +112,18 @@ def _opt_array(slave: Slave, key: str, sizes: tuple[int, ...]):
         raise SlaveError(f"slave {slave.name!r}: parameter {key!r} needs 1 or "
                          f"{' or '.join(str(s) for s in sizes)} numbers, got {a.size}")
     return a if a.size > 1 else float(a[0])
+
+
+def _raw_call(f):
+    """The compiled function ``f`` (:class:`~onorbit_cosim.symbolic.codegen.
+    CompiledFunction`) as a callable without arguments that returns the generated code's
+    status (0: success): its ctypes function bound to its ready arguments, without the
+    Python frame of ``CompiledFunction.__call__`` (the per-step path of the controller and
+    the planner). Valid across ``f.bind`` (the argument arrays stay, their entries change).
+    Without a compiler (CasADi's virtual machine) ``f``'s own evaluation."""
+    if f.info.get("compiled"):
+        return functools.partial(f._fn, *f._args)
+    return f._call_sx
 
 
 def _contiguous_inputs(slave: Slave) -> np.ndarray:
@@ -264,7 +277,7 @@ class ControllerSlave(Slave):
         self.ctrl.bind({k: self.u[k] for k in self.ctrl.inputs if k in self.u},
                        {k: self.y[k] for k in self.ctrl.outputs})
         self._quat_d = self.u["pose_desired"][3:7]
-        self._law = self.ctrl.function
+        self._law = _raw_call(self.ctrl.function)
         # the law is a function of its input buffers alone (no time, no state): outputs for
         # the very inputs of the last evaluation are still in y. A Gauss-Seidel master asks
         # again after a step and at the end of the interval, often with unchanged inputs;
@@ -288,7 +301,9 @@ class ControllerSlave(Slave):
             if not any(self._quat_d.tolist()):  # (ndarray.any() costs microseconds)
                 raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
                                  f"quaternion")
-            self._law()
+            if self._law():
+                raise SlaveError(f"slave {self.name!r}: the generated control law returned "
+                                 f"an error")
             self._law_key = key
             self._law_version = self.ctrl.version
 
@@ -296,7 +311,17 @@ class ControllerSlave(Slave):
     update_outputs = output
 
     def do_step(self, t: float, h: float) -> bool:
-        self.output(t)
+        # output(t) written out (the 1 kHz path: one Python call less)
+        key = self._u_all.tobytes()
+        if key != self._law_key or self.ctrl.version != self._law_version:
+            if not any(self._quat_d.tolist()):
+                raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
+                                 f"quaternion")
+            if self._law():
+                raise SlaveError(f"slave {self.name!r}: the generated control law returned "
+                                 f"an error")
+            self._law_key = key
+            self._law_version = self.ctrl.version
         return True
 
     def step(self, t: float, h: float) -> bool:
@@ -350,9 +375,12 @@ class PlannerSlave(Slave):
         # the closed form compiled (one C call per step, the same numbers), if a compiler is
         # there; it reads the plan's parameters and t and writes the three output ports
         self._fn = evaluate_function()
+        self._call = None
         if self._fn is not None:
             self._fn.bind(outputs={"out": self._y_all})
             self._t_in, self._plan_in = self._fn.inputs["t"], self._fn.inputs["plan"]
+            self._call = _raw_call(self._fn)
+        self._goal_in = self.u["pose_goal"]
         self.traj = PoseTrajectory.plan(t0, self.p["duration"], start, self.u["pose_goal"])
         self.n_plans = 1
         self._load_plan()
@@ -386,7 +414,13 @@ class PlannerSlave(Slave):
             self.traj = PoseTrajectory.plan(t, self.p["duration"], self.u["pose_current"],
                                             self.u["pose_goal"])
         else:
-            pose, twist, acc = self.traj.evaluate_lists(t)
+            if self._t_out == t:
+                # the outputs hold the plan at t already (the compiled closed form and
+                # evaluate_flat give the same numbers)
+                f = self._y_all.tolist()
+                pose, twist, acc = f[:7], f[7:13], f[13:]
+            else:
+                pose, twist, acc = self.traj.evaluate_lists(t)
             self.traj = PoseTrajectory.plan(t, self.p["duration"], pose, self.u["pose_goal"],
                                             twist, acc)
         self.n_plans += 1
@@ -394,15 +428,29 @@ class PlannerSlave(Slave):
 
     def _write(self, t: float) -> None:
         # pose_desired, twist_desired, accel_desired: one contiguous buffer, in port order
-        if self._fn is None:
+        self._t_out = t  # the time of the outputs
+        if self._call is None:
             self._y_all[:] = self.traj.evaluate_flat(t)
         else:
             self._t_in[0] = t
-            self._fn()
+            if self._call():
+                raise SlaveError(f"slave {self.name!r}: the generated trajectory code "
+                                 f"returned an error")
 
     def do_step(self, t: float, h: float) -> bool:
-        self._maybe_replan(t)
-        self._write(t + h)
+        # the 1 kHz path with _maybe_replan and _write written out (Python calls cost
+        # more than their work here): an unchanged goal (between camera frames) is told by
+        # exact equality, as _goal_moved tells it first
+        if self._goal_in.tolist() != self.traj.goal_list:
+            self._maybe_replan(t)
+        self._t_out = t1 = t + h
+        if self._call is None:
+            self._y_all[:] = self.traj.evaluate_flat(t1)
+        else:
+            self._t_in[0] = t1
+            if self._call():
+                raise SlaveError(f"slave {self.name!r}: the generated trajectory code "
+                                 f"returned an error")
         return True
 
     def step(self, t: float, h: float) -> bool:
@@ -416,6 +464,7 @@ class PlannerSlave(Slave):
         self.traj, self.n_plans, y = state
         for k, v in y.items():
             self.y[k][:] = v
+        self._t_out = None  # (the time of the restored outputs is not known here)
         self._load_plan()
 
 

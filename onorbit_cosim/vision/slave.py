@@ -81,11 +81,7 @@ import numpy as np
 from onorbit_cosim.cosim.slave import IDENTITY_POSE, POSE_UNIT, Param, Port, Slave, SlaveError
 from onorbit_cosim.model.urdf import ModelError
 from onorbit_cosim.rotations import (
-    quat_angle,
     quat_from_matrix,
-    quat_mul,
-    quat_normalized,
-    quat_rotate,
 )
 
 from .aruco import (
@@ -106,6 +102,7 @@ from .transforms import (
 )
 
 _POSE_INPUTS = ("camera_pose", "marker_pose", "robot_pose")
+_MONITOR_INPUTS = ("pose_desired", "hand_pose", "grasp_true")
 _TIME_EPS = 1e-9  # s, tolerance when comparing a communication point with a frame time
 
 
@@ -477,29 +474,52 @@ class GraspGoal(Slave):
                                  f"got {p[key]!r}")
         self._p_T_h = xyz_rpy_to_matrix(p["hand_offset_xyz"], p["hand_offset_rpy"])
         self._last_frame = -1.0
-        # the port buffers (stable for the run): no dict look-ups on the 1 kHz path
+        # the port buffers (stable for the run): no dict look-ups on the 1 kHz path; the
+        # camera's two scalars read as Python floats through memoryviews (a numpy scalar
+        # costs more to make and to compare)
         u, y = self.u, self.y
-        self._u_detected, self._u_frame_time = u["detected"], u["frame_time"]
+        self._u_detected, self._u_frame_time = memoryview(u["detected"]), \
+            memoryview(u["frame_time"])
         self._base_in = (u["base_position"], u["base_quaternion"])
-        self._base_out = (y["base_pose"][0:3], y["base_pose"][3:7])
+        self._u_grasp = u["grasp_pose_detected"]
+        self._y_goal = y["pose_goal"]
         self.y["pose_goal"][:] = matrix_to_pose(_pose_matrix(self, "hand_pose",
                                                              self.u["hand_pose"]))
         self.y["goal_valid"][0] = 0.0
         self.y["goal_frame_time"][0] = -1.0
         self.y["goal_updates"][0] = 0.0
-        self.output(t0)
+
+    def enter_initialization_mode(self) -> None:
+        """As :meth:`Slave.enter_initialization_mode`, with the input ports
+        ``base_position`` and ``base_quaternion`` views of the output ``base_pose``: the
+        master's copies into the inputs are the feedthrough, ``base_pose`` equals
+        ``[base_position, base_quaternion]`` at every moment and :meth:`output` has nothing
+        left to do (it was two copies at every step)."""
+        super().enter_initialization_mode()
+        pose = self.y["base_pose"]
+        for name, view in (("base_position", pose[0:3]), ("base_quaternion", pose[3:7])):
+            view[:] = self.u[name]
+            self.u[name] = view
 
     def output(self, t: float) -> None:
-        (position, quaternion), (out_p, out_q) = self._base_in, self._base_out
-        out_p[:] = position
-        out_q[:] = quaternion
+        """Nothing to compute: ``base_pose`` is a view of the base inputs (see
+        :meth:`enter_initialization_mode`)."""
 
-    update_outputs = output  # the feedthrough is this copy (called every step)
+    update_outputs = output  # called every step: the master's call of a no-op
 
     def goal_from_detection(self) -> np.ndarray:
         """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs."""
-        g_T_r = base_transform(self.u["base_position"], self.u["base_quaternion"])
-        r_T_p = _pose_matrix(self, "grasp_pose_detected", self.u["grasp_pose_detected"])
+        position, quaternion = self._base_in
+        q = quaternion.tolist()
+        if not math.isfinite(q[0] + q[1] + q[2] + q[3]):
+            base_transform(position, quaternion)  # raises, naming the problem
+        try:
+            r0, r1, r2 = quat_rows(quaternion)  # base_transform's arithmetic, bit for bit
+        except ValueError as exc:
+            raise SlaveError(f"slave {self.name!r}: input 'base_quaternion': {exc}") from None
+        px, py, pz = position.tolist()
+        g_T_r = np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
+        r_T_p = _pose_matrix(self, "grasp_pose_detected", self._u_grasp)
         return g_T_r @ r_T_p @ self._p_T_h
 
     def do_step(self, t: float, h: float) -> bool:
@@ -510,15 +530,20 @@ class GraspGoal(Slave):
         return self.step(t, h)
 
     def step(self, t: float, h: float) -> bool:
-        ft = float(self.u["frame_time"][0])
-        if self.u["detected"][0] > 0.5 and ft >= 0.0 and ft != self._last_frame:
+        ft = self._u_frame_time[0]
+        if self._u_detected[0] > 0.5 and ft >= 0.0 and ft != self._last_frame:
             self._last_frame = ft
             goal = self.goal_from_detection()
-            old = pose_to_matrix(self.y["pose_goal"])
-            moved = (np.linalg.norm(goal[:3, 3] - old[:3, 3]) > self.p["deadband_m"]
-                     or rotation_angle(goal[:3, :3] @ old[:3, :3].T) > self.p["deadband_rad"])
+            pose_goal = self._y_goal  # the held goal: its own output, a valid pose
+            # |x - x_old| as np.linalg.norm takes it (sqrt of the dot product)
+            d = goal[:3, 3] - pose_goal[:3]
+            moved = (math.sqrt(d.dot(d)) > self.p["deadband_m"]
+                     or rotation_angle(goal[:3, :3] @ pose_to_matrix(pose_goal)[:3, :3].T)
+                     > self.p["deadband_rad"])
             if moved or not self.y["goal_valid"][0]:
-                self.y["pose_goal"][:] = matrix_to_pose(goal)
+                # matrix_to_pose(goal), written into the port
+                pose_goal[:3] = goal[:3, 3]
+                pose_goal[3:7] = quat_from_matrix(goal)
                 self.y["goal_valid"][0] = 1.0
                 self.y["goal_frame_time"][0] = ft
                 self.y["goal_updates"][0] += 1.0
@@ -578,34 +603,66 @@ class ServoMonitor(Slave):
         self._p_T_h = p_T_h
         self._xyz_ph = tuple(float(v) for v in p_T_h[:3, 3])
         self._q_ph = quat_from_matrix(p_T_h[:3, :3])
-        u, y = self.u, self.y
-        self._inputs = tuple((name, u[name]) for name in ("pose_desired", "hand_pose",
-                                                           "grasp_true"))
-        self._outputs = tuple(y[name] for name in ("tracking_error", "tracking_error_rot",
-                                                   "grasp_error", "grasp_error_rot"))
+        u = self.u
+        self._inputs = tuple((name, u[name]) for name in _MONITOR_INPUTS)
+        # the three input ports follow each other in the contiguous input buffer
+        # (Slave.enter_initialization_mode): one read of their 21 numbers
+        self._u_poses = self._u_all[:21]
+        # the four outputs, each of size 1, are one contiguous buffer in port order
+        self._y_errors = self._y_all
         self._evaluate()
 
     def _evaluate(self) -> None:
-        # scalar arithmetic on the 7-vectors (no 4x4 matrices): quaternions [x, y, z, w]
-        # are normalised by quat_angle / quat_normalized, as pose_to_matrix would
-        poses = []
-        for name, buf in self._inputs:
-            v = buf.tolist()
-            qq = v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]
-            if not (math.isfinite(sum(v)) and math.sqrt(qq) >= 1e-9):
-                _pose_matrix(self, name, buf)  # raises, naming the input and the problem
-            poses.append(v)
-        d, x, g = poses
-        xq = x[3:7]
-        # true grasp pose of the hand: g_T_p p_T_h
-        gq = quat_normalized(g[3:7])
-        ox, oy, oz = quat_rotate(gq, self._xyz_ph)
-        gx, gy, gz = g[0] + ox, g[1] + oy, g[2] + oz
-        e_track, e_track_rot, e_grasp, e_grasp_rot = self._outputs
-        e_track[0] = math.sqrt((d[0] - x[0]) ** 2 + (d[1] - x[1]) ** 2 + (d[2] - x[2]) ** 2)
-        e_track_rot[0] = quat_angle(d[3:7], xq)
-        e_grasp[0] = math.sqrt((gx - x[0]) ** 2 + (gy - x[1]) ** 2 + (gz - x[2]) ** 2)
-        e_grasp_rot[0] = quat_angle(quat_mul(gq, self._q_ph), xq)
+        # scalar arithmetic on the 7-vectors (no 4x4 matrices). The operations of
+        # quat_normalized, quat_rotate, quat_mul and quat_angle (each written out here, in
+        # the same order: the same numbers; Python calls cost more than their arithmetic)
+        (dx, dy, dz, d0, d1, d2, d3, xx, xy, xz, x0, x1, x2, x3,
+         gx, gy, gz, g0, g1, g2, g3) = v = self._u_poses.tolist()
+        # a non-finite number or a quaternion of norm < 1e-9 (pose_to_matrix refuses it):
+        # the exact test, naming the input, only when the quick one fails
+        nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
+        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
+        ng = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
+        if not (math.isfinite(sum(v)) and nd >= 1e-9 and nx >= 1e-9 and ng >= 1e-9):
+            for name, buf in self._inputs:
+                _pose_matrix(self, name, buf)  # raises for the first bad input
+        # the unit quaternions (quat_normalized: the same norms as nd, nx, ng)
+        d0, d1, d2, d3 = d0 / nd, d1 / nd, d2 / nd, d3 / nd
+        x0, x1, x2, x3 = x0 / nx, x1 / nx, x2 / nx, x3 / nx
+        g0, g1, g2, g3 = g0 / ng, g1 / ng, g2 / ng, g3 / ng
+        # true grasp pose of the hand: g_T_p p_T_h, its origin R(q_g) xyz_ph + x_g
+        vx, vy, vz = self._xyz_ph
+        tx, ty, tz = 2.0 * (g1 * vz - g2 * vy), 2.0 * (g2 * vx - g0 * vz), \
+            2.0 * (g0 * vy - g1 * vx)
+        px = gx + (vx + g3 * tx + g1 * tz - g2 * ty)
+        py = gy + (vy + g3 * ty + g2 * tx - g0 * tz)
+        pz = gz + (vz + g3 * tz + g0 * ty - g1 * tx)
+        # its attitude q_g (x) q_ph, normalised as quat_angle does
+        bx, by, bz, bw = self._q_ph
+        h0 = g3 * bx + g0 * bw + g1 * bz - g2 * by
+        h1 = g3 * by - g0 * bz + g1 * bw + g2 * bx
+        h2 = g3 * bz + g0 * by - g1 * bx + g2 * bw
+        h3 = g3 * bw - g0 * bx - g1 * by - g2 * bz
+        nh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2 + h3 * h3)
+        if not (nh > 0.0 and math.isfinite(nh)):
+            raise SlaveError(f"slave {self.name!r}: the grasp attitude of input "
+                             f"'grasp_true' is not a rotation")
+        h0, h1, h2, h3 = h0 / nh, h1 / nh, h2 / nh, h3 / nh
+        # angles of a (x) conj(b), a and b normalised once: 2 atan2(|v|, |w|) (quat_angle)
+        ax = -d3 * x0 + d0 * x3 - d1 * x2 + d2 * x1
+        ay = -d3 * x1 + d0 * x2 + d1 * x3 - d2 * x0
+        az = -d3 * x2 - d0 * x1 + d1 * x0 + d2 * x3
+        aw = d3 * x3 + d0 * x0 + d1 * x1 + d2 * x2
+        bx = -h3 * x0 + h0 * x3 - h1 * x2 + h2 * x1
+        by = -h3 * x1 + h0 * x2 + h1 * x3 - h2 * x0
+        bz = -h3 * x2 - h0 * x1 + h1 * x0 + h2 * x3
+        bw = h3 * x3 + h0 * x0 + h1 * x1 + h2 * x2
+        # tracking_error, tracking_error_rot, grasp_error, grasp_error_rot
+        self._y_errors[:] = (
+            math.sqrt((dx - xx) ** 2 + (dy - xy) ** 2 + (dz - xz) ** 2),
+            2.0 * math.atan2(math.sqrt(ax * ax + ay * ay + az * az), abs(aw)),
+            math.sqrt((px - xx) ** 2 + (py - xy) ** 2 + (pz - xz) ** 2),
+            2.0 * math.atan2(math.sqrt(bx * bx + by * by + bz * bz), abs(bw)))
 
     def step(self, t: float, h: float) -> bool:
         self._evaluate()
@@ -614,3 +671,12 @@ class ServoMonitor(Slave):
     def do_step(self, t: float, h: float) -> bool:
         self._evaluate()
         return True
+
+    # the state is the outputs (the default would deep-copy the attributes, the views of
+    # the port buffers included, and restore detached copies of them)
+    def get_state(self):
+        return {k: v.copy() for k, v in self.y.items()}
+
+    def set_state(self, state) -> None:
+        for k, v in state.items():
+            self.y[k][:] = v
