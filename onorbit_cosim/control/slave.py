@@ -74,6 +74,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from onorbit_cosim.control import fastcall
 from onorbit_cosim.control.controller import (
     Gains,
     Mismatch,
@@ -117,12 +118,16 @@ def _opt_array(slave: Slave, key: str, sizes: tuple[int, ...]):
 def _raw_call(f):
     """The compiled function ``f`` (:class:`~onorbit_cosim.symbolic.codegen.
     CompiledFunction`) as a callable without arguments that returns the generated code's
-    status (0: success): its ctypes function bound to its ready arguments, without the
-    Python frame of ``CompiledFunction.__call__`` (the per-step path of the controller and
-    the planner). Valid across ``f.bind`` (the argument arrays stay, their entries change).
-    Without a compiler (CasADi's virtual machine) ``f``'s own evaluation."""
+    status (0: success), for the per-step path of the controller and the planner: the
+    C-level caller of :mod:`onorbit_cosim.control.fastcall` (ctypes' own call costs several
+    microseconds more once the other slaves of a run have evicted it from the caches), else
+    the ctypes function bound to its ready arguments (without the Python frame of
+    ``CompiledFunction.__call__``); without a compiler (CasADi's virtual machine) ``f``'s
+    own evaluation. The same machine code on the same buffers in every case. Valid across
+    ``f.bind`` (the argument arrays stay, their entries change)."""
     if f.info.get("compiled"):
-        return functools.partial(f._fn, *f._args)
+        fast = fastcall.caller(f)
+        return fast if fast is not None else functools.partial(f._fn, *f._args)
     return f._call_sx
 
 

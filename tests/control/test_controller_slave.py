@@ -215,3 +215,38 @@ def test_mismatched_model_is_an_input_not_a_new_build(tmp_path, monkeypatch, law
     # and the mismatch matters: the exact model's torques are not these
     ctrl.set_model(tree)
     assert np.abs(ctrl.torque(cfg, u, pose_d, twist_d, accel_d, fl, tl) - ref).max() > 1e-3
+
+
+def test_fast_caller_equals_casadi():
+    """The per-step call of the controller and planner slaves (control.slave._raw_call: the
+    C-level caller of control.fastcall where it can be compiled, else ctypes) evaluates the
+    generated code as CasADi's own virtual machine does (inputs of several sizes, a matrix
+    output), and keeps doing so after the buffers are rebound."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
+
+    def build():
+        return ca.Function("oc_fast_probe", [x, y],
+                           [ca.sin(x) * y[0] + ca.dot(x, x), ca.mtimes(x, y.T)],
+                           ["x", "y"], ["a", "B"])
+
+    f = compiled_function("oc_fast_probe", build, {"what": "fastcall test"}, verbose=False)
+    call = _raw_call(f)
+    if f.info.get("compiled") and fastcall.module() is not None:
+        assert type(call).__name__ == "Caller"  # the fast path where it exists
+    rng = np.random.default_rng(7)
+    for rebind in (False, True):
+        if rebind:  # new buffers: the caller reads the pointer arrays at each call
+            f.bind({"x": np.zeros(3), "y": np.zeros(2)}, {"a": np.zeros(3), "B": np.zeros(6)})
+        xv, yv = rng.normal(size=3), rng.normal(size=2)
+        f.inputs["x"][:], f.inputs["y"][:] = xv, yv
+        assert call() == 0
+        a, B = build()(xv, yv)
+        # the same operations in C and in CasADi's VM (libm's sin): equal to rounding
+        np.testing.assert_allclose(f.outputs["a"], a.full().ravel(), rtol=1e-15, atol=0)
+        np.testing.assert_allclose(f.out("B"), B.full(), rtol=1e-15, atol=0)

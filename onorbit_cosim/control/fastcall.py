@@ -1,0 +1,186 @@
+"""A C-level call of a generated CasADi function, for the slaves that call one every step.
+
+ctypes calls :class:`~onorbit_cosim.symbolic.codegen.CompiledFunction`'s generated code in
+about 1.3 us on a warm cache, but in a co-simulation run the other slaves (DART, OpenCV,
+the master) evict ctypes' own code and data (argument conversion, libffi) between two
+calls of a slave, and the call then costs several microseconds more (in
+``humanoid-visual-servoing``: the planner's 17 kB quintic costs 8-10 us per call through
+ctypes there, 1.3 us alone). :func:`caller` returns instead an object of a small CPython
+extension (:data:`SOURCE`, compiled on first use with the machine's C compiler into the
+cache folder of the generated code, ``ONORBIT_COSIM_CACHE``) that calls the function
+pointer with its ready arguments: the same machine code on the same buffers, so the same
+numbers. Without a C compiler, without Python's headers, with ``ONORBIT_COSIM_NO_COMPILE``
+or when compiling fails, :func:`caller` returns None and the caller keeps the ctypes call.
+
+Tests against independent truths:
+
+- CasADi's own virtual machine:
+  ``tests/control/test_controller_slave.py::test_fast_caller_equals_casadi``
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.util
+import os
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+#: the extension: ``Caller(fn, arg, res, iw, w, keep)`` (addresses; ``keep`` is held so
+#: that the library and the buffers behind the addresses outlive the object); calling it
+#: with no arguments returns ``fn(arg, res, iw, w, 0)``, the generated code's status
+SOURCE = r"""
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef long long oc_int;
+typedef int (*oc_fn)(const double **, double **, oc_int *, double *, int);
+
+typedef struct {
+    PyObject_HEAD
+    vectorcallfunc vectorcall;
+    oc_fn fn;
+    const double **arg;
+    double **res;
+    oc_int *iw;
+    double *w;
+    PyObject *keep;
+} Caller;
+
+static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargsf,
+                             PyObject *kwnames) {
+    Caller *c = (Caller *)self;
+    if (PyVectorcall_NARGS(nargsf) != 0 || kwnames != NULL) {
+        PyErr_SetString(PyExc_TypeError, "a generated function's caller takes no arguments");
+        return NULL;
+    }
+    return PyLong_FromLong((long)c->fn(c->arg, c->res, c->iw, c->w, 0));
+}
+
+static PyObject *caller_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
+    unsigned long long fn, arg, res, iw, w;
+    PyObject *keep;
+    if (!PyArg_ParseTuple(args, "KKKKKO", &fn, &arg, &res, &iw, &w, &keep)) return NULL;
+    if (!fn || !arg || !res) {
+        PyErr_SetString(PyExc_ValueError, "null function or argument array");
+        return NULL;
+    }
+    Caller *c = (Caller *)type->tp_alloc(type, 0);
+    if (c == NULL) return NULL;
+    c->vectorcall = caller_call;
+    c->fn = (oc_fn)(uintptr_t)fn;
+    c->arg = (const double **)(uintptr_t)arg;
+    c->res = (double **)(uintptr_t)res;
+    c->iw = (oc_int *)(uintptr_t)iw;
+    c->w = (double *)(uintptr_t)w;
+    Py_INCREF(keep);
+    c->keep = keep;
+    return (PyObject *)c;
+}
+
+static void caller_dealloc(PyObject *self) {
+    Py_XDECREF(((Caller *)self)->keep);
+    Py_TYPE(self)->tp_free(self);
+}
+
+static PyTypeObject CallerType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "_oc_fastcall.Caller",
+    .tp_basicsize = sizeof(Caller),
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_VECTORCALL,
+    .tp_doc = "fn(arg, res, iw, w, 0) of a generated CasADi function, called with no "
+              "arguments",
+    .tp_new = caller_new,
+    .tp_dealloc = caller_dealloc,
+    .tp_vectorcall_offset = offsetof(Caller, vectorcall),
+    .tp_call = PyVectorcall_Call,
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_oc_fastcall", NULL, -1, NULL};
+
+PyMODINIT_FUNC PyInit__oc_fastcall(void) {
+    if (PyType_Ready(&CallerType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL) return NULL;
+    Py_INCREF(&CallerType);
+    if (PyModule_AddObject(m, "Caller", (PyObject *)&CallerType) < 0) {
+        Py_DECREF(&CallerType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
+"""
+
+FLAGS = ("-O2", "-fPIC", "-shared")
+
+_UNSET = object()
+_MODULE = _UNSET
+
+
+def _build(cc: str, folder: Path):
+    include = sysconfig.get_paths()["include"]
+    if not (Path(include) / "Python.h").is_file():
+        raise RuntimeError(f"no Python.h in {include}")
+    flags = list(FLAGS) + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin"
+                           else [])
+    h = hashlib.sha256(SOURCE.encode())
+    h.update(f"|{os.path.realpath(cc)}|{' '.join(flags)}|{include}|"
+             f"{sysconfig.get_config_var('EXT_SUFFIX')}|{sys.version}".encode())
+    lib = folder / f"_oc_fastcall_{h.hexdigest()[:16]}.so"
+    if not lib.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "_oc_fastcall.c"
+            src.write_text(SOURCE)
+            out = Path(tmp) / lib.name
+            proc = subprocess.run([cc, *flags, f"-I{include}", str(src), "-o", str(out)],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compiling the fast caller with {cc} failed:\n"
+                                   f"{proc.stderr[-2000:]}")
+            os.replace(out, lib)  # atomically: a concurrent process never loads half a file
+    spec = importlib.util.spec_from_file_location("_oc_fastcall", lib)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def module():
+    """The extension module (compiled on first use), None where it cannot be had (a
+    message on stderr when compiling or loading failed)."""
+    global _MODULE
+    if _MODULE is not _UNSET:
+        return _MODULE
+    _MODULE = None
+    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
+
+    cc = find_compiler()
+    if cc is None:
+        return None
+    try:
+        _MODULE = _build(cc, cache_dir())
+    except (OSError, RuntimeError, ImportError) as e:
+        print(f"onorbit_cosim: generated functions are called through ctypes: {e}",
+              file=sys.stderr)
+    return _MODULE
+
+
+def caller(f):
+    """A callable without arguments evaluating the compiled function ``f`` (a
+    :class:`~onorbit_cosim.symbolic.codegen.CompiledFunction`) on its current buffers
+    and returning its status (0: success), or None (``f`` not compiled, or no extension).
+    It stays valid across ``f.bind`` (the pointer arrays stay, their entries change)."""
+    if not f.info.get("compiled"):
+        return None
+    mod = module()
+    if mod is None:
+        return None
+    return mod.Caller(ctypes.cast(f._fn, ctypes.c_void_p).value, ctypes.addressof(f._arg),
+                      ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data, f)
