@@ -559,6 +559,70 @@ class GraspGoal(Slave):
 
 
 # -------------------------------------------------------------------------- ServoMonitor
+def _monitor_sx():
+    """:meth:`ServoMonitor._evaluate` as a CasADi function ``(poses (21), offset (8: p_T_h's
+    xyz and quaternion, and the number 2)) -> (errors (4), check (4))``: the same operations
+    in the same order (so the same numbers, compiled without fused multiply-adds);
+    ``check`` is the sum of the 21 inputs and the three quaternion norms, for the input
+    test. The exponent 2 comes in as a number: Python's ``x ** 2`` is C's ``pow(x, 2.0)``,
+    which is not always ``x * x`` (CasADi's square of a constant 2)."""
+    import casadi as ca
+
+    v = ca.SX.sym("poses", 21)
+    off = ca.SX.sym("offset", 8)
+    two = off[7]
+    dx, dy, dz, d0, d1, d2, d3, xx, xy, xz, x0, x1, x2, x3, gx, gy, gz, g0, g1, g2, g3 = (
+        v[i] for i in range(21))
+    total = v[0]
+    for i in range(1, 21):  # Python's sum(), left to right
+        total = total + v[i]
+    nd = ca.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
+    nx = ca.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
+    ng = ca.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
+    d0, d1, d2, d3 = d0 / nd, d1 / nd, d2 / nd, d3 / nd
+    x0, x1, x2, x3 = x0 / nx, x1 / nx, x2 / nx, x3 / nx
+    g0, g1, g2, g3 = g0 / ng, g1 / ng, g2 / ng, g3 / ng
+    vx, vy, vz, bx, by, bz, bw = (off[i] for i in range(7))
+    tx, ty, tz = 2.0 * (g1 * vz - g2 * vy), 2.0 * (g2 * vx - g0 * vz), 2.0 * (g0 * vy - g1 * vx)
+    px = gx + (vx + g3 * tx + g1 * tz - g2 * ty)
+    py = gy + (vy + g3 * ty + g2 * tx - g0 * tz)
+    pz = gz + (vz + g3 * tz + g0 * ty - g1 * tx)
+    h0 = g3 * bx + g0 * bw + g1 * bz - g2 * by
+    h1 = g3 * by - g0 * bz + g1 * bw + g2 * bx
+    h2 = g3 * bz + g0 * by - g1 * bx + g2 * bw
+    h3 = g3 * bw - g0 * bx - g1 * by - g2 * bz
+    nh = ca.sqrt(h0 * h0 + h1 * h1 + h2 * h2 + h3 * h3)
+    h0, h1, h2, h3 = h0 / nh, h1 / nh, h2 / nh, h3 / nh
+    ax = -d3 * x0 + d0 * x3 - d1 * x2 + d2 * x1
+    ay = -d3 * x1 + d0 * x2 + d1 * x3 - d2 * x0
+    az = -d3 * x2 - d0 * x1 + d1 * x0 + d2 * x3
+    aw = d3 * x3 + d0 * x0 + d1 * x1 + d2 * x2
+    cx = -h3 * x0 + h0 * x3 - h1 * x2 + h2 * x1
+    cy = -h3 * x1 + h0 * x2 + h1 * x3 - h2 * x0
+    cz = -h3 * x2 - h0 * x1 + h1 * x0 + h2 * x3
+    cw = h3 * x3 + h0 * x0 + h1 * x1 + h2 * x2
+    errors = ca.vertcat(
+        ca.sqrt((dx - xx) ** two + (dy - xy) ** two + (dz - xz) ** two),
+        2.0 * ca.atan2(ca.sqrt(ax * ax + ay * ay + az * az), ca.fabs(aw)),
+        ca.sqrt((px - xx) ** two + (py - xy) ** two + (pz - xz) ** two),
+        2.0 * ca.atan2(ca.sqrt(cx * cx + cy * cy + cz * cz), ca.fabs(cw)))
+    return ca.Function("servo_monitor", [v, off], [errors, ca.vertcat(total, nd, nx, ng)],
+                       ["poses", "offset"], ["errors", "check"])
+
+
+def _monitor_function():
+    """:func:`_monitor_sx` compiled (cached; no fused multiply-adds, as the planner's
+    closed form), or None without a C compiler (then the Python arithmetic)."""
+    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+
+    if find_compiler() is None:
+        return None
+    flags = (*default_flags(), "-ffp-contract=off")
+    f = compiled_function("servo_monitor", _monitor_sx, {"what": "servo_monitor"},
+                          flags=flags, verbose=False, sources=(__file__,))
+    return f if f.info.get("compiled") else None
+
+
 class ServoMonitor(Slave):
     """Tracking error and grasp error of the servoing, against the truth.
 
@@ -577,7 +641,10 @@ class ServoMonitor(Slave):
 
     Outputs at ``t + h`` are computed from the inputs at ``t`` (no feedthrough), with
     scalar quaternion arithmetic on the 7-vectors (angles ``2 atan2(|v|, |w|)`` of the
-    relative quaternion, :func:`onorbit_cosim.rotations.quat_angle`).
+    relative quaternion, :func:`onorbit_cosim.rotations.quat_angle`), compiled into one C
+    call where a C compiler is there (the same operations in the same order: the same
+    numbers), checked by
+    ``tests/vision/test_vision_slave.py::test_servo_monitor_compiled_arithmetic_is_the_python_one``.
     """
 
     type_name = "servo_monitor"
@@ -610,9 +677,26 @@ class ServoMonitor(Slave):
         self._u_poses = self._u_all[:21]
         # the four outputs, each of size 1, are one contiguous buffer in port order
         self._y_errors = self._y_all
+        # the arithmetic of _evaluate compiled (one C call, the same numbers), if a C
+        # compiler is there: it reads the input buffer and writes the output buffer
+        self._fn = _monitor_function()
+        if self._fn is not None:
+            from onorbit_cosim.control.fastcall import caller
+
+            self._fn.bind({"poses": self._u_poses}, {"errors": self._y_errors})
+            self._fn.inputs["offset"][:] = (*self._xyz_ph, *self._q_ph, 2.0)
+            self._fn_check = self._fn.outputs["check"]
+            fast = caller(self._fn)
+            self._fn_call = fast if fast is not None else self._fn
         self._evaluate()
 
     def _evaluate(self) -> None:
+        if self._fn is None:
+            self._evaluate_python()
+        else:
+            self._evaluate_compiled()
+
+    def _evaluate_python(self) -> None:
         # scalar arithmetic on the 7-vectors (no 4x4 matrices). The operations of
         # quat_normalized, quat_rotate, quat_mul and quat_angle (each written out here, in
         # the same order: the same numbers; Python calls cost more than their arithmetic)
@@ -663,6 +747,12 @@ class ServoMonitor(Slave):
             2.0 * math.atan2(math.sqrt(ax * ax + ay * ay + az * az), abs(aw)),
             math.sqrt((px - xx) ** 2 + (py - xy) ** 2 + (pz - xz) ** 2),
             2.0 * math.atan2(math.sqrt(bx * bx + by * by + bz * bz), abs(bw)))
+
+    def _evaluate_compiled(self) -> None:
+        self._fn_call()
+        total, nd, nx, ng = self._fn_check.tolist()
+        if not (math.isfinite(total) and nd >= 1e-9 and nx >= 1e-9 and ng >= 1e-9):
+            self._evaluate_python()  # the input test (raises, naming the input)
 
     def step(self, t: float, h: float) -> bool:
         self._evaluate()

@@ -255,3 +255,29 @@ def test_servo_monitor_errors_against_scipy():
     m.u["hand_pose"][3:] = 0.0
     with pytest.raises(SlaveError, match="'m'.*hand_pose"):
         m.do_step(0.0, 0.01)
+
+
+def test_servo_monitor_compiled_arithmetic_is_the_python_one():
+    """ServoMonitor's compiled path (one C call) gives its Python arithmetic's numbers bit
+    for bit (the figures of the metrics must not depend on whether a C compiler is there;
+    the values themselves are checked against scipy above), and non-finite inputs are
+    refused by name on both paths."""
+    from onorbit_cosim.vision.slave import ServoMonitor
+
+    rng = np.random.default_rng(12)
+    m = ServoMonitor("m", hand_offset_xyz=(0.02, -0.03, 0.05), hand_offset_rpy=(3.0, 0.1, -0.2))
+    m.setup_experiment(0.0, None)
+    m.enter_initialization_mode()
+    m.exit_initialization_mode()
+    if m._fn is None:
+        pytest.skip("no C compiler: the Python arithmetic is the only path")
+    for _ in range(200):
+        for name in ("pose_desired", "hand_pose", "grasp_true"):
+            m.u[name][:] = np.r_[rng.normal(size=3), rng.uniform(1e-3, 1e3) * rng.normal(size=4)]
+        m._evaluate_compiled()
+        compiled = m._y_all.tobytes()
+        m._evaluate_python()
+        assert m._y_all.tobytes() == compiled
+    m.u["grasp_true"][1] = np.nan
+    with pytest.raises(SlaveError, match="'m'.*grasp_true"):
+        m.do_step(0.0, 0.01)
