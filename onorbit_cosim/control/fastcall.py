@@ -30,14 +30,22 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-#: the extension: ``Caller(fn, arg, res, iw, w, keep)`` (addresses; ``keep`` is held so
-#: that the library and the buffers behind the addresses outlive the object); calling it
-#: with no arguments returns ``fn(arg, res, iw, w, 0)``, the generated code's status
+import numpy as np
+
+#: the extension: ``Caller(fn, arg, res, iw, w, keep[, watch, nbytes])`` (addresses;
+#: ``keep`` is held so that the library and the buffers behind the addresses outlive the
+#: object); calling it with no arguments returns ``fn(arg, res, iw, w, 0)``, the generated
+#: code's status. With a ``watch`` buffer of ``nbytes`` bytes (the function's inputs), a
+#: call whose watched bytes equal those of its last successful evaluation returns 0 without
+#: evaluating (the outputs are still those of these very inputs), else it evaluates and
+#: returns 1, or -1 if the function failed; ``invalidate()`` forces the next evaluation
+#: (an input outside the watched bytes changed)
 SOURCE = r"""
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 typedef long long oc_int;
 typedef int (*oc_fn)(const double **, double **, oc_int *, double *, int);
@@ -50,6 +58,10 @@ typedef struct {
     double **res;
     oc_int *iw;
     double *w;
+    const char *watch;
+    char *saved;
+    Py_ssize_t nbytes;
+    int valid;
     PyObject *keep;
 } Caller;
 
@@ -60,19 +72,53 @@ static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargs
         PyErr_SetString(PyExc_TypeError, "a generated function's caller takes no arguments");
         return NULL;
     }
-    return PyLong_FromLong((long)c->fn(c->arg, c->res, c->iw, c->w, 0));
+    if (c->nbytes == 0) return PyLong_FromLong((long)c->fn(c->arg, c->res, c->iw, c->w, 0));
+    if (c->valid && memcmp(c->watch, c->saved, (size_t)c->nbytes) == 0)
+        return PyLong_FromLong(0);
+    if (c->fn(c->arg, c->res, c->iw, c->w, 0) != 0) {
+        c->valid = 0;
+        return PyLong_FromLong(-1);
+    }
+    memcpy(c->saved, c->watch, (size_t)c->nbytes);
+    c->valid = 1;
+    return PyLong_FromLong(1);
 }
 
+static PyObject *caller_invalidate(PyObject *self, PyObject *unused) {
+    ((Caller *)self)->valid = 0;
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef caller_methods[] = {
+    {"invalidate", caller_invalidate, METH_NOARGS, "evaluate at the next call"},
+    {NULL, NULL, 0, NULL},
+};
+
 static PyObject *caller_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
-    unsigned long long fn, arg, res, iw, w;
+    unsigned long long fn, arg, res, iw, w, watch = 0;
+    Py_ssize_t nbytes = 0;
     PyObject *keep;
-    if (!PyArg_ParseTuple(args, "KKKKKO", &fn, &arg, &res, &iw, &w, &keep)) return NULL;
-    if (!fn || !arg || !res) {
-        PyErr_SetString(PyExc_ValueError, "null function or argument array");
+    if (!PyArg_ParseTuple(args, "KKKKKO|Kn", &fn, &arg, &res, &iw, &w, &keep, &watch,
+                          &nbytes))
+        return NULL;
+    if (!fn || !arg || !res || nbytes < 0 || (nbytes > 0 && !watch)) {
+        PyErr_SetString(PyExc_ValueError, "null function, argument array or watch buffer");
         return NULL;
     }
     Caller *c = (Caller *)type->tp_alloc(type, 0);
     if (c == NULL) return NULL;
+    c->saved = NULL;
+    c->keep = NULL;
+    if (nbytes > 0) {
+        c->saved = PyMem_Malloc((size_t)nbytes);
+        if (c->saved == NULL) {
+            Py_DECREF(c);
+            return PyErr_NoMemory();
+        }
+    }
+    c->watch = (const char *)(uintptr_t)watch;
+    c->nbytes = nbytes;
+    c->valid = 0;
     c->vectorcall = caller_call;
     c->fn = (oc_fn)(uintptr_t)fn;
     c->arg = (const double **)(uintptr_t)arg;
@@ -85,6 +131,7 @@ static PyObject *caller_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
 }
 
 static void caller_dealloc(PyObject *self) {
+    PyMem_Free(((Caller *)self)->saved);
     Py_XDECREF(((Caller *)self)->keep);
     Py_TYPE(self)->tp_free(self);
 }
@@ -97,6 +144,7 @@ static PyTypeObject CallerType = {
     .tp_doc = "fn(arg, res, iw, w, 0) of a generated CasADi function, called with no "
               "arguments",
     .tp_new = caller_new,
+    .tp_methods = caller_methods,
     .tp_dealloc = caller_dealloc,
     .tp_vectorcall_offset = offsetof(Caller, vectorcall),
     .tp_call = PyVectorcall_Call,
@@ -172,15 +220,51 @@ def module():
     return _MODULE
 
 
-def caller(f):
+def caller(f, watch: np.ndarray | None = None):
     """A callable without arguments evaluating the compiled function ``f`` (a
     :class:`~onorbit_cosim.symbolic.codegen.CompiledFunction`) on its current buffers
     and returning its status (0: success), or None (``f`` not compiled, or no extension).
-    It stays valid across ``f.bind`` (the pointer arrays stay, their entries change)."""
+    It stays valid across ``f.bind`` (the pointer arrays stay, their entries change).
+
+    With ``watch`` (a contiguous array holding ``f``'s changing inputs) the call evaluates
+    only when the bytes of ``watch`` differ from those of its last successful evaluation
+    (not ``==``, which equates 0.0 and -0.0) and returns 1 (evaluated), 0 (the outputs
+    already belong to these inputs) or -1 (the function failed); ``invalidate()`` forces
+    the next evaluation. :class:`Memo` is the same in Python."""
     if not f.info.get("compiled"):
         return None
     mod = module()
     if mod is None:
         return None
+    extra = ()
+    if watch is not None:
+        if not (isinstance(watch, np.ndarray) and watch.flags.c_contiguous and watch.size):
+            raise ValueError("watch must be a non-empty contiguous array")
+        extra = (watch.ctypes.data, watch.nbytes)
     return mod.Caller(ctypes.cast(f._fn, ctypes.c_void_p).value, ctypes.addressof(f._arg),
-                      ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data, f)
+                      ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data,
+                      (f, watch), *extra)
+
+
+class Memo:
+    """:func:`caller` with a ``watch`` buffer, in Python (where the extension is not
+    there): ``call`` evaluates and returns the status (0: success); the bytes of ``watch``
+    decide."""
+
+    __slots__ = ("call", "watch", "key")
+
+    def __init__(self, call, watch: np.ndarray):
+        self.call, self.watch, self.key = call, watch, None
+
+    def __call__(self) -> int:
+        key = self.watch.tobytes()
+        if key == self.key:
+            return 0
+        if self.call():
+            self.key = None
+            return -1
+        self.key = key
+        return 1
+
+    def invalidate(self) -> None:
+        self.key = None

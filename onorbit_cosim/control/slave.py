@@ -282,16 +282,27 @@ class ControllerSlave(Slave):
         self.ctrl.bind({k: self.u[k] for k in self.ctrl.inputs if k in self.u},
                        {k: self.y[k] for k in self.ctrl.outputs})
         self._quat_d = self.u["pose_desired"][3:7]
-        self._law = _raw_call(self.ctrl.function)
         # the law is a function of its input buffers alone (no time, no state): outputs for
         # the very inputs of the last evaluation are still in y. A Gauss-Seidel master asks
         # again after a step and at the end of the interval, often with unchanged inputs;
         # the bytes of the input ports (one contiguous buffer, see
         # enter_initialization_mode; not ==, which equates 0.0 and -0.0) and the version of
-        # the controller's constant buffers (gains, q_s, inertial) decide.
-        self._law_key = None
-        self._law_version = None
+        # the controller's constant buffers (gains, q_s, inertial) decide: the comparison
+        # and the call in one C call (control.fastcall; fastcall.Memo without it)
+        law = self.ctrl.function
+        memo = fastcall.caller(law, self._u_all)
+        self._law = memo if memo is not None else fastcall.Memo(_raw_call(law), self._u_all)
+        self._law_version = self.ctrl.version
         self.output(t0)
+
+    def _refuse(self, status: int):
+        """The error of an evaluation that failed (status -1) or had a zero desired
+        quaternion; the next call evaluates again."""
+        self._law.invalidate()
+        if status < 0:
+            return SlaveError(f"slave {self.name!r}: the generated control law returned an "
+                              f"error")
+        return SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero quaternion")
 
     def enter_initialization_mode(self) -> None:
         """As :meth:`Slave.enter_initialization_mode`, with every input port a view of one
@@ -301,32 +312,25 @@ class ControllerSlave(Slave):
         self._u_all = _contiguous_inputs(self)
 
     def output(self, t: float) -> None:
-        key = self._u_all.tobytes()
-        if key != self._law_key or self.ctrl.version != self._law_version:
-            if not any(self._quat_d.tolist()):  # (ndarray.any() costs microseconds)
-                raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
-                                 f"quaternion")
-            if self._law():
-                raise SlaveError(f"slave {self.name!r}: the generated control law returned "
-                                 f"an error")
-            self._law_key = key
+        if self.ctrl.version != self._law_version:  # gains, q_s or the model changed
+            self._law.invalidate()
             self._law_version = self.ctrl.version
+        status = self._law()  # 1: evaluated, 0: the same inputs as the last time, -1: failed
+        # (a zero desired quaternion gives NaN torques: refused once evaluated, by name)
+        if status and (status < 0 or not any(self._quat_d.tolist())):
+            raise self._refuse(status)
 
     # the master's calls go straight to output() (one Python call less per step)
     update_outputs = output
 
     def do_step(self, t: float, h: float) -> bool:
         # output(t) written out (the 1 kHz path: one Python call less)
-        key = self._u_all.tobytes()
-        if key != self._law_key or self.ctrl.version != self._law_version:
-            if not any(self._quat_d.tolist()):
-                raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
-                                 f"quaternion")
-            if self._law():
-                raise SlaveError(f"slave {self.name!r}: the generated control law returned "
-                                 f"an error")
-            self._law_key = key
+        if self.ctrl.version != self._law_version:
+            self._law.invalidate()
             self._law_version = self.ctrl.version
+        status = self._law()
+        if status and (status < 0 or not any(self._quat_d.tolist())):
+            raise self._refuse(status)
         return True
 
     def step(self, t: float, h: float) -> bool:

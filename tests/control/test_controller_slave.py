@@ -250,3 +250,39 @@ def test_fast_caller_equals_casadi():
         # the same operations in C and in CasADi's VM (libm's sin): equal to rounding
         np.testing.assert_allclose(f.outputs["a"], a.full().ravel(), rtol=1e-15, atol=0)
         np.testing.assert_allclose(f.out("B"), B.full(), rtol=1e-15, atol=0)
+
+
+def test_memo_evaluates_only_when_the_input_bytes_change():
+    """fastcall's memo (C, and its Python twin): same input bytes -> no evaluation (an
+    output overwritten by hand stays), other bytes (-0.0 for 0.0 included) or invalidate()
+    -> one evaluation, with CasADi's VM as the truth of the values."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    x = ca.SX.sym("x", 2)
+
+    def build():
+        return ca.Function("oc_memo_probe", [x], [ca.cos(x) + 1.0], ["x"], ["y"])
+
+    f = compiled_function("oc_memo_probe", build, {"what": "memo test"}, verbose=False)
+    watch = np.zeros(2)
+    f.bind({"x": watch})
+    memos = [fastcall.Memo(_raw_call(f), watch)]
+    fast = fastcall.caller(f, watch)
+    if fast is not None:
+        memos.append(fast)
+    for memo in memos:
+        watch[:] = (0.0, 0.5)
+        assert memo() == 1
+        np.testing.assert_allclose(f.outputs["y"], build()(watch).full().ravel(), rtol=1e-15)
+        f.outputs["y"][:] = 7.0
+        assert memo() == 0 and np.all(f.outputs["y"] == 7.0)  # not evaluated
+        watch[0] = -0.0  # == 0.0, other bytes
+        assert memo() == 1 and np.all(f.outputs["y"] != 7.0)
+        f.outputs["y"][:] = 7.0
+        memo.invalidate()
+        assert memo() == 1 and np.all(f.outputs["y"] != 7.0)
+        assert memo() == 0
