@@ -428,6 +428,9 @@ class GraspGoal(Slave):
     noise does not re-plan the trajectory at every frame if so wished. When the marker is
     lost (``detected`` = 0) the last goal is held.
 
+    ``base_pose`` costs nothing: the inputs ``base_position`` and ``base_quaternion`` are
+    views of it, so it equals them whenever they are read (``update_outputs`` does nothing).
+
     Checked by ``tests/scenarios/test_visual_servoing.py`` (the goal transform against scipy
     ``Rotation``; hold and wait behaviour; the closed loop reaching the true grasp frame).
     """
