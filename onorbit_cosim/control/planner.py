@@ -145,9 +145,8 @@ class PoseTrajectory:
         a0 = [0.0] * 6 if accel0 is None else [float(v) for v in accel0]
         T = float(T)
         q0 = quat_normalized(p0[3:7])
-        qx, qy, qz, qw = quat_normalized(pg[3:7])
-        phi1 = rotvec_from_unit_quat(quat_mul((qx, qy, qz, qw),
-                                              (-q0[0], -q0[1], -q0[2], q0[3])))
+        q1 = quat_normalized(pg[3:7])
+        phi1 = rotvec_from_unit_quat(quat_mul(q1, (-q0[0], -q0[1], -q0[2], q0[3])))
         # (the re-plan of every camera frame: the coefficients straight into Horner's
         # constants, T's powers once, no __init__ conversions; the same numbers as
         # cls(t0, T, [_quintic(...)], ...))

@@ -430,8 +430,9 @@ class PlannerSlave(Slave):
                 pose, twist, acc = f[:7], f[7:13], f[13:]
             else:
                 pose, twist, acc = self.traj.evaluate_lists(t)
-            self.traj = PoseTrajectory.plan(t, self.p["duration"], pose, self.u["pose_goal"],
-                                            twist, acc)
+            # (the goal as floats: plan() reads a list faster than numpy scalars)
+            self.traj = PoseTrajectory.plan(t, self.p["duration"], pose,
+                                            self._goal_in.tolist(), twist, acc)
         self.n_plans += 1
         self._load_plan()
 
