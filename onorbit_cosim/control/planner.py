@@ -19,7 +19,10 @@ goal (30 Hz), so both work on Python floats (numpy on 3-vectors and scipy ``Rota
 microseconds to a millisecond per call): :meth:`PoseTrajectory.plan` and
 :meth:`PoseTrajectory.evaluate_flat`, and the same closed form compiled
 (:func:`evaluate_function`: one C call, the same numbers bit for bit) where a C compiler is
-there. ``benchmarks/bench_control.py`` prints the planner slave's cost per step.
+there, as is the plan (:func:`plan_function`, the planner slave's re-plan from its desired
+state). ``benchmarks/bench_control.py`` prints the planner slave's cost per step,
+``benchmarks/bench_python_slaves.py`` it and the other 1 kHz Python slaves against an older
+revision.
 
 Tests against independent truths:
 
@@ -241,6 +244,13 @@ class PoseTrajectory:
         f = np.array(self.evaluate_flat(t))
         return f[:7], f[7:13], f[13:]
 
+    @classmethod
+    def from_parameters(cls, plan, goal) -> PoseTrajectory:
+        """The trajectory of :meth:`parameters` ``plan`` (44 numbers) to ``goal`` (7)."""
+        v = [float(c) for c in plan]
+        return cls(v[0], v[1], [v[2 + 6 * j:8 + 6 * j] for j in range(3)],
+                   [v[20 + 6 * j:26 + 6 * j] for j in range(3)], v[38:42], goal)
+
     def parameters(self) -> list:
         """The plan as the input ``plan`` of :func:`evaluate_function`: ``t0, T``, the 36
         coefficients (x, y, z, then the rotation vector's 3, each ``c0..c5``), ``q0`` and
@@ -318,6 +328,81 @@ def _evaluate_sx():
     rates = [pick(held, 0.0, r) for r in rates]
     res = ca.vertcat(x0, x1, x2, qx, qy, qz, qw, *rates)
     return ca.Function("pose_quintic", [t, plan], [res], ["t", "plan"], ["out"])
+
+
+def _plan_sx():
+    """:meth:`PoseTrajectory.plan` as a CasADi function ``(t0, start (19: pose, twist,
+    accel), goal (7), consts (T, 3, 4, 5, -1)) -> (plan (44), check (3))``: ``plan`` is
+    :meth:`PoseTrajectory.parameters` of the plan, ``check`` the two quaternion norms and
+    the norm of the relative rotation's vector part (the caller takes plan() itself for a
+    zero quaternion or a rotation below 1e-300, the branches left out here). The same
+    operations in the same order as plan() and _quintic_terms, with the signs of zeros:
+    the exponents of ``T**3``, ``T**4``, ``T**5`` come in as numbers (C's pow, as Python's)
+    and so does -1 (every negation is a product with it, which CasADi does not rewrite;
+    the w < 0 branch multiplies by +-1: an ``if_else`` is a sum with 0, which turns -0.0
+    into 0.0)."""
+    import casadi as ca
+
+    t0 = ca.SX.sym("t0")
+    start = ca.SX.sym("start", 19)
+    goal = ca.SX.sym("goal", 7)
+    consts = ca.SX.sym("consts", 5)
+    T, three, four, five, m1 = (consts[i] for i in range(5))
+    p0 = [start[i] for i in range(7)]
+    w0 = [start[7 + i] for i in range(6)]
+    a0 = [start[13 + i] for i in range(6)]
+    pg = [goal[i] for i in range(7)]
+
+    def normalized(q):  # quat_normalized
+        x, y, z, w = q
+        n = ca.sqrt(x * x + y * y + z * z + w * w)
+        return (x / n, y / n, z / n, w / n), n
+
+    q0, n0 = normalized(p0[3:7])
+    q1, n1 = normalized(pg[3:7])
+    ax, ay, az, aw = q1  # quat_mul(q1, conj(q0))
+    bx, by, bz, bw = m1 * q0[0], m1 * q0[1], m1 * q0[2], q0[3]
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    w = aw * bw - ax * bx - ay * by - az * bz
+    sign = ca.if_else(w < 0.0, m1, 1.0)  # rotvec_from_unit_quat: -q if w < 0
+    x, y, z, w = sign * x, sign * y, sign * z, sign * w
+    sn = ca.sqrt(x * x + y * y + z * z)
+    k = 2.0 * ca.atan2(sn, w) / sn
+    phi1 = [k * x, k * y, k * z]
+    T3, T4, T5 = T**three, T**four, T**five
+
+    def quintic(x0, v0, a0, x1):  # _quintic_terms' c0..c5
+        d = x1 - x0 - v0 * T - 0.5 * a0 * T * T
+        dv = m1 * v0 - a0 * T
+        da = m1 * a0
+        c3 = (10 * d - 4 * dv * T + 0.5 * da * T * T) / T3
+        c4 = (-15 * d + 7 * dv * T - da * T * T) / T4
+        c5 = (6 * d - 3 * dv * T + 0.5 * da * T * T) / T5
+        return [x0, v0, 0.5 * a0, c3, c4, c5]
+
+    coef = []
+    for j in range(3):
+        coef += quintic(p0[j], w0[j], a0[j], pg[j])
+    for j in range(3):
+        coef += quintic(0.0, w0[3 + j], a0[3 + j], phi1[j])
+    plan = ca.vertcat(t0, T, *coef, *q0, three, four)
+    return ca.Function("pose_plan", [t0, start, goal, consts], [plan, ca.vertcat(n0, n1, sn)],
+                       ["t0", "start", "goal", "consts"], ["plan", "check"])
+
+
+def plan_function():
+    """:meth:`PoseTrajectory.plan` compiled (:func:`_plan_sx`; cached, no fused
+    multiply-adds), or None without a C compiler."""
+    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+
+    if find_compiler() is None:
+        return None
+    flags = (*default_flags(), "-ffp-contract=off")
+    f = compiled_function("pose_plan", _plan_sx, {"what": "pose_plan"}, flags=flags,
+                          verbose=False, sources=(__file__,))
+    return f if f.info.get("compiled") else None
 
 
 def evaluate_function():

@@ -54,8 +54,9 @@ accel_desired       output     6       m/s^2,    desired [a; omegadot], F_g
 
 Each step evaluates the closed form in one compiled call (the Python closed form without a C
 compiler: the same numbers). A re-plan starts at the current desired pose, twist and acceleration
-(``replan_from = "desired"``, continuous reference) or, as in the paper's Fig. 6, at the
-measured pose ``pose_current`` from rest (``"measured"``).
+(``replan_from = "desired"``, continuous reference; one compiled call too, the numbers of
+``PoseTrajectory.plan``) or, as in the paper's Fig. 6, at the measured pose ``pose_current``
+from rest (``"measured"``).
 
 Tests against independent truths:
 
@@ -82,7 +83,7 @@ from onorbit_cosim.control.controller import (
     resolve_actuated,
 )
 from onorbit_cosim.control.laws import law_number
-from onorbit_cosim.control.planner import PoseTrajectory, evaluate_function
+from onorbit_cosim.control.planner import PoseTrajectory, evaluate_function, plan_function
 from onorbit_cosim.cosim.slave import (
     IDENTITY_POSE,
     POSE_UNIT,
@@ -390,6 +391,17 @@ class PlannerSlave(Slave):
             self._t_in, self._plan_in = self._fn.inputs["t"], self._fn.inputs["plan"]
             self._call = _raw_call(self._fn)
         self._goal_in = self.u["pose_goal"]
+        # a re-plan compiled too (from the desired state, the case of every camera frame):
+        # it reads the goal port and the start state and writes the plan straight into the
+        # closed form's input; the PoseTrajectory is then made only when asked for (traj)
+        self._plan_fn = plan_function() if self._fn is not None else None
+        if self._plan_fn is not None:
+            pf = self._plan_fn
+            pf.bind({"goal": self._goal_in}, {"plan": self._plan_in})
+            pf.inputs["consts"][:] = (float(self.p["duration"]), 3.0, 4.0, 5.0, -1.0)
+            self._plan_t0, self._plan_start = pf.inputs["t0"], pf.inputs["start"]
+            self._plan_check = pf.outputs["check"]
+            self._plan_call = _raw_call(pf)
         self.traj = PoseTrajectory.plan(t0, self.p["duration"], start, self.u["pose_goal"])
         self.n_plans = 1
         self._load_plan()
@@ -404,7 +416,7 @@ class PlannerSlave(Slave):
         ``replan_tol_rad`` (rotation angle of ``R_goal R_old^T``). An unchanged goal (the
         usual case between camera frames) is recognised by exact equality first."""
         g = self.u["pose_goal"].tolist()
-        old = self.traj.goal_list
+        old = self._goal_list
         if g == old:
             return False
         dx, dy, dz = g[0] - old[0], g[1] - old[1], g[2] - old[2]
@@ -423,6 +435,22 @@ class PlannerSlave(Slave):
             self.traj = PoseTrajectory.plan(t, self.p["duration"], self.u["pose_current"],
                                             self.u["pose_goal"])
         else:
+            if self._t_out == t and self._plan_fn is not None:
+                # the outputs hold the desired state at t: the compiled plan from them
+                self._plan_start[:] = self._y_all
+                self._plan_t0[0] = t
+                if self._plan_call():
+                    raise SlaveError(f"slave {self.name!r}: the generated re-plan code "
+                                     f"returned an error")
+                n0, n1, sn = self._plan_check.tolist()
+                # (a zero or non-finite quaternion, or a rotation below 1e-300, whose
+                # branch the compiled plan leaves out: plan() below, which refuses or
+                # takes it)
+                if n0 > 0.0 and n1 > 0.0 and sn >= 1e-300 and math.isfinite(n0 + n1):
+                    self._traj = None
+                    self._goal_list = self._goal_in.tolist()
+                    self.n_plans += 1
+                    return
             if self._t_out == t:
                 # the outputs hold the plan at t already (the compiled closed form and
                 # evaluate_flat give the same numbers)
@@ -451,7 +479,7 @@ class PlannerSlave(Slave):
         # the 1 kHz path with _maybe_replan and _write written out (Python calls cost
         # more than their work here): an unchanged goal (between camera frames) is told by
         # exact equality, as _goal_moved tells it first
-        if self._goal_in.tolist() != self.traj.goal_list:
+        if self._goal_in.tolist() != self._goal_list:
             self._maybe_replan(t)
         self._t_out = t1 = t + h
         if self._call is None:
@@ -465,6 +493,18 @@ class PlannerSlave(Slave):
 
     def step(self, t: float, h: float) -> bool:
         return self.do_step(t, h)
+
+    @property
+    def traj(self) -> PoseTrajectory:
+        """The current plan (made from the closed form's input after a compiled re-plan)."""
+        if self._traj is None:
+            self._traj = PoseTrajectory.from_parameters(self._plan_in, self._goal_list)
+        return self._traj
+
+    @traj.setter
+    def traj(self, value: PoseTrajectory) -> None:
+        self._traj = value
+        self._goal_list = value.goal_list
 
     def get_state(self):
         # the plan (never changed once made), the plan count and the outputs

@@ -137,3 +137,40 @@ def test_planner_slave_outputs_are_the_closed_form(compiled, monkeypatch):
         got = np.concatenate([s.y["pose_desired"], s.y["twist_desired"], s.y["accel_desired"]])
         assert np.array_equal(got, ref), k
     assert s.n_plans == 1 + 80 // 7 + (80 % 7 > 3)
+
+
+def test_compiled_plan_is_plan_bit_for_bit():
+    """The compiled re-plan (planner.plan_function, the planner slave's re-plan from the
+    desired state) gives PoseTrajectory.plan's parameters bit for bit, signs of zeros
+    included (rotations about one axis, zero and -0.0 rates, equal positions); a rotation
+    below 1e-300 is flagged for plan() itself."""
+    from onorbit_cosim.control.planner import PoseTrajectory, plan_function
+
+    f = plan_function()
+    if f is None:
+        pytest.skip("no C compiler: the planner re-plans in Python only")
+    f.inputs["consts"][:] = (8.0, 3.0, 4.0, 5.0, -1.0)
+    rng = np.random.default_rng(9)
+    flagged = 0
+    for i in range(400):
+        p0 = rng.normal(size=7)
+        pg = rng.normal(size=7)
+        if i % 5 == 0:
+            pg[3:] = -2.0 * p0[3:]  # the same attitude
+        if i % 3 == 0:
+            p0[3:5], pg[3:5] = 0.0, rng.choice([0.0, -0.0], 2)  # about z
+        if i % 4 == 0:
+            p0[:3] = pg[:3]
+        tw, ac = rng.normal(size=6) * (i % 2), rng.normal(size=6) * (i % 3 > 0)
+        if i % 7 == 0:
+            tw[:], ac[3:] = -0.0, -0.0
+        want = np.array(PoseTrajectory.plan(0.25, 8.0, p0, pg, tw, ac).parameters())
+        f.inputs["t0"][0] = 0.25
+        f.inputs["start"][:] = np.r_[p0, tw, ac]
+        f.inputs["goal"][:] = pg
+        f()
+        if f.outputs["check"][2] < 1e-300:
+            flagged += 1
+            continue
+        assert f.outputs["plan"].tobytes() == want.tobytes(), i
+    assert 0 < flagged < 400
