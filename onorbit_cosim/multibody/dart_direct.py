@@ -52,6 +52,7 @@ import numpy as np
 
 _SOURCE = r"""
 /* onorbit_cosim/multibody/dart_direct.py: one RKMK4 step of DART skeletons. */
+#include <math.h>
 #include <stddef.h>
 
 typedef struct { double *data; ptrdiff_t rows; } vecxd;  /* Eigen::VectorXd */
@@ -143,6 +144,10 @@ typedef struct {
     const dart_api *api; skel_item *items; ptrdiff_t nskel;
     const gen_call *stages; const gen_call *final; const post_item *posts; ptrdiff_t npost;
     dgemv_fn dgemv; const force_item *forces; ptrdiff_t nforce;
+    /* onorbit_do_step only: the conditions of the slave's fast path and the step size */
+    const double *du; ptrdiff_t ndu;               /* the input derivatives, all zero */
+    const unsigned char *valid; ptrdiff_t nvalid;  /* flags, all set (Jacobians valid) */
+    double *coef; double max_step; const double *total;
 } step_args;
 
 int onorbit_rk4_step(const step_args *args) {
@@ -181,6 +186,29 @@ int onorbit_rk4_step(const step_args *args) {
             for (int i = 0; i < 4; ++i) p->quat[i] = -p->quat[i];
     }
     return 0;
+}
+
+/* The slave's do_step(t, h) in its common case (slave.py): taken only if every flag of
+   `valid` is set, no input derivative is non-zero (NaN counts as non-zero, as in numpy's
+   count_nonzero) and h is one sub-step (h > 0, ceil(h / max_step - 1e-9) <= 1, the test
+   of the slave's split); then the step coefficients of h as _Plan.set_step sets them (if
+   h is not the step they were set for), the step with the generalised forces and the
+   outputs, and the finite-state check on the final function's sum. Returns 0 (done), 5
+   (not taken: nothing was done), 4 (done, the sum not finite) or the step's error. */
+int onorbit_do_step(const step_args *args, double h) {
+    for (ptrdiff_t i = 0; i < args->nvalid; ++i)
+        if (!args->valid[i]) return 5;
+    if (!(h > 0.0) || !(h / args->max_step - 1e-9 <= 1.0)) return 5;
+    for (ptrdiff_t i = 0; i < args->ndu; ++i)
+        if (args->du[i] != 0.0) return 5;
+    double *c = args->coef;
+    if (c[2] != h) {
+        double hh = 0.5 * h;
+        c[0] = hh; c[1] = hh; c[2] = h; c[3] = h / 6.0;
+    }
+    int err = onorbit_rk4_step(args);
+    if (err) return err;
+    return isfinite(*args->total) ? 0 : 4;
 }
 
 /* the state as the driver reads it, after setting the positions to x_set if not NULL
@@ -230,7 +258,9 @@ class _StepArgs(ctypes.Structure):
     _fields_ = [("api", c_void_p), ("items", c_void_p), ("nskel", c_ssize_t),
                 ("stages", c_void_p), ("final", c_void_p), ("posts", c_void_p),
                 ("npost", c_ssize_t), ("dgemv", c_void_p), ("forces", c_void_p),
-                ("nforce", c_ssize_t)]
+                ("nforce", c_ssize_t), ("du", c_void_p), ("ndu", c_ssize_t),
+                ("valid", c_void_p), ("nvalid", c_ssize_t), ("coef", c_void_p),
+                ("max_step", ctypes.c_double), ("total", c_void_p)]
 
 
 class _Force(ctypes.Structure):
@@ -282,6 +312,8 @@ def _driver():
     drv = ctypes.PyDLL(str(lib))
     drv.onorbit_rk4_step.restype = ctypes.c_int
     drv.onorbit_read_state.restype = None
+    drv.onorbit_do_step.restype = ctypes.c_int
+    drv.onorbit_do_step.argtypes = [c_void_p, ctypes.c_double]
     return drv
 
 
@@ -412,6 +444,7 @@ class DirectStep:
         self._read = drv.onorbit_read_state
         self._jtw = drv.onorbit_jtw
         self._sargs_fp, self._arg_fp = None, None  # forces + outputs (set_forces)
+        self._sargs_do, self._do = None, drv.onorbit_do_step  # ... behind a gate (set_gate)
 
     def set_outputs(self, outputs) -> None:
         """What ``step(taus, outputs=True)`` does after the step, in order: per entry
@@ -432,7 +465,7 @@ class DirectStep:
             p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
             p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
         self._keep_post = (posts, keep)
-        for a in (self._sargs_post, self._sargs_fp):
+        for a in (self._sargs_post, self._sargs_fp, self._sargs_do):
             if a is not None:
                 a.posts, a.npost = ctypes.addressof(posts), len(outputs)
 
@@ -495,6 +528,31 @@ class DirectStep:
         err = self._fn(self._arg_fp)
         if err:
             raise self.error(err)
+
+    def set_gate(self, du: np.ndarray, valid: bytearray, max_step: float):
+        """``(function, argument)``: ``function(argument, h)`` is the slave's common step
+        (C's ``onorbit_do_step``): :meth:`step_forces` of step ``h`` (the plan's step
+        coefficients set for ``h`` first where they are another step's, as
+        ``_Plan.set_step`` sets them), taken only if every byte of ``valid`` is non-zero,
+        every value of ``du`` (float64, contiguous, read at each call) is zero and
+        ``0 < h``, ``ceil(h / max_step - 1e-9) <= 1``. Returns 0 (done), 5 (not taken:
+        nothing done), 4 (done, the new state's sum ``plan.total`` not finite) or
+        :meth:`error`'s code. After :meth:`set_forces`, :meth:`set_taus`."""
+        if self._sargs_fp is None:
+            raise ValueError("set_gate needs the generalised forces of set_forces")
+        if not (du.dtype == np.float64 and du.ndim == 1 and du.flags.c_contiguous):
+            raise ValueError("du: a contiguous float64 vector expected")
+        plan = self._keep[0]
+        flags = (ctypes.c_ubyte * max(len(valid), 1)).from_buffer(valid) if len(valid) \
+            else None
+        a = self._sargs_do = _StepArgs.from_buffer_copy(self._sargs_fp)
+        a.du, a.ndu = du.ctypes.data, du.size
+        a.valid, a.nvalid = (None, 0) if flags is None else (ctypes.addressof(flags),
+                                                             len(valid))
+        a.coef, a.max_step, a.total = plan.coef.ctypes.data, float(max_step), \
+            plan.total.ctypes.data
+        self._keep_gate = (du, valid, flags, plan.coef, plan.total)
+        return self._do, c_void_p(ctypes.addressof(a))
 
     def forces_call(self):
         """``(function, argument)``: ``function(argument)`` is :meth:`step_forces` with the

@@ -215,8 +215,9 @@ class _Plan:
         self.res = z(2 * n + 4 * len(dofs))
         self.x, self.v, self.qb = self.res[:n], self.res[n:2 * n], self.res[2 * n:]
         # the step coefficients c of the 3 stages and h/6 of the final combination in one
-        # buffer (set_step: one assignment)
-        self.coef = z(4)
+        # buffer (set_step: one assignment); coef[2] is the step h they are for (NaN: none
+        # yet), which the C driver's onorbit_do_step also sets (the property h reads it)
+        self.coef = np.full(4, np.nan)
         self.stages = []
         for k in range(3):
             f = _compiled("stage", dofs)
@@ -231,7 +232,6 @@ class _Plan:
                                 "h6": self.coef[3:4]},
                         outputs={"x": self.x, "v": self.v, "qb": self.qb})
         self.total = self.final.outputs["total"]
-        self.h = None
         ends = np.cumsum(dofs).tolist()
         self.items = []  # per skeleton: (skeleton, views of x0, v0, xs, vs, A[0..3], x, v)
         for sk, a, b in zip(skels, [0, *ends[:-1]], ends, strict=True):
@@ -248,10 +248,15 @@ class _Plan:
 
             self.direct = direct_step(self)
 
+    @property
+    def h(self) -> float | None:
+        """The step the coefficients are set for (None: not yet)."""
+        h = float(self.coef[2])
+        return None if h != h else h
+
     def set_step(self, h: float) -> None:
         hh = 0.5 * h
         self.coef[:] = (hh, hh, h, h / 6.0)
-        self.h = h
 
 
 class RK4Lie:

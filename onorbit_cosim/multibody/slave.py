@@ -54,8 +54,9 @@ def _offset(a: np.ndarray, base: np.ndarray) -> int:
 class _Body:
     """One skeleton of the world with its port-name prefix ('' or 'target_')."""
 
-    def __init__(self, tree, skel, bodies, prefix):
+    def __init__(self, tree, skel, bodies, prefix, valid: bytearray, index: int):
         self.tree, self.skel, self.bodies, self.prefix = tree, skel, bodies, prefix
+        self._valid, self._index = valid, index  # J_valid: a byte the C driver reads
         self.n = tree.n_dof
         self.L = tree.n_links
         self.ndof = 6 + self.n
@@ -69,7 +70,7 @@ class _Body:
         self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
         self.ui_joint_torque = None  # joint_torque in the slave's interpolated inputs
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
-        # whether they belong to the skeleton's current configuration
+        # whether they belong to the skeleton's current configuration (J_valid)
         self.J = np.zeros((6 * self.L, self.ndof))
         self.J_valid = False
         self.fast = None  # compiled output function (compiled_outputs.py), if any
@@ -120,6 +121,16 @@ class _Body:
         # row blocks of the stacked Jacobian, with their body node and CoM offset
         self.jac_items = [(self.J[6 * k:6 * k + 6], body, self.local_com[k])
                           for k, body in enumerate(self.bodies)]
+
+    @property
+    def J_valid(self) -> bool:
+        """Whether ``J`` is of the skeleton's current configuration (a byte of the slave's
+        ``_valid``, which the RK4 driver's gate of ``do_step`` reads)."""
+        return bool(self._valid[self._index])
+
+    @J_valid.setter
+    def J_valid(self, value: bool) -> None:
+        self._valid[self._index] = 1 if value else 0
 
     def link_quaternions(self, x) -> list:
         """Unit quaternions ``(x, y, z, w)`` link -> F_g of every link, in link order."""
@@ -353,8 +364,11 @@ class DartSlave(Slave):
                              f"(the rk4 integrator has no contact solver)")
         trees = self._trees()
         self._dw = DartWorld(trees, contacts=p["contacts"], time_step=p["internal_step"])
+        # the bodies' J_valid flags (one byte each, read by the RK4 driver's do_step gate)
+        self._valid = bytearray(len(trees))
         self._bodies = [
-            _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
+            _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_",
+                  self._valid, i)
             for i, tree in enumerate(trees)]
         self._skels = tuple(b.skel for b in self._bodies)
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
@@ -362,7 +376,7 @@ class DartSlave(Slave):
         self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
         self._fast = None  # the common case's bound objects (_bind_plan)
         self._fast_c = False  # ... with the generalised forces in the driver
-        self._fast_call = None  # ... and its C call (do_step)
+        self._do_call = None  # ... and the whole do_step in C behind its gate (do_step)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -490,32 +504,22 @@ class DartSlave(Slave):
         return F
 
     def do_step(self, t: float, h: float) -> bool:
-        """``Slave.do_step``; the common case (the step of the last call, one sub-step,
-        held inputs, the Jacobians valid, the whole step in the RK4 driver: see step) is
-        one C call without step()'s look-ups."""
-        c = self._fast_call
-        if c is None:
-            return self.step(t, h) is not False
-        sp = self._split
-        if h != sp[0] and h > 0.0:
-            # a new step size (the master's h = t_(k+1) - t_k varies in its last bits from
-            # step to step): split it as step() does, so that the fast path stays taken
-            nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
-            sp = self._split = (h, nsub, h / nsub)
-        if h == sp[0] and sp[1] == 1 and not np.count_nonzero(self._du_all):
-            fn, arg, plan, bodies, error = c
-            for b in bodies:
-                if not b.J_valid:
-                    return self.step(t, h) is not False
-            self._interp = False
-            if plan.h != h:
-                plan.set_step(h)
-            err = fn(arg)
-            if err:
-                raise error(err)
-            if not math.isfinite(plan.total[0]):
+        """``Slave.do_step``; the common case (one sub-step, held inputs, the Jacobians
+        valid, the generalised forces and outputs in the RK4 driver: see step) is one C call
+        (``DirectStep.set_gate``) that checks these conditions itself, sets the step
+        coefficients when ``h`` changed (the master's ``h = t_(k+1) - t_k`` varies in its
+        last bits from step to step) and tests the new state for finite values; where a
+        condition does not hold it does nothing and :meth:`step` takes the step."""
+        c = self._do_call
+        if c is not None:
+            err = c[0](c[1], h)
+            if not err:
+                return True  # (the Jacobians stay valid: the driver has recomputed them)
+            if err == 4:
                 self._check_finite(t + h)  # (raises unless the sum alone overflowed)
-            return True  # (the Jacobians stay valid: the driver has recomputed them)
+                return True
+            if err != 5:
+                raise c[2](err)
         return self.step(t, h) is not False
 
     def step(self, t: float, h: float):
@@ -751,7 +755,7 @@ class DartSlave(Slave):
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
-        self._fast, self._fast_c, self._fast_call = None, False, None
+        self._fast, self._fast_c, self._do_call = None, False, None
         if self._post:
             plan.direct.set_outputs(fast)
             if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
@@ -765,8 +769,11 @@ class DartSlave(Slave):
                      for b in self._bodies])
                 if self._fast_c:
                     plan.direct.set_taus(self._taus)
-                    self._fast_call = (*plan.direct.forces_call(), plan, self._bodies,
-                                       plan.direct.error)
+                    # do_step's common case in one call: its conditions (the Jacobians
+                    # valid, no input derivatives, one sub-step) checked by the driver
+                    self._do_call = (*plan.direct.set_gate(
+                        self._du_all, self._valid, float(self.p["internal_step"])),
+                        plan.direct.error)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
