@@ -31,9 +31,13 @@ link_quaternion    4L           link -> F_g, [x, y, z, w], w >= 0 (the same quat
                                 as the slave's Python path)
 link_omega         3L           angular velocity of each link
 link_com_velocity  3L           CoM velocity of each link
-JT                 (6+n) x 6L   transpose of the stacked CoM Jacobians: its column-major
-                                buffer is ``J`` (6L x (6+n), rows ``[omega_k; v_ck]``) in
-                                row-major order, the slave's ``J`` array
+JT_nz              m            the entries of the transposed stacked CoM Jacobians that are
+                                not constants of the structure, in column-major order: of
+                                ``J`` (6L x (6+n), rows ``[omega_k; v_ck]``, the slave's ``J``
+                                array) in row-major order, at ``J.flat[f.jt_index]``; the
+                                other entries of ``J`` (about 3/4 of them: zeros, the
+                                identity blocks of the base) are ``f.jt_constant`` (the whole
+                                ``J`` with zeros at ``jt_index``), set once by the caller
 linear_momentum    3            sum m_k v_ck
 angular_momentum   3            about the system CoM: sum I_k omega_k + m_k (c_k - c) x v_ck
 com_position       3            system centre of mass
@@ -54,14 +58,24 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import casadi as ca
+import numpy as np
 
 from onorbit_cosim import rotations
 from onorbit_cosim.model import kinematics
 from onorbit_cosim.model.kinematics import QuaternionChain
 from onorbit_cosim.model.tree import KinematicTree
 from onorbit_cosim.rotations import quat_mul, quat_rotate
-from onorbit_cosim.symbolic.codegen import CompiledFunction, compiled_function
+from onorbit_cosim.symbolic.codegen import (
+    DEFAULT_FLAGS,
+    CompiledFunction,
+    compiled_function,
+    default_flags,
+)
 from onorbit_cosim.symbolic.dynamics import SymbolicModel, inertial_vector
 from onorbit_cosim.symbolic.functions import model_fingerprint
 
@@ -74,11 +88,28 @@ def _positive_w(qk):
     return [c * sign for c in qk]
 
 
-def outputs_function(tree: KinematicTree, chain: QuaternionChain) -> ca.Function:
+def jt_pattern(JT) -> tuple[list[int], list[float]]:
+    """``(index, constant)`` of a dense SX matrix: the column-major positions of its
+    entries that are not constants, and the matrix's column-major values with the
+    constants in place and zeros at ``index``."""
+    index, constant = [], []
+    for i in range(JT.numel()):
+        e = JT.nz[i]
+        if e.is_constant():
+            constant.append(float(e))
+        else:
+            index.append(i)
+            constant.append(0.0)
+    return index, constant
+
+
+def outputs_function(tree: KinematicTree, chain: QuaternionChain,
+                     pattern: dict | None = None) -> ca.Function:
     """The casadi.Function of one body: its tree and the quaternion chain data
     (``QuaternionChain.of(tree)``) the slave's Python path uses. Only the kinematic
     structure of ``tree`` enters the expressions; its masses, CoMs and inertias are the
-    input ``inertial``."""
+    input ``inertial``. ``pattern`` (a dict, if given) receives ``index`` and ``constant``
+    of the Jacobian output (:func:`jt_pattern`)."""
     model = SymbolicModel(tree, inertial_input=True)
     s = model.sym
     L, n = tree.n_links, tree.n_dof
@@ -115,12 +146,18 @@ def outputs_function(tree: KinematicTree, chain: QuaternionChain) -> ca.Function
         Lc = Lc + Iw_w + masses[k] * ca.cross(com[k] - c_sys, vcoms[k])
         ke = ke + 0.5 * (masses[k] * ca.dot(vcoms[k], vcoms[k]) + ca.dot(omegas[k], Iw_w))
 
+    # the Jacobian's entries that are not constants of the structure (about a quarter):
+    # the constants are written once, not at every call
+    JT = ca.densify(J.T)
+    index, constant = jt_pattern(JT)
+    if pattern is not None:
+        pattern.update(index=index, constant=constant)
     outs = {
         "link_com_position": ca.vertcat(*com),
         "link_quaternion": ca.vertcat(*[c for qk in quats for c in _positive_w(qk)]),
         "link_omega": ca.vertcat(*omegas),
         "link_com_velocity": ca.vertcat(*vcoms),
-        "JT": ca.densify(J.T),
+        "JT_nz": ca.vertcat(*[JT.nz[i] for i in index]),
         "linear_momentum": P,
         "angular_momentum": Lc,
         "com_position": c_sys,
@@ -146,9 +183,46 @@ def compiled_outputs(tree: KinematicTree, chain: QuaternionChain,
     key = {"model": model_fingerprint(tree, inertials=False), "what": FUNCTION_NAME,
            "inertial": "input"}
     # the expression is built by this file, the quaternion chain and the rotation helpers:
-    # all of them enter the cache key, so an edit there can never load a stale library
-    f = compiled_function(FUNCTION_NAME, lambda: outputs_function(tree, chain), key,
-                          verbose=verbose,
+    # all of them enter the cache key, so an edit there can never load a stale library.
+    # -O2 (strict aliasing: the generated stores no longer reload their output pointer)
+    # makes a smaller and faster function than the default -O1, with the same numbers
+    # (the same statements, no fused multiply-add)
+    pattern: dict = {}
+    flags = default_flags()
+    flags = (*flags, *(("-O2",) if flags == DEFAULT_FLAGS else ()), "-ffp-contract=off")
+    f = compiled_function(FUNCTION_NAME, lambda: outputs_function(tree, chain, pattern), key,
+                          flags=flags, verbose=verbose,
                           sources=(__file__, kinematics.__file__, rotations.__file__))
     f.inputs["inertial"][:] = inertial_vector(tree)
+    _attach_pattern(f, pattern, tree, chain)
     return f
+
+
+def _attach_pattern(f: CompiledFunction, pattern: dict, tree, chain) -> None:
+    """``f.jt_index`` (np.intp) and ``f.jt_constant`` (float64, the whole ``J``): from the
+    build that has just made ``f``, else from the file kept beside its library (written by
+    that build), else from the expression built again (a library from elsewhere)."""
+    lib = f.info.get("library")
+    side = Path(lib).with_suffix(".jt.json") if lib else None
+    if not pattern and side is not None and side.is_file():
+        try:
+            pattern = json.loads(side.read_text())
+        except (OSError, ValueError):
+            pattern = {}
+    if not pattern or "index" not in pattern:
+        pattern = {}
+        outputs_function(tree, chain, pattern)
+    n_jt = 6 * tree.n_links * (6 + tree.n_dof)
+    index = np.asarray(pattern["index"], dtype=np.intp)
+    constant = np.asarray(pattern["constant"], dtype=float)
+    if constant.size != n_jt or index.size != f.outputs["JT_nz"].size:
+        raise RuntimeError(f"{FUNCTION_NAME}: the Jacobian pattern beside {lib} does not fit "
+                           f"its library; delete both to rebuild them")
+    if side is not None and not side.is_file():
+        tmp = side.with_name(f"{side.name}.{os.getpid()}.tmp")
+        try:
+            tmp.write_text(json.dumps({"index": index.tolist(), "constant": constant.tolist()}))
+            os.replace(tmp, side)
+        except OSError:
+            pass  # (a read-only cache: built again next time)
+    f.jt_index, f.jt_constant = index, constant

@@ -134,10 +134,13 @@ void onorbit_jtw(dgemv_fn dgemv, const double *w, ptrdiff_t l6, const double *J,
 }
 
 /* after the step: a generated output function, then dst[i] = src[idx[i]] and the sign of
-   a quaternion [x, y, z, w] made w >= 0 (copies and negations: exact) */
+   a quaternion [x, y, z, w] made w >= 0, then jdst[jidx[i]] = jsrc[i] (i < jm), after
+   jdst[i] = jconst[i] (i < jn) if *stale (which is then cleared): copies and negations */
 typedef struct {
     gen_call call;
     const double *src; const ptrdiff_t *idx; ptrdiff_t m; double *dst; double *quat;
+    const double *jsrc; const ptrdiff_t *jidx; ptrdiff_t jm; double *jdst;
+    const double *jconst; ptrdiff_t jn; unsigned char *stale;
 } post_item;
 
 typedef struct {
@@ -184,6 +187,11 @@ int onorbit_rk4_step(const step_args *args) {
         for (ptrdiff_t i = 0; i < p->m; ++i) p->dst[i] = p->src[p->idx[i]];
         if (p->quat[3] < 0.0)
             for (int i = 0; i < 4; ++i) p->quat[i] = -p->quat[i];
+        if (p->stale && *p->stale) {
+            for (ptrdiff_t i = 0; i < p->jn; ++i) p->jdst[i] = p->jconst[i];
+            *p->stale = 0;
+        }
+        for (ptrdiff_t i = 0; i < p->jm; ++i) p->jdst[p->jidx[i]] = p->jsrc[i];
     }
     return 0;
 }
@@ -251,7 +259,9 @@ class _GenCall(ctypes.Structure):
 
 class _Post(ctypes.Structure):
     _fields_ = [("call", _GenCall), ("src", c_void_p), ("idx", c_void_p), ("m", c_ssize_t),
-                ("dst", c_void_p), ("quat", c_void_p)]
+                ("dst", c_void_p), ("quat", c_void_p), ("jsrc", c_void_p), ("jidx", c_void_p),
+                ("jm", c_ssize_t), ("jdst", c_void_p), ("jconst", c_void_p), ("jn", c_ssize_t),
+                ("stale", c_void_p)]
 
 
 class _StepArgs(ctypes.Structure):
@@ -448,12 +458,14 @@ class DirectStep:
 
     def set_outputs(self, outputs) -> None:
         """What ``step(taus, outputs=True)`` does after the step, in order: per entry
-        ``(f, src, idx, dst, quat)`` the compiled function ``f`` (its bound buffers), then
-        ``dst[:] = src[idx]`` (``src.take(idx, out=dst)``) and ``quat`` (4 values
-        ``[x, y, z, w]``) negated if ``w < 0``."""
+        ``(f, src, idx, dst, quat[, jt])`` the compiled function ``f`` (its bound buffers),
+        then ``dst[:] = src[idx]`` (``src.take(idx, out=dst)``) and ``quat`` (4 values
+        ``[x, y, z, w]``) negated if ``w < 0``; then with ``jt = (nz, index, J, constant,
+        stale, i)`` (float64 vectors but ``index``, np.intp; ``stale`` a bytearray):
+        ``J[:] = constant`` and ``stale[i] = 0`` if ``stale[i]``, then ``J[index] = nz``."""
         posts = (_Post * max(len(outputs), 1))()
         keep = []
-        for p, (f, src, idx, dst, quat) in zip(posts, outputs, strict=False):
+        for p, (f, src, idx, dst, quat, *jt) in zip(posts, outputs, strict=False):
             idx = np.ascontiguousarray(idx, dtype=np.intp)
             if not (f.info.get("compiled") and idx.size == dst.size and quat.size == 4
                     and (idx.size == 0 or 0 <= idx.min() <= idx.max() < src.size)
@@ -464,6 +476,21 @@ class DirectStep:
             p.call = self._gen(f)
             p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
             p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
+            if jt and jt[0] is not None:
+                nz, index, J, constant, stale, i = jt[0]
+                if not (isinstance(index, np.ndarray) and index.dtype == np.intp
+                        and index.ndim == 1 and index.flags.c_contiguous
+                        and index.size == nz.size and constant.size == J.size
+                        and (index.size == 0 or 0 <= index.min() <= index.max() < J.size)
+                        and all(a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous
+                                for a in (nz, J, constant))
+                        and isinstance(stale, bytearray) and 0 <= i < len(stale)):
+                    raise ValueError("a Jacobian output entry does not fit the driver")
+                flags = (ctypes.c_ubyte * len(stale)).from_buffer(stale)
+                keep += [nz, index, J, constant, stale, flags]
+                p.jsrc, p.jidx, p.jm = nz.ctypes.data, index.ctypes.data, index.size
+                p.jdst, p.jconst, p.jn = J.ctypes.data, constant.ctypes.data, J.size
+                p.stale = ctypes.addressof(flags) + i
         self._keep_post = (posts, keep)
         for a in (self._sargs_post, self._sargs_fp, self._sargs_do):
             if a is not None:

@@ -54,9 +54,12 @@ def _offset(a: np.ndarray, base: np.ndarray) -> int:
 class _Body:
     """One skeleton of the world with its port-name prefix ('' or 'target_')."""
 
-    def __init__(self, tree, skel, bodies, prefix, valid: bytearray, index: int):
+    def __init__(self, tree, skel, bodies, prefix, valid: bytearray, stale: bytearray,
+                 index: int):
         self.tree, self.skel, self.bodies, self.prefix = tree, skel, bodies, prefix
-        self._valid, self._index = valid, index  # J_valid: a byte the C driver reads
+        # J_valid, and whether J's constant entries are DART's (jt_stale): bytes of the
+        # slave's that the C driver reads
+        self._valid, self._stale, self._index = valid, stale, index
         self.n = tree.n_dof
         self.L = tree.n_links
         self.ndof = 6 + self.n
@@ -72,7 +75,12 @@ class _Body:
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
         # whether they belong to the skeleton's current configuration (J_valid)
         self.J = np.zeros((6 * self.L, self.ndof))
+        self.J_flat = self.J.reshape(-1)
         self.J_valid = False
+        # with the compiled output function: its Jacobian entries that are not constants
+        # of the structure (jt_nz), their places in J_flat (jt_index) and the whole J with
+        # the constants (jt_constant: J holds them from the start, compiled_outputs.py)
+        self.jt_nz = self.jt_index = self.jt_constant = None
         self.fast = None  # compiled output function (compiled_outputs.py), if any
         # link attitudes by a quaternion chain (cheaper from Python than one
         # getWorldTransform per link), named-frame offsets and link CoMs: immutable data
@@ -142,6 +150,17 @@ class _Body:
         for Jk, body, com in self.jac_items:
             Jk[:] = get(body, com)
         self.J_valid = True
+        if self.fast is not None:
+            self._stale[self._index] = 1  # J's constant entries are DART's numbers now
+
+    def scatter_jt(self) -> None:
+        """After a call of the compiled output function: its Jacobian entries into ``J``
+        (the constants put back first if DART's ``update_jacobians`` has overwritten them;
+        the RK4 driver does the same after its call: dart_direct.py)."""
+        if self._stale[self._index]:
+            self.J_flat[:] = self.jt_constant
+            self._stale[self._index] = 0
+        self.J_flat[self.jt_index] = self.jt_nz
 
 
 class DartSlave(Slave):
@@ -365,10 +384,10 @@ class DartSlave(Slave):
         trees = self._trees()
         self._dw = DartWorld(trees, contacts=p["contacts"], time_step=p["internal_step"])
         # the bodies' J_valid flags (one byte each, read by the RK4 driver's do_step gate)
-        self._valid = bytearray(len(trees))
+        self._valid, self._stale = bytearray(len(trees)), bytearray(len(trees))
         self._bodies = [
             _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_",
-                  self._valid, i)
+                  self._valid, self._stale, i)
             for i, tree in enumerate(trees)]
         self._skels = tuple(b.skel for b in self._bodies)
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
@@ -438,7 +457,10 @@ class DartSlave(Slave):
 
         f = compiled_outputs(b.tree, b.chain)
         pre, y = b.prefix, self.y
-        outs = {"JT": b.J.reshape(-1)}
+        b.jt_nz = np.zeros(f.outputs["JT_nz"].size)
+        b.jt_index, b.jt_constant = f.jt_index, f.jt_constant
+        b.J_flat[:] = f.jt_constant  # (once: the function writes the other entries)
+        outs = {"JT_nz": b.jt_nz}
         for key in ("link_com_position", "link_quaternion", "link_omega", "link_com_velocity",
                     "linear_momentum", "angular_momentum", "com_position", "kinetic_energy"):
             outs[key] = y[pre + key]
@@ -670,8 +692,9 @@ class DartSlave(Slave):
             if plan is not self._plan_seen:
                 self._bind_plan(plan)
             if self._plan_fast:
-                for f, res, idx, y_block, y_bq in self._plan_fast:
+                for f, res, idx, y_block, y_bq, b in self._plan_fast:
                     f()
+                    b.scatter_jt()
                     res.take(idx, out=y_block, mode="clip")  # base pose and twist, q, qd
                     if y_bq[3] < 0.0:
                         np.negative(y_bq, out=y_bq)  # w >= 0
@@ -751,13 +774,14 @@ class DartSlave(Slave):
             except (KeyError, ValueError):
                 fast = None
                 break
-            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
+            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1], b))
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
         self._fast, self._fast_c, self._do_call = None, False, None
         if self._post:
-            plan.direct.set_outputs(fast)
+            plan.direct.set_outputs([(*e, (b.jt_nz, b.jt_index, b.J_flat, b.jt_constant,
+                                           self._stale, b._index)) for *e, b in fast])
             if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
                 self._fast = (plan, [(self._u_all.take, b.gather_idx, b.gathered, np.add,
                                       b.g_root, b.g_base, np.dot, b.w_flat, b.J, b.force,
@@ -788,6 +812,7 @@ class DartSlave(Slave):
         fi["v"][:] = v
         fi["quat_b"][:] = bq
         f()
+        b.scatter_jt()
         b.J_valid = True
         DartSlave._write_base(b, x, v, bq)
 
