@@ -229,6 +229,60 @@ void onorbit_read_state(const dart_api *api, const skel_item *it, double *x_set,
 }
 """
 
+# do_step as a Python built-in function (CPython's C API): the master's call of the slave's
+# common step goes straight into onorbit_do_step, without a Python frame and ctypes' argument
+# conversion (about 1 to 1.5 us per call on this machine class, cold caches more)
+_PY_SOURCE = r"""
+/* onorbit_cosim/multibody/dart_direct.py: the slave's do_step as a built-in function. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+typedef int (*do_fn)(const void *args, double h);
+typedef struct { do_fn fn; const void *args; } gate;
+
+static void gate_free(PyObject *cap) { PyMem_Free(PyCapsule_GetPointer(cap, NULL)); }
+
+/* self = (capsule of the gate, rest, keep): do_step(t, h) is gate's fn(args, h), True if
+   it returns 0, else rest(t, h, code) */
+static PyObject *gate_call(PyObject *self, PyObject *const *argv, Py_ssize_t nargs) {
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "do_step(t, h) takes 2 arguments");
+        return NULL;
+    }
+    double h = PyFloat_AsDouble(argv[1]);
+    if (h == -1.0 && PyErr_Occurred()) return NULL;
+    const gate *g = (const gate *)PyCapsule_GetPointer(PyTuple_GET_ITEM(self, 0), NULL);
+    if (!g) return NULL;
+    int err = g->fn(g->args, h);
+    if (!err) Py_RETURN_TRUE;
+    PyObject *code = PyLong_FromLong(err);
+    if (!code) return NULL;
+    PyObject *r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(self, 1), argv[0], argv[1],
+                                               code, NULL);
+    Py_DECREF(code);
+    return r;
+}
+
+static PyMethodDef gate_def = {"do_step", (PyCFunction)(void (*)(void))gate_call,
+                               METH_FASTCALL, "the DART slave's do_step(t, h)"};
+
+/* the built-in function; rest and keep are held by it (keep: what args points into) */
+PyObject *onorbit_make_gate(void *fn, const void *args, PyObject *rest, PyObject *keep) {
+    gate *g = (gate *)PyMem_Malloc(sizeof(gate));
+    if (!g) return PyErr_NoMemory();
+    g->fn = (do_fn)fn;
+    g->args = args;
+    PyObject *cap = PyCapsule_New(g, NULL, gate_free);
+    if (!cap) { PyMem_Free(g); return NULL; }
+    PyObject *self = PyTuple_Pack(3, cap, rest, keep);
+    Py_DECREF(cap);
+    if (!self) return NULL;
+    PyObject *f = PyCFunction_NewEx(&gate_def, self, NULL);
+    Py_DECREF(self);
+    return f;
+}
+"""
+
 # DART's functions the driver calls (mangled names, Itanium C++ ABI; dartpy 6.x exports them)
 _VEC = "ERKN5Eigen6MatrixIdLin1ELi1ELi0ELin1ELi1EEE"  # (const Eigen::VectorXd&)
 _API = (
@@ -325,6 +379,46 @@ def _driver():
     drv.onorbit_do_step.restype = ctypes.c_int
     drv.onorbit_do_step.argtypes = [c_void_p, ctypes.c_double]
     return drv
+
+
+def _py_gate():
+    """``onorbit_make_gate`` of :data:`_PY_SOURCE` compiled against this interpreter's
+    headers (ctypes, returning a Python object), or None (no compiler, no ``Python.h``)."""
+    if "gate" in _state:
+        return _state["gate"]
+    _state["gate"] = None
+    import sysconfig
+
+    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
+
+    cc = find_compiler()
+    inc = sysconfig.get_paths().get("include")
+    if cc is None or not inc or not (Path(inc) / "Python.h").is_file():
+        return None
+    flags = ("-O2", "-fPIC", "-shared", f"-I{inc}")
+    tag = f"{sys.implementation.cache_tag}|{sys.version}|{sysconfig.get_platform()}"
+    digest = hashlib.sha256((_PY_SOURCE + " ".join(flags) + tag).encode()).hexdigest()[:16]
+    d = cache_dir()
+    lib = d / f"dart_do_step_gate_{digest}.so"
+    if not lib.exists():
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            src = Path(tmp) / "dart_do_step_gate.c"
+            src.write_text(_PY_SOURCE)
+            out = Path(tmp) / "gate.so"
+            proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
+                                  text=True)
+            if proc.returncode != 0:
+                return None  # (the slave's do_step then calls the driver through ctypes)
+            os.replace(out, lib)
+    try:
+        make = ctypes.PyDLL(str(lib)).onorbit_make_gate
+    except (OSError, AttributeError):
+        return None
+    make.restype = ctypes.py_object
+    make.argtypes = [c_void_p, c_void_p, ctypes.py_object, ctypes.py_object]
+    _state["gate"] = make
+    return make
 
 
 def _dart():
@@ -580,6 +674,17 @@ class DirectStep:
             plan.total.ctypes.data
         self._keep_gate = (du, valid, flags, plan.coef, plan.total)
         return self._do, c_void_p(ctypes.addressof(a))
+
+    def gate_function(self, rest):
+        """:meth:`set_gate`'s call as a Python built-in function ``do_step(t, h)``: True
+        where ``onorbit_do_step`` returns 0, else ``rest(t, h, code)``; None where it
+        cannot be built (then call :meth:`set_gate`'s pair). After :meth:`set_gate`; the
+        function keeps this object (whose buffers the call reads) alive."""
+        make = _py_gate() if self._sargs_do is not None else None
+        if make is None:
+            return None
+        fn = ctypes.cast(self._do, c_void_p).value
+        return make(fn, ctypes.addressof(self._sargs_do), rest, (self, self._sargs_do))
 
     def forces_call(self):
         """``(function, argument)``: ``function(argument)`` is :meth:`step_forces` with the

@@ -396,6 +396,7 @@ class DartSlave(Slave):
         self._fast = None  # the common case's bound objects (_bind_plan)
         self._fast_c = False  # ... with the generalised forces in the driver
         self._do_call = None  # ... and the whole do_step in C behind its gate (do_step)
+        self._gate = None  # ... as a built-in function
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -531,17 +532,27 @@ class DartSlave(Slave):
         (``DirectStep.set_gate``) that checks these conditions itself, sets the step
         coefficients when ``h`` changed (the master's ``h = t_(k+1) - t_k`` varies in its
         last bits from step to step) and tests the new state for finite values; where a
-        condition does not hold it does nothing and :meth:`step` takes the step."""
+        condition does not hold it does nothing and :meth:`step` takes the step. The call
+        is a built-in function where one can be compiled (``DirectStep.gate_function``:
+        without ctypes' argument conversion, about 1 us per call), else through ctypes."""
+        g = self._gate
+        if g is not None:
+            return g(t, h)  # (True, or what _do_step_rest returns)
         c = self._do_call
         if c is not None:
             err = c[0](c[1], h)
             if not err:
                 return True  # (the Jacobians stay valid: the driver has recomputed them)
-            if err == 4:
-                self._check_finite(t + h)  # (raises unless the sum alone overflowed)
-                return True
-            if err != 5:
-                raise c[2](err)
+            return self._do_step_rest(t, h, err)
+        return self.step(t, h) is not False
+
+    def _do_step_rest(self, t: float, h: float, err: int) -> bool:
+        """do_step after the driver's gate returned ``err`` (not 0)."""
+        if err == 4:
+            self._check_finite(t + h)  # (raises unless the sum alone overflowed)
+            return True
+        if err != 5:
+            raise self._do_call[2](err)
         return self.step(t, h) is not False
 
     def step(self, t: float, h: float):
@@ -778,7 +789,7 @@ class DartSlave(Slave):
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
-        self._fast, self._fast_c, self._do_call = None, False, None
+        self._fast, self._fast_c, self._do_call, self._gate = None, False, None, None
         if self._post:
             plan.direct.set_outputs([(*e, (b.jt_nz, b.jt_index, b.J_flat, b.jt_constant,
                                            self._stale, b._index)) for *e, b in fast])
@@ -798,6 +809,7 @@ class DartSlave(Slave):
                     self._do_call = (*plan.direct.set_gate(
                         self._du_all, self._valid, float(self.p["internal_step"])),
                         plan.direct.error)
+                    self._gate = plan.direct.gate_function(self._do_step_rest)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
