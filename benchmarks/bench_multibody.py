@@ -15,7 +15,9 @@ machine is shared): per skeleton ``setForces`` and 4 x (``setPositions``,
 dartpy. Since the slave calls DART's functions from C (multibody/dart_direct.py) it no
 longer pays dartpy's numpy <-> Eigen conversions, so it is also printed against the
 driver's step alone (the same DART functions and the generated stage arithmetic in one C
-call, no outputs): that ratio is the slave's own cost beyond DART's work.
+call, no outputs): that ratio is the slave's own cost beyond DART's work (the generalised
+force, the compiled output functions, printed alone too, and the call from Python: the
+slave's common step is one call of a Python built-in function into the driver).
 
     .venv/bin/python benchmarks/bench_multibody.py [--seconds 2]
 """
@@ -135,13 +137,21 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     dart_calls = dart_rk4_calls(s.skeletons)
     driver = driver_step(s)
 
-    step = step_py = dart = drv = float("inf")
+    outputs = [b.fast for b in s._bodies if b.fast is not None]
+
+    def output_calls():  # the compiled output functions alone (through ctypes)
+        for f in outputs:
+            f()
+
+    step = step_py = dart = drv = out = float("inf")
     for _ in range(rounds):
         step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
         step_py = min(step_py, _cpu(lambda: s_py.do_step(0.0, 1e-3), calls))
         dart = min(dart, _cpu(dart_calls, calls))
         if driver is not None:
             drv = min(drv, _cpu(driver, calls))
+        if outputs:
+            out = min(out, _cpu(output_calls, calls))
     ratio = step / dart
     print(f"\nvisual-servoing slave (humanoid + ISS handrail, rk4, 1 ms), CPU time, load "
           f"average {os.getloadavg()[0]:.2f}: do_step {1e6 * step:.1f} us, DART's own calls "
@@ -154,7 +164,9 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     if driver is not None:
         print(f"do_step / the driver's step (DART's functions + stage arithmetic) = "
               f"{step / drv:.2f}; the rest (generalised force, outputs, Python) "
-              f"{1e6 * (step - drv):.1f} us")
+              f"{1e6 * (step - drv):.1f} us"
+              + (f", of which the compiled output functions {1e6 * out:.1f} us (timed alone, "
+                 f"with a ctypes call each)" if outputs else ""))
 
 
 def driver_step(s):

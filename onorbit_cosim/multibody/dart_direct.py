@@ -15,7 +15,15 @@ into the skeletons. Bound by the slave, the same call also does what the slave d
 the step from Python: before it, the prescribed joint accelerations (``setCommand``) and
 the generalised force (the gathered wrenches, and ``J^T w`` through the very BLAS call
 numpy's ``dot`` makes, used only if it gives numpy's numbers bit for bit at set-up); after
-it, the compiled output function and the copies of the base and joint outputs. The
+it, the compiled output function, the copies of the base and joint outputs and the
+Jacobian entries the output function gives (the constant ones are in place already:
+compiled_outputs.py). The slave's whole common ``do_step`` is one call,
+``onorbit_do_step`` (:meth:`DirectStep.set_gate`), which tests the conditions of that path
+itself (the Jacobians valid, no input derivative, one sub-step: else it does nothing and
+the slave takes the step from Python), sets the step coefficients when ``h`` changes and
+tests the new state for finite values; it is called as a Python built-in function
+(:data:`_PY_SOURCE`, compiled against the interpreter's ``Python.h``; through ctypes where
+that cannot be built), so a step costs no Python frame and no ctypes conversion. The
 functions called are DART's own, the ones dartpy's bindings call
 (``MetaSkeleton::setPositions(const Eigen::VectorXd&)`` and so on), so the numbers are the
 same to the last bit: checked against dartpy's own calls by

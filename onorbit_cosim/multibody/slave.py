@@ -220,13 +220,16 @@ class DartSlave(Slave):
 
     The per-link outputs, the momentum and the CoM Jacobians of ``J^T w`` come from one
     generated C function per body (``output_kinematics: compiled``, default;
-    compiled_outputs.py, checked against DART's own calls in the tests), or from DART's
+    compiled_outputs.py, checked against DART's own calls in the tests; it writes only the
+    Jacobian entries that are not constants of the structure), or from DART's
     ``getWorldJacobian``/``getCOM``/``getMassMatrix`` (``dart``, also used when no C
     compiler is found). The dynamics are DART's either way. With ``rk4`` a step is one C
     call (multibody/dart_direct.py) that calls DART's functions of the four stages without
     dartpy's numpy <-> Eigen conversions, the generated stage arithmetic and, after the
     last sub-step, the compiled output function (the same numbers as through dartpy, bit
-    for bit); without a C compiler the calls go through dartpy.
+    for bit); in the common case (held inputs, one sub-step) the generalised forces and
+    the tests of that case are in the same call, which ``do_step`` makes as a Python
+    built-in function. Without a C compiler the calls go through dartpy.
 
     Named frames are the model's massless fixed leaf links (model/urdf.py): e.g. ETS-VII
     ``end_effector``; humanoid ``left_grasp``, ``right_grasp``, ``head_camera`` (OpenCV

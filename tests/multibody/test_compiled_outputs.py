@@ -85,6 +85,16 @@ def test_mass_dispersed_plants_add_no_library(tmp_path, monkeypatch):
     first, _ = _pair(dict(model=str(nominal)))
     libs = sorted(p.name for p in cache.rglob("*.so"))
     assert len(libs) == 1 and not first._bodies[0].fast.info["cache_hit"]
+    # the Jacobian's constant entries and the places of the others, kept beside the library
+    # (a library without that file: derived from the expression again, the same)
+    f0 = first._bodies[0].fast
+    (side,) = cache.rglob("*.jt.json")
+    side.unlink()
+    again, _ = _pair(dict(model=str(nominal)))
+    f1 = again._bodies[0].fast
+    assert f1.info["cache_hit"] and side.is_file()
+    assert np.array_equal(f0.jt_index, f1.jt_index)
+    assert np.array_equal(f0.jt_constant, f1.jt_constant)
     text = nominal.read_text()
     edits = [  # (nominal text, dispersed text): payload and arm inertials of the test model
         [('<origin xyz="0 0.05 0" rpy="0.2 0.1 0"/><mass value="5"/>',

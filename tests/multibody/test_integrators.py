@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from onorbit_cosim.cosim.slave import SlaveError
 from onorbit_cosim.multibody.slave import DartSlave
 
 from .conftest import DATA, MODELS, PinBridge
@@ -258,3 +259,57 @@ def test_direct_step_refuses_what_it_cannot_check():
     sk.createRevoluteJointAndBodyNodePair(body, dart.dynamics.RevoluteJointProperties())
     with pytest.raises(RuntimeError, match="number of dofs"):
         rk4.step(sk, 1e-3, np.ones(6))
+
+
+def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls():
+    """The slave's common step in one C call (``DirectStep.set_gate``: it checks the
+    Jacobians' validity, the input derivatives and the sub-step count itself, and sets the
+    step coefficients when h changes in its last bits, as the master's t_(k+1) - t_k does)
+    gives bit for bit the outputs of the same steps through dartpy's calls, over a run that
+    also leaves the gate: a restored state (DART's Jacobians for one step, then the
+    compiled function's with its constant entries put back), input derivatives, a step of
+    two sub-steps; and a state that overflows is refused on both paths."""
+    from onorbit_cosim.symbolic.codegen import find_compiler
+
+    if find_compiler() is None:
+        pytest.skip("no C compiler: the driver is not built and dartpy's calls are used")
+    slaves, slow = [], []
+    for direct in (True, False):
+        s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
+                   target_base_position0=[3.0, 0.2, -1.0], target_base_omega0=[0.0, 0.01, 0.02],
+                   q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6)
+        s._integrator.direct = direct
+        calls = [0]
+        step = s.step
+
+        def counted(t, h, _step=step, _calls=calls):
+            _calls[0] += 1
+            return _step(t, h)
+
+        s.step = counted
+        slaves.append(s)
+        slow.append(calls)
+    rng = np.random.default_rng(11)
+    # the master's times i / 1000 (h varies in its last bits); 40 ms -> 42 ms: two sub-steps
+    times = [i / 1000.0 for i in (*range(41), *range(42, 62))]
+    for k, (t, t1) in enumerate(zip(times[:-1], times[1:], strict=True)):
+        inputs = {key: rng.normal(size=v.size) * (1e-2 if "joint" in key else 1e-3)
+                  for key, v in slaves[0].u.items()}
+        for s in slaves:
+            if k == 20:
+                s.set_state(s.get_state())  # the held Jacobians are no longer valid
+            for key, v in inputs.items():
+                s.u[key][:] = v
+                s.du[key][:] = 1e-2 if 30 <= k < 33 else 0.0
+            assert s.do_step(t, t1 - t) is True
+        for key in slaves[0].y:
+            assert np.array_equal(slaves[0].y[key], slaves[1].y[key]), (k, key)
+    a, b = slaves
+    assert a._integrator._plan.direct is not None and b._integrator._plan.direct is None
+    assert a._do_call is not None and b._do_call is None
+    # the first step (the plan is made in it), the restored state, 3 with du, 2 sub-steps
+    assert slow[0][0] == 6 and slow[1][0] == 60
+    for s in slaves:
+        s.u["base_torque"][:] = 1e300
+        with pytest.raises(SlaveError, match="overflow|non-finite"):
+            s.do_step(times[-1], 1e-3)
