@@ -5,14 +5,15 @@ goal 10x).
 Scenario ``humanoid-visual-servoing`` as bundled: DART humanoid + ISS at 1 kHz (RK4), the
 law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 kHz),
 native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
-Run on one core (``taskset -c 0`` if available) with ``python benchmarks/bench_visual_servoing.py
-[stop_time]``. Prints the real-time factor and CPU cost of a run without instrumentation
-(the figures of the targets), then where the time goes, from a second run in which every
-slave's ``do_step`` and feedthrough ``update_outputs`` are timed: the rest is the master
-(gather, histories, recording), less the timing wrappers' own cost (measured in the same
-process on a wrapped no-op). The ``us/step`` column is the slave's time per 1 ms master step
-(all its calls), the figure to compare between versions; the load average printed first
-says how busy the machine was (other processes slow every figure down).
+Run with ``python benchmarks/bench_visual_servoing.py [stop_time]``: the process pins itself
+to one core (the lowest it may use; target 1 is for one core). Prints the real-time factor
+and CPU cost of a run without instrumentation (the figures of the targets), then where the
+time goes, from a second run in which every slave's ``do_step`` and feedthrough
+``update_outputs`` are timed: the rest is the master (gather, histories, recording), less
+the timing wrappers' own cost (measured in the same process on a wrapped no-op). The
+``us/step`` column is the slave's time per 1 ms master step (all its calls), the figure to
+compare between versions; the load average printed first says how busy the machine was
+(other processes slow every figure down).
 
 Then the floor: what the libraries themselves cost per simulated second, before any of our
 code: OpenCV's rendering and ArUco detection of the camera frames (timed inside the run) and
@@ -23,6 +24,9 @@ machine. The last
 lines compare the run's CPU time per simulated second with that floor (the ratio, target
 <= 1.5) and give the real-time factor (wall, target >= 5; the wall time counts the other
 processes of a shared machine too, so the CPU real-time factor is printed beside it).
+
+``python benchmarks/bench_visual_servoing.py --integrators [stop_time]`` (default 10 s) prints
+instead what the integrator choice costs in accuracy (:func:`integrator_accuracy`).
 """
 
 from __future__ import annotations
@@ -251,7 +255,49 @@ def verdict(run: dict, lib: float) -> None:
              f", {'would hold' if run['rtf_cpu'] >= 5 else 'would not hold'} on CPU time"))
 
 
+def integrator_accuracy(stop_time: float = 10.0, law: int = 3) -> None:
+    """What the integrator choice does to the scenario's numbers (``--integrators``): the
+    rk4 and dart integrators at the scenario's 1 ms against rk4 at 0.25 ms (the reference:
+    RKMK4 is converged there, see the printed rk4 1 ms row), each run's CPU per simulated
+    second, the largest difference of the recorded hand pose, base attitude and joint
+    angles, and the metrics. The floor of the dart integrator allows a higher real-time
+    factor (printed by the default mode); this says what it costs in accuracy."""
+    import numpy as np
+
+    rows = {}
+    cases = (("rk4", 0.00025), ("rk4", 0.001), ("dart", 0.001))
+    with tempfile.TemporaryDirectory() as out:
+        for integ, dt in cases:
+            built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}",
+                                               f"ctrl.law={law}", f"robot.integrator={integ}",
+                                               f"robot.internal_step={dt}"])
+            c0 = time.process_time()
+            res = execute(built, master, Path(out) / f"{integ}-{dt}")
+            rows[(integ, dt)] = (res, (time.process_time() - c0) / stop_time)
+    ref, _ = rows[cases[0]]
+    signals = ("robot.frame_pose_left_grasp", "robot.base_quaternion", "robot.q")
+    print(f"integrators, {stop_time:g} s of humanoid-visual-servoing law {law}, against rk4 "
+          f"at 0.25 ms (max |difference| over the run):")
+    print(f"{'integrator':18s} {'CPU ms/sim s':>12s} " + " ".join(f"{s:>28s}" for s in signals))
+    for (integ, dt), (res, cpu) in rows.items():
+        diffs = [float(np.max(np.abs(res[s] - ref[s]))) for s in signals]
+        print(f"{integ + f' {1e3 * dt:g} ms':18s} {1e3 * cpu:12.0f} "
+              + " ".join(f"{d:28.2e}" for d in diffs))
+    for key in ref.summary["metrics"]:
+        vals = [rows[c][0].summary["metrics"][key] for c in cases]
+        print(f"  {key:24s} " + "  ".join(f"{integ} {1e3 * dt:g} ms: {v:.6g}"
+                                         for (integ, dt), v in zip(cases, vals, strict=True)))
+
+
 if __name__ == "__main__":
+    os.chdir(ROOT)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_scenarios import pin_one_core  # this folder
+
+    print(f"pinned to {pin_one_core()} (target 1 is for one core)")
+    if "--integrators" in sys.argv:
+        integrator_accuracy(*(float(a) for a in sys.argv[2:3]))
+        sys.exit(0)
     run = main(*(float(a) for a in sys.argv[1:2]))
     bench_planner()
     verdict(run, floor(run["camera_per_s"], bench_physics_floor()))
