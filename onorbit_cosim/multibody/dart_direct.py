@@ -417,7 +417,10 @@ def _py_gate():
             proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
                                   text=True)
             if proc.returncode != 0:
-                return None  # (the slave's do_step then calls the driver through ctypes)
+                print(f"onorbit_cosim: compiling the DART slave's built-in do_step failed; "
+                      f"it calls the driver through ctypes:\n{proc.stderr[-1000:]}",
+                      file=sys.stderr)
+                return None
             os.replace(out, lib)
     try:
         make = ctypes.PyDLL(str(lib)).onorbit_make_gate
@@ -693,12 +696,6 @@ class DirectStep:
             return None
         fn = ctypes.cast(self._do, c_void_p).value
         return make(fn, ctypes.addressof(self._sargs_do), rest, (self, self._sargs_do))
-
-    def forces_call(self):
-        """``(function, argument)``: ``function(argument)`` is :meth:`step_forces` with the
-        generalised forces as last set (:meth:`set_taus`), returning :meth:`error`'s code
-        (0: done)."""
-        return self._fn, self._arg_fp
 
     @staticmethod
     def error(err: int) -> RuntimeError:

@@ -268,7 +268,8 @@ def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls():
     gives bit for bit the outputs of the same steps through dartpy's calls, over a run that
     also leaves the gate: a restored state (DART's Jacobians for one step, then the
     compiled function's with its constant entries put back), input derivatives, a step of
-    two sub-steps; and a state that overflows is refused on both paths."""
+    two sub-steps; the gate called as a built-in function, then through ctypes; and a
+    state that overflows is refused on both paths."""
     from onorbit_cosim.symbolic.codegen import find_compiler
 
     if find_compiler() is None:
@@ -295,6 +296,10 @@ def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls():
     for k, (t, t1) in enumerate(zip(times[:-1], times[1:], strict=True)):
         inputs = {key: rng.normal(size=v.size) * (1e-2 if "joint" in key else 1e-3)
                   for key, v in slaves[0].u.items()}
+        if k == 50:  # from here the driver's gate through ctypes, not the built-in function
+            assert type(slaves[0]._gate).__name__ in ("builtin_function_or_method",
+                                                      "NoneType")
+            slaves[0]._gate = None
         for s in slaves:
             if k == 20:
                 s.set_state(s.get_state())  # the held Jacobians are no longer valid
