@@ -137,21 +137,25 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     dart_calls = dart_rk4_calls(s.skeletons)
     driver = driver_step(s)
 
-    outputs = [b.fast for b in s._bodies if b.fast is not None]
+    # the driver's call with more and more of the step's work, each the same ctypes call
+    # of one pointer: the stages alone, + the outputs, + the generalised forces; do_step
+    # adds the gate's tests and is called from Python as a built-in function (no ctypes)
+    d = s._integrator.plan(s._skels).direct
+    parts = {}
+    if d is not None and d._arg_fp is not None:
+        parts = {"stages": lambda: d._fn(d._arg), "+ outputs": lambda: d._fn(d._arg_post),
+                 "+ forces": lambda: d._fn(d._arg_fp)}
 
-    def output_calls():  # the compiled output functions alone (through ctypes)
-        for f in outputs:
-            f()
-
-    step = step_py = dart = drv = out = float("inf")
+    step = step_py = dart = drv = float("inf")
+    best = dict.fromkeys(parts, float("inf"))
     for _ in range(rounds):
         step = min(step, _cpu(lambda: s.do_step(0.0, 1e-3), calls))
         step_py = min(step_py, _cpu(lambda: s_py.do_step(0.0, 1e-3), calls))
         dart = min(dart, _cpu(dart_calls, calls))
         if driver is not None:
             drv = min(drv, _cpu(driver, calls))
-        if outputs:
-            out = min(out, _cpu(output_calls, calls))
+        for k, f in parts.items():
+            best[k] = min(best[k], _cpu(f, calls))
     ratio = step / dart
     print(f"\nvisual-servoing slave (humanoid + ISS handrail, rk4, 1 ms), CPU time, load "
           f"average {os.getloadavg()[0]:.2f}: do_step {1e6 * step:.1f} us, DART's own calls "
@@ -164,9 +168,12 @@ def visual_servoing_target(rounds: int = 30, calls: int = 200) -> None:
     if driver is not None:
         print(f"do_step / the driver's step (DART's functions + stage arithmetic) = "
               f"{step / drv:.2f}; the rest (generalised force, outputs, Python) "
-              f"{1e6 * (step - drv):.1f} us"
-              + (f", of which the compiled output functions {1e6 * out:.1f} us (timed alone, "
-                 f"with a ctypes call each)" if outputs else ""))
+              f"{1e6 * (step - drv):.1f} us")
+    if parts:
+        st, o, f = best["stages"], best["+ outputs"], best["+ forces"]
+        print(f"  the rest split (differences of best times, a few tenths of round-off): "
+              f"outputs {1e6 * (o - st):.1f} us, generalised forces {1e6 * (f - o):.1f} us, "
+              f"do_step against the same work through ctypes {1e6 * (step - f):+.1f} us")
 
 
 def driver_step(s):
