@@ -39,7 +39,11 @@ import numpy as np
 #: call whose watched bytes equal those of its last successful evaluation returns 0 without
 #: evaluating (the outputs are still those of these very inputs), else it evaluates and
 #: returns 1, or -1 if the function failed; ``invalidate()`` forces the next evaluation
-#: (an input outside the watched bytes changed)
+#: (an input outside the watched bytes changed). With ``mode`` 1 the watched bytes guard
+#: the call instead: a call whose watched bytes differ from those last ``accept()``-ed
+#: returns 2 without evaluating (the caller re-plans, accepts, calls again), else it
+#: evaluates and returns 0, or -1 if the function failed. With a ``tslot`` address the
+#: call takes one float, written there first (the function's time input).
 SOURCE = r"""
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -62,17 +66,31 @@ typedef struct {
     char *saved;
     Py_ssize_t nbytes;
     int valid;
+    int mode;
+    double *tslot;
     PyObject *keep;
 } Caller;
 
 static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargsf,
                              PyObject *kwnames) {
     Caller *c = (Caller *)self;
-    if (PyVectorcall_NARGS(nargsf) != 0 || kwnames != NULL) {
-        PyErr_SetString(PyExc_TypeError, "a generated function's caller takes no arguments");
+    Py_ssize_t n = PyVectorcall_NARGS(nargsf);
+    if (n != (c->tslot != NULL) || kwnames != NULL) {
+        PyErr_SetString(PyExc_TypeError, c->tslot != NULL ? "the caller takes one float (t)"
+                        : "a generated function's caller takes no arguments");
         return NULL;
     }
-    if (c->nbytes == 0) return PyLong_FromLong((long)c->fn(c->arg, c->res, c->iw, c->w, 0));
+    if (c->mode == 1) {
+        if (!c->valid || memcmp(c->watch, c->saved, (size_t)c->nbytes) != 0)
+            return PyLong_FromLong(2);
+    }
+    if (c->tslot != NULL) {
+        double t = PyFloat_AsDouble(args[0]);
+        if (t == -1.0 && PyErr_Occurred()) return NULL;
+        *c->tslot = t;
+    }
+    if (c->nbytes == 0 || c->mode == 1)
+        return PyLong_FromLong(c->fn(c->arg, c->res, c->iw, c->w, 0) != 0 ? -1 : 0);
     if (c->valid && memcmp(c->watch, c->saved, (size_t)c->nbytes) == 0)
         return PyLong_FromLong(0);
     if (c->fn(c->arg, c->res, c->iw, c->w, 0) != 0) {
@@ -89,19 +107,31 @@ static PyObject *caller_invalidate(PyObject *self, PyObject *unused) {
     Py_RETURN_NONE;
 }
 
+static PyObject *caller_accept(PyObject *self, PyObject *unused) {
+    Caller *c = (Caller *)self;
+    if (c->nbytes > 0) {
+        memcpy(c->saved, c->watch, (size_t)c->nbytes);
+        c->valid = 1;
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef caller_methods[] = {
-    {"invalidate", caller_invalidate, METH_NOARGS, "evaluate at the next call"},
+    {"invalidate", caller_invalidate, METH_NOARGS, "evaluate (or refuse) at the next call"},
+    {"accept", caller_accept, METH_NOARGS, "the watched bytes as they are now pass"},
     {NULL, NULL, 0, NULL},
 };
 
 static PyObject *caller_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
-    unsigned long long fn, arg, res, iw, w, watch = 0;
+    unsigned long long fn, arg, res, iw, w, watch = 0, tslot = 0;
     Py_ssize_t nbytes = 0;
+    int mode = 0;
     PyObject *keep;
-    if (!PyArg_ParseTuple(args, "KKKKKO|Kn", &fn, &arg, &res, &iw, &w, &keep, &watch,
-                          &nbytes))
+    if (!PyArg_ParseTuple(args, "KKKKKO|KniK", &fn, &arg, &res, &iw, &w, &keep, &watch,
+                          &nbytes, &mode, &tslot))
         return NULL;
-    if (!fn || !arg || !res || nbytes < 0 || (nbytes > 0 && !watch)) {
+    if (!fn || !arg || !res || nbytes < 0 || (nbytes > 0 && !watch)
+            || (mode == 1 && nbytes == 0) || mode < 0 || mode > 1) {
         PyErr_SetString(PyExc_ValueError, "null function, argument array or watch buffer");
         return NULL;
     }
@@ -119,6 +149,8 @@ static PyObject *caller_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
     c->watch = (const char *)(uintptr_t)watch;
     c->nbytes = nbytes;
     c->valid = 0;
+    c->mode = mode;
+    c->tslot = (double *)(uintptr_t)tslot;
     c->vectorcall = caller_call;
     c->fn = (oc_fn)(uintptr_t)fn;
     c->arg = (const double **)(uintptr_t)arg;
@@ -244,6 +276,50 @@ def caller(f, watch: np.ndarray | None = None):
     return mod.Caller(ctypes.cast(f._fn, ctypes.c_void_p).value, ctypes.addressof(f._arg),
                       ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data,
                       (f, watch), *extra)
+
+
+def guarded_caller(f, watch: np.ndarray, tslot: np.ndarray):
+    """A callable ``call(t)`` for the compiled function ``f`` whose time input is the
+    one-element array ``tslot``, guarded by the bytes of ``watch`` (an input that, when it
+    changes, needs the caller's attention first, e.g. a goal to re-plan to): it returns 2
+    without evaluating when those bytes differ from the ones last ``accept()``-ed (or
+    after ``invalidate()``), else writes ``t`` into ``tslot``, evaluates and returns 0 (-1
+    if the function failed). None where :func:`caller` is None; :class:`Guard` is the same
+    in Python."""
+    if not f.info.get("compiled"):
+        return None
+    mod = module()
+    if mod is None:
+        return None
+    if not (isinstance(watch, np.ndarray) and watch.flags.c_contiguous and watch.size):
+        raise ValueError("watch must be a non-empty contiguous array")
+    if not (isinstance(tslot, np.ndarray) and tslot.dtype == np.float64 and tslot.size == 1):
+        raise ValueError("tslot must be a float64 array of one element")
+    return mod.Caller(ctypes.cast(f._fn, ctypes.c_void_p).value, ctypes.addressof(f._arg),
+                      ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data,
+                      (f, watch, tslot), watch.ctypes.data, watch.nbytes, 1,
+                      tslot.ctypes.data)
+
+
+class Guard:
+    """:func:`guarded_caller` in Python: ``call`` evaluates and returns the status."""
+
+    __slots__ = ("call", "watch", "tslot", "key")
+
+    def __init__(self, call, watch: np.ndarray, tslot: np.ndarray):
+        self.call, self.watch, self.tslot, self.key = call, watch, tslot, None
+
+    def __call__(self, t: float) -> int:
+        if self.watch.tobytes() != self.key:
+            return 2
+        self.tslot[0] = t
+        return -1 if self.call() else 0
+
+    def accept(self) -> None:
+        self.key = self.watch.tobytes()
+
+    def invalidate(self) -> None:
+        self.key = None
 
 
 class Memo:

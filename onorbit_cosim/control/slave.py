@@ -402,6 +402,12 @@ class PlannerSlave(Slave):
             self._plan_t0, self._plan_start = pf.inputs["t0"], pf.inputs["start"]
             self._plan_check = pf.outputs["check"]
             self._plan_call = _raw_call(pf)
+        # the 1 kHz call: the goal's bytes against those of the last re-plan check, t and
+        # the closed form in one C call (control.fastcall; fastcall.Guard without it)
+        self._step = None
+        if self._fn is not None:
+            self._step = (fastcall.guarded_caller(self._fn, self._goal_in, self._t_in)
+                          or fastcall.Guard(self._call, self._goal_in, self._t_in))
         self.traj = PoseTrajectory.plan(t0, self.p["duration"], start, self.u["pose_goal"])
         self.n_plans = 1
         self._load_plan()
@@ -477,18 +483,27 @@ class PlannerSlave(Slave):
 
     def do_step(self, t: float, h: float) -> bool:
         # the 1 kHz path with _maybe_replan and _write written out (Python calls cost
-        # more than their work here): an unchanged goal (between camera frames) is told by
-        # exact equality, as _goal_moved tells it first
-        if self._goal_in.tolist() != self._goal_list:
-            self._maybe_replan(t)
-        self._t_out = t1 = t + h
-        if self._call is None:
+        # more than their work here)
+        t1 = t + h
+        step = self._step
+        if step is None:  # the Python closed form
+            if self._goal_in.tolist() != self._goal_list:
+                self._maybe_replan(t)
+            self._t_out = t1
             self._y_all[:] = self.traj.evaluate_flat(t1)
-        else:
-            self._t_in[0] = t1
-            if self._call():
+            return True
+        status = step(t1)  # 0: evaluated at t1; 2: the goal's bytes changed, not evaluated
+        if status:
+            if status == 2:
+                # a new goal (between camera frames: the same bytes, nothing to check):
+                # re-planned if it moved more than the tolerances (_goal_moved)
+                self._maybe_replan(t)
+                step.accept()
+                status = step(t1)
+            if status:
                 raise SlaveError(f"slave {self.name!r}: the generated trajectory code "
                                  f"returned an error")
+        self._t_out = t1
         return True
 
     def step(self, t: float, h: float) -> bool:
@@ -516,6 +531,8 @@ class PlannerSlave(Slave):
             self.y[k][:] = v
         self._t_out = None  # (the time of the restored outputs is not known here)
         self._load_plan()
+        if self._step is not None:
+            self._step.invalidate()  # the goal is checked against the restored plan
 
 
 # ------------------------------------------------------------------- joint trajectory

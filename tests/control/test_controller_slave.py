@@ -286,3 +286,43 @@ def test_memo_evaluates_only_when_the_input_bytes_change():
         memo.invalidate()
         assert memo() == 1 and np.all(f.outputs["y"] != 7.0)
         assert memo() == 0
+
+
+def test_guard_refuses_until_the_watched_bytes_are_accepted():
+    """fastcall's guarded caller (C, and its Python twin, the planner's 1 kHz call): a call
+    writes t and evaluates (CasADi's VM as the truth) only while the watched bytes are the
+    accepted ones; other bytes (-0.0 for 0.0 included) or invalidate() -> 2, nothing
+    written."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    t_sym, g_sym = ca.SX.sym("t"), ca.SX.sym("g", 2)
+
+    def build():
+        return ca.Function("oc_guard_probe", [t_sym, g_sym], [ca.sin(t_sym) * g_sym],
+                           ["t", "g"], ["y"])
+
+    f = compiled_function("oc_guard_probe", build, {"what": "guard test"}, verbose=False)
+    goal, tslot = f.inputs["g"], f.inputs["t"]
+    guards = [fastcall.Guard(_raw_call(f), goal, tslot)]
+    fast = fastcall.guarded_caller(f, goal, tslot)
+    if fast is not None:
+        guards.append(fast)
+    for guard in guards:
+        goal[:] = (0.0, 2.0)
+        f.outputs["y"][:] = 7.0
+        assert guard(0.3) == 2 and tslot[0] != 0.3 and np.all(f.outputs["y"] == 7.0)
+        guard.accept()
+        assert guard(0.3) == 0 and tslot[0] == 0.3
+        np.testing.assert_allclose(f.outputs["y"], build()(0.3, goal).full().ravel(),
+                                   rtol=1e-15)
+        goal[0] = -0.0
+        f.outputs["y"][:] = 7.0
+        assert guard(0.4) == 2 and np.all(f.outputs["y"] == 7.0)
+        guard.accept()
+        assert guard(0.4) == 0
+        guard.invalidate()
+        assert guard(0.5) == 2
