@@ -96,11 +96,11 @@ from onorbit_cosim.cosim.slave import (
 from onorbit_cosim.model.urdf import load_model_parameter
 from onorbit_cosim.rotations import (
     quat_angle,
+    quat_from_matrix,
     quat_from_rotvec,
     quat_mul,
     quat_normalized,
     quat_to_matrix,
-    rotation_log,
     rotvec_from_unit_quat,
 )
 
@@ -971,12 +971,14 @@ class IndirectServo(Slave):
         self._kin.bind({"config": self._u_all[:7 + n]})
         self._config = self._kin.inputs["config"]
         self._inputs_key = None
+        self._kin_call = _raw_call(self._kin)
         self._kin()
         inertia = self._kin.outputs["M_diag"].copy()
         w, z = p["bandwidth"], p["damping_ratio"]
         self._kv = 2.0 * z * w * inertia
         self._kp = w * w * inertia
         self._q_ref = np.array(self.u["q"], dtype=float)
+        self._d2_eye = p["dls_lambda"] ** 2 * np.eye(6)  # d2 I of the damped inverse
         self._evaluate()
 
     def enter_initialization_mode(self) -> None:
@@ -995,18 +997,31 @@ class IndirectServo(Slave):
         if key == self._inputs_key:
             self._torque()
             return
-        self._kin()
+        if self._kin_call():
+            raise SlaveError(f"slave {self.name!r}: the generated kinematics returned an "
+                             f"error")
         out = self._kin.outputs
         J = out["J_m"].reshape(len(self._arm), 6).T  # column-major buffer
         x = out["pos"]
         R = out["R"].reshape(3, 3).T
         pd = self.u["pose_desired"]
-        Rd = quat_to_matrix(pd[3:7])
-        e = np.concatenate([pd[:3] - x, rotation_log(Rd @ R.T)])
+        qd = pd[3:7]
+        q = qd.tolist()
+        n = math.sqrt(qd.dot(qd))  # quat_to_matrix's norm (np.linalg.norm's arithmetic)
+        if not (math.isfinite(q[0] + q[1] + q[2] + q[3]) and n >= 1e-9):
+            quat_to_matrix(qd)  # raises, naming the problem
+        # quat_to_matrix(q) on Python floats (the same operations: the same numbers)
+        qx, qy, qz, qw = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+        Rd = np.array([
+            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+        # [x_d - x; rotation_log(R_d R^T)] (rotation_log's arithmetic, one array made)
+        p0, p1, p2 = (pd[:3] - x).tolist()
+        e = np.array((p0, p1, p2, *rotvec_from_unit_quat(quat_from_matrix(Rd @ R.T))))
         lam = self.p["gain"]
         v_r = self.u["twist_desired"] + lam * e
-        d2 = self.p["dls_lambda"] ** 2
-        qd_arm = J.T @ np.linalg.solve(J @ J.T + d2 * np.eye(6), v_r)
+        qd_arm = J.T @ np.linalg.solve(J @ J.T + self._d2_eye, v_r)
         qd_ref = self.y["qd_ref"]
         qd_ref[:] = 0.0
         qd_ref[self._arm] = qd_arm
