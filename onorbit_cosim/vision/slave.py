@@ -486,6 +486,12 @@ class GraspGoal(Slave):
         self._base_in = (u["base_position"], u["base_quaternion"])
         self._u_grasp = u["grasp_pose_detected"]
         self._y_goal = y["pose_goal"]
+        # goal_valid, goal_frame_time, goal_updates: consecutive outputs of size 1 in the
+        # contiguous output buffer, written as floats through a memoryview
+        k = (y["goal_valid"].ctypes.data - self._y_all.ctypes.data) // self._y_all.itemsize
+        assert self._y_all[k + 1:k + 3].ctypes.data == y["goal_frame_time"].ctypes.data \
+            and y["goal_updates"].ctypes.data == self._y_all[k + 2:].ctypes.data
+        self._y_flags = memoryview(self._y_all)[k:k + 3]
         self.y["pose_goal"][:] = matrix_to_pose(_pose_matrix(self, "hand_pose",
                                                              self.u["hand_pose"]))
         self.y["goal_valid"][0] = 0.0
@@ -522,7 +528,18 @@ class GraspGoal(Slave):
             raise SlaveError(f"slave {self.name!r}: input 'base_quaternion': {exc}") from None
         px, py, pz = position.tolist()
         g_T_r = np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
-        r_T_p = _pose_matrix(self, "grasp_pose_detected", self._u_grasp)
+        # r_T_p: pose_to_matrix of the camera's 7-vector (the same arithmetic), its checks
+        # (finite, non-zero quaternion) through it only when the quick test fails
+        grasp = self._u_grasp
+        g = grasp.tolist()
+        quat = grasp[3:7]
+        n2 = quat.dot(quat)
+        if not (math.isfinite(g[0] + g[1] + g[2] + g[3] + g[4] + g[5] + g[6])
+                and math.sqrt(n2) >= 1e-9):
+            r_T_p = _pose_matrix(self, "grasp_pose_detected", grasp)  # raises if bad
+        else:
+            s0, s1, s2 = quat_rows(quat)
+            r_T_p = np.array([[*s0, g[0]], [*s1, g[1]], [*s2, g[2]], [0.0, 0.0, 0.0, 1.0]])
         return g_T_r @ r_T_p @ self._p_T_h
 
     def do_step(self, t: float, h: float) -> bool:
@@ -543,13 +560,14 @@ class GraspGoal(Slave):
             moved = (math.sqrt(d.dot(d)) > self.p["deadband_m"]
                      or rotation_angle(goal[:3, :3] @ pose_to_matrix(pose_goal)[:3, :3].T)
                      > self.p["deadband_rad"])
-            if moved or not self.y["goal_valid"][0]:
+            flags = self._y_flags  # goal_valid, goal_frame_time, goal_updates
+            if moved or not flags[0]:
                 # matrix_to_pose(goal), written into the port
                 pose_goal[:3] = goal[:3, 3]
                 pose_goal[3:7] = quat_from_matrix(goal)
-                self.y["goal_valid"][0] = 1.0
-                self.y["goal_frame_time"][0] = ft
-                self.y["goal_updates"][0] += 1.0
+                flags[0] = 1.0
+                flags[1] = ft
+                flags[2] += 1.0
         return True
 
     def get_state(self):
