@@ -72,6 +72,7 @@ Tests against independent truths:
 from __future__ import annotations
 
 import math
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -126,8 +127,52 @@ def tracking_window(corners, intrinsics: PinholeIntrinsics
     return None
 
 
+# cv2.setNumThreads is process-wide: the live camera slaves that set it (weakly held: a
+# slave dropped without terminate does not pin its count) and the setting found before
+# the first of them, restored when the last one terminates
+_CV_THREADS: weakref.WeakValueDictionary[int, CameraSlave] = weakref.WeakValueDictionary()
+_CV_THREADS_BEFORE: list[int] = []
+
+
+def _acquire_opencv_threads(slave: CameraSlave, n: int) -> None:
+    """Set OpenCV's (process-wide) thread count to ``n`` for ``slave``; SlaveError if a
+    live camera slave of this process already asked for another count."""
+    for other in _CV_THREADS.values():
+        if other is not slave and other._cv_threads != n:
+            raise SlaveError(f"camera slave {slave.name!r}: parameter 'opencv_threads': "
+                             f"{n} while camera slave {other.name!r} of this process runs "
+                             f"with {other._cv_threads} (cv2.setNumThreads is process-wide: "
+                             "give them the same value)")
+    if not _CV_THREADS:
+        _CV_THREADS_BEFORE[:] = [cv2.getNumThreads()]
+    slave._cv_threads = n
+    _CV_THREADS[id(slave)] = slave
+    if cv2.getNumThreads() != n:
+        cv2.setNumThreads(n)
+
+
+def _release_opencv_threads(slave: CameraSlave) -> None:
+    """Undo :func:`_acquire_opencv_threads`: the last live camera slave restores the
+    setting found by the first."""
+    if _CV_THREADS.pop(id(slave), None) is not None and not _CV_THREADS:
+        if cv2.getNumThreads() != _CV_THREADS_BEFORE[0]:
+            cv2.setNumThreads(_CV_THREADS_BEFORE[0])
+
+
 class CameraSlave(Slave):
-    """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame."""
+    """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame.
+
+    ``opencv_threads`` (default 1) is OpenCV's worker-thread count for the rendering and
+    detection calls, set with ``cv2.setNumThreads`` at initialisation and restored at
+    terminate; that setting is process-wide (it applies to every OpenCV call of the
+    process while the slave lives, and two live camera slaves must ask for the same
+    count). The images and detections are the same whatever the count
+    (``tests/vision/test_vision_slave.py::test_opencv_threads_give_the_same_frames``);
+    one thread costs about half the CPU of two for these small images (each call's work
+    is a fraction of a millisecond, less than the pool's hand-over and its workers'
+    spinning after a call), and leaves the other cores to the other slaves and
+    processes of a co-simulation.
+    """
 
     type_name = "camera"
     can_get_set_state = True
@@ -166,6 +211,9 @@ class CameraSlave(Slave):
               "last detection (faster; whole frame if not found there)"),
         Param("save_dir", None, "1", "folder for rendered PNG frames (None: do not save)"),
         Param("save_every", 0, "frames", "save every N-th frame to save_dir (0: never)"),
+        Param("opencv_threads", 1, "1", "OpenCV worker threads (cv2.setNumThreads) for the "
+              "rendering and detection; PROCESS-WIDE: set at initialisation, the previous "
+              "setting restored at terminate; 0: leave OpenCV's setting (one per core)"),
     )
 
     def ports(self) -> list[Port]:
@@ -199,6 +247,7 @@ class CameraSlave(Slave):
             ("frame_rate", p["frame_rate"] > 0, "> 0 Hz"),
             ("latency", p["latency"] >= 0, ">= 0 s"),
             ("save_every", p["save_every"] >= 0, ">= 0 frames"),
+            ("opencv_threads", p["opencv_threads"] >= 0, ">= 0 threads (0: OpenCV's own)"),
         ):
             if not ok:
                 raise self._fail(f"parameter {key!r}", f"expected {expected}, got {p[key]!r}")
@@ -242,6 +291,11 @@ class CameraSlave(Slave):
         self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
         self._last_frame: tuple[np.ndarray, Any, np.ndarray | None] | None = None
         self.last_detection: MarkerDetection | None = None
+        if p["opencv_threads"] > 0:
+            _acquire_opencv_threads(self, p["opencv_threads"])
+
+    def terminate(self) -> None:
+        _release_opencv_threads(self)
 
     # -------------------------------------------------------------------- step
     def _input_pose(self, name: str) -> np.ndarray:

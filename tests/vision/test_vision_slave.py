@@ -255,3 +255,57 @@ def test_servo_monitor_errors_against_scipy():
     m.u["hand_pose"][3:] = 0.0
     with pytest.raises(SlaveError, match="'m'.*hand_pose"):
         m.do_step(0.0, 0.01)
+
+
+def test_opencv_threads_give_the_same_frames():
+    """One OpenCV thread or two: the same pixels, corners and poses, bit for bit (the truth:
+    OpenCV's own result with its other thread count); the slave sets the process-wide count
+    at initialisation, restores it at terminate, and refuses a second live camera slave that
+    asks for another count."""
+    from onorbit_cosim.vision.aruco import MarkerDetector
+    from onorbit_cosim.vision.camera import MarkerSpec, SyntheticCamera
+    from onorbit_cosim.vision.slave import tracking_window
+
+    before = cv2.getNumThreads()
+    spec = MarkerSpec("DICT_5X5_250", 238, 0.10)
+    views = [MARKER_IN_CAM, (MARKER_IN_CAM[0], np.array([0.1, 0.05, 1.6])),  # far
+             (MARKER_IN_CAM[0] * Rotation.from_rotvec([0.0, 0.6, 0.3]),
+              np.array([-0.02, 0.01, 0.2]))]  # close, oblique: a large plate, 4 px cells
+
+    def frames(threads):
+        cv2.setNumThreads(threads)
+        cam = SyntheticCamera(marker=spec, noise_std=3.0, blur_sigma=0.7, seed=5)
+        det = MarkerDetector(marker=spec)
+        out = []
+        for rot, t in views:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = rot.as_matrix(), t
+            full, info = cam.render_relative(T)
+            d = det.detect(full)
+            assert d.detected
+            win = tracking_window(d.corners, cam.intrinsics)
+            crop, cinfo = cam.render_relative(T, window=win, noise=info.noise)
+            dc = det.detect(crop, origin=cinfo.origin)
+            out.append((full, crop, d.corners, d.c_T_m, d.reprojection_error, dc.corners,
+                        dc.c_T_m))
+        return out
+
+    try:
+        one, two = frames(1), frames(2)
+        for a, b in zip(one, two, strict=True):
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x, y)
+        cv2.setNumThreads(3)
+        s = make(opencv_threads=2)
+        assert cv2.getNumThreads() == 2
+        with pytest.raises(SlaveError, match="opencv_threads.*process-wide"):
+            make("cam2", opencv_threads=1)
+        s2 = make("cam2", opencv_threads=2)
+        s.terminate()
+        assert cv2.getNumThreads() == 2  # cam2 still runs
+        s2.terminate()
+        assert cv2.getNumThreads() == 3  # the setting found by the first
+        make("cam3", opencv_threads=0).terminate()  # 0: OpenCV's setting left alone
+        assert cv2.getNumThreads() == 3
+    finally:
+        cv2.setNumThreads(before)
