@@ -35,6 +35,7 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -42,7 +43,7 @@ import cv2
 import numpy as np
 
 from .camera import MarkerSpec, PinholeIntrinsics, aruco_dictionary
-from .transforms import invert_transform, make_transform, pose_to_matrix
+from .transforms import invert_transform, pose_to_matrix
 
 #: The target model whose named frames ``marker`` and ``grasp`` give ``m_T_p``.
 HANDRAIL_MODEL = "iss_handrail"
@@ -162,6 +163,9 @@ class MarkerDetector:
         self._object = self.marker.object_corners().astype(np.float64)
         self._K = self.intrinsics.K
         self._dist = np.zeros(5)
+        self._object_list = self._object.tolist()
+        self._fxy = (float(self._K[0, 0]), float(self._K[1, 1]), float(self._K[0, 2]),
+                     float(self._K[1, 2]))
 
     def _as_grey(self, image, origin=None) -> tuple[np.ndarray | None, str]:
         if not isinstance(image, np.ndarray):
@@ -270,13 +274,37 @@ class MarkerDetector:
         """Pose (IPPE square) and reprojection error from the corners ``(4, 2)`` px."""
         ok, rvec, tvec = cv2.solvePnP(self._object, best, self._K, self._dist,
                                       flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+        rv, tv = rvec.ravel().tolist(), tvec.ravel().tolist()
+        if not ok or not all(map(math.isfinite, rv + tv)):
             return _no("solvePnP (IPPE_SQUARE) failed")
-        proj, _ = cv2.projectPoints(self._object, rvec, tvec, self._K, self._dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - best) ** 2, axis=1))))
         R, _ = cv2.Rodrigues(rvec)
-        return MarkerDetection(True, make_transform(R, tvec.reshape(3)), err, best,
-                               rvec.reshape(3), tvec.reshape(3))
+        rows = R.tolist()
+        T = np.array([[*rows[0], tv[0]], [*rows[1], tv[1]], [*rows[2], tv[2]],
+                      [0.0, 0.0, 0.0, 1.0]])
+        rvec, tvec = rvec.reshape(3), tvec.reshape(3)
+        return MarkerDetection(True, T, self._rms_reprojection(rows, tv, best.tolist()), best,
+                               rvec, tvec)
+
+    def _rms_reprojection(self, R: list, t: list, corners: list) -> float:
+        """RMS distance (px) between ``corners`` and the projections of the marker's corners
+        through ``R`` (the rows of ``cv2.Rodrigues(rvec)``), ``t``: the operations of
+        ``cv2.projectPoints`` without distortion (``x = X / Z`` as ``X (1 / Z)``, then
+        ``fx x + cx``; its distortion terms are exact zeros and ones) and of
+        ``sqrt(mean(sum(d ** 2, axis=1)))`` (numpy adds the four terms in order), in the same
+        order on Python floats: bit for bit the same number
+        (``tests/vision/test_vision_aruco.py::test_reported_reprojection_error_is_the_residual``)
+        at a tenth of the cost of the numpy calls."""
+        (r0, r1, r2), (r3, r4, r5), (r6, r7, r8) = R
+        t0, t1, t2 = t
+        fx, fy, cx, cy = self._fxy
+        acc = 0.0
+        for (X, Y, Z), (bu, bv) in zip(self._object_list, corners, strict=True):
+            z = r6 * X + r7 * Y + r8 * Z + t2
+            z = 1.0 / z if z else 1.0
+            du = (r0 * X + r1 * Y + r2 * Z + t0) * z * fx + cx - bu
+            dv = (r3 * X + r4 * Y + r5 * Z + t1) * z * fy + cy - bv
+            acc += du * du + dv * dv
+        return math.sqrt(acc / 4)
 
     def draw(self, image: np.ndarray, detection: MarkerDetection,
              axis_length: float | None = None) -> np.ndarray:

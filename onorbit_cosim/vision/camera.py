@@ -64,6 +64,7 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -240,6 +241,10 @@ class SyntheticCamera:
         self._noise_n = 0
         # constant arrays of every render: K, the marker's corners, the plate's corners
         self._K = self.intrinsics.K
+        self._fxy = (float(self.intrinsics.fx), float(self.intrinsics.fy),
+                     float(self.intrinsics.cx), float(self.intrinsics.cy))
+        self._blur_margin = int(np.ceil(4.0 * self.blur_sigma)) + 1 if self.blur_sigma > 0 else 0
+        self._texel_maps: dict[int, np.ndarray] = {}  # texels per cell -> A (see _plate)
         self._object_corners = self.marker.object_corners()
         _, half = self._texture(1)
         self._plate_corners = np.array([[-half, half, 0.0], [half, half, 0.0],
@@ -261,6 +266,19 @@ class SyntheticCamera:
             half_width = 0.5 * self.marker.length * (side + 2 * qz) / side
             self._textures[texels_per_cell] = (refl, half_width)
         return self._textures[texels_per_cell]
+
+    def _texel_map(self, texels_per_cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """The texture of :meth:`_texture` and ``A``, the map from its texel ``(i, j)``
+        (centres at integers) to the marker plane ``(X, Y, 1)`` (m), cached."""
+        tex, half = self._texture(texels_per_cell)
+        A = self._texel_maps.get(texels_per_cell)
+        if A is None:
+            texel = 2.0 * half / tex.shape[0]
+            A = self._texel_maps[texels_per_cell] = np.array(
+                [[texel, 0.0, -half + 0.5 * texel],
+                 [0.0, -texel, half - 0.5 * texel],
+                 [0.0, 0.0, 1.0]])
+        return tex, A
 
     # ------------------------------------------------------------------- render
     def render(self, camera_pose, marker_pose) -> np.ndarray:
@@ -301,7 +319,7 @@ class SyntheticCamera:
         r0, s0, r1, s1 = u0, v0, u1, v1
         blur_box = None
         if box is not None:
-            m = int(np.ceil(4.0 * self.blur_sigma)) + 1 if self.blur_sigma > 0 else 0
+            m = self._blur_margin
             blur_box = (max(box[0] - m, 0), max(box[1] - m, 0),
                         min(box[2] + m, w_img - 1), min(box[3] + m, h_img - 1))
             r0, s0 = min(r0, blur_box[0]), min(s0, blur_box[1])
@@ -313,11 +331,17 @@ class SyntheticCamera:
         if (r0, s0, r1, s1) != (u0, v0, u1, v1):
             img = np.ascontiguousarray(img[v0 - s0:v1 - s0 + 1, u0 - r0:u1 - r0 + 1])
         corners = None
-        R, t = c_T_m[:3, :3], c_T_m[:3, 3]
-        pc = self._object_corners @ R.T + t
-        if np.all(pc[:, 2] > self.z_near):
-            corners = self.intrinsics.project(pc)
+        pc = (self._object_corners @ c_T_m[:3, :3].T + c_T_m[:3, 3]).tolist()
+        z_near = self.z_near
+        if pc[0][2] > z_near and pc[1][2] > z_near and pc[2][2] > z_near and pc[3][2] > z_near:
+            corners = np.array(self._project(pc))
         return img, RenderInfo(box is not None, corners, c_T_m, (u0, v0), noise)
+
+    def _project(self, points: list) -> list:
+        """:meth:`PinholeIntrinsics.project` of points ``[[x, y, z], ...]`` (z > 0), the same
+        operations on Python floats (a list of ``[u, v]``)."""
+        fx, fy, cx, cy = self._fxy
+        return [[fx * x / z + cx, fy * y / z + cy] for x, y, z in points]
 
     def _plate(self, c_T_m: np.ndarray
                ) -> tuple[np.ndarray | None, tuple[int, int, int, int] | None]:
@@ -330,40 +354,49 @@ class SyntheticCamera:
         if float(R[:, 2] @ t) >= 0.0:
             return None, None
         plate = self._plate_corners @ R.T + t
-        poly = _clip_near(plate, self.z_near)
-        if len(poly) < 3:
-            return None, None
-        poly_px = self.intrinsics.project(poly)
-        u0 = int(np.floor(max(poly_px[:, 0].min(), -0.5) + 0.5))
-        v0 = int(np.floor(max(poly_px[:, 1].min(), -0.5) + 0.5))
-        u1 = int(np.ceil(min(poly_px[:, 0].max(), w_img - 0.5) - 0.5))
-        v1 = int(np.ceil(min(poly_px[:, 1].max(), h_img - 0.5) - 0.5))
+        z_near = self.z_near
+        pl = plate.tolist()
+        whole = pl[0][2] > z_near and pl[1][2] > z_near and pl[2][2] > z_near \
+            and pl[3][2] > z_near
+        if whole:  # the usual case, on Python floats (the same operations as below)
+            poly_px = self._project(pl)
+            us = [p[0] for p in poly_px]
+            vs = [p[1] for p in poly_px]
+            z_min = min(pl[0][2], pl[1][2], pl[2][2], pl[3][2])
+        else:
+            poly = _clip_near(plate, z_near)
+            if len(poly) < 3:
+                return None, None
+            poly_px = self.intrinsics.project(poly)
+            us, vs = poly_px[:, 0].tolist(), poly_px[:, 1].tolist()
+            z_min = float(poly[:, 2].min())
+        u0 = math.floor(max(min(us), -0.5) + 0.5)
+        v0 = math.floor(max(min(vs), -0.5) + 0.5)
+        u1 = math.ceil(min(max(us), w_img - 0.5) - 0.5)
+        v1 = math.ceil(min(max(vs), h_img - 0.5) - 0.5)
         if u1 < u0 or v1 < v0:
             return None, None
         roi_w, roi_h = u1 - u0 + 1, v1 - v0 + 1
         # fine samples capped at _FINE_SAMPLE_BUDGET: a marker that fills the view has
         # cells of tens of pixels, whose edges need no supersampling to be placed right
         s = max(1, min(self.supersampling,
-                       int(np.sqrt(_FINE_SAMPLE_BUDGET / (roi_w * roi_h)))))
+                       int(math.sqrt(_FINE_SAMPLE_BUDGET / (roi_w * roi_h)))))
         # texel size ~ one fine sample where the plate is closest (powers of two, cached)
-        cell_px = s * max(self.intrinsics.fx, self.intrinsics.fy) * \
-            (self.marker.length / self._cells) / max(poly[:, 2].min(), self.z_near)
-        tpc = int(np.clip(2 ** np.round(np.log2(max(cell_px, 1.0))), 1, 64))
-        tex, half = self._texture(tpc)
-        n_tex = tex.shape[0]
-        texel = 2.0 * half / n_tex
-        # texel (i, j) centre -> marker plane (X, Y); then H = K [r1 r2 t] (plane homography)
-        A = np.array([[texel, 0.0, -half + 0.5 * texel],
-                      [0.0, -texel, half - 0.5 * texel],
-                      [0.0, 0.0, 1.0]])
-        H = self._K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+        fx, fy = self._fxy[:2]
+        cell_px = s * max(fx, fy) * (self.marker.length / self._cells) / max(z_min, z_near)
+        # (numpy's log2, rounded half to even as np.round does; 2 ** k >= 1)
+        tpc = min(2 ** round(float(np.log2(max(cell_px, 1.0)))), 64)
+        tex, A = self._texel_map(tpc)
+        # H = K [r1 r2 t] A (plane homography; A: texel centre -> marker plane, _texel_map)
+        (r00, r01, _, t0), (r10, r11, _, t1), (r20, r21, _, t2), _ = c_T_m.tolist()
+        H = self._K @ np.array([[r00, r01, t0], [r10, r11, t1], [r20, r21, t2]]) @ A
         # final pixel u -> fine sample U = s (u - u0 + 1/2) - 1/2 (pixel centres at integers)
         S = np.array([[s, 0.0, s * (0.5 - u0) - 0.5],
                       [0.0, s, s * (0.5 - v0) - 0.5],
                       [0.0, 0.0, 1.0]])
         fine = cv2.warpPerspective(tex, S @ H, (roi_w * s, roi_h * s), flags=cv2.INTER_LINEAR,
                                    borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
-        if len(poly) != 4 or np.any(plate[:, 2] <= self.z_near):
+        if not whole:
             # the plate crosses the near plane: keep only the image of its front part
             mask = np.zeros(fine.shape, np.uint8)
             fine_px = (poly_px - [u0, v0] + 0.5) * s - 0.5

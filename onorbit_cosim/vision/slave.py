@@ -27,7 +27,8 @@ crop's corners may differ from the whole frame's within the sub-pixel refinement
 stopping accuracy (0.01 px; measured 1.5e-5 px). For the scenario's marker at 0.85 m that
 is about two thirds of the render and half of the detection cost of the whole frame (the
 detector has a fixed cost per call, so a tighter window would gain little). Between
-frames a step is two comparisons. ``last_image`` renders the whole latest frame on demand.
+frames, with no result waiting for its latency, a step is one comparison (0.04 us beyond
+an empty method's call, measured). ``last_image`` renders the whole latest frame on demand.
 
 Ports (poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]``: position in m, unit quaternion
 of the rotation from the named frame to the reference frame, Hamilton, scalar last)
@@ -117,11 +118,13 @@ def tracking_window(corners, intrinsics: PinholeIntrinsics
     previous detection: their bounding box plus half its size (the quiet zone of L/4 and
     the corner refinement's window) plus 16 px (motion between frames). None if less than
     17 px wide or high once clipped to the image (then the whole frame is used)."""
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    m = 0.5 * float(np.max(hi - lo)) + 16.0
-    u0, v0 = max(int(lo[0] - m), 0), max(int(lo[1] - m), 0)
-    u1 = min(int(hi[0] + m), int(intrinsics.width) - 1)
-    v1 = min(int(hi[1] + m), int(intrinsics.height) - 1)
+    (a0, a1), (b0, b1), (c0, c1), (d0, d1) = corners.tolist()  # Python floats: cheaper
+    lo0, lo1 = min(a0, b0, c0, d0), min(a1, b1, c1, d1)
+    hi0, hi1 = max(a0, b0, c0, d0), max(a1, b1, c1, d1)
+    m = 0.5 * max(hi0 - lo0, hi1 - lo1) + 16.0
+    u0, v0 = max(int(lo0 - m), 0), max(int(lo1 - m), 0)
+    u1 = min(int(hi0 + m), int(intrinsics.width) - 1)
+    v1 = min(int(hi1 + m), int(intrinsics.height) - 1)
     if u1 - u0 >= 16 and v1 - v0 >= 16:
         return (u0, v0, u1, v1)
     return None
@@ -289,6 +292,7 @@ class CameraSlave(Slave):
         self._next_due = self._frame_due()
         self._frames_taken = 0
         self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
+        self._idle_until = self._next_due  # see do_step
         self._last_frame: tuple[np.ndarray, Any, np.ndarray | None] | None = None
         self.last_detection: MarkerDetection | None = None
         if p["opencv_threads"] > 0:
@@ -365,8 +369,14 @@ class CameraSlave(Slave):
         y["detected"][0] = 1.0 if detection.detected else 0.0
         if detection.detected:
             r_T_m = r_T_c @ detection.c_T_m
-            y["marker_pose_detected"][:] = matrix_to_pose(r_T_m)
-            y["grasp_pose_detected"][:] = matrix_to_pose(r_T_m @ self._m_T_p)
+            r_T_p = r_T_m @ self._m_T_p
+            # matrix_to_pose, written into the port buffers
+            out = y["marker_pose_detected"]
+            out[:3] = r_T_m[:3, 3]
+            out[3:] = quat_from_matrix(r_T_m)
+            out = y["grasp_pose_detected"]
+            out[:3] = r_T_p[:3, 3]
+            out[3:] = quat_from_matrix(r_T_p)
             y["reprojection_error"][0] = detection.reprojection_error
 
     def _frame_due(self) -> float:
@@ -382,11 +392,13 @@ class CameraSlave(Slave):
             self._next_due = self._frame_due()
         if self._pending:
             self._publish(t + h)
+        self._idle_until = self._next_due if not self._pending else -math.inf
         return True
 
     def do_step(self, t: float, h: float) -> bool:
-        # the 1 kHz path without a frame due nor a result to publish: two comparisons
-        if t < self._next_due and not self._pending:
+        # the 1 kHz path without a frame due nor a result to publish: one comparison
+        # (_idle_until is the next frame's due time while no result waits, else -inf)
+        if t < self._idle_until:
             return True
         return self.step(t, h)
 
@@ -410,6 +422,7 @@ class CameraSlave(Slave):
         self._next_due = self._frame_due()
         self._frames_taken = data["frames_taken"]
         self._pending = list(data["pending"])
+        self._idle_until = self._next_due if not self._pending else -math.inf
         self._camera.rng.bit_generator.state = data["rng"]
         self.last_detection = data["last_detection"]
         for k, v in y.items():

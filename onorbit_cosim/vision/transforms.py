@@ -39,9 +39,9 @@ __all__ = ["invert_transform", "make_transform", "matrix_to_pose", "matrix_to_qu
            "xyz_rpy_to_matrix"]
 
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-_LAST_ROW_TOL = 1e-9 + 1e-5 * _LAST_ROW
 _EYE3 = np.eye(3)
-_ORTHO_TOL = 1e-6 + 1e-5 * _EYE3
+_ORTHO_OFF = 1e-6  # |(R^T R)_ij| <= 1e-6 off the diagonal (np.allclose's atol 1e-6)
+_ORTHO_DIAG = 1e-6 + 1e-5  # |(R^T R)_ii - 1| <= atol + rtol 1
 
 
 def matrix_to_quat(R) -> np.ndarray:
@@ -51,11 +51,10 @@ def matrix_to_quat(R) -> np.ndarray:
 
 def make_transform(R=None, t=None) -> np.ndarray:
     """4x4 transform from a rotation matrix and a translation (identity by default)."""
-    T = np.eye(4)
-    if R is not None:
-        T[:3, :3] = R
-    if t is not None:
-        T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
+    T = np.empty((4, 4))
+    T[:3, :3] = _EYE3 if R is None else R
+    T[:3, 3] = 0.0 if t is None else np.asarray(t, dtype=float).reshape(3)
+    T[3] = _LAST_ROW
     return T
 
 
@@ -72,16 +71,29 @@ def pose_to_matrix(pose) -> np.ndarray:
     """
     a = np.asarray(pose, dtype=float)
     if a.shape == (4, 4):
-        if not np.isfinite(a).all():
+        rows = a.tolist()
+        flat = rows[0] + rows[1] + rows[2] + rows[3]
+        if not all(map(math.isfinite, flat)):
             raise ValueError("4x4 pose has non-finite entries")
-        # np.allclose's test |x - y| <= atol + rtol |y| (rtol 1e-5), without its overhead
-        if not (np.abs(a[3] - _LAST_ROW) <= _LAST_ROW_TOL).all():
+        # np.allclose's test |x - y| <= atol + rtol |y| (rtol 1e-5, atol 1e-9 + 1e-5 on
+        # the 1), on Python floats (a numpy call costs more than these few operations)
+        l0, l1, l2, l3 = rows[3]
+        if not (abs(l0) <= 1e-9 and abs(l1) <= 1e-9 and abs(l2) <= 1e-9
+                and abs(l3 - 1.0) <= 1e-9 + 1e-5):
             raise ValueError(f"4x4 pose: last row must be [0, 0, 0, 1], got {a[3]}")
-        R = a[:3, :3]
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _) = rows[:3]
         det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) \
             + r02 * (r10 * r21 - r11 * r20)
-        if not (np.abs(R.T @ R - _EYE3) <= _ORTHO_TOL).all() or det < 0:
+        # R^T R = I within 1e-6 (+ 1e-5 on the diagonal): the dot products of the columns
+        c00 = r00 * r00 + r10 * r10 + r20 * r20
+        c11 = r01 * r01 + r11 * r11 + r21 * r21
+        c22 = r02 * r02 + r12 * r12 + r22 * r22
+        c01 = r00 * r01 + r10 * r11 + r20 * r21
+        c02 = r00 * r02 + r10 * r12 + r20 * r22
+        c12 = r01 * r02 + r11 * r12 + r21 * r22
+        if not (abs(c00 - 1.0) <= _ORTHO_DIAG and abs(c11 - 1.0) <= _ORTHO_DIAG
+                and abs(c22 - 1.0) <= _ORTHO_DIAG and abs(c01) <= _ORTHO_OFF
+                and abs(c02) <= _ORTHO_OFF and abs(c12) <= _ORTHO_OFF) or det < 0:
             raise ValueError("4x4 pose: the rotation block is not a proper rotation")
         return a.copy()
     a = a.reshape(-1)
@@ -90,11 +102,11 @@ def pose_to_matrix(pose) -> np.ndarray:
             f"pose must be a 4x4 matrix or 7 numbers [x, y, z, qx, qy, qz, qw], got shape "
             f"{np.shape(pose)}"
         )
-    if not np.isfinite(a).all():
+    v = a.tolist()
+    if not all(map(math.isfinite, v)):
         raise ValueError(f"pose has non-finite entries: {a}")
     (r0, r1, r2) = quat_rows(a[3:])
-    px, py, pz = a[:3].tolist()
-    return np.array([[*r0, px], [*r1, py], [*r2, pz], [0.0, 0.0, 0.0, 1.0]])
+    return np.array([[*r0, v[0]], [*r1, v[1]], [*r2, v[2]], [0.0, 0.0, 0.0, 1.0]])
 
 
 def quat_rows(q) -> tuple[tuple[float, float, float], ...]:
@@ -115,11 +127,18 @@ def quat_rows(q) -> tuple[tuple[float, float, float], ...]:
 def matrix_to_pose(T) -> np.ndarray:
     """The 7-vector ``[x, y, z, qx, qy, qz, qw]`` of a 4x4 transform (``qw >= 0``)."""
     T = np.asarray(T, dtype=float)
-    return np.concatenate([T[:3, 3], matrix_to_quat(T[:3, :3])])
+    out = np.empty(7)
+    out[:3] = T[:3, 3]
+    out[3:] = quat_from_matrix(T)
+    return out
 
 
 def invert_transform(T) -> np.ndarray:
     """Inverse of a rigid transform: ``[R^T, -R^T t; 0, 1]``."""
     T = np.asarray(T, dtype=float)
-    R, t = T[:3, :3], T[:3, 3]
-    return make_transform(R.T, -R.T @ t)
+    Rt = T[:3, :3].T
+    out = np.empty((4, 4))
+    out[:3, :3] = Rt
+    out[:3, 3] = -Rt @ T[:3, 3]
+    out[3] = _LAST_ROW
+    return out

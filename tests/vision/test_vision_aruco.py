@@ -124,6 +124,12 @@ def test_reported_reprojection_error_is_the_residual(study):
             proj = true_corners(r.c_T_m, det)  # projection through the estimated pose
             rms = np.sqrt(np.mean(np.sum((proj - r.corners) ** 2, axis=1)))
             assert r.reprojection_error == pytest.approx(rms, rel=1e-6, abs=1e-9)
+            # and bit for bit the number of cv2.projectPoints from OpenCV's own rvec, tvec
+            # (the detector computes it on Python floats in projectPoints' order)
+            proj, _ = cv2.projectPoints(det.marker.object_corners(), r.rvec, r.tvec,
+                                        det.intrinsics.K, np.zeros(5))
+            rms = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - r.corners) ** 2, axis=1))))
+            assert r.reprojection_error == rms
 
 
 def test_grasp_chain_against_scipy_composition():
