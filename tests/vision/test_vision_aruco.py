@@ -186,6 +186,33 @@ def test_grasp_pose_from_a_rendered_frame():
         assert dt < 0.003  # 0.6 m: first-order bound 1.5 (z/f) 0.5 px (1 + sqrt2 z/L) = 7 mm
 
 
+def test_window_search_finds_the_corners_of_opencvs_default_parameters():
+    """In a tracking window the detector drops short contours (minMarkerPerimeterRate 0.3
+    of the window instead of OpenCV's 0.03): the marker's corners are those OpenCV's
+    default parameters find in the same window, bit for bit, near and far, with noise."""
+    from onorbit_cosim.vision.slave import tracking_window
+
+    det = MarkerDetector()
+    rng = np.random.default_rng(4)
+    found = 0
+    for noise, blur, d in ((0.0, 0.0, 0.85), (4.0, 0.8, 0.4), (10.0, 0.5, 2.5)):
+        cam = SyntheticCamera(noise_std=noise, blur_sigma=blur, seed=3)
+        for _ in range(3):
+            T = random_view(d, rng)
+            img, info = cam.render_relative(T)
+            box = tracking_window(info.corners_px + rng.uniform(-10, 10, size=2),
+                                  cam.intrinsics)
+            crop, _ = cam.render_relative(T, window=box, noise=info.noise)
+            crop = np.ascontiguousarray(crop)
+            window, _ = det._find(crop, window=True)
+            default, _ = det._find(crop)
+            assert (window is None) == (default is None)
+            if default is not None:
+                found += 1
+                np.testing.assert_array_equal(window, default)
+    assert found >= 8  # one far, noisy view is missed by both (22 px marker, noise 10)
+
+
 def test_detection_flag_drops_when_marker_leaves_the_view():
     det, cam = MarkerDetector(), SyntheticCamera(noise_std=2.0, seed=0)
     flags = []
