@@ -303,8 +303,13 @@ class CameraSlave(Slave):
 
     # -------------------------------------------------------------------- step
     def _input_pose(self, name: str) -> np.ndarray:
+        buf = self.u[name]  # float64, 7 numbers: pose_to_matrix's 7-vector path, inlined
+        v = buf.tolist()
         try:
-            return pose_to_matrix(self.u[name])
+            if not all(map(math.isfinite, v)):
+                raise ValueError(f"pose has non-finite entries: {buf}")
+            r0, r1, r2 = quat_rows(buf[3:])
+            return np.array([[*r0, v[0]], [*r1, v[1]], [*r2, v[2]], [0.0, 0.0, 0.0, 1.0]])
         except ValueError as exc:
             raise self._fail(f"input {name!r}", f"{exc} (expected [x, y, z, qx, qy, qz, qw] "
                              "with a non-zero quaternion)") from None
