@@ -171,10 +171,11 @@ class CameraSlave(Slave):
     process while the slave lives, and two live camera slaves must ask for the same
     count). The images and detections are the same whatever the count
     (``tests/vision/test_vision_slave.py::test_opencv_threads_give_the_same_frames``);
-    one thread costs about half the CPU of two for these small images (each call's work
-    is a fraction of a millisecond, less than the pool's hand-over and its workers'
-    spinning after a call), and leaves the other cores to the other slaves and
-    processes of a co-simulation.
+    for these small images (a fraction of a millisecond per call) one thread costs less
+    CPU than two (measured, CPU per call, 1 vs 2 threads: the marker's plate 0.5 vs 0.75
+    to 1.3 ms, detectMarkers on the tracking window 1.2 vs 1.25 to 1.7 ms), the pool's
+    workers do not spin on the steps after a frame, and the other cores stay free for the
+    other slaves and processes of a co-simulation.
     """
 
     type_name = "camera"
