@@ -65,7 +65,8 @@ Tests against independent truths:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -174,17 +175,22 @@ class MarkerSpec:
 @dataclass(frozen=True)
 class RenderInfo:
     """What a render saw: ``visible`` (some of the printed face is in the image), the
-    ideal projections of the black square's corners ``(4, 2)`` px in the full frame (None
-    if any corner is behind the camera), the pose, the returned image's ``origin`` and the
-    frame's ``noise`` draw (see :meth:`SyntheticCamera.render_relative`)."""
+    pose, the returned image's ``origin``, the frame's ``noise`` draw (see
+    :meth:`SyntheticCamera.render_relative`) and ``corners_px``, the ideal projections of
+    the black square's corners ``(4, 2)`` px in the full frame (None if any corner is
+    behind the camera; computed when first read: the camera slave never reads them)."""
 
     visible: bool
-    corners_px: np.ndarray | None
     c_T_m: np.ndarray
     #: pixel ``(u, v)`` of the returned image's top-left pixel in the full frame
     origin: tuple[int, int] = (0, 0)
     #: the frame's noise draw (pass it back to re-render the same frame), None if noise-free
     noise: tuple[int, float] | None = None
+    camera: SyntheticCamera | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def corners_px(self) -> np.ndarray | None:
+        return None if self.camera is None else self.camera.corners_px(self.c_T_m)
 
 
 class SyntheticCamera:
@@ -330,12 +336,16 @@ class SyntheticCamera:
         img = self._sensor(radiance, blur_box, (r0, s0), noise)
         if (r0, s0, r1, s1) != (u0, v0, u1, v1):
             img = np.ascontiguousarray(img[v0 - s0:v1 - s0 + 1, u0 - r0:u1 - r0 + 1])
-        corners = None
+        return img, RenderInfo(box is not None, c_T_m, (u0, v0), noise, self)
+
+    def corners_px(self, c_T_m: np.ndarray) -> np.ndarray | None:
+        """Ideal projections ``(4, 2)`` px of the black square's corners for the pose
+        ``c_T_m`` (4x4), None if any is closer than ``z_near`` (:class:`RenderInfo`)."""
         pc = (self._object_corners @ c_T_m[:3, :3].T + c_T_m[:3, 3]).tolist()
         z_near = self.z_near
         if pc[0][2] > z_near and pc[1][2] > z_near and pc[2][2] > z_near and pc[3][2] > z_near:
-            corners = np.array(self._project(pc))
-        return img, RenderInfo(box is not None, corners, c_T_m, (u0, v0), noise)
+            return np.array(self._project(pc))
+        return None
 
     def _project(self, points: list) -> list:
         """:meth:`PinholeIntrinsics.project` of points ``[[x, y, z], ...]`` (z > 0), the same
