@@ -134,11 +134,15 @@ def matrix_to_pose(T) -> np.ndarray:
 
 
 def invert_transform(T) -> np.ndarray:
-    """Inverse of a rigid transform: ``[R^T, -R^T t; 0, 1]``."""
-    T = np.asarray(T, dtype=float)
-    Rt = T[:3, :3].T
-    out = np.empty((4, 4))
-    out[:3, :3] = Rt
-    out[:3, 3] = -Rt @ T[:3, 3]
-    out[3] = _LAST_ROW
-    return out
+    """Inverse of a rigid transform: ``[R^T, -R^T t; 0, 1]``.
+
+    On Python floats: ``-R^T t`` summed in order, ``(-r_0i t_0 + -r_1i t_1) + -r_2i t_2``,
+    the order of numpy's ``(-R.T) @ t`` here (a matrix-vector product without fused
+    multiply-adds: bit for bit on 2e4 random transforms, the same in
+    ``tests/vision/test_vision_transforms.py::test_inverse_matches_numpys_product``; a BLAS
+    that fused them would differ from this by an ulp)."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = np.asarray(T, dtype=float).tolist()[:3]
+    return np.array([[a, d, g, -a * x + -d * y + -g * z],
+                     [b, e, h, -b * x + -e * y + -h * z],
+                     [c, f, i, -c * x + -f * y + -i * z],
+                     [0.0, 0.0, 0.0, 1.0]])

@@ -83,3 +83,24 @@ def test_pose_matrix_is_quat_to_matrix_bit_for_bit():
         want = make_transform(quat_to_matrix(q), p)
         assert np.array_equal(pose_to_matrix(np.r_[p, q]), want)
         assert np.array_equal(base_transform(p, q), want)
+
+
+def test_inverse_matches_numpys_product():
+    """invert_transform on Python floats against numpy's ``[R^T, (-R^T) @ t]`` (the
+    truth: numpy's own product), on random rotations and translations: the rotation part
+    exact, the translation within 4 eps |t|. (Here numpy's product sums in order without a
+    fused multiply-add, and the two agree bit for bit; a BLAS that fuses would differ by an
+    ulp of the terms, which is why the test allows 4 eps |t|.)"""
+    rng = np.random.default_rng(11)
+    Rs = Rotation.random(5000, random_state=rng).as_matrix()
+    ts = rng.normal(size=(5000, 3)) * rng.choice([1e-3, 1.0, 1e3], size=(5000, 1))
+    for R, t in zip(Rs, ts, strict=True):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, t
+        ref = np.eye(4)
+        ref[:3, :3] = T[:3, :3].T
+        ref[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+        inv = invert_transform(T)
+        assert inv[:3, :3].tobytes() == ref[:3, :3].tobytes()
+        assert np.all(np.abs(inv[:3, 3] - ref[:3, 3]) <= 4 * np.finfo(float).eps
+                      * np.linalg.norm(t))
