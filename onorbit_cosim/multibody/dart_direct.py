@@ -15,7 +15,15 @@ into the skeletons. Bound by the slave, the same call also does what the slave d
 the step from Python: before it, the prescribed joint accelerations (``setCommand``) and
 the generalised force (the gathered wrenches, and ``J^T w`` through the very BLAS call
 numpy's ``dot`` makes, used only if it gives numpy's numbers bit for bit at set-up); after
-it, the compiled output function and the copies of the base and joint outputs. The
+it, the compiled output function, the copies of the base and joint outputs and the
+Jacobian entries the output function gives (the constant ones are in place already:
+compiled_outputs.py). The slave's whole common ``do_step`` is one call,
+``onorbit_do_step`` (:meth:`DirectStep.set_gate`), which tests the conditions of that path
+itself (the Jacobians valid, no input derivative, one sub-step: else it does nothing and
+the slave takes the step from Python), sets the step coefficients when ``h`` changes and
+tests the new state for finite values; it is called as a Python built-in function
+(:data:`_PY_SOURCE`, compiled against the interpreter's ``Python.h``; through ctypes where
+that cannot be built), so a step costs no Python frame and no ctypes conversion. The
 functions called are DART's own, the ones dartpy's bindings call
 (``MetaSkeleton::setPositions(const Eigen::VectorXd&)`` and so on), so the numbers are the
 same to the last bit: checked against dartpy's own calls by
@@ -52,6 +60,7 @@ import numpy as np
 
 _SOURCE = r"""
 /* onorbit_cosim/multibody/dart_direct.py: one RKMK4 step of DART skeletons. */
+#include <math.h>
 #include <stddef.h>
 
 typedef struct { double *data; ptrdiff_t rows; } vecxd;  /* Eigen::VectorXd */
@@ -133,16 +142,23 @@ void onorbit_jtw(dgemv_fn dgemv, const double *w, ptrdiff_t l6, const double *J,
 }
 
 /* after the step: a generated output function, then dst[i] = src[idx[i]] and the sign of
-   a quaternion [x, y, z, w] made w >= 0 (copies and negations: exact) */
+   a quaternion [x, y, z, w] made w >= 0, then jdst[jidx[i]] = jsrc[i] (i < jm), after
+   jdst[i] = jconst[i] (i < jn) if *stale (which is then cleared): copies and negations */
 typedef struct {
     gen_call call;
     const double *src; const ptrdiff_t *idx; ptrdiff_t m; double *dst; double *quat;
+    const double *jsrc; const ptrdiff_t *jidx; ptrdiff_t jm; double *jdst;
+    const double *jconst; ptrdiff_t jn; unsigned char *stale;
 } post_item;
 
 typedef struct {
     const dart_api *api; skel_item *items; ptrdiff_t nskel;
     const gen_call *stages; const gen_call *final; const post_item *posts; ptrdiff_t npost;
     dgemv_fn dgemv; const force_item *forces; ptrdiff_t nforce;
+    /* onorbit_do_step only: the conditions of the slave's fast path and the step size */
+    const double *du; ptrdiff_t ndu;               /* the input derivatives, all zero */
+    const unsigned char *valid; ptrdiff_t nvalid;  /* flags, all set (Jacobians valid) */
+    double *coef; double max_step; const double *total;
 } step_args;
 
 int onorbit_rk4_step(const step_args *args) {
@@ -179,8 +195,36 @@ int onorbit_rk4_step(const step_args *args) {
         for (ptrdiff_t i = 0; i < p->m; ++i) p->dst[i] = p->src[p->idx[i]];
         if (p->quat[3] < 0.0)
             for (int i = 0; i < 4; ++i) p->quat[i] = -p->quat[i];
+        if (p->stale && *p->stale) {
+            for (ptrdiff_t i = 0; i < p->jn; ++i) p->jdst[i] = p->jconst[i];
+            *p->stale = 0;
+        }
+        for (ptrdiff_t i = 0; i < p->jm; ++i) p->jdst[p->jidx[i]] = p->jsrc[i];
     }
     return 0;
+}
+
+/* The slave's do_step(t, h) in its common case (slave.py): taken only if every flag of
+   `valid` is set, no input derivative is non-zero (NaN counts as non-zero, as in numpy's
+   count_nonzero) and h is one sub-step (h > 0, ceil(h / max_step - 1e-9) <= 1, the test
+   of the slave's split); then the step coefficients of h as _Plan.set_step sets them (if
+   h is not the step they were set for), the step with the generalised forces and the
+   outputs, and the finite-state check on the final function's sum. Returns 0 (done), 5
+   (not taken: nothing was done), 4 (done, the sum not finite) or the step's error. */
+int onorbit_do_step(const step_args *args, double h) {
+    for (ptrdiff_t i = 0; i < args->nvalid; ++i)
+        if (!args->valid[i]) return 5;
+    if (!(h > 0.0) || !(h / args->max_step - 1e-9 <= 1.0)) return 5;
+    for (ptrdiff_t i = 0; i < args->ndu; ++i)
+        if (args->du[i] != 0.0) return 5;
+    double *c = args->coef;
+    if (c[2] != h) {
+        double hh = 0.5 * h;
+        c[0] = hh; c[1] = hh; c[2] = h; c[3] = h / 6.0;
+    }
+    int err = onorbit_rk4_step(args);
+    if (err) return err;
+    return isfinite(*args->total) ? 0 : 4;
 }
 
 /* the state as the driver reads it, after setting the positions to x_set if not NULL
@@ -190,6 +234,60 @@ void onorbit_read_state(const dart_api *api, const skel_item *it, double *x_set,
     if (x_set) set_vec(api->set_positions, it->meta, x_set, it->n);
     read_dofs(api->get_position, it->dofs, it->n, x);
     read_dofs(api->get_velocity, it->dofs, it->n, v);
+}
+"""
+
+# do_step as a Python built-in function (CPython's C API): the master's call of the slave's
+# common step goes straight into onorbit_do_step, without a Python frame and ctypes' argument
+# conversion (about 1 to 1.5 us per call on this machine class, cold caches more)
+_PY_SOURCE = r"""
+/* onorbit_cosim/multibody/dart_direct.py: the slave's do_step as a built-in function. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+typedef int (*do_fn)(const void *args, double h);
+typedef struct { do_fn fn; const void *args; } gate;
+
+static void gate_free(PyObject *cap) { PyMem_Free(PyCapsule_GetPointer(cap, NULL)); }
+
+/* self = (capsule of the gate, rest, keep): do_step(t, h) is gate's fn(args, h), True if
+   it returns 0, else rest(t, h, code) */
+static PyObject *gate_call(PyObject *self, PyObject *const *argv, Py_ssize_t nargs) {
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "do_step(t, h) takes 2 arguments");
+        return NULL;
+    }
+    double h = PyFloat_AsDouble(argv[1]);
+    if (h == -1.0 && PyErr_Occurred()) return NULL;
+    const gate *g = (const gate *)PyCapsule_GetPointer(PyTuple_GET_ITEM(self, 0), NULL);
+    if (!g) return NULL;
+    int err = g->fn(g->args, h);
+    if (!err) Py_RETURN_TRUE;
+    PyObject *code = PyLong_FromLong(err);
+    if (!code) return NULL;
+    PyObject *r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(self, 1), argv[0], argv[1],
+                                               code, NULL);
+    Py_DECREF(code);
+    return r;
+}
+
+static PyMethodDef gate_def = {"do_step", (PyCFunction)(void (*)(void))gate_call,
+                               METH_FASTCALL, "the DART slave's do_step(t, h)"};
+
+/* the built-in function; rest and keep are held by it (keep: what args points into) */
+PyObject *onorbit_make_gate(void *fn, const void *args, PyObject *rest, PyObject *keep) {
+    gate *g = (gate *)PyMem_Malloc(sizeof(gate));
+    if (!g) return PyErr_NoMemory();
+    g->fn = (do_fn)fn;
+    g->args = args;
+    PyObject *cap = PyCapsule_New(g, NULL, gate_free);
+    if (!cap) { PyMem_Free(g); return NULL; }
+    PyObject *self = PyTuple_Pack(3, cap, rest, keep);
+    Py_DECREF(cap);
+    if (!self) return NULL;
+    PyObject *f = PyCFunction_NewEx(&gate_def, self, NULL);
+    Py_DECREF(self);
+    return f;
 }
 """
 
@@ -223,14 +321,18 @@ class _GenCall(ctypes.Structure):
 
 class _Post(ctypes.Structure):
     _fields_ = [("call", _GenCall), ("src", c_void_p), ("idx", c_void_p), ("m", c_ssize_t),
-                ("dst", c_void_p), ("quat", c_void_p)]
+                ("dst", c_void_p), ("quat", c_void_p), ("jsrc", c_void_p), ("jidx", c_void_p),
+                ("jm", c_ssize_t), ("jdst", c_void_p), ("jconst", c_void_p), ("jn", c_ssize_t),
+                ("stale", c_void_p)]
 
 
 class _StepArgs(ctypes.Structure):
     _fields_ = [("api", c_void_p), ("items", c_void_p), ("nskel", c_ssize_t),
                 ("stages", c_void_p), ("final", c_void_p), ("posts", c_void_p),
                 ("npost", c_ssize_t), ("dgemv", c_void_p), ("forces", c_void_p),
-                ("nforce", c_ssize_t)]
+                ("nforce", c_ssize_t), ("du", c_void_p), ("ndu", c_ssize_t),
+                ("valid", c_void_p), ("nvalid", c_ssize_t), ("coef", c_void_p),
+                ("max_step", ctypes.c_double), ("total", c_void_p)]
 
 
 class _Force(ctypes.Structure):
@@ -282,7 +384,52 @@ def _driver():
     drv = ctypes.PyDLL(str(lib))
     drv.onorbit_rk4_step.restype = ctypes.c_int
     drv.onorbit_read_state.restype = None
+    drv.onorbit_do_step.restype = ctypes.c_int
+    drv.onorbit_do_step.argtypes = [c_void_p, ctypes.c_double]
     return drv
+
+
+def _py_gate():
+    """``onorbit_make_gate`` of :data:`_PY_SOURCE` compiled against this interpreter's
+    headers (ctypes, returning a Python object), or None (no compiler, no ``Python.h``)."""
+    if "gate" in _state:
+        return _state["gate"]
+    _state["gate"] = None
+    import sysconfig
+
+    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
+
+    cc = find_compiler()
+    inc = sysconfig.get_paths().get("include")
+    if cc is None or not inc or not (Path(inc) / "Python.h").is_file():
+        return None
+    flags = ("-O2", "-fPIC", "-shared", f"-I{inc}")
+    tag = f"{sys.implementation.cache_tag}|{sys.version}|{sysconfig.get_platform()}"
+    digest = hashlib.sha256((_PY_SOURCE + " ".join(flags) + tag).encode()).hexdigest()[:16]
+    d = cache_dir()
+    lib = d / f"dart_do_step_gate_{digest}.so"
+    if not lib.exists():
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            src = Path(tmp) / "dart_do_step_gate.c"
+            src.write_text(_PY_SOURCE)
+            out = Path(tmp) / "gate.so"
+            proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
+                                  text=True)
+            if proc.returncode != 0:
+                print(f"onorbit_cosim: compiling the DART slave's built-in do_step failed; "
+                      f"it calls the driver through ctypes:\n{proc.stderr[-1000:]}",
+                      file=sys.stderr)
+                return None
+            os.replace(out, lib)
+    try:
+        make = ctypes.PyDLL(str(lib)).onorbit_make_gate
+    except (OSError, AttributeError):
+        return None
+    make.restype = ctypes.py_object
+    make.argtypes = [c_void_p, c_void_p, ctypes.py_object, ctypes.py_object]
+    _state["gate"] = make
+    return make
 
 
 def _dart():
@@ -412,15 +559,18 @@ class DirectStep:
         self._read = drv.onorbit_read_state
         self._jtw = drv.onorbit_jtw
         self._sargs_fp, self._arg_fp = None, None  # forces + outputs (set_forces)
+        self._sargs_do, self._do = None, drv.onorbit_do_step  # ... behind a gate (set_gate)
 
     def set_outputs(self, outputs) -> None:
         """What ``step(taus, outputs=True)`` does after the step, in order: per entry
-        ``(f, src, idx, dst, quat)`` the compiled function ``f`` (its bound buffers), then
-        ``dst[:] = src[idx]`` (``src.take(idx, out=dst)``) and ``quat`` (4 values
-        ``[x, y, z, w]``) negated if ``w < 0``."""
+        ``(f, src, idx, dst, quat[, jt])`` the compiled function ``f`` (its bound buffers),
+        then ``dst[:] = src[idx]`` (``src.take(idx, out=dst)``) and ``quat`` (4 values
+        ``[x, y, z, w]``) negated if ``w < 0``; then with ``jt = (nz, index, J, constant,
+        stale, i)`` (float64 vectors but ``index``, np.intp; ``stale`` a bytearray):
+        ``J[:] = constant`` and ``stale[i] = 0`` if ``stale[i]``, then ``J[index] = nz``."""
         posts = (_Post * max(len(outputs), 1))()
         keep = []
-        for p, (f, src, idx, dst, quat) in zip(posts, outputs, strict=False):
+        for p, (f, src, idx, dst, quat, *jt) in zip(posts, outputs, strict=False):
             idx = np.ascontiguousarray(idx, dtype=np.intp)
             if not (f.info.get("compiled") and idx.size == dst.size and quat.size == 4
                     and (idx.size == 0 or 0 <= idx.min() <= idx.max() < src.size)
@@ -431,8 +581,23 @@ class DirectStep:
             p.call = self._gen(f)
             p.src, p.idx, p.m = src.ctypes.data, idx.ctypes.data, idx.size
             p.dst, p.quat = dst.ctypes.data, quat.ctypes.data
+            if jt and jt[0] is not None:
+                nz, index, J, constant, stale, i = jt[0]
+                if not (isinstance(index, np.ndarray) and index.dtype == np.intp
+                        and index.ndim == 1 and index.flags.c_contiguous
+                        and index.size == nz.size and constant.size == J.size
+                        and (index.size == 0 or 0 <= index.min() <= index.max() < J.size)
+                        and all(a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous
+                                for a in (nz, J, constant))
+                        and isinstance(stale, bytearray) and 0 <= i < len(stale)):
+                    raise ValueError("a Jacobian output entry does not fit the driver")
+                flags = (ctypes.c_ubyte * len(stale)).from_buffer(stale)
+                keep += [nz, index, J, constant, stale, flags]
+                p.jsrc, p.jidx, p.jm = nz.ctypes.data, index.ctypes.data, index.size
+                p.jdst, p.jconst, p.jn = J.ctypes.data, constant.ctypes.data, J.size
+                p.stale = ctypes.addressof(flags) + i
         self._keep_post = (posts, keep)
-        for a in (self._sargs_post, self._sargs_fp):
+        for a in (self._sargs_post, self._sargs_fp, self._sargs_do):
             if a is not None:
                 a.posts, a.npost = ctypes.addressof(posts), len(outputs)
 
@@ -496,11 +661,41 @@ class DirectStep:
         if err:
             raise self.error(err)
 
-    def forces_call(self):
-        """``(function, argument)``: ``function(argument)`` is :meth:`step_forces` with the
-        generalised forces as last set (:meth:`set_taus`), returning :meth:`error`'s code
-        (0: done)."""
-        return self._fn, self._arg_fp
+    def set_gate(self, du: np.ndarray, valid: bytearray, max_step: float):
+        """``(function, argument)``: ``function(argument, h)`` is the slave's common step
+        (C's ``onorbit_do_step``): :meth:`step_forces` of step ``h`` (the plan's step
+        coefficients set for ``h`` first where they are another step's, as
+        ``_Plan.set_step`` sets them), taken only if every byte of ``valid`` is non-zero,
+        every value of ``du`` (float64, contiguous, read at each call) is zero and
+        ``0 < h``, ``ceil(h / max_step - 1e-9) <= 1``. Returns 0 (done), 5 (not taken:
+        nothing done), 4 (done, the new state's sum ``plan.total`` not finite) or
+        :meth:`error`'s code. After :meth:`set_forces`, :meth:`set_taus`."""
+        if self._sargs_fp is None:
+            raise ValueError("set_gate needs the generalised forces of set_forces")
+        if not (du.dtype == np.float64 and du.ndim == 1 and du.flags.c_contiguous):
+            raise ValueError("du: a contiguous float64 vector expected")
+        plan = self._keep[0]
+        flags = (ctypes.c_ubyte * max(len(valid), 1)).from_buffer(valid) if len(valid) \
+            else None
+        a = self._sargs_do = _StepArgs.from_buffer_copy(self._sargs_fp)
+        a.du, a.ndu = du.ctypes.data, du.size
+        a.valid, a.nvalid = (None, 0) if flags is None else (ctypes.addressof(flags),
+                                                             len(valid))
+        a.coef, a.max_step, a.total = plan.coef.ctypes.data, float(max_step), \
+            plan.total.ctypes.data
+        self._keep_gate = (du, valid, flags, plan.coef, plan.total)
+        return self._do, c_void_p(ctypes.addressof(a))
+
+    def gate_function(self, rest):
+        """:meth:`set_gate`'s call as a Python built-in function ``do_step(t, h)``: True
+        where ``onorbit_do_step`` returns 0, else ``rest(t, h, code)``; None where it
+        cannot be built (then call :meth:`set_gate`'s pair). After :meth:`set_gate`; the
+        function keeps this object (whose buffers the call reads) alive."""
+        make = _py_gate() if self._sargs_do is not None else None
+        if make is None:
+            return None
+        fn = ctypes.cast(self._do, c_void_p).value
+        return make(fn, ctypes.addressof(self._sargs_do), rest, (self, self._sargs_do))
 
     @staticmethod
     def error(err: int) -> RuntimeError:
