@@ -27,7 +27,8 @@ crop's corners may differ from the whole frame's within the sub-pixel refinement
 stopping accuracy (0.01 px; measured 1.5e-5 px). For the scenario's marker at 0.85 m that
 is about two thirds of the render and half of the detection cost of the whole frame (the
 detector has a fixed cost per call, so a tighter window would gain little). Between
-frames a step is two comparisons. ``last_image`` renders the whole latest frame on demand.
+frames, with no result waiting for its latency, a step is one comparison (0.04 us beyond
+an empty method's call, measured). ``last_image`` renders the whole latest frame on demand.
 
 Ports (poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]``: position in m, unit quaternion
 of the rotation from the named frame to the reference frame, Hamilton, scalar last)
@@ -72,6 +73,7 @@ Tests against independent truths:
 from __future__ import annotations
 
 import math
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -113,18 +115,65 @@ def tracking_window(corners, intrinsics: PinholeIntrinsics
     previous detection: their bounding box plus half its size (the quiet zone of L/4 and
     the corner refinement's window) plus 16 px (motion between frames). None if less than
     17 px wide or high once clipped to the image (then the whole frame is used)."""
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    m = 0.5 * float(np.max(hi - lo)) + 16.0
-    u0, v0 = max(int(lo[0] - m), 0), max(int(lo[1] - m), 0)
-    u1 = min(int(hi[0] + m), int(intrinsics.width) - 1)
-    v1 = min(int(hi[1] + m), int(intrinsics.height) - 1)
+    (a0, a1), (b0, b1), (c0, c1), (d0, d1) = corners.tolist()  # Python floats: cheaper
+    lo0, lo1 = min(a0, b0, c0, d0), min(a1, b1, c1, d1)
+    hi0, hi1 = max(a0, b0, c0, d0), max(a1, b1, c1, d1)
+    m = 0.5 * max(hi0 - lo0, hi1 - lo1) + 16.0
+    u0, v0 = max(int(lo0 - m), 0), max(int(lo1 - m), 0)
+    u1 = min(int(hi0 + m), int(intrinsics.width) - 1)
+    v1 = min(int(hi1 + m), int(intrinsics.height) - 1)
     if u1 - u0 >= 16 and v1 - v0 >= 16:
         return (u0, v0, u1, v1)
     return None
 
 
+# cv2.setNumThreads is process-wide: the live camera slaves that set it (weakly held: a
+# slave dropped without terminate does not pin its count) and the setting found before
+# the first of them, restored when the last one terminates
+_CV_THREADS: weakref.WeakValueDictionary[int, CameraSlave] = weakref.WeakValueDictionary()
+_CV_THREADS_BEFORE: list[int] = []
+
+
+def _acquire_opencv_threads(slave: CameraSlave, n: int) -> None:
+    """Set OpenCV's (process-wide) thread count to ``n`` for ``slave``; SlaveError if a
+    live camera slave of this process already asked for another count."""
+    for other in _CV_THREADS.values():
+        if other is not slave and other._cv_threads != n:
+            raise SlaveError(f"camera slave {slave.name!r}: parameter 'opencv_threads': "
+                             f"{n} while camera slave {other.name!r} of this process runs "
+                             f"with {other._cv_threads} (cv2.setNumThreads is process-wide: "
+                             "give them the same value)")
+    if not _CV_THREADS:
+        _CV_THREADS_BEFORE[:] = [cv2.getNumThreads()]
+    slave._cv_threads = n
+    _CV_THREADS[id(slave)] = slave
+    if cv2.getNumThreads() != n:
+        cv2.setNumThreads(n)
+
+
+def _release_opencv_threads(slave: CameraSlave) -> None:
+    """Undo :func:`_acquire_opencv_threads`: the last live camera slave restores the
+    setting found by the first."""
+    if _CV_THREADS.pop(id(slave), None) is not None and not _CV_THREADS:
+        if cv2.getNumThreads() != _CV_THREADS_BEFORE[0]:
+            cv2.setNumThreads(_CV_THREADS_BEFORE[0])
+
+
 class CameraSlave(Slave):
-    """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame."""
+    """Head camera rendering an ArUco marker; detected marker and grasp poses, robot frame.
+
+    ``opencv_threads`` (default 1) is OpenCV's worker-thread count for the rendering and
+    detection calls, set with ``cv2.setNumThreads`` at initialisation and restored at
+    terminate; that setting is process-wide (it applies to every OpenCV call of the
+    process while the slave lives, and two live camera slaves must ask for the same
+    count). The images and detections are the same whatever the count
+    (``tests/vision/test_vision_slave.py::test_opencv_threads_give_the_same_frames``);
+    for these small images (a fraction of a millisecond per call) one thread costs less
+    CPU than two (measured, CPU per call, 1 vs 2 threads: the marker's plate 0.5 vs 0.75
+    to 1.3 ms, detectMarkers on the tracking window 1.2 vs 1.25 to 1.7 ms), the pool's
+    workers do not spin on the steps after a frame, and the other cores stay free for the
+    other slaves and processes of a co-simulation.
+    """
 
     type_name = "camera"
     can_get_set_state = True
@@ -163,6 +212,9 @@ class CameraSlave(Slave):
               "last detection (faster; whole frame if not found there)"),
         Param("save_dir", None, "1", "folder for rendered PNG frames (None: do not save)"),
         Param("save_every", 0, "frames", "save every N-th frame to save_dir (0: never)"),
+        Param("opencv_threads", 1, "1", "OpenCV worker threads (cv2.setNumThreads) for the "
+              "rendering and detection; PROCESS-WIDE: set at initialisation, the previous "
+              "setting restored at terminate; 0: leave OpenCV's setting (one per core)"),
     )
 
     def ports(self) -> list[Port]:
@@ -196,6 +248,7 @@ class CameraSlave(Slave):
             ("frame_rate", p["frame_rate"] > 0, "> 0 Hz"),
             ("latency", p["latency"] >= 0, ">= 0 s"),
             ("save_every", p["save_every"] >= 0, ">= 0 frames"),
+            ("opencv_threads", p["opencv_threads"] >= 0, ">= 0 threads (0: OpenCV's own)"),
         ):
             if not ok:
                 raise self._fail(f"parameter {key!r}", f"expected {expected}, got {p[key]!r}")
@@ -237,13 +290,24 @@ class CameraSlave(Slave):
         self._next_due = self._frame_due()
         self._frames_taken = 0
         self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
+        self._idle_until = self._next_due  # see do_step
         self._last_frame: tuple[np.ndarray, Any, np.ndarray | None] | None = None
         self.last_detection: MarkerDetection | None = None
+        if p["opencv_threads"] > 0:
+            _acquire_opencv_threads(self, p["opencv_threads"])
+
+    def terminate(self) -> None:
+        _release_opencv_threads(self)
 
     # -------------------------------------------------------------------- step
     def _input_pose(self, name: str) -> np.ndarray:
+        buf = self.u[name]  # float64, 7 numbers: pose_to_matrix's 7-vector path, inlined
+        v = buf.tolist()
         try:
-            return pose_to_matrix(self.u[name])
+            if not all(map(math.isfinite, v)):
+                raise ValueError(f"pose has non-finite entries: {buf}")
+            r0, r1, r2 = quat_rows(buf[3:])
+            return np.array([[*r0, v[0]], [*r1, v[1]], [*r2, v[2]], [0.0, 0.0, 0.0, 1.0]])
         except ValueError as exc:
             raise self._fail(f"input {name!r}", f"{exc} (expected [x, y, z, qx, qy, qz, qw] "
                              "with a non-zero quaternion)") from None
@@ -308,8 +372,14 @@ class CameraSlave(Slave):
         y["detected"][0] = 1.0 if detection.detected else 0.0
         if detection.detected:
             r_T_m = r_T_c @ detection.c_T_m
-            y["marker_pose_detected"][:] = matrix_to_pose(r_T_m)
-            y["grasp_pose_detected"][:] = matrix_to_pose(r_T_m @ self._m_T_p)
+            r_T_p = r_T_m @ self._m_T_p
+            # matrix_to_pose, written into the port buffers
+            out = y["marker_pose_detected"]
+            out[:3] = r_T_m[:3, 3]
+            out[3:] = quat_from_matrix(r_T_m)
+            out = y["grasp_pose_detected"]
+            out[:3] = r_T_p[:3, 3]
+            out[3:] = quat_from_matrix(r_T_p)
             y["reprojection_error"][0] = detection.reprojection_error
 
     def _frame_due(self) -> float:
@@ -325,11 +395,13 @@ class CameraSlave(Slave):
             self._next_due = self._frame_due()
         if self._pending:
             self._publish(t + h)
+        self._idle_until = self._next_due if not self._pending else -math.inf
         return True
 
     def do_step(self, t: float, h: float) -> bool:
-        # the 1 kHz path without a frame due nor a result to publish: two comparisons
-        if t < self._next_due and not self._pending:
+        # the 1 kHz path without a frame due nor a result to publish: one comparison
+        # (_idle_until is the next frame's due time while no result waits, else -inf)
+        if t < self._idle_until:
             return True
         return self.step(t, h)
 
@@ -353,6 +425,7 @@ class CameraSlave(Slave):
         self._next_due = self._frame_due()
         self._frames_taken = data["frames_taken"]
         self._pending = list(data["pending"])
+        self._idle_until = self._next_due if not self._pending else -math.inf
         self._camera.rng.bit_generator.state = data["rng"]
         self.last_detection = data["last_detection"]
         for k, v in y.items():
