@@ -22,8 +22,8 @@ __version__ = _version()
 
 
 def _native_build_settings():
-    """(C compiler or None, cache folder) for the engine's C helper (cosim/fmu_step.py): the
-    same as for the generated CasADi code."""
+    """(C compiler or None, cache folder) for the engine's C helpers (cosim/cbuild.py,
+    cosim/fmu_step.py): the same as for the generated CasADi code."""
     from .symbolic.codegen import cache_dir, find_compiler
 
     return find_compiler(), cache_dir()
@@ -32,8 +32,14 @@ def _native_build_settings():
 def _configure_engine() -> None:
     # the engine (cosim/) imports nothing above it; the package tells it how to compile
     try:
-        from .cosim import fmu_step
+        from .cosim import cbuild
     except ImportError:  # the partial copy of the package inside a Python FMU (fmu_export)
+        pass
+    else:
+        cbuild.build_settings = _native_build_settings
+    try:
+        from .cosim import fmu_step
+    except ImportError:
         return
     fmu_step.build_settings = _native_build_settings
 

@@ -21,16 +21,10 @@ Tests against independent truths:
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import importlib.util
-import os
-import subprocess
-import sys
-import sysconfig
-import tempfile
-from pathlib import Path
 
 import numpy as np
+
+from onorbit_cosim.cosim import cbuild
 
 #: the extension: ``Caller(fn, arg, res, iw, w, keep[, watch, nbytes])`` (addresses;
 #: ``keep`` is held so that the library and the buffers behind the addresses outlive the
@@ -198,57 +192,19 @@ PyMODINIT_FUNC PyInit__oc_fastcall(void) {
 }
 """
 
-FLAGS = ("-O2", "-fPIC", "-shared")
-
 _UNSET = object()
 _MODULE = _UNSET
 
 
-def _build(cc: str, folder: Path):
-    include = sysconfig.get_paths()["include"]
-    if not (Path(include) / "Python.h").is_file():
-        raise RuntimeError(f"no Python.h in {include}")
-    flags = list(FLAGS) + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin"
-                           else [])
-    h = hashlib.sha256(SOURCE.encode())
-    h.update(f"|{os.path.realpath(cc)}|{' '.join(flags)}|{include}|"
-             f"{sysconfig.get_config_var('EXT_SUFFIX')}|{sys.version}".encode())
-    lib = folder / f"_oc_fastcall_{h.hexdigest()[:16]}.so"
-    if not lib.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "_oc_fastcall.c"
-            src.write_text(SOURCE)
-            out = Path(tmp) / lib.name
-            proc = subprocess.run([cc, *flags, f"-I{include}", str(src), "-o", str(out)],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"compiling the fast caller with {cc} failed:\n"
-                                   f"{proc.stderr[-2000:]}")
-            os.replace(out, lib)  # atomically: a concurrent process never loads half a file
-    spec = importlib.util.spec_from_file_location("_oc_fastcall", lib)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def module():
-    """The extension module (compiled on first use), None where it cannot be had (a
-    message on stderr when compiling or loading failed)."""
+    """The extension module (compiled on first use into the cache folder of the generated
+    code by :func:`onorbit_cosim.cosim.cbuild.extension`), None where it cannot be had (a
+    message on stderr when compiling or loading failed; ``cbuild.reason("_oc_fastcall")``
+    says why)."""
     global _MODULE
-    if _MODULE is not _UNSET:
-        return _MODULE
-    _MODULE = None
-    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
-
-    cc = find_compiler()
-    if cc is None:
-        return None
-    try:
-        _MODULE = _build(cc, cache_dir())
-    except (OSError, RuntimeError, ImportError) as e:
-        print(f"onorbit_cosim: generated functions are called through ctypes: {e}",
-              file=sys.stderr)
+    if _MODULE is _UNSET:
+        _MODULE = cbuild.extension("_oc_fastcall", SOURCE,
+                                   fallback="generated functions are called through ctypes")
     return _MODULE
 
 

@@ -5,9 +5,10 @@ Why: through dartpy every call of an RK4 stage converts its vector between numpy
 ``getAccelerations``: a new ``VectorXd`` -> a new numpy array), about 2.5 us each on this
 machine class, against a few us of forward dynamics for a small skeleton: the conversions,
 not the dynamics, were most of "DART's own calls" of a step (issue 16). Here a small C
-driver (:data:`_SOURCE`, compiled once into the cache like the generated CasADi code) does
-what :meth:`~onorbit_cosim.multibody.integrators.RK4Lie.step_many` does from Python, in the
-same order, on the same buffers: per skeleton read the state, ``setForces``, forward
+driver (:data:`_SOURCE`, compiled once into the cache folder of the generated CasADi code
+by :mod:`onorbit_cosim.cosim.cbuild`) does what
+:meth:`~onorbit_cosim.multibody.integrators.RK4Lie.step_many` does from Python, in the same
+order, on the same buffers: per skeleton read the state, ``setForces``, forward
 dynamics, read the accelerations; per stage the generated stage function (through its
 CasADi entry point), then per skeleton ``setPositions``, ``setVelocities``,
 ``computeForwardDynamics`` and the accelerations; the final combination; the new state
@@ -48,15 +49,13 @@ dartpy build, another binding library, no C compiler, ``ONORBIT_COSIM_DART_DIREC
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
-import sys
-import tempfile
 from ctypes import c_char_p, c_size_t, c_ssize_t, c_uint32, c_void_p
 from pathlib import Path
 
 import numpy as np
+
+from onorbit_cosim.cosim import cbuild
 
 _SOURCE = r"""
 /* onorbit_cosim/multibody/dart_direct.py: one RKMK4 step of DART skeletons. */
@@ -358,30 +357,11 @@ def _disabled() -> bool:
 
 def _driver():
     """The compiled driver (ctypes, the GIL held as in dartpy's calls), None without a C
-    compiler."""
-    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
-
-    cc = find_compiler()
-    if cc is None:
+    compiler or when it does not compile (a message on stderr)."""
+    drv = cbuild.library("dart_rk4_driver", _SOURCE, flags=(*cbuild.FLAGS, "-ffp-contract=off"),
+                         pydll=True, fallback="the DART RK4 step takes dartpy's calls")
+    if drv is None:
         return None
-    flags = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
-    digest = hashlib.sha256((_SOURCE + " ".join(flags)).encode()).hexdigest()[:16]
-    d = cache_dir()
-    lib = d / f"dart_rk4_driver_{digest}.so"
-    if not lib.exists():
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=d) as tmp:
-            src = Path(tmp) / "dart_rk4_driver.c"
-            src.write_text(_SOURCE)
-            out = Path(tmp) / "driver.so"
-            proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
-                                  text=True)
-            if proc.returncode != 0:
-                print(f"onorbit_cosim: compiling the DART RK4 driver failed; dartpy's calls are "
-                      f"used:\n{proc.stderr[-1000:]}", file=sys.stderr)
-                return None
-            os.replace(out, lib)
-    drv = ctypes.PyDLL(str(lib))
     drv.onorbit_rk4_step.restype = ctypes.c_int
     drv.onorbit_read_state.restype = None
     drv.onorbit_do_step.restype = ctypes.c_int
@@ -391,40 +371,15 @@ def _driver():
 
 def _py_gate():
     """``onorbit_make_gate`` of :data:`_PY_SOURCE` compiled against this interpreter's
-    headers (ctypes, returning a Python object), or None (no compiler, no ``Python.h``)."""
+    headers (ctypes, returning a Python object), or None (no compiler, no ``Python.h``;
+    compiling failed: a message on stderr)."""
     if "gate" in _state:
         return _state["gate"]
     _state["gate"] = None
-    import sysconfig
-
-    from onorbit_cosim.symbolic.codegen import cache_dir, find_compiler
-
-    cc = find_compiler()
-    inc = sysconfig.get_paths().get("include")
-    if cc is None or not inc or not (Path(inc) / "Python.h").is_file():
-        return None
-    flags = ("-O2", "-fPIC", "-shared", f"-I{inc}")
-    tag = f"{sys.implementation.cache_tag}|{sys.version}|{sysconfig.get_platform()}"
-    digest = hashlib.sha256((_PY_SOURCE + " ".join(flags) + tag).encode()).hexdigest()[:16]
-    d = cache_dir()
-    lib = d / f"dart_do_step_gate_{digest}.so"
-    if not lib.exists():
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=d) as tmp:
-            src = Path(tmp) / "dart_do_step_gate.c"
-            src.write_text(_PY_SOURCE)
-            out = Path(tmp) / "gate.so"
-            proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True,
-                                  text=True)
-            if proc.returncode != 0:
-                print(f"onorbit_cosim: compiling the DART slave's built-in do_step failed; "
-                      f"it calls the driver through ctypes:\n{proc.stderr[-1000:]}",
-                      file=sys.stderr)
-                return None
-            os.replace(out, lib)
-    try:
-        make = ctypes.PyDLL(str(lib)).onorbit_make_gate
-    except (OSError, AttributeError):
+    lib = cbuild.library("dart_do_step_gate", _PY_SOURCE, python=True, pydll=True,
+                         fallback="the DART slave's do_step calls the driver through ctypes")
+    make = getattr(lib, "onorbit_make_gate", None) if lib is not None else None
+    if make is None:
         return None
     make.restype = ctypes.py_object
     make.argtypes = [c_void_p, c_void_p, ctypes.py_object, ctypes.py_object]
