@@ -1,7 +1,9 @@
 """The layer rules of architecture.md for the physics packages, read from the source (AST,
 lazy imports inside functions included):
 
-- only the ``slave.py`` file of a physics package imports the engine (``onorbit_cosim.cosim``);
+- only the ``slave.py`` file of a physics package imports the engine (``onorbit_cosim.cosim``),
+  but for the builder of the C helpers (``onorbit_cosim.cosim.cbuild``, which imports
+  nothing of the package: the engine's C helpers and the physics' share it);
 - the robot model (``onorbit_cosim.model``) is the ground floor: it imports nothing of the
   package but itself, ``rotations`` and ``resources`` (where the bundled models are found,
   in a checkout or an installed wheel; it imports nothing of the package but ``toolchain``);
@@ -17,6 +19,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "onorbit_cosim"
 PHYSICS = ("orbit", "perturbations", "multibody", "symbolic", "control", "vision", "model")
+#: the engine's module that any module may import (a leaf: it imports nothing of the package)
+SHARED = "onorbit_cosim.cosim.cbuild"
 
 
 def _imports(path: Path) -> set[str]:
@@ -35,13 +39,21 @@ def _imports(path: Path) -> set[str]:
     return {m for m in out if m == "onorbit_cosim" or m.startswith("onorbit_cosim.")}
 
 
+def _engine_imports(path: Path) -> set[str]:
+    """The engine modules ``path`` imports, but :data:`SHARED` (and the package
+    ``onorbit_cosim.cosim`` that ``from onorbit_cosim.cosim import cbuild`` names)."""
+    found = {m for m in _imports(path)
+             if m == "onorbit_cosim.cosim" or m.startswith("onorbit_cosim.cosim.")}
+    if SHARED in found:
+        found -= {SHARED, "onorbit_cosim.cosim"}
+    return found
+
+
 @pytest.mark.parametrize("package", PHYSICS)
 def test_only_slave_modules_import_the_engine(package):
     bad = sorted(
         str(p.relative_to(PACKAGE)) for p in (PACKAGE / package).rglob("*.py")
-        if p.name != "slave.py"
-        and any(m == "onorbit_cosim.cosim" or m.startswith("onorbit_cosim.cosim.")
-                for m in _imports(p)))
+        if p.name != "slave.py" and _engine_imports(p))
     assert not bad, f"modules of {package}/ other than slave.py import the engine: {bad}"
 
 
