@@ -110,7 +110,10 @@ def shared_object(name: str, source: str | Path, *, flags: Sequence[str] = FLAGS
     cc, folder = _settings()
     python = python or extension
     flags = list(flags)
-    text = source.read_bytes() if isinstance(source, Path) else source.encode()
+    try:
+        text = source.read_bytes() if isinstance(source, Path) else source.encode()
+    except OSError as e:
+        raise Unavailable(f"the source of {name}: {e}", failed=True) from e
     h = hashlib.sha256(text)
     if python:
         include = python_include()

@@ -118,6 +118,8 @@ def test_compile_error_gives_reason_and_none(cache, capsys):
         cbuild.shared_object("oc_bad", "int f(void) { return undefined_name; }")
     assert e.value.failed
     assert list(cache.iterdir()) == []  # nothing half-built left behind
+    assert cbuild.library("oc_gone", cache / "no-such.c", fallback="the Python path") is None
+    assert "no-such.c" in cbuild.reason("oc_gone")
 
 
 @pytest.mark.parametrize("absent", ["no_compile", "no_compiler", "no_python_h"])
