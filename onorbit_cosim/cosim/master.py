@@ -132,7 +132,7 @@ class _FiniteCheck:
     cheaper than a numpy call there: the sum is NaN or inf if a number is, and an overflow
     of finite numbers only sends the run to :meth:`find`, which then finds nothing."""
 
-    __slots__ = ("slave", "checks", "small", "one", "dot")
+    __slots__ = ("slave", "arrays", "checks", "small", "one", "dot")
     SMALL = 32
 
     def __init__(self, slave: Slave):
@@ -145,6 +145,7 @@ class _FiniteCheck:
             use = b if (b is not None and b.ndim == 1 and b.dtype == np.float64
                         and b.flags.c_contiguous) else a
             bases[id(use)] = use
+        self.arrays = list(bases.values())  # every number ok() tests (the C loop's check)
         small = [b for b in bases.values() if b.size <= self.SMALL and b.dtype == np.float64
                  and b.ndim == 1 and b.flags.c_contiguous]
         self.checks = [(b.dot, np.zeros(b.size)) for b in bases.values()
@@ -836,21 +837,104 @@ class _MultiRatePlan:
 
     def settle(self, sym):
         """``(refreshes [(name, copies, update or None)], names to record, finite checks,
-        names)``, or None where there is nothing to do. A refresh the general loop skips copies
-        nothing and calls nothing: left out. Only the refreshed slaves' outputs are checked:
-        the others have not changed since their check after their step."""
+        names, the names of the checked slaves)``, or None where there is nothing to do. A
+        refresh the general loop skips copies nothing and calls nothing: left out. Only the
+        refreshed slaves' outputs are checked: the others have not changed since their check
+        after their step."""
         if sym is None:
             return None
         refresh, names = sym
         slaves = self.m.slaves
         work = [(n, self.copies(c), slaves[n].update_outputs if upd else None)
                 for n, c, upd in refresh if c or upd]
-        checks = [self.check(n) for n, _, upd in refresh if upd]
-        checks = [c for c in checks if c[0]]
+        checked = [n for n, _, upd in refresh if upd and self.check(n)[0]]
+        checks = [self.check(n) for n in checked]
         record = [n for n in names if self.records(n)]
         if not (work or record or checks):
             return None
-        return work, record, checks, names
+        return work, record, checks, names, checked
+
+    # ------------------------------------------------ the tick in one call into C
+    def native(self, recorder) -> list | None:
+        """The segments with each tick's operations for ``master_loop.c``'s ``tick``
+        (:meth:`Master._run_planned`): ``[(first, stride, count, [(tick, ops, offs)])]``,
+        or None where a copy cannot be a ``memmove`` (a value type with Python objects, a
+        view that is not contiguous): then the Python loop runs the plan."""
+        slot = getattr(recorder, "skip_slot", None)
+        self._rec = {n: (slot(n) if slot is not None else None) or True
+                     for n in self.m.slaves if self.records(n)}
+        self._chk: dict[str, object] = {}
+        self._packs: dict[tuple, tuple] = {}
+        try:
+            return [(first, stride, count, [(e, self._ops(e), e.offs) for e in ticks])
+                    for first, stride, count, ticks in self.segments]
+        except _PlanUnfit:
+            return None
+
+    def _copy_op(self, pairs: list) -> list:
+        """``[(0, packed triples, pairs)]`` of a copy list, or ``[]`` when it is empty."""
+        if not pairs:
+            return []
+        key = tuple(id(x) for pair in pairs for x in pair)  # (the views are kept: fixed ids)
+        got = self._packs.get(key)
+        if got is None:
+            out = []
+            for d, s_ in pairs:
+                if (d.dtype != s_.dtype or d.dtype.hasobject or d.nbytes != s_.nbytes
+                        or not (d.flags.c_contiguous and s_.flags.c_contiguous
+                                and d.flags.writeable)):
+                    raise _PlanUnfit("a copy that is not a memmove")
+                if d.nbytes:
+                    out += [d.__array_interface__["data"][0],
+                            s_.__array_interface__["data"][0], d.nbytes]
+            got = self._packs[key] = (0, np.array(out, dtype=np.uintp).tobytes(), pairs)
+        return [got]
+
+    def _check_op(self, n: str):
+        """Slave ``n``'s finite check for ``master_loop.c``: bytes of ``(pointer, size)``
+        of every float64 buffer :meth:`_FiniteCheck.ok` tests, its ``ok`` where a buffer is
+        of another type, or None (no check)."""
+        if n not in self._chk:
+            chk = self._finite.get(n)
+            spec = None
+            if chk is not None:
+                spec = chk.ok
+                if all(a.dtype == np.float64 and a.flags.c_contiguous for a in chk.arrays):
+                    spec = np.array([x for a in chk.arrays
+                                     for x in (a.__array_interface__["data"][0], a.size)],
+                                    dtype=np.uintp).tobytes()
+            self._chk[n] = spec
+        return self._chk[n]
+
+    def _settle_ops(self, settle, time_index: int) -> list:
+        refresh, record, _, names, checked = settle
+        ops = []
+        for n, copies, update in refresh:
+            ops += self._copy_op(copies)
+            if update is not None:
+                ops.append((2, n, update, time_index))
+        for n in record:
+            ops.append((5, n, self._rec[n], 0, time_index))
+        if checked:
+            ops.append((6, tuple(names), tuple(self._check_op(n) for n in checked)))
+        return ops
+
+    def _ops(self, e: _Tick) -> tuple:
+        """One compiled tick as operations (times: ``(t, *ends)``)."""
+        ops = [] if e.settle is None else self._settle_ops(e.settle, 0)
+        ops += self._copy_op(e.pre)
+        for n, do_step, copies, i, post, update in e.steps:
+            ops += self._copy_op(copies)
+            after = self._copy_op(post)
+            if update is not None:
+                after.append((2, n, update, 1 + i))
+            ops.append((1, n, do_step, 1 + i, len(after)))
+            ops += after
+        ops.append((3,))
+        for n, s, record, off, i, *_ in e.after:
+            ops.append((4, n, s, self._rec[n] if record else None, off, 1 + i,
+                        self._check_op(n), (n,)))
+        return tuple(ops)
 
     def _compile_tick(self, e: _Tick) -> None:
         slaves = self.m.slaves
@@ -1973,12 +2057,100 @@ class Master:
         return tick
 
     # ------------------------------------------------------ multi-rate planned loop
+    #: whether a multi-rate plan runs its ticks in C (``master_loop.c``) where the helper
+    #: is available (False: always the Python loop; tests and benchmarks compare the two)
+    native_ticks = True
+
     def _run_planned(self, plan: _MultiRatePlan, recorder, progress, progress_interval,
                      wall0) -> int:
         """The loop of :meth:`run` for a multi-rate run with held inputs and without
-        algebraic loops (:meth:`_MultiRatePlan.build`): the compiled ticks, in order; the
-        same slave calls with the same values as the general loop. Returns the tick
+        algebraic loops (:meth:`_MultiRatePlan.build`): the compiled ticks, in order, each
+        in one call into C (``master_loop.c``: the same copies, slave calls, records and
+        checks as :meth:`_run_planned_py`, which runs where the helper is not available);
+        the same slave calls with the same values as the general loop. Returns the tick
         reached (also kept in ``self._tick`` for a run that raises)."""
+        run_tick = None
+        if self.native_ticks:
+            from .master_loop import tick_function
+
+            run_tick = tick_function()
+        segments = plan.native(recorder) if run_tick is not None else None
+        self.native = segments is not None  # (tests and benchmarks: which loop ran)
+        if segments is None:
+            return self._run_planned_py(plan, recorder, progress, progress_interval, wall0)
+        stats = self.stats
+        ctx = (recorder, stats.steps, self._check_finite,
+               self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        last_report = wall0
+        tick = self._tick = 0
+        for first, stride, count, ticks in segments:
+            for shift in range(first, first + count * stride, stride):
+                for e, ops, offs in ticks:
+                    tick = self._tick = shift + e.at
+                    t = (ta + tick * tb) / tc
+                    if self.stop_reason is not None:
+                        raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+                    times = ((t, (ta + (tick + offs[0]) * tb) / tc) if len(offs) == 1
+                             else (t, *[(ta + (tick + o) * tb) / tc for o in offs]))
+                    out = run_tick(ops, times, tick, ctx)
+                    if out is not None:
+                        if out[0] == 4:  # a slave asked to end the simulation
+                            return self._end_planned(plan, e, tick, out[1], times[out[2]],
+                                                     recorder)
+                        self._raise_planned(out, t)
+                    tick = self._tick = tick + e.nxt
+                    if e.final is not None:
+                        self._settle_planned(e.final, tick, (ta + tick * tb) / tc, recorder)
+                    if progress is not None:
+                        now = _time.perf_counter()
+                        if now - last_report >= progress_interval:
+                            last_report = now
+                            t1 = (ta + tick * tb) / tc
+                            stats.simulated_time = t1 - t0
+                            stats.wall_time = now - wall0
+                            progress(t1, stats)
+        return tick
+
+    def _raise_planned(self, out: tuple, t: float) -> None:
+        """The error of a tick run in C (``master_loop.c``'s results 1 to 3), as
+        :meth:`_run_planned_py` raises it."""
+        if out[0] == 1:
+            raise self._step_error(out[1], out[2], out[3]) from out[3]
+        if out[0] == 2:
+            raise self._output_error(out[1], out[2], out[3]) from out[3]
+        rejected = out[1]
+        self.rejected_by = [n for n, _ in rejected]
+        who = (f"slave {rejected[0][0]!r}" if len(rejected) == 1
+               else f"slaves {self.rejected_by}")
+        raise RunError(
+            f"{who} rejected the step from t = {t:g} s (h = {rejected[0][1]:g} s); "
+            "enable master.rollback to retry with smaller steps",
+            time=t, slave=rejected[0][0],
+        )
+
+    def _end_planned(self, plan, e, tick: int, n: str, t_end: float, recorder) -> int:
+        """The end of a planned run that slave ``n`` asked for at the visited tick ``e``
+        (at ``tick``; ``t_end`` the end of its step), as :meth:`_run_planned_py` ends it:
+        every pending refresh, then the stop."""
+        ta, tb, tc = self._ta, self._tb, self._tc
+        for rel, sym in e.ending:
+            at = tick + rel
+            sym = plan.settle(sym)
+            if sym is not None:
+                self._settle_planned(sym, at, (ta + at * tb) / tc, recorder)
+        stats = self.stats
+        stats.ended_by = n
+        t_ter = self.slaves[n].terminated_at
+        stats.ended_at = t_ter if t_ter is not None else t_end
+        tick = self._tick = tick + max(a[3] for a in e.after)
+        return tick
+
+    def _run_planned_py(self, plan: _MultiRatePlan, recorder, progress, progress_interval,
+                        wall0) -> int:
+        """:meth:`_run_planned` in Python (where ``master_loop.c`` is not available, or
+        ``native_ticks`` is False)."""
         stats = self.stats
         counts = stats.steps
         jacobi = self.options.algorithm == "jacobi"
@@ -2079,7 +2251,7 @@ class Master:
     def _settle_planned(self, settle, tick: int, t: float, recorder) -> None:
         """A compiled settle (deferred feedthrough refreshes at ``t``, then their records
         and finite checks, as Master.run's settle)."""
-        refresh, record, checks, names = settle
+        refresh, record, checks, names, _ = settle
         for n, copies, update in refresh:
             for dst, src in copies:
                 dst[...] = src

@@ -340,6 +340,17 @@ class Recorder:
         master's compiled loops do not hand over the samples of the others."""
         return slave in self.groups
 
+    def skip_slot(self, slave: str):
+        """``(group, interval)`` for the master's compiled loop in C (``master_loop.c``),
+        which makes :meth:`sample`'s common case itself: where ``group.last_bucket`` is
+        ``tick // interval``, a sample only sets ``group.pending_t = t``; it calls
+        :meth:`sample` otherwise. None (call :meth:`sample` always) without an interval,
+        for a slave not recorded, or where a subclass changes :meth:`sample`."""
+        g = self.groups.get(slave)
+        if g is None or self.interval is None or type(self).sample is not Recorder.sample:
+            return None
+        return g, int(self.interval)
+
     def sample(self, slave: str, tick: int, t: float) -> None:
         g = self.groups.get(slave)
         if g is None:

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from onorbit_cosim.cosim import master as M
+from onorbit_cosim.cosim import master_loop
 from onorbit_cosim.cosim.graph import Connection
 from onorbit_cosim.cosim.library import Constant, Gain, Integrator, LinearSystem, Sine, Sum
 from onorbit_cosim.cosim.slave import Port, Slave
@@ -100,10 +101,11 @@ def _wiring(seed: int, special: list[str]):
     return slaves, conns, opts
 
 
-def _log(make, planned: bool):
+def _log(make, planned: bool, native: bool = True):
     """The call log of one run (``make()``: slaves, connections, master options), and
-    whether the plan ran (``m.loop``: which loop). ``planned`` False: every compiled loop
-    is turned off (the general loop runs)."""
+    whether the plan ran (``m.loop``: which loop; ``multi-rate C`` where its ticks ran in
+    ``master_loop.c``). ``planned`` False: every compiled loop is turned off (the general
+    loop runs); ``native`` False: the multi-rate plan runs its Python loop."""
     slaves, conns, kw = make()
     try:
         m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
@@ -133,6 +135,7 @@ def _log(make, planned: bool):
             log.append(("sample", n, tick, t, values(list(slaves[n].y.values()))))
 
     build = M._MultiRatePlan.build
+    m.native_ticks = native
     if not planned:
         M._MultiRatePlan.build = classmethod(lambda cls, *a: None)
         m._single_rate_plan = lambda *a: None
@@ -148,14 +151,17 @@ def _log(make, planned: bool):
     finally:
         M._MultiRatePlan.build = build
     st = m.stats
+    loop = m.loop + (" C" if getattr(m, "native", False) else "")
     return (log, st.steps, st.simulated_time, st.ended_by, st.ended_at, st.status,
-            error), m.loop
+            error), loop
 
 
 @pytest.mark.parametrize("special, span", [
     ([], 0.1), ([], 0.4), (["ender", "rejector"], 0.1), (["nan"], 0.1)])
 def test_plan_makes_the_general_loops_calls(special, span):
-    ran = 0
+    """The plan's ticks in C (``master_loop.c``) and in Python, each against the general
+    loop."""
+    ran = {"multi-rate C": 0, "multi-rate": 0}
     for seed in range(12):
         def make(seed=seed):
             slaves, conns, kw = _wiring(seed, special)
@@ -165,10 +171,13 @@ def test_plan_makes_the_general_loops_calls(special, span):
         ref = _log(make, planned=False)
         if ref is None:
             continue
-        got, loop = _log(make, planned=True)
-        assert got == ref[0], f"seed {seed}"
-        ran += loop == "multi-rate"
-    assert ran >= 6  # the multi-rate wirings took the plan
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            ran[loop] = ran.get(loop, 0) + 1
+    # the multi-rate wirings took the plan, in C (where a compiler is: CI has one) and not
+    assert ran["multi-rate"] >= 6, ran
+    assert ran["multi-rate C"] >= 6 or master_loop.tick_function() is None, ran
 
 
 @pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
@@ -274,8 +283,9 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
                                    slave_steps={"slow": 3e-3, "fast": 2e-3})
 
     ref, _ = _log(make, planned=False)
-    got, loop = _log(make, planned=True)
-    assert loop == "multi-rate" and got == ref
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        assert loop.startswith("multi-rate") and got == ref
     slaves, conns, kw = make()
     m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
     m.initialize()
@@ -320,3 +330,46 @@ def test_inlined_finite_checks_agree_with_the_check(sizes):
             flagged = not inlined_ok()
             assert flagged == (not chk.ok()) or (flagged and chk.find() is None)
         assert truth == (not flagged or chk.find() is None)
+
+
+def test_plan_in_c_records_as_the_recorder_does(tmp_path):
+    """The C loop makes the common case of ``Recorder.sample`` itself (a sample in the
+    bucket of the last one only keeps its time: ``Recorder.skip_slot``): the part files
+    and the final kept point of a run with a recording interval are those of the Python
+    loop, which calls ``sample`` every time."""
+    import pyarrow.parquet as pq
+
+    from onorbit_cosim.cosim.results import Recorder
+
+    ran = 0
+    for seed in range(8):
+        tables = []
+        for native in (True, False):
+            slaves, conns, kw = _wiring(seed, [])
+            kw["slave_steps"][next(iter(slaves))] = 3e-3  # (multi-rate in any case)
+            kw["slave_steps"][list(slaves)[-1]] = 1e-3
+            kw["stop_time"] = round(kw["start_time"] + 0.051, 9)  # (not on the 4-tick grid)
+            m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
+            m.native_ticks = native
+            try:
+                m.initialize()
+            except M.MasterError:
+                break
+            out = tmp_path / f"{seed}{native}"
+            rec = Recorder(out, slaves, [(n, p) for n, s in slaves.items() for p in s.y],
+                           interval_ticks=4)
+            rec.open()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    m.run(recorder=rec)
+                except M.RunError:
+                    pass
+            rec.close()
+            assert m.loop == "multi-rate" and m.native == native
+            tables.append({(f.parent.name, f.name): pq.read_table(f).to_pydict()
+                           for f in sorted(out.glob("signals/*/part-*.parquet"))})
+        if tables:
+            assert tables[0] == tables[1], f"seed {seed}"
+            ran += 1
+    assert ran >= 4

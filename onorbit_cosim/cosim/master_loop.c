@@ -1,0 +1,347 @@
+/* One tick of the master's compiled multi-rate plan in one call from Python. Written for
+ * onorbit-cosim.
+ *
+ * onorbit_cosim/cosim/master.py (_MultiRatePlan, Master._run_planned) compiles every visited
+ * tick of a multi-rate run into a tuple of operations; tick(ops, times, tick, ctx) runs them
+ * in order, making the same slave calls with the same arguments in the same order as the
+ * Python loop it replaces (Master._run_planned_py), and the same copies (memmove of the same
+ * bytes), records and finite checks:
+ *
+ *   (0, packed, keep)                  copies: packed = bytes of (dst, src, nbytes) triples
+ *   (1, name, do_step, i, n_post)      ok = do_step(times[0], times[i] - times[0]); falsy:
+ *                                      rejected (Jacobi: skip its n_post operations; Gauss-
+ *                                      Seidel: skip to the barrier)
+ *   (2, name, update, i)               update(times[i])
+ *   (3,)                               barrier: return the rejections, if any
+ *   (4, name, slave, rec, off, i, chk, names)
+ *                                      the bookkeeping after a step: counts[name] += 1, the
+ *                                      first slave asking to end is kept, its record at
+ *                                      tick + off (time: slave.terminated_at if it asked to
+ *                                      end and that is not None, else times[i]), its finite
+ *                                      check (check_finite(names, tick + off) if it fails)
+ *   (5, name, rec, off, i)             record at tick + off, time times[i]
+ *   (6, names, (chk, ...))             finite checks: at the first failing one,
+ *                                      check_finite(names, tick), and no more
+ *
+ * rec: True (recorder.sample(name, tick, t)) or (group, interval) for onorbit-cosim's
+ * Recorder: where group.last_bucket is the int tick // interval, Recorder.sample only sets
+ * group.pending_t = t, which is done here; else recorder.sample is called.
+ * chk: bytes of (const double *, n) pairs, finite iff every number is (Python's checks test
+ * a sum or a dot product against zeros: those fail where a number is NaN or inf, and on an
+ * overflow of finite numbers, where Master._check_finite then finds nothing: the same
+ * outcome), or a callable (the slave's _FiniteCheck.ok).
+ * ctx: (recorder, counts dict, check_finite, jacobi).
+ *
+ * Returns None, or (1, name, t, exc): do_step raised exc (an Exception); (2, name, t, exc):
+ * update_outputs raised; (3, [(name, h), ...]): steps rejected; (4, name, i): a slave asked
+ * to end the run (its end time: times[i]). Exceptions of the records and finite checks, and
+ * BaseExceptions of the slaves, propagate as they are. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+typedef struct {
+    char *dst;
+    const char *src;
+    Py_ssize_t n;
+} copy_spec;
+
+typedef struct {
+    const double *p;
+    Py_ssize_t n;
+} check_spec;
+
+static PyObject *s_terminate_requested, *s_terminated_at, *s_last_bucket, *s_pending_t;
+static PyObject *s_sample, *one;
+
+/* 1: finite, 0: not, -1: error */
+static int all_finite(PyObject *chk)
+{
+    if (PyBytes_Check(chk)) {
+        const check_spec *c = (const check_spec *)PyBytes_AS_STRING(chk);
+        Py_ssize_t k = PyBytes_GET_SIZE(chk) / (Py_ssize_t)sizeof(check_spec);
+        for (Py_ssize_t j = 0; j < k; j++) {
+            const double *p = c[j].p;
+            for (Py_ssize_t i = 0; i < c[j].n; i++)
+                if (!isfinite(p[i]))
+                    return 0;
+        }
+        return 1;
+    }
+    PyObject *r = PyObject_CallNoArgs(chk);
+    if (r == NULL)
+        return -1;
+    int ok = PyObject_IsTrue(r);
+    Py_DECREF(r);
+    return ok;
+}
+
+/* recorder.sample(name, tick, t) as Recorder.sample does it; 0 or -1 (error) */
+static int record(PyObject *recorder, PyObject *rec, PyObject *name, long long tick,
+                  PyObject *t)
+{
+    if (PyTuple_Check(rec)) {
+        PyObject *group = PyTuple_GET_ITEM(rec, 0);
+        long long interval = PyLong_AsLongLong(PyTuple_GET_ITEM(rec, 1));
+        if (interval == -1 && PyErr_Occurred())
+            return -1;
+        PyObject *last = PyObject_GetAttr(group, s_last_bucket);
+        if (last == NULL)
+            return -1;
+        if (PyLong_CheckExact(last)) {
+            int overflow;
+            long long lb = PyLong_AsLongLongAndOverflow(last, &overflow);
+            Py_DECREF(last);
+            if (!overflow && lb == tick / interval)  /* (tick >= 0, interval > 0) */
+                return PyObject_SetAttr(group, s_pending_t, t);
+        } else {
+            Py_DECREF(last);
+        }
+    }
+    PyObject *tk = PyLong_FromLongLong(tick);
+    if (tk == NULL)
+        return -1;
+    PyObject *args[4] = {recorder, name, tk, t};
+    PyObject *r = PyObject_VectorcallMethod(s_sample, args,
+                                            4 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+    Py_DECREF(tk);
+    if (r == NULL)
+        return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
+/* check_finite(names, tick); 0 or -1 */
+static int check_failed(PyObject *check_finite, PyObject *names, long long tick)
+{
+    PyObject *tk = PyLong_FromLongLong(tick);
+    if (tk == NULL)
+        return -1;
+    PyObject *r = PyObject_CallFunctionObjArgs(check_finite, names, tk, NULL);
+    Py_DECREF(tk);
+    if (r == NULL)
+        return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
+/* (kind, name, t, exc) for an Exception raised by a slave call; NULL (propagate) for a
+ * BaseException */
+static PyObject *raised(long kind, PyObject *name, PyObject *t)
+{
+    if (!PyErr_ExceptionMatches(PyExc_Exception))
+        return NULL;
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    if (tb != NULL) {
+        PyException_SetTraceback(value, tb);
+        Py_DECREF(tb);
+    }
+    Py_XDECREF(type);
+    return Py_BuildValue("(lOON)", kind, name, t, value);
+}
+
+static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 4 || !PyTuple_Check(args[0]) || !PyTuple_Check(args[1])
+            || !PyTuple_Check(args[3]) || PyTuple_GET_SIZE(args[3]) != 4) {
+        PyErr_SetString(PyExc_TypeError, "tick(ops, times, tick, ctx)");
+        return NULL;
+    }
+    PyObject *ops = args[0], *times = args[1], *ctx = args[3];
+    long long tk = PyLong_AsLongLong(args[2]);
+    if (tk == -1 && PyErr_Occurred())
+        return NULL;
+    PyObject *recorder = PyTuple_GET_ITEM(ctx, 0), *counts = PyTuple_GET_ITEM(ctx, 1);
+    PyObject *check_finite = PyTuple_GET_ITEM(ctx, 2);
+    int jacobi = PyObject_IsTrue(PyTuple_GET_ITEM(ctx, 3));
+    PyObject *t = PyTuple_GET_ITEM(times, 0);
+    double tv = PyFloat_AsDouble(t);
+    PyObject *rejected = NULL, *ending_name = NULL;
+    Py_ssize_t ending_i = 0;
+    Py_ssize_t n_ops = PyTuple_GET_SIZE(ops);
+    for (Py_ssize_t k = 0; k < n_ops; k++) {
+        PyObject *op = PyTuple_GET_ITEM(ops, k);
+        switch (PyLong_AsLong(PyTuple_GET_ITEM(op, 0))) {
+        case 0: {
+            PyObject *packed = PyTuple_GET_ITEM(op, 1);
+            const copy_spec *c = (const copy_spec *)PyBytes_AS_STRING(packed);
+            Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(copy_spec);
+            for (Py_ssize_t j = 0; j < m; j++)
+                memmove(c[j].dst, c[j].src, (size_t)c[j].n);
+            break;
+        }
+        case 1: {
+            PyObject *name = PyTuple_GET_ITEM(op, 1);
+            PyObject *t1 = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 3)));
+            PyObject *h = PyFloat_FromDouble(PyFloat_AS_DOUBLE(t1) - tv);
+            if (h == NULL)
+                goto error;
+            PyObject *a[2] = {t, h};
+            PyObject *r = PyObject_Vectorcall(PyTuple_GET_ITEM(op, 2), a, 2, NULL);
+            if (r == NULL) {
+                Py_DECREF(h);
+                Py_XDECREF(rejected);
+                return raised(1, name, t);
+            }
+            int ok = PyObject_IsTrue(r);
+            Py_DECREF(r);
+            if (ok < 0) {
+                Py_DECREF(h);
+                goto error;
+            }
+            if (!ok) {
+                if (rejected == NULL && (rejected = PyList_New(0)) == NULL) {
+                    Py_DECREF(h);
+                    goto error;
+                }
+                PyObject *pair = PyTuple_Pack(2, name, h);
+                if (pair == NULL || PyList_Append(rejected, pair) < 0) {
+                    Py_XDECREF(pair);
+                    Py_DECREF(h);
+                    goto error;
+                }
+                Py_DECREF(pair);
+                if (jacobi) {  /* the others step too (as in Master._interval) */
+                    k += PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4));
+                } else {
+                    while (k + 1 < n_ops
+                           && PyLong_AsLong(PyTuple_GET_ITEM(PyTuple_GET_ITEM(ops, k + 1), 0))
+                              != 3)
+                        k++;
+                }
+            }
+            Py_DECREF(h);
+            break;
+        }
+        case 2: {
+            PyObject *name = PyTuple_GET_ITEM(op, 1);
+            PyObject *t1 = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 3)));
+            PyObject *r = PyObject_Vectorcall(PyTuple_GET_ITEM(op, 2), &t1, 1, NULL);
+            if (r == NULL) {
+                Py_XDECREF(rejected);
+                return raised(2, name, t1);
+            }
+            Py_DECREF(r);
+            break;
+        }
+        case 3:
+            if (rejected != NULL)
+                return Py_BuildValue("(iN)", 3, rejected);
+            break;
+        case 4: {
+            PyObject *name = PyTuple_GET_ITEM(op, 1), *slave = PyTuple_GET_ITEM(op, 2);
+            PyObject *rec = PyTuple_GET_ITEM(op, 3);
+            long long at = tk + PyLong_AsLongLong(PyTuple_GET_ITEM(op, 4));
+            Py_ssize_t i = PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 5));
+            PyObject *chk = PyTuple_GET_ITEM(op, 6);
+            PyObject *c = PyDict_GetItemWithError(counts, name);  /* counts[name] += 1 */
+            if (c == NULL) {
+                if (!PyErr_Occurred())
+                    PyErr_SetObject(PyExc_KeyError, name);
+                goto error;
+            }
+            c = PyNumber_Add(c, one);
+            if (c == NULL)
+                goto error;
+            int bad = PyDict_SetItem(counts, name, c);
+            Py_DECREF(c);
+            if (bad < 0)
+                goto error;
+            PyObject *req = PyObject_GetAttr(slave, s_terminate_requested);
+            if (req == NULL)
+                goto error;
+            int asked = PyObject_IsTrue(req);
+            Py_DECREF(req);
+            if (asked < 0)
+                goto error;
+            PyObject *t_rec = PyTuple_GET_ITEM(times, i);
+            Py_INCREF(t_rec);
+            if (asked) {
+                if (ending_name == NULL) {
+                    ending_name = name;
+                    ending_i = i;
+                }
+                PyObject *ta = PyObject_GetAttr(slave, s_terminated_at);
+                if (ta == NULL) {
+                    Py_DECREF(t_rec);
+                    goto error;
+                }
+                if (ta != Py_None) {
+                    Py_DECREF(t_rec);
+                    t_rec = ta;
+                } else {
+                    Py_DECREF(ta);
+                }
+            }
+            if (rec != Py_None && record(recorder, rec, name, at, t_rec) < 0) {
+                Py_DECREF(t_rec);
+                goto error;
+            }
+            Py_DECREF(t_rec);
+            if (chk != Py_None) {
+                int ok = all_finite(chk);
+                if (ok < 0)
+                    goto error;
+                if (!ok && check_failed(check_finite, PyTuple_GET_ITEM(op, 7), at) < 0)
+                    goto error;
+            }
+            break;
+        }
+        case 5: {
+            PyObject *t1 = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4)));
+            if (record(recorder, PyTuple_GET_ITEM(op, 2), PyTuple_GET_ITEM(op, 1),
+                       tk + PyLong_AsLongLong(PyTuple_GET_ITEM(op, 3)), t1) < 0)
+                goto error;
+            break;
+        }
+        case 6: {
+            PyObject *chks = PyTuple_GET_ITEM(op, 2);
+            for (Py_ssize_t j = 0; j < PyTuple_GET_SIZE(chks); j++) {
+                int ok = all_finite(PyTuple_GET_ITEM(chks, j));
+                if (ok < 0)
+                    goto error;
+                if (!ok) {
+                    if (check_failed(check_finite, PyTuple_GET_ITEM(op, 1), tk) < 0)
+                        goto error;
+                    break;
+                }
+            }
+            break;
+        }
+        default:
+            PyErr_SetString(PyExc_ValueError, "tick: unknown operation");
+            goto error;
+        }
+    }
+    Py_XDECREF(rejected);
+    if (ending_name != NULL)
+        return Py_BuildValue("(iOn)", 4, ending_name, ending_i);
+    Py_RETURN_NONE;
+error:
+    Py_XDECREF(rejected);
+    return NULL;
+}
+
+static PyMethodDef methods[] = {
+    {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
+     "tick(ops, times, tick, ctx): one compiled tick (see master_loop.c)"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_master_loop", NULL, -1, methods};
+
+PyMODINIT_FUNC PyInit__master_loop(void)
+{
+    s_terminate_requested = PyUnicode_InternFromString("terminate_requested");
+    s_terminated_at = PyUnicode_InternFromString("terminated_at");
+    s_last_bucket = PyUnicode_InternFromString("last_bucket");
+    s_pending_t = PyUnicode_InternFromString("pending_t");
+    s_sample = PyUnicode_InternFromString("sample");
+    one = PyLong_FromLong(1);
+    if (!s_terminate_requested || !s_terminated_at || !s_last_bucket || !s_pending_t
+            || !s_sample || !one)
+        return NULL;
+    return PyModule_Create(&module);
+}
