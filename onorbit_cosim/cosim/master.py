@@ -858,82 +858,45 @@ class _MultiRatePlan:
     def native(self, recorder) -> list | None:
         """The segments with each tick's operations for ``master_loop.c``'s ``tick``
         (:meth:`Master._run_planned`): ``[(first, stride, count, [(tick, ops, offs)])]``,
-        or None where a copy cannot be a ``memmove`` (a value type with Python objects, a
-        view that is not contiguous): then the Python loop runs the plan."""
-        slot = getattr(recorder, "skip_slot", None)
-        self._rec = {n: (slot(n) if slot is not None else None) or True
-                     for n in self.m.slaves if self.records(n)}
-        self._chk: dict[str, object] = {}
-        self._packs: dict[tuple, tuple] = {}
+        or None where a copy cannot be a ``memmove`` (:class:`_Ops`): then the Python loop
+        runs the plan."""
+        self._n = _Ops(self.m, recorder, self._finite)
         try:
             return [(first, stride, count, [(e, self._ops(e), e.offs) for e in ticks])
                     for first, stride, count, ticks in self.segments]
         except _PlanUnfit:
             return None
 
-    def _copy_op(self, pairs: list) -> list:
-        """``[(0, packed triples, pairs)]`` of a copy list, or ``[]`` when it is empty."""
-        if not pairs:
-            return []
-        key = tuple(id(x) for pair in pairs for x in pair)  # (the views are kept: fixed ids)
-        got = self._packs.get(key)
-        if got is None:
-            out = []
-            for d, s_ in pairs:
-                if (d.dtype != s_.dtype or d.dtype.hasobject or d.nbytes != s_.nbytes
-                        or not (d.flags.c_contiguous and s_.flags.c_contiguous
-                                and d.flags.writeable)):
-                    raise _PlanUnfit("a copy that is not a memmove")
-                if d.nbytes:
-                    out += [d.__array_interface__["data"][0],
-                            s_.__array_interface__["data"][0], d.nbytes]
-            got = self._packs[key] = (0, np.array(out, dtype=np.uintp).tobytes(), pairs)
-        return [got]
-
-    def _check_op(self, n: str):
-        """Slave ``n``'s finite check for ``master_loop.c``: bytes of ``(pointer, size)``
-        of every float64 buffer :meth:`_FiniteCheck.ok` tests, its ``ok`` where a buffer is
-        of another type, or None (no check)."""
-        if n not in self._chk:
-            chk = self._finite.get(n)
-            spec = None
-            if chk is not None:
-                spec = chk.ok
-                if all(a.dtype == np.float64 and a.flags.c_contiguous for a in chk.arrays):
-                    spec = np.array([x for a in chk.arrays
-                                     for x in (a.__array_interface__["data"][0], a.size)],
-                                    dtype=np.uintp).tobytes()
-            self._chk[n] = spec
-        return self._chk[n]
-
     def _settle_ops(self, settle, time_index: int) -> list:
         refresh, record, _, names, checked = settle
+        nat = self._n
         ops = []
         for n, copies, update in refresh:
-            ops += self._copy_op(copies)
+            ops += nat.copy(copies)
             if update is not None:
                 ops.append((2, n, update, time_index))
         for n in record:
-            ops.append((5, n, self._rec[n], 0, time_index))
+            ops.append((5, n, nat.rec[n], 0, time_index))
         if checked:
-            ops.append((6, tuple(names), tuple(self._check_op(n) for n in checked)))
+            ops.append((6, tuple(names), tuple(nat.check(n) for n in checked)))
         return ops
 
     def _ops(self, e: _Tick) -> tuple:
         """One compiled tick as operations (times: ``(t, *ends)``)."""
+        nat = self._n
         ops = [] if e.settle is None else self._settle_ops(e.settle, 0)
-        ops += self._copy_op(e.pre)
+        ops += nat.copy(e.pre)
         for n, do_step, copies, i, post, update in e.steps:
-            ops += self._copy_op(copies)
-            after = self._copy_op(post)
+            ops += nat.copy(copies)
+            after = nat.copy(post)
             if update is not None:
                 after.append((2, n, update, 1 + i))
             ops.append((1, n, do_step, 1 + i, len(after)))
             ops += after
         ops.append((3,))
         for n, s, record, off, i, *_ in e.after:
-            ops.append((4, n, s, self._rec[n] if record else None, off, 1 + i,
-                        self._check_op(n), (n,)))
+            ops.append((4, n, s, nat.rec[n] if record else None, off, 1 + i,
+                        nat.check(n), (n,)))
         return tuple(ops)
 
     def _compile_tick(self, e: _Tick) -> None:
@@ -952,6 +915,73 @@ class _MultiRatePlan:
         e.after = [(n, slaves[n], not deferred and self.records(n), nt, offs.index(nt),
                     *self.check(n))
                    for n, deferred, nt in e.after]
+
+
+class _Ops:
+    """The parts of the operations of ``master_loop.c``'s ``tick`` (see its header) that
+    the compiled loops share: copy lists packed as ``(destination, source, bytes)``
+    triples, finite checks as ``(pointer, size)`` pairs, record slots. A copy that is not
+    a plain ``memmove`` (value types that differ or hold Python objects, views that are
+    not contiguous, a destination that cannot be written) raises :class:`_PlanUnfit`."""
+
+    def __init__(self, m: Master, recorder, finite: Mapping[str, _FiniteCheck]):
+        slot = getattr(recorder, "skip_slot", None)
+        recorded = m._recorded(recorder)
+        # per recorded slave: True (call recorder.sample) or Recorder.skip_slot's pair
+        self.rec = {n: (slot(n) if slot is not None else None) or True for n in m.slaves
+                    if (recorded if isinstance(recorded, bool) else n in recorded)}
+        self.finite = finite
+        self._packs: dict[tuple, tuple] = {}
+        self._chk: dict[str, object] = {}
+
+    def copy(self, pairs: Sequence) -> list:
+        """``[(0, packed triples, pairs)]`` of a list of ``(destination, source)`` views
+        (``dst[...] = src``), or ``[]`` when it is empty."""
+        if not pairs:
+            return []
+        key = tuple(id(x) for pair in pairs for x in pair[:2])  # (the views are kept)
+        got = self._packs.get(key)
+        if got is None:
+            out = []
+            for d, s_, *_ in pairs:
+                if (d.dtype != s_.dtype or d.dtype.hasobject or d.nbytes != s_.nbytes
+                        or not (d.flags.c_contiguous and s_.flags.c_contiguous
+                                and d.flags.writeable)):
+                    raise _PlanUnfit("a copy that is not a memmove")
+                if d.nbytes:
+                    out += [d.__array_interface__["data"][0],
+                            s_.__array_interface__["data"][0], d.nbytes]
+            got = self._packs[key] = (0, np.array(out, dtype=np.uintp).tobytes(),
+                                      list(pairs))
+        return [got]
+
+    def check(self, n: str):
+        """Slave ``n``'s finite check: bytes of ``(pointer, size)`` of every float64
+        buffer :meth:`_FiniteCheck.ok` tests, its ``ok`` where a buffer is of another type,
+        or None (no check)."""
+        if n not in self._chk:
+            chk = self.finite.get(n)
+            spec = None
+            if chk is not None:
+                spec = chk.ok
+                if all(a.dtype == np.float64 and a.flags.c_contiguous for a in chk.arrays):
+                    spec = np.array([x for a in chk.arrays
+                                     for x in (a.__array_interface__["data"][0], a.size)],
+                                    dtype=np.uintp).tobytes()
+            self._chk[n] = spec
+        return self._chk[n]
+
+
+def _tick_function(m: Master):
+    """``master_loop.c``'s ``tick``, or None (not available, or ``m.native_ticks`` is
+    False)."""
+    if not m.native_ticks:
+        return None
+    try:
+        from .master_loop import tick_function
+    except ImportError:  # a partial copy of the package (inside a Python FMU)
+        return None
+    return tick_function()
 
 
 class Master:
@@ -1627,6 +1657,12 @@ class Master:
         steps = plan["steps"]
         refresh = plan["refresh"]
         general_refresh = plan["general_refresh"]
+        run_tick = _tick_function(self) if general_refresh is None else None
+        ops = self._single_rate_ops(plan, recorder, period, n_stop) if run_tick else None
+        self.native = ops is not None  # (tests and benchmarks: which loop ran)
+        if ops is not None:
+            return self._run_single_rate_c(run_tick, ops, period, n_stop, progress,
+                                           progress_interval, wall0, recorder)
         recorded = self._recorded(recorder)
         # per slave: whether its samples go to the recorder, its finite check inlined
         slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
@@ -1720,6 +1756,75 @@ class Master:
                 t_end = self.slaves[ending].terminated_at
                 stats.ended_at = t_end if t_end is not None else t1
                 break
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
+    def _single_rate_ops(self, plan, recorder, period: int, n_stop: int):
+        """:meth:`_run_single_rate`'s tick as operations for ``master_loop.c``'s ``tick``
+        (times ``(t, t + h)``): ``(ops, ops of the last tick)`` (the last step may be
+        shorter: its records are at the stop tick), or None where a copy is not a
+        ``memmove`` (:class:`_Ops`)."""
+        nat = _Ops(self, recorder, self._finite)
+        try:
+            ops = nat.copy(plan["jacobi_copies"])
+            for n, s, pre, post, again in plan["steps"]:
+                ops += nat.copy(pre)
+                after = nat.copy(again) + [(2, n, post, 1)] if post is not None else []
+                ops.append((1, n, s.do_step, 1, len(after)))
+                ops += after
+            ops.append((3,))
+            for n, cp, update in plan["refresh"]:
+                ops += nat.copy(cp)
+                ops.append((2, n, update, 1))
+        except _PlanUnfit:
+            return None
+
+        def after(off):
+            return tuple(ops) + tuple((4, n, s, nat.rec.get(n), off, 1, nat.check(n), (n,))
+                                      for n, s, *_ in plan["steps"])
+
+        last = n_stop % period
+        return after(period), after(last) if last else None
+
+    def _run_single_rate_c(self, run_tick, ops, period, n_stop, progress, progress_interval,
+                           wall0, recorder) -> int:
+        """:meth:`_run_single_rate` with each tick in one call into C (``master_loop.c``,
+        operations from :meth:`_single_rate_ops`): the same copies, slave calls, records
+        and checks in the same order."""
+        stats = self.stats
+        ops, ops_last = ops
+        ctx = (recorder, stats.steps, self._check_finite, self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        tick = self._tick = 0
+        last_report = wall0
+        while tick < n_stop:
+            t = (ta + tick * tb) / tc
+            if self.stop_reason is not None:
+                raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+            nxt = tick + period
+            if nxt > n_stop:
+                nxt = n_stop
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops_last, (t, t1), tick, ctx)
+            else:
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops, (t, t1), tick, ctx)
+            if out is not None:
+                if out[0] != 4:
+                    self._raise_planned(out, t)
+                tick = self._tick = nxt  # a slave asked to end the simulation
+                stats.ended_by = out[1]
+                t_end = self.slaves[out[1]].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            tick = self._tick = nxt
             if progress is not None:
                 now = _time.perf_counter()
                 if now - last_report >= progress_interval:
@@ -2069,11 +2174,7 @@ class Master:
         checks as :meth:`_run_planned_py`, which runs where the helper is not available);
         the same slave calls with the same values as the general loop. Returns the tick
         reached (also kept in ``self._tick`` for a run that raises)."""
-        run_tick = None
-        if self.native_ticks:
-            from .master_loop import tick_function
-
-            run_tick = tick_function()
+        run_tick = _tick_function(self)
         segments = plan.native(recorder) if run_tick is not None else None
         self.native = segments is not None  # (tests and benchmarks: which loop ran)
         if segments is None:

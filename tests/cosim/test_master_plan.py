@@ -181,6 +181,31 @@ def test_plan_makes_the_general_loops_calls(special, span):
 
 
 @pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
+def test_held_single_rate_loop_makes_the_general_loops_calls(special):
+    """The compiled single-rate loop with held inputs (``Master._run_single_rate``), its
+    ticks in C (``master_loop.c``) and in Python, against the general loop."""
+    ran: dict[str, int] = {}
+    for seed in range(12):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(200 + seed, special + ["lsys"])
+            step = random.Random(seed).choice([1, 2]) * 1e-3
+            kw["slave_steps"] = {n: step for n in slaves}
+            kw["algorithm"] = ("jacobi", "gauss-seidel")[seed % 2]
+            kw["stop_time"] = round(kw["start_time"] + 0.05 + 1e-3 * (seed % 3), 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            ran[loop] = ran.get(loop, 0) + 1
+    assert ran.get("held", 0) >= 5, ran
+    assert ran.get("held C", 0) >= 5 or master_loop.tick_function() is None, ran
+
+
+@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
 def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
     """The compiled single-rate loop with first-order extrapolation
     (``Master._run_extrapolated``) against the general loop: every input value (lines
