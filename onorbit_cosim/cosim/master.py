@@ -565,17 +565,18 @@ class _Trace:
         sample at or before it, else the oldest: _History.locate), skipping those whose
         destination holds that sample already: ``(link, from the previous output)``."""
         out = []
+        src_of, ring, seen, ver = self.src_of, self.ring, self.seen, self.ver
         for i in self.into[n]:
-            s = self.src_of[i]
-            r = self.ring[s]
+            s = src_of[i]
+            r = ring[s]
             k = len(r) - 1
             while k > 0 and r[k][0] > limit:
                 k -= 1
             _, stamp, v = r[k]
-            if stamp == self.seen[i]:
+            if stamp == seen[i]:
                 continue
-            self.seen[i] = stamp
-            if v == self.ver[s]:
+            seen[i] = stamp
+            if v == ver[s]:
                 out.append((i, False))
             elif v == self.saved[s]:
                 out.append((i, True))
@@ -605,8 +606,10 @@ class _Trace:
         return refresh, list(names)
 
     # ------------------------------------------------------------------ loop
-    def advance(self) -> _Tick:
-        """The visited tick ``self.tick`` (one pass of Master.run's loop)."""
+    def advance(self, what_if: bool = False) -> _Tick:
+        """The visited tick ``self.tick`` (one pass of Master.run's loop); ``what_if``:
+        with ``ending``, what settles if a slave asks to end the run there (else None:
+        :meth:`_MultiRatePlan.ending` traces again for it, it is needed once at most)."""
         m = self.m
         tick = self.tick
         e = _Tick(tick)
@@ -643,7 +646,7 @@ class _Trace:
             e.after.append((n, deferred, nt[n]))
         self.tick = min(self.next_due.values())
         e.nxt = self.tick - tick
-        e.ending = self._what_if_ending(tick)
+        e.ending = self._what_if_ending(tick) if what_if else None
         if self.tick >= self.n_stop:
             e.final = self._settle(self.tick)
         return e
@@ -762,8 +765,21 @@ class _MultiRatePlan:
         else:
             segments = [(0, hyper, 1, entries)]
         plan = cls(segments, {}, recording)
+        plan.n_trace = n_trace
         plan.compile(m, tr.prev_reads)
         return plan
+
+    def ending(self, e: _Tick) -> list:
+        """``e.ending``: the trace is replayed to ``e.at`` again (it is deterministic, and
+        the compiled loop leaves the histories and links it starts from as they were)."""
+        if e.ending is None:
+            tr = _Trace(self.m, self.n_trace)
+            while tr.tick < e.at:
+                tr.advance()
+            if tr.tick != e.at:
+                raise RuntimeError(f"multi-rate plan: tick {e.at} not visited again")
+            e.ending = tr.advance(what_if=True).ending
+        return e.ending
 
     def compile(self, m: Master, prev_reads: set[int]) -> None:
         """The symbolic ticks into views and bound methods (in place)."""
@@ -908,7 +924,8 @@ class _MultiRatePlan:
         e.offs = offs
         # the input copies, then the copies of the previous outputs (independent: inputs
         # are written, outputs read), as one list
-        e.steps = [(n, slaves[n].do_step, self.copies(c) + list(self.saves.get(n, ())),
+        e.steps = [(n, slaves[n].do_step,
+                    self.copies(c) + self.saves[n] if n in self.saves else self.copies(c),
                     offs.index(nt), self.copies(post),
                     slaves[n].update_outputs if upd else None)
                    for n, c, nt, post, upd in e.steps]
@@ -932,6 +949,7 @@ class _Ops:
                     if (recorded if isinstance(recorded, bool) else n in recorded)}
         self.finite = finite
         self._packs: dict[tuple, tuple] = {}
+        self._lists: dict[int, tuple] = {}
         self._chk: dict[str, object] = {}
 
     def copy(self, pairs: Sequence) -> list:
@@ -939,6 +957,9 @@ class _Ops:
         (``dst[...] = src``), or ``[]`` when it is empty."""
         if not pairs:
             return []
+        mine = self._lists.get(id(pairs))  # (the same list: kept alive here)
+        if mine is not None:
+            return [mine[1]]
         key = tuple(id(x) for pair in pairs for x in pair[:2])  # (the views are kept)
         got = self._packs.get(key)
         if got is None:
@@ -953,6 +974,7 @@ class _Ops:
                             s_.__array_interface__["data"][0], d.nbytes]
             got = self._packs[key] = (0, np.array(out, dtype=np.uintp).tobytes(),
                                       list(pairs))
+        self._lists[id(pairs)] = (pairs, got)
         return [got]
 
     def check(self, n: str):
@@ -2236,7 +2258,7 @@ class Master:
         (at ``tick``; ``t_end`` the end of its step), as :meth:`_run_planned_py` ends it:
         every pending refresh, then the stop."""
         ta, tb, tc = self._ta, self._tb, self._tc
-        for rel, sym in e.ending:
+        for rel, sym in plan.ending(e):
             at = tick + rel
             sym = plan.settle(sym)
             if sym is not None:
@@ -2325,7 +2347,7 @@ class Master:
                                 self._check_finite((n,), tick + off)
                     if ending is not None:
                         # a slave asked to end the simulation: every pending refresh, then stop
-                        for rel, sym in e.ending:
+                        for rel, sym in plan.ending(e):
                             at = tick + rel
                             sym = plan.settle(sym)
                             if sym is not None:
