@@ -2085,6 +2085,12 @@ class Master:
         refresh = plan["refresh"]
         rings = plan["rings"]
         gather, gather_at = self._gather_line, self._gather_line_at
+        run_tick = _tick_function(self) if np.geterr()["under"] == "ignore" else None
+        ops = self._extrapolated_ops(plan, recorder, period, n_stop) if run_tick else None
+        self.native = ops is not None  # (tests and benchmarks: which loop ran)
+        if ops is not None:
+            return self._run_extrapolated_c(run_tick, ops, period, n_stop, progress,
+                                            progress_interval, wall0, recorder)
         recorded = self._recorded(recorder)
         slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
                    *_finite_parts(finite.get(n))) for n, s, _, _, _, _ in steps]
@@ -2174,6 +2180,163 @@ class Master:
                 t_end = self.slaves[ending].terminated_at
                 stats.ended_at = t_end if t_end is not None else t1
                 break
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
+    def _extrapolated_ops(self, plan, recorder, period: int, n_stop: int):
+        """:meth:`_run_extrapolated`'s tick as operations for ``master_loop.c``'s ``tick``
+        (times ``(t, t1, t + h)``, ``h = t1 - t``): ``(ops, ops of the last tick or
+        None)``, or None where a copy or a ring is not plain memory (:class:`_Ops`). The
+        rings' times, head and count move to one float64 array per ring that C updates
+        (their rows are shared); a link whose line is not finite is computed by
+        :meth:`_gather_line` / :meth:`_gather_line_at` (numpy and its warnings), with its
+        ring's state read back first."""
+        nat = _Ops(self, recorder, self._finite)
+        metas: dict[int, np.ndarray] = {}
+
+        def meta(r: _Ring) -> np.ndarray:
+            got = metas.get(id(r))
+            if got is None:
+                base = r.rows[0].base
+                if (base is None or base.shape != (2, r.arr.size) or not base.flags.c_contiguous
+                        or r.arr.dtype != np.float64 or not r.arr.flags.c_contiguous):
+                    raise _PlanUnfit("a ring that is not plain memory")
+                got = metas[id(r)] = np.array([*r.times, r.head, r.n], dtype=np.float64)
+            return got
+
+        def ptr(a: np.ndarray) -> int:
+            return a.__array_interface__["data"][0]
+
+        def sync(r: _Ring, m: np.ndarray) -> None:
+            r.times[0], r.times[1] = float(m[0]), float(m[1])
+            r.head, r.n = int(m[2]), int(m[3])
+
+        def fallback(x, mode):
+            r = x[0]
+            m = metas[id(r)]
+            if mode == 0:
+                g0 = [x]
+
+                def line(t, h):
+                    sync(r, m)
+                    self._gather_line(g0, t, h)
+                return line
+            one = x[6]  # recomputed from the samples (no value or slope kept from before)
+            g1 = [(*x[:6], None if one is None else (*one[:3], None), x[7], None)]
+
+            def line_at(t):
+                sync(r, m)
+                self._gather_line_at(g1, t)
+            return line_at
+
+        def gather(g, mode: int, at: int):
+            specs, fbs = [], []
+            for x in g:
+                r, v, du, dd, _, interp, *_ = x
+                if r is None:
+                    (c,) = nat.copy([(du, v)])
+                    (d, s_, n) = np.frombuffer(c[1], dtype=np.uintp).tolist() or (0, 0, 0)
+                    specs += [0, d, s_, n, 0, 0, 0, 0, 0, 0]
+                    fbs.append(None)
+                    continue
+                m = meta(r)
+                if not (du.dtype == dd.dtype == np.float64 and du.flags.c_contiguous
+                        and dd.flags.c_contiguous and du.flags.writeable):
+                    raise _PlanUnfit("an extrapolated input that is not plain memory")
+                s0 = (ptr(v[0]) - ptr(r.rows[0])) // 8
+                specs += [1, ptr(du), 0, du.size, ptr(m), ptr(r.rows[0]), r.arr.size, s0,
+                          ptr(dd), int(bool(interp))]
+                fbs.append(fallback(x, mode))
+            keep = (g, [metas[id(x[0])] for x in g if x[0] is not None])
+            return [(8, np.array(specs, dtype=np.uint64).tobytes(), tuple(fbs), mode, at,
+                     keep)] if specs else []
+
+        def push(rings, at: int):
+            if not rings:
+                return []
+            specs = []
+            for r in rings:
+                m = meta(r)
+                specs += [ptr(m), ptr(r.rows[0]), ptr(r.arr), r.arr.size]
+            return [(7, np.array(specs, dtype=np.uint64).tobytes(), at, (rings, metas))]
+
+        jacobi = plan["jacobi"]
+        try:
+            ops = []
+            if jacobi:
+                for _, _, g, _, _, _ in plan["steps"]:
+                    ops += gather(g, 0, 0)
+            for n, s, g, post, reread, own in plan["steps"]:
+                after = []
+                if not jacobi:
+                    ops += gather(g, 0, 0)
+                    if post is not None:
+                        after += gather(reread, 1, 2) if reread else []
+                        after.append((2, n, post, 2))
+                    after += push(own, 2)
+                ops.append((1, n, s.do_step, 1, len(after)))
+                ops += after
+            ops.append((3,))
+            if jacobi:
+                ops += push(plan["rings"], 1)
+            for n, cp, dds, update, own in plan["refresh"]:
+                ops += nat.copy(cp)
+                if any(not (dd.flags.c_contiguous and dd.flags.writeable) for dd in dds):
+                    return None
+                if dds:
+                    ops.append((9, np.array([x for dd in dds for x in (ptr(dd), 0, dd.nbytes)],
+                                            dtype=np.uintp).tobytes(), dds))
+                ops.append((2, n, update, 1))
+                ops += push(own, 1)
+        except _PlanUnfit:
+            return None
+
+        def after(off):
+            return tuple(ops) + tuple((4, n, s, nat.rec.get(n), off, 1, nat.check(n), (n,))
+                                      for n, s, *_ in plan["steps"])
+
+        last = n_stop % period
+        return after(period), after(last) if last else None
+
+    def _run_extrapolated_c(self, run_tick, ops, period, n_stop, progress, progress_interval,
+                            wall0, recorder) -> int:
+        """:meth:`_run_extrapolated` with each tick in one call into C (``master_loop.c``,
+        operations from :meth:`_extrapolated_ops`): the same inputs, slave calls, records,
+        checks and warnings in the same order."""
+        stats = self.stats
+        ops, ops_last = ops
+        ctx = (recorder, stats.steps, self._check_finite, self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        tick = self._tick = 0
+        last_report = wall0
+        while tick < n_stop:
+            t = (ta + tick * tb) / tc
+            if self.stop_reason is not None:
+                raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+            nxt = tick + period
+            if nxt > n_stop:
+                nxt = n_stop
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops_last, (t, t1, t + (t1 - t)), tick, ctx)
+            else:
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops, (t, t1, t + (t1 - t)), tick, ctx)
+            if out is not None:
+                if out[0] != 4:
+                    self._raise_planned(out, t)
+                tick = self._tick = nxt  # a slave asked to end the simulation
+                stats.ended_by = out[1]
+                t_end = self.slaves[out[1]].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            tick = self._tick = nxt
             if progress is not None:
                 now = _time.perf_counter()
                 if now - last_report >= progress_interval:

@@ -22,6 +22,20 @@
  *   (5, name, rec, off, i)             record at tick + off, time times[i]
  *   (6, names, (chk, ...))             finite checks: at the first failing one,
  *                                      check_finite(names, tick), and no more
+ *   (7, packed, i, keep)               pushes of the single-rate extrapolating loop's rings
+ *                                      (Master._run_extrapolated, _Ring.push) at times[i]:
+ *                                      packed = bytes of ring_spec
+ *   (8, packed, fallbacks, mode, i)    a gather of one slave's inputs (packed = bytes of
+ *                                      link_spec): held links copied, float links the line
+ *                                      through their ring's two samples, as
+ *                                      Master._gather_line (mode 0, at times[0] with
+ *                                      h = times[1] - times[0]) or Master._gather_line_at
+ *                                      (mode 1, at times[i]) computes it, in the same
+ *                                      operations on doubles; where a value or slope is
+ *                                      not finite, fallbacks[j](t, h) (mode 0) or
+ *                                      fallbacks[j](t) (mode 1) computes link j in Python
+ *                                      instead (numpy's warnings, as the Python loop)
+ *   (9, packed, keep)                  zeros: packed = bytes of (pointer, bytes) pairs
  *
  * rec: True (recorder.sample(name, tick, t)) or (group, interval) for onorbit-cosim's
  * Recorder: where group.last_bucket is the int tick // interval, Recorder.sample only sets
@@ -51,6 +65,111 @@ typedef struct {
     const double *p;
     Py_ssize_t n;
 } check_spec;
+
+typedef struct {
+    double *meta;  /* the ring's [time of row 0, time of row 1, head, samples (<= 2)] */
+    double *rows;  /* its two rows, size numbers each */
+    const double *arr;  /* the source output */
+    Py_ssize_t size;
+} ring_spec;
+
+typedef struct {
+    long long kind;     /* 0: a held link (du = src, n bytes); 1: a line */
+    char *du;
+    const char *src;
+    Py_ssize_t n;       /* kind 0: bytes; kind 1: numbers */
+    double *meta;       /* kind 1: the source's ring (ring_spec.meta, .rows, .size) */
+    const double *rows;
+    Py_ssize_t size;
+    Py_ssize_t s0;      /* kind 1: the link's slice of the ring's rows */
+    double *dd;         /* kind 1: the derivative input (interp) */
+    long long interp;   /* kind 1: the slave interpolates its inputs */
+} link_spec;
+
+/* op 8; 0 or -1 */
+static int gather(PyObject *op, PyObject *times, double tv)
+{
+    PyObject *packed = PyTuple_GET_ITEM(op, 1), *fallbacks = PyTuple_GET_ITEM(op, 2);
+    long mode = PyLong_AsLong(PyTuple_GET_ITEM(op, 3));
+    PyObject *at = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4)));
+    double h = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(times, 1)) - tv;
+    double te = PyFloat_AS_DOUBLE(at);
+    const link_spec *lk = (const link_spec *)PyBytes_AS_STRING(packed);
+    Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(link_spec);
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const link_spec *L = &lk[j];
+        if (L->kind == 0) {
+            memmove(L->du, L->src, (size_t)L->n);
+            continue;
+        }
+        int a = (int)L->meta[2];
+        const double *va = L->rows + a * L->size + L->s0;
+        const double *vb = L->rows + (a ^ 1) * L->size + L->s0;
+        double *du = (double *)L->du;
+        if (L->meta[3] < 2.0) {  /* one sample: held (mode 1: nothing to re-read) */
+            if (mode == 0) {
+                memmove(du, va, (size_t)L->n * sizeof(double));
+                if (L->interp)
+                    memset(L->dd, 0, (size_t)L->n * sizeof(double));
+            }
+            continue;
+        }
+        double ta = L->meta[a];
+        double dt = ta - L->meta[a ^ 1];
+        double sc = mode == 1 ? te - ta : L->interp ? tv - ta : tv + 0.5 * h - ta;
+        int ok = 1;
+        for (Py_ssize_t i = 0; i < L->n; i++) {
+            double q = (va[i] - vb[i]) / dt;
+            double x = va[i] + sc * q;
+            if (!isfinite(x) || !isfinite(q)) {
+                ok = 0;
+                break;
+            }
+            du[i] = x;
+            if (L->interp)
+                L->dd[i] = mode == 1 ? 0.0 : q;
+        }
+        if (!ok) {  /* in Python: numpy's warnings, as the Python loop */
+            PyObject *r;
+            if (mode == 1) {
+                r = PyObject_CallOneArg(PyTuple_GET_ITEM(fallbacks, j), at);
+            } else {
+                PyObject *hh = PyFloat_FromDouble(h);
+                if (hh == NULL)
+                    return -1;
+                r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(fallbacks, j),
+                                                 PyTuple_GET_ITEM(times, 0), hh, NULL);
+                Py_DECREF(hh);
+            }
+            if (r == NULL)
+                return -1;
+            Py_DECREF(r);
+        }
+    }
+    return 0;
+}
+
+/* op 7 */
+static void push(PyObject *op, PyObject *times)
+{
+    PyObject *packed = PyTuple_GET_ITEM(op, 1);
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(times,
+                                                  PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 2))));
+    const ring_spec *r = (const ring_spec *)PyBytes_AS_STRING(packed);
+    Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(ring_spec);
+    for (Py_ssize_t j = 0; j < m; j++) {
+        double *meta = r[j].meta;
+        int head = (int)meta[2];
+        if (!(meta[3] > 0.0 && meta[head] == t)) {  /* (else rewritten: _Ring.push) */
+            head ^= 1;
+            meta[head] = t;
+            meta[2] = head;
+            if (meta[3] < 2.0)
+                meta[3] += 1.0;
+        }
+        memmove(r[j].rows + head * r[j].size, r[j].arr, (size_t)r[j].size * sizeof(double));
+    }
+}
 
 static PyObject *s_terminate_requested, *s_terminated_at, *s_last_bucket, *s_pending_t;
 static PyObject *s_sample, *one;
@@ -309,6 +428,21 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                     break;
                 }
             }
+            break;
+        }
+        case 7:
+            push(op, times);
+            break;
+        case 8:
+            if (gather(op, times, tv) < 0)
+                goto error;
+            break;
+        case 9: {
+            PyObject *packed = PyTuple_GET_ITEM(op, 1);
+            const copy_spec *c = (const copy_spec *)PyBytes_AS_STRING(packed);
+            Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(copy_spec);
+            for (Py_ssize_t j = 0; j < m; j++)
+                memset(c[j].dst, 0, (size_t)c[j].n);
             break;
         }
         default:

@@ -31,7 +31,9 @@ import tempfile
 from pathlib import Path
 
 SOURCE = Path(__file__).with_name("master_loop.c")
-FLAGS = ("-O2", "-fPIC", "-shared")
+# (no contraction of a * b + c into one fused multiply-add: the lines are computed with
+# the operations, and roundings, of Python's floats and numpy)
+FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 
 _UNSET = object()
 _TICK = _UNSET  # the loaded function (None: not available), once per process

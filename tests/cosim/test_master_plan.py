@@ -212,7 +212,7 @@ def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
     through the last two samples, at the midpoint for holding slaves, at t with the slope
     for interpolating ones, re-read at t + h after a Gauss-Seidel feedthrough step),
     every record, warning and error the same, to the last bit."""
-    ran = {"jacobi": 0, "gauss-seidel": 0}
+    ran: dict[tuple[str, str], int] = {}
     for seed in range(22):
         def make(seed=seed):
             slaves, conns, kw = _wiring(100 + seed, special + ["hint", "lsys"])
@@ -226,11 +226,16 @@ def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
         ref = _log(make, planned=False)
         if ref is None:
             continue
-        got, loop = _log(make, planned=True)
-        assert got == ref[0], f"seed {seed}"
-        if loop == "extrapolated":
-            ran[make()[2]["algorithm"]] += 1
-    assert min(ran.values()) >= 3, ran  # both algorithms took the compiled loop
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            if loop.startswith("extrapolated"):
+                ran[make()[2]["algorithm"], loop] = ran.get((make()[2]["algorithm"], loop),
+                                                            0) + 1
+    # both algorithms took the compiled loop, in C (where a compiler is) and in Python
+    c = "" if master_loop.tick_function() is None else " C"
+    for key in [(a, "extrapolated" + x) for a in ("jacobi", "gauss-seidel") for x in ("", c)]:
+        assert ran.get(key, 0) >= 3, ran
 
 
 class _Flip(Sine):
@@ -288,8 +293,10 @@ def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
                                    nonfinite="warn")
 
     ref, _ = _log(make, planned=False)
-    got, loop = _log(make, planned=True)
-    assert loop == "extrapolated" and got == ref
+    c = "" if master_loop.tick_function() is None else " C"
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        assert loop == "extrapolated" + (c if native else "") and got == ref, loop
     # the lines' own warnings (numpy's, in the master), not only the slaves'
     assert any(e[0] == "warning" and e[1] == "overflow encountered in subtract"
                for e in ref[0])
