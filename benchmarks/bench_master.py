@@ -65,8 +65,12 @@ the general loop's histories and deferred feedthrough refreshes replayed once ov
 hyperperiod). The ``loop`` column names the loop that ran (``Master.loop``: ``held``,
 ``extrap``, ``multi`` or ``general``).
 
-Run: ``python benchmarks/bench_master.py [--quick] [--profile]`` (needs ``make fmus``);
-``--quick`` (a smoke run of about a minute): N = 2 and 10, best of 3, half the budget.
+Run: ``python benchmarks/bench_master.py [--quick] [--profile] [--compare]`` (needs
+``make fmus``); ``--quick`` (a smoke run of about a minute): N = 2 and 10, best of 3, half
+the budget. The compiled loops run each tick in one call into C (``master_loop.c``; the
+``loop`` column says ``C``); ``--compare`` adds a row per configuration for their Python
+versions (``Master.native_ticks = False``), whose master runs alternate with the C ones in
+every repeat (the same bare runs): the figures of the two side by side.
 ``--profile`` prints the cProfile summary of the largest overhead's master run (2S steps).
 No assertion: this script only prints figures.
 """
@@ -138,20 +142,21 @@ MASTER = Master  # the class measured (a comparison script may put another one h
 
 
 def _master(kind: str, n: int, steps: int, algorithm: str, multi: bool,
-            extrapolation: int = 0) -> Master:
+            extrapolation: int = 0, native: bool = True) -> Master:
     slaves, conns = chain(kind, n)
     opts = MasterOptions(algorithm=algorithm, step=H, stop_time=Fraction(steps, 1000),
                          slave_steps={f"s{n - 1}": 2 * H} if multi else {},
                          extrapolation=extrapolation)
     master = MASTER(slaves, conns, opts)
+    master.native_ticks = native  # False: the compiled loops' Python versions
     master.initialize()
     return master
 
 
 def time_master(kind: str, n: int, steps: int, algorithm: str, profile: bool = False,
-                multi: bool = False, extrapolation: int = 0):
+                multi: bool = False, extrapolation: int = 0, native: bool = True):
     """(CPU time of Master.run, feedthrough slaves, profile or None, the master)."""
-    master = _master(kind, n, steps, algorithm, multi, extrapolation)
+    master = _master(kind, n, steps, algorithm, multi, extrapolation, native)
     prof = cProfile.Profile() if profile else None
     gc.collect()
     t0 = time.process_time()
@@ -209,24 +214,26 @@ def time_bare(kind: str, n: int, steps: int, algorithm: str, multi: bool, log: l
 
 
 def loop_of(m) -> str:
-    """The loop a master ran (``Master.loop``; a master without that attribute: ``multi``
-    or ``?``)."""
+    """The loop a master ran (``Master.loop``, `` C`` where its ticks ran in C:
+    ``Master.native``; a master without that attribute: ``multi`` or ``?``)."""
     loop = getattr(m, "loop", None)
     if loop is None:
         return "multi" if getattr(m, "planned", False) else "?"
-    return {"extrapolated": "extrap", "multi-rate": "multi"}.get(loop, loop)
+    return ({"extrapolated": "extrap", "multi-rate": "multi"}.get(loop, loop)
+            + (" C" if getattr(m, "native", False) else ""))
 
 
 def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget: float,
-            extrapolation: int = 0):
-    """(S, master us, bare us, overhead us per slave-step, fixed us per run, noise us per
-    slave-step, update_outputs calls per slave-step, loop); see the module docstring."""
+            extrapolation: int = 0, natives=(True,)):
+    """[(S, master us, bare us, overhead us per slave-step, fixed us per run, noise us per
+    slave-step, update_outputs calls per slave-step, loop)] per entry of ``natives`` (True:
+    the compiled loops' ticks in C where available, False: their Python versions; their
+    master runs alternate in each repeat); see the module docstring."""
     s0 = max(20, 400 // n)  # >= 12 ticks: a multi-rate plan traces the same ticks for all
     ex = extrapolation
     time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)  # warm-up (untimed)
     short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)
     long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi, extrapolation=ex)
-    loop = loop_of(m)
     per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
     fixed = max(0.0, short - s0 * per_step)  # and the fixed cost per run, roughly
     # >= 1000 slave-steps, and a marginal part of at least twice the fixed cost
@@ -235,11 +242,14 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
     logs = {length: call_log(kind, n, length, algorithm, multi, ex)
             for length in (steps, 2 * steps)}
     runs: dict[tuple[str, int], list[float]] = {}
+    loops = {}
     for _ in range(repeat):
         for length in (steps, 2 * steps):
-            cpu, _, _, _ = time_master(kind, n, length, algorithm, multi=multi,
-                                       extrapolation=ex)
-            runs.setdefault(("m", length), []).append(cpu)
+            for native in natives:
+                cpu, _, _, m = time_master(kind, n, length, algorithm, multi=multi,
+                                           extrapolation=ex, native=native)
+                runs.setdefault((native, length), []).append(cpu)
+                loops[native] = loop_of(m)
             cpu = time_bare(kind, n, length, algorithm, multi, logs[length], ex)
             runs.setdefault(("b", length), []).append(cpu)
     best = {k: min(v) for k, v in runs.items()}
@@ -249,13 +259,18 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
 
     k1, k2 = n_steps(logs[steps]), n_steps(logs[2 * steps])  # slave-steps of the runs
     updates = (len(logs[2 * steps]) - k2) / k2
-    m_us = (best[("m", 2 * steps)] - best[("m", steps)]) / (k2 - k1) * 1e6
     b_us = (best[("b", 2 * steps)] - best[("b", steps)]) / (k2 - k1) * 1e6
-    fixed = ((best[("m", steps)] - k1 * m_us * 1e-6) - (best[("b", steps)] - k1 * b_us * 1e-6))
-    # the noise: how far the second best of the master's long runs is from the best
-    two = sorted(runs[("m", 2 * steps)])[:2]
-    noise = (two[-1] - two[0]) / k2 * 1e6
-    return steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates, loop
+    out = []
+    for native in natives:
+        m_us = (best[(native, 2 * steps)] - best[(native, steps)]) / (k2 - k1) * 1e6
+        fixed = ((best[(native, steps)] - k1 * m_us * 1e-6)
+                 - (best[("b", steps)] - k1 * b_us * 1e-6))
+        # the noise: how far the second best of the master's long runs is from the best
+        two = sorted(runs[(native, 2 * steps)])[:2]
+        noise = (two[-1] - two[0]) / k2 * 1e6
+        out.append((steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates,
+                    loops[native]))
+    return out
 
 
 def library_handles(kind: str, n: int = 3) -> int | None:
@@ -282,7 +297,11 @@ def main(argv=None) -> int:
                     "--quick 2,10)")
     ap.add_argument("--kinds", default=None,
                     help="comma-separated chains (default: all; e.g. 'fmu gain')")
+    ap.add_argument("--compare", action="store_true",
+                    help="also the compiled loops' Python versions (Master.native_ticks "
+                    "False), their runs alternating with the C ones: a row each")
     args = ap.parse_args(argv)
+    natives = (True, False) if args.compare else (True,)
     repeat = args.repeat or (3 if args.quick else 7)
     budget = args.budget or (0.015 if args.quick else 0.03)
     sizes = [int(x) for x in (args.sizes or ("2,10" if args.quick else "2,10,50")).split(",")]
@@ -303,12 +322,12 @@ def main(argv=None) -> int:
         if h is not None:
             print(f"  {kind}: 3 instances share {h} loaded library cop{'y' if h == 1 else 'ies'}")
     print()
-    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'ex':>2s} {'loop':7s} "
+    head = (f"{'slaves':14s} {'algorithm':13s} {'rates':6s} {'ex':>2s} {'loop':9s} "
             f"{'N':>3s} {'S':>6s} "
             f"{'master':>8s} {'bare':>8s} {'overhead':>9s} {'fixed/run':>10s} {'noise':>6s} "
             f"{'upd':>5s}  ok")
     print(head)
-    print(f"{'':14s} {'':13s} {'':6s} {'':>2s} {'':7s} {'':>3s} {'steps':>6s} {'us':>8s} "
+    print(f"{'':14s} {'':13s} {'':6s} {'':>2s} {'':9s} {'':>3s} {'steps':>6s} {'us':>8s} "
           f"{'us':>8s} "
           f"{'us':>9s} {'us':>10s} {'us':>6s} {'/step':>5s}")
     print("-" * len(head))
@@ -318,17 +337,20 @@ def main(argv=None) -> int:
         for algorithm in ("jacobi", "gauss-seidel"):
             for multi, ex in configs:
                 for n in sizes:
-                    steps, m_us, b_us, over, fixed, noise, upd, loop = measure(
-                        kind, n, algorithm, multi, repeat, budget, ex)
-                    print(f"{kind:14s} {algorithm:13s} {'multi' if multi else 'single':6s} "
-                          f"{ex:2d} {loop:7s} "
-                          f"{n:3d} {steps:6d} {m_us:8.2f} {b_us:8.2f} {over:9.2f} "
-                          f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
-                          f"{'yes' if over <= TARGET_US else 'NO'}")
-                    sys.stdout.flush()
-                    per_kind.setdefault(kind, []).append(over)
-                    if worst is None or over > worst[0]:
-                        worst = (over, kind, algorithm, n, steps, multi, ex)
+                    rows = measure(kind, n, algorithm, multi, repeat, budget, ex, natives)
+                    for native, row in zip(natives, rows, strict=True):
+                        steps, m_us, b_us, over, fixed, noise, upd, loop = row
+                        print(f"{kind:14s} {algorithm:13s} "
+                              f"{'multi' if multi else 'single':6s} {ex:2d} {loop:9s} "
+                              f"{n:3d} {steps:6d} {m_us:8.2f} {b_us:8.2f} {over:9.2f} "
+                              f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
+                              f"{'yes' if over <= TARGET_US else 'NO'}")
+                        sys.stdout.flush()
+                        if not native:  # (the Python loops: for comparison only)
+                            continue
+                        per_kind.setdefault(kind, []).append(over)
+                        if worst is None or over > worst[0]:
+                            worst = (over, kind, algorithm, n, steps, multi, ex)
     if per_kind:
         print("\nmedian overhead per chain [us per slave-step]: " + ", ".join(
             f"{k} {statistics.median(v):.2f}" for k, v in per_kind.items()))
