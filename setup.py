@@ -34,7 +34,7 @@ def data_packages(package: str, folder: str) -> list[str]:
 packages = find_namespace_packages(include=["onorbit_cosim", "onorbit_cosim.*"], exclude=SKIP)
 package_data = {"onorbit_cosim.scenarios": ["*.yaml"],
                 "onorbit_cosim.scenarios.campaigns": ["*.yaml"],
-                "onorbit_cosim.cosim": ["fmu_step.c"]}  # compiled on first use
+                "onorbit_cosim.cosim": ["fmu_step.c", "master_loop.c"]}  # compiled on first use
 for pkg, folder in DATA.items():
     for p in data_packages(pkg, folder):
         packages.append(p)

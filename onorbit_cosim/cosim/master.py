@@ -76,6 +76,20 @@ that time is not repeated. ``Master.loop`` names the loop a run took (``held``,
 ``extrapolated``, ``multi-rate``, ``general``); ``benchmarks/bench_master.py`` prints the
 overhead per slave-step of each.
 
+The three compiled loops run each tick in one call into C (``master_loop.c``, compiled on
+first use like ``fmu_step.c``: :mod:`.master_loop`): the tick is compiled once more into a
+tuple of operations (copies as ``memmove`` of packed ``(destination, source, bytes)``
+triples, slave calls, the extrapolating loop's rings and lines in C doubles with the same
+operations in the same order, records, finite checks as one scan of the same buffers), so
+that the Python interpreter runs a few lines per tick instead of per slave and link
+(:class:`_Ops`, :meth:`_MultiRatePlan.native`, :meth:`Master._single_rate_ops`,
+:meth:`Master._extrapolated_ops`). A line that is not finite is computed by the Python code
+instead, for numpy's warnings; slave errors, rejected steps and ends come back to Python,
+which raises or ends as the Python loops do. ``Master.native`` says whether a run's ticks ran
+in C; ``native_ticks = False`` (or no C compiler, ``ONORBIT_COSIM_NO_COMPILE=1``) keeps the
+Python loops, which make the same calls with the same values
+(``tests/cosim/test_master_plan.py`` compares both with the general loop).
+
 Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
 run end at the next communication point with :class:`RunInterrupted`.
 """
