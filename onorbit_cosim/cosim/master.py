@@ -762,14 +762,23 @@ class _MultiRatePlan:
         try:
             tr = _Trace(m, n_trace)
             entries, keys = [], {}
+            k = None  # the first k with the same state at k and k + 1 hyperperiods
             while tr.tick < n_trace:
-                if repeats and tr.tick % hyper == 0 and tr.tick // hyper <= k_max + 1:
-                    keys[tr.tick // hyper] = tr.key()
+                j = tr.tick // hyper
+                if repeats and k is None and tr.tick % hyper == 0 and j <= k_max + 1:
+                    keys[j] = tr.key()
+                    if j >= 2 and keys[j - 1] == keys[j]:
+                        # found: the trace ends one hyperperiod (and the rest) after the
+                        # body instead of k_max + 1 (every slave is due at this tick, and
+                        # none of its steps so far reached the end of the run: the ticks
+                        # traced are those of a trace to the shorter end)
+                        k = j - 1
+                        repeats += k_max - k
+                        n_trace = tr.n_stop = n_stop - repeats * hyper
                 entries.append(tr.advance())
         except _PlanUnfit:
             return None
         if repeats:
-            k = next((k for k in range(1, k_max + 1) if keys[k] == keys[k + 1]), None)
             if k is None:
                 return None
             lo, hi = k * hyper, (k + 1) * hyper
@@ -1518,6 +1527,7 @@ class Master:
         planned = (None if fast is not None or lined is not None
                    else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
+        self.native = False  # (set by the compiled loops: whether their ticks ran in C)
         # which loop ran: "held" (_run_single_rate), "extrapolated" (_run_extrapolated),
         # "multi-rate" (_run_planned) or "general"
         self.loop = ("held" if fast is not None else "extrapolated" if lined is not None

@@ -330,6 +330,28 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
     assert len(prologue) + repeats * len(body) + len(tail) == 1000
 
 
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_plan_ends_inside_the_repeated_body(algorithm):
+    """A slave asks to end the run in the middle of a long run (a tick of the repeated
+    hyperperiod: the refreshes still pending then are traced again for that tick), with
+    feedthrough slaves whose refreshes are deferred, against the general loop."""
+    def make():
+        sink = _Ender("sink", k=-1.0, x0=[0.5])
+        sink.end_at = 0.4005
+        slaves = {"slow": Integrator("slow", k=1.0, x0=[1.0]), "fast": Gain("fast", k=2.0),
+                  "sink": sink, "g": Gain("g", k=0.5)}
+        conns = [Connection("slow", "y", "fast", "u"), Connection("fast", "y", "sink", "u"),
+                 Connection("sink", "y", "slow", "u"), Connection("slow", "y", "g", "u")]
+        return slaves, conns, dict(algorithm=algorithm, stop_time=1.0,
+                                   slave_steps={"slow": 3e-3, "fast": 2e-3, "g": 5e-3})
+
+    ref, _ = _log(make, planned=False)
+    assert ref[3] == "sink"  # ended_by
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        assert loop.startswith("multi-rate") and got == ref, loop
+
+
 @pytest.mark.parametrize("sizes", [(3,), (40,), (3, 1), (2, 40)])
 def test_inlined_finite_checks_agree_with_the_check(sizes):
     """The compiled loops' inlined NaN/inf test (``_finite_parts``) flags exactly the
