@@ -505,7 +505,8 @@ class _Tick:
     visited tick, ``final`` the refreshes at the stop tick (on the last tick only),
     ``ending`` what settles if a slave asks to end the run here."""
 
-    __slots__ = ("at", "settle", "pre", "steps", "offs", "after", "nxt", "final", "ending")
+    __slots__ = ("at", "settle", "pre", "steps", "offs", "after", "nxt", "final", "ending",
+                 "final_ops")
 
     def __init__(self, at: int):
         self.at = at
@@ -516,6 +517,7 @@ class _Tick:
         self.after: list = []
         self.nxt = 0
         self.ending: list = []
+        self.final_ops = None
 
 
 class _Trace:
@@ -536,6 +538,10 @@ class _Trace:
         self.m = m
         self.n_stop = n_stop
         self.jacobi = m.options.algorithm == "jacobi"
+        # extrapolation 1: the reads are _Trace._read1's (lines through the rings), for a
+        # plan that keeps the histories itself (_MultiRatePlan.native1)
+        self.order1 = m.options.extrapolation == 1 and not all(lk.held for lk in m.links)
+        self.held = [lk.held for lk in m.links]
         self.src_of = [lk.src for lk in m.links]
         self.into = {n: [i for i, lk in enumerate(m.links) if lk.dst == n] for n in m.slaves}
         depths = {h.depth for h in m.history.values()}
@@ -574,10 +580,42 @@ class _Trace:
         if len(r) > self.depth:
             del r[0]
 
-    def _read(self, n: str, limit: int) -> list[tuple[int, bool]]:
+    def _read1(self, n: str, limit: int, at: bool) -> list[tuple]:
+        """Extrapolation 1: the reads of :meth:`Master._gather` (``at`` False, time limit
+        ``limit``) or :meth:`Master._gather_at` (``at`` True, at ``limit``) of ``n``'s
+        inputs, as ``(link, a, b, at, n)``: ``a`` (``b``) the sample the value (the line's
+        second point) comes from, counted back from the newest sample of the source's
+        history (``b`` None: the value of ``a``, held); the held reads of a sample the
+        destination holds already are left out, as there."""
+        out = []
+        src_of, ring, seen, held = self.src_of, self.ring, self.seen, self.held
+        for i in self.into[n]:
+            r = ring[src_of[i]]
+            last = len(r) - 1
+            if r[last][0] <= limit and (held[i] or last == 0):
+                k = last  # the newest sample, held
+            else:
+                k = last
+                while k > 0 and r[k][0] > limit:
+                    k -= 1
+                if not held[i] and k > 0:  # a line through samples k and k - 1
+                    seen[i] = None
+                    out.append((i, last - k, last - k + 1, at, n))
+                    continue
+            stamp = r[k][1]
+            if stamp == seen[i]:
+                continue
+            seen[i] = stamp
+            out.append((i, last - k, None, at, n))
+        return out
+
+    def _read(self, n: str, limit: int, at: bool = False) -> list[tuple]:
         """The copies of a gather of ``n``'s inputs with time limit ``limit`` (the newest
         sample at or before it, else the oldest: _History.locate), skipping those whose
-        destination holds that sample already: ``(link, from the previous output)``."""
+        destination holds that sample already: ``(link, from the previous output)``.
+        Extrapolation 1: :meth:`_read1`'s reads."""
+        if self.order1:
+            return self._read1(n, limit, at)
         out = []
         src_of, ring, seen, ver = self.src_of, self.ring, self.seen, self.ver
         for i in self.into[n]:
@@ -609,7 +647,7 @@ class _Trace:
         for n in self.m.ft_order:
             if n not in names:
                 continue
-            copies = self._read(n, at)
+            copies = self._read(n, at, True)
             if not copies and self.upd[n] == at:
                 refresh.append((n, copies, False))  # outputs already computed from these
                 continue
@@ -643,7 +681,7 @@ class _Trace:
             if not self.jacobi:
                 if n in m.ft_slaves:  # (no algebraic loops in a plan)
                     if n in m._reread:
-                        post = self._read(n, end)
+                        post = self._read(n, end, True)
                     self.ver[n] += 1
                     self.upd[n] = end
                     update = True
@@ -727,17 +765,21 @@ class _MultiRatePlan:
         # slaves the recorder keeps (Recorder.records: the others' samples are dropped
         # there, so they are not handed over)
         self.recording = recording
+        self.order1 = False  # extrapolation 1 (build: native1)
 
     def records(self, n: str) -> bool:
         rec = self.recording
         return rec if isinstance(rec, bool) else n in rec
 
     @classmethod
-    def build(cls, m: Master, n_stop: int, recording) -> _MultiRatePlan | None:
+    def build(cls, m: Master, n_stop: int, recording,
+              recorder=None) -> _MultiRatePlan | None:
         opt = m.options
         if m.single_rate or opt.adaptive or opt.rollback or not m.slaves or m.loop_slaves:
             return None
-        if opt.extrapolation != 0 and not all(lk.held for lk in m.links):
+        order1 = opt.extrapolation != 0 and not all(lk.held for lk in m.links)
+        # extrapolation 1: a plan of the C loop only (lines and histories in C: native1)
+        if order1 and (_tick_function(m) is None or np.geterr()["under"] != "ignore"):
             return None
         # times as ticks: t + h (Gauss-Seidel) is the float of the end tick when t >= h >= 0
         # (Sterbenz), so from t0 >= 0 on only the first steps need a look; and one tick
@@ -789,6 +831,11 @@ class _MultiRatePlan:
             segments = [(0, hyper, 1, entries)]
         plan = cls(segments, {}, recording)
         plan.n_trace = n_trace
+        plan.order1 = order1
+        if order1:
+            plan.m, plan._finite = m, m._finite
+            plan.segments1 = plan.native1(recorder)
+            return plan if plan.segments1 is not None else None
         plan.compile(m, tr.prev_reads)
         return plan
 
@@ -902,6 +949,142 @@ class _MultiRatePlan:
         self._n = _Ops(self.m, recorder, self._finite)
         try:
             return [(first, stride, count, [(e, self._ops(e), e.offs) for e in ticks])
+                    for first, stride, count, ticks in self.segments]
+        except _PlanUnfit:
+            return None
+
+    # ------------------------------- extrapolation 1: histories and lines in C
+    def native1(self, recorder) -> list | None:
+        """The segments as :meth:`native` gives them, of a plan with extrapolation 1,
+        from the symbolic ticks (:meth:`_Trace._read1`'s reads): the plan keeps a copy of
+        every history (the same depth, rows and times; ``master_loop.c`` pushes where the
+        general loop pushes) and each gather reads its samples there (op 11: held values,
+        lines through two samples, as :meth:`Master._gather` and
+        :meth:`Master._gather_at`); None where a buffer is not plain memory."""
+        m = self.m
+        self._n = nat = _Ops(m, recorder, self._finite)
+        hists: dict[int, tuple] = {}  # id(_History) -> (meta, rows, spec)
+
+        def ptr(a: np.ndarray) -> int:
+            return a.__array_interface__["data"][0]
+
+        def hist(h: _History):
+            got = hists.get(id(h))
+            if got is None:
+                if (h.arr.dtype.hasobject or not h.arr.flags.c_contiguous
+                        or h.arr.ndim != 1):
+                    raise _PlanUnfit("a history of a buffer that is not plain memory")
+                rows = h.buf.copy()
+                meta = np.array([*h.times, h.head, h.n], dtype=np.float64)
+                got = hists[id(h)] = (meta, rows, [ptr(meta), ptr(rows), ptr(h.arr),
+                                                   rows.strides[0], h.depth], h)
+            return got
+
+        def push(names, at: int) -> list:
+            specs, keep = [], []
+            for n in names:
+                for h in m.hist_of[n]:
+                    got = hist(h)
+                    specs += got[2]
+                    keep.append(got)
+            return [(10, np.array(specs, dtype=np.uint64).tobytes(), at, keep)] if specs else []
+
+        interp = {n: bool(s_.can_interpolate_inputs) for n, s_ in m.slaves.items()}
+
+        def fallback(lk, meta, rows, back, mode):
+            h = lk.hist
+            s0, s1 = lk.conn.src_slice or (0, h.arr.size)
+            depth = h.depth
+            du, dd = lk.du_dst, lk.dd_dst
+            slope_in = mode == 0 and interp[lk.dst]
+
+            def line(t, h_=None):  # (Master._gather / _gather_at, the same numpy operations)
+                a = (int(meta[depth]) - back) % depth
+                b = (a - 1) % depth
+                ta = float(meta[a])
+                va = rows[a][s0:s1]
+                slope = (va - rows[b][s0:s1]) / (ta - float(meta[b]))
+                if mode == 0 and not slope_in:
+                    np.copyto(du, va + (t + 0.5 * h_ - ta) * slope)
+                else:
+                    np.copyto(du, va + (t - ta) * slope)
+                if slope_in:
+                    np.copyto(dd, slope)
+                else:
+                    dd.fill(0.0)
+            return line
+
+        def gather(reads, mode: int, at: int) -> list:
+            specs, fbs = [], []
+            for i, back, b, _, n in reads:
+                lk = m.links[i]
+                meta, rows, _, _ = hist(lk.hist)
+                s0 = (lk.conn.src_slice or (0, 0))[0]
+                du, dd = lk.du_dst, lk.dd_dst
+                if not (du.flags.c_contiguous and du.flags.writeable and not du.dtype.hasobject
+                        and dd.flags.c_contiguous and dd.flags.writeable
+                        and not dd.dtype.hasobject and du.dtype == rows.dtype):
+                    raise _PlanUnfit("an input that is not plain memory")
+                line = b is not None
+                specs += [int(line), ptr(du), ptr(dd), dd.nbytes, ptr(meta), ptr(rows),
+                          rows.strides[0], lk.hist.depth, s0 * rows.itemsize,
+                          du.size if line else du.nbytes, back,
+                          int(mode == 0 and interp[n])]
+                fbs.append(fallback(lk, meta, rows, back, mode) if line else None)
+            if not specs:
+                return []
+            return [(11, np.array(specs, dtype=np.uint64).tobytes(), tuple(fbs), mode, at,
+                     reads)]
+
+        def settle_ops(sym, at: int) -> list:
+            if sym is None:
+                return []
+            refresh, names = sym
+            ops, checked = [], []
+            for n, reads, upd in refresh:
+                ops += gather(reads, 1, at)
+                if upd:
+                    ops.append((2, n, m.slaves[n].update_outputs, at))
+                    ops += push([n], at)
+                    if nat.check(n) is not None:
+                        checked.append(n)
+            ops += [(5, n, nat.rec[n], 0, at) for n in names if n in nat.rec]
+            if checked:
+                ops.append((6, tuple(names), tuple(nat.check(n) for n in checked)))
+            return ops
+
+        def tick_ops(e: _Tick) -> tuple:
+            offs = sorted({nt for _, _, nt, _, _ in e.steps})
+            e.offs = offs
+            idx = {n: 1 + offs.index(nt) for n, _, nt, _, _ in e.steps}
+            ops = settle_ops(e.settle, 0)
+            for n in idx:  # Jacobi: every gather first, each with its own step
+                ops += gather([x for x in e.pre if x[4] == n], 0, idx[n])
+            for n, reads, _, post, upd in e.steps:
+                ops += gather(reads, 0, idx[n])
+                after = []
+                if not self_jacobi:
+                    after += gather(post, 1, idx[n])
+                    if upd:
+                        after.append((2, n, m.slaves[n].update_outputs, idx[n]))
+                    after += push([n], idx[n])
+                ops.append((1, n, m.slaves[n].do_step, idx[n], len(after)))
+                ops += after
+            ops.append((3,))
+            if self_jacobi:
+                for n in idx:
+                    ops += push([n], idx[n])
+            for n, deferred, nt in e.after:
+                ops.append((4, n, m.slaves[n], nat.rec.get(n) if not deferred else None, nt,
+                            idx[n], nat.check(n), (n,)))
+            e.final_ops = tuple(settle_ops(e.final, 0)) if e.final is not None else None
+            return tuple(ops)
+
+        self_jacobi = m.options.algorithm == "jacobi"
+        self.settle_ops1 = lambda sym: tuple(settle_ops(sym, 0))
+        self._hists = hists
+        try:
+            return [(first, stride, count, [(e, tick_ops(e), e.offs) for e in ticks])
                     for first, stride, count, ticks in self.segments]
         except _PlanUnfit:
             return None
@@ -1525,7 +1708,8 @@ class Master:
         fast = self._single_rate_plan()
         lined = self._extrapolated_plan(n_stop) if fast is None else None
         planned = (None if fast is not None or lined is not None
-                   else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
+                   else _MultiRatePlan.build(self, n_stop, self._recorded(recorder),
+                                             recorder))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
         self.native = False  # (set by the compiled loops: whether their ticks ran in C)
         # which loop ran: "held" (_run_single_rate), "extrapolated" (_run_extrapolated),
@@ -2384,7 +2568,11 @@ class Master:
         the same slave calls with the same values as the general loop. Returns the tick
         reached (also kept in ``self._tick`` for a run that raises)."""
         run_tick = _tick_function(self)
-        segments = plan.native(recorder) if run_tick is not None else None
+        order1 = plan.order1  # (a plan of the C loop only: native1)
+        if order1:
+            segments = plan.segments1
+        else:
+            segments = plan.native(recorder) if run_tick is not None else None
         self.native = segments is not None  # (tests and benchmarks: which loop ran)
         if segments is None:
             return self._run_planned_py(plan, recorder, progress, progress_interval, wall0)
@@ -2408,11 +2596,17 @@ class Master:
                     if out is not None:
                         if out[0] == 4:  # a slave asked to end the simulation
                             return self._end_planned(plan, e, tick, out[1], times[out[2]],
-                                                     recorder)
+                                                     recorder, run_tick, ctx)
                         self._raise_planned(out, t)
                     tick = self._tick = tick + e.nxt
                     if e.final is not None:
-                        self._settle_planned(e.final, tick, (ta + tick * tb) / tc, recorder)
+                        t_f = (ta + tick * tb) / tc
+                        if order1:
+                            out = run_tick(e.final_ops, (t_f,), tick, ctx)
+                            if out is not None:
+                                self._raise_planned(out, t_f)
+                        else:
+                            self._settle_planned(e.final, tick, t_f, recorder)
                     if progress is not None:
                         now = _time.perf_counter()
                         if now - last_report >= progress_interval:
@@ -2440,21 +2634,29 @@ class Master:
             time=t, slave=rejected[0][0],
         )
 
-    def _end_planned(self, plan, e, tick: int, n: str, t_end: float, recorder) -> int:
+    def _end_planned(self, plan, e, tick: int, n: str, t_end: float, recorder, run_tick,
+                     ctx) -> int:
         """The end of a planned run that slave ``n`` asked for at the visited tick ``e``
         (at ``tick``; ``t_end`` the end of its step), as :meth:`_run_planned_py` ends it:
         every pending refresh, then the stop."""
         ta, tb, tc = self._ta, self._tb, self._tc
         for rel, sym in plan.ending(e):
             at = tick + rel
+            t_at = (ta + at * tb) / tc
+            if plan.order1:
+                out = run_tick(plan.settle_ops1(sym), (t_at,), at, ctx)
+                if out is not None:
+                    self._raise_planned(out, t_at)
+                continue
             sym = plan.settle(sym)
             if sym is not None:
-                self._settle_planned(sym, at, (ta + at * tb) / tc, recorder)
+                self._settle_planned(sym, at, t_at, recorder)
         stats = self.stats
         stats.ended_by = n
         t_ter = self.slaves[n].terminated_at
         stats.ended_at = t_ter if t_ter is not None else t_end
-        tick = self._tick = tick + max(a[3] for a in e.after)
+        # (the step lengths: e.after compiled, or symbolic in a plan with extrapolation 1)
+        tick = self._tick = tick + max(a[2] if plan.order1 else a[3] for a in e.after)
         return tick
 
     def _run_planned_py(self, plan: _MultiRatePlan, recorder, progress, progress_interval,

@@ -36,6 +36,18 @@
  *                                      fallbacks[j](t) (mode 1) computes link j in Python
  *                                      instead (numpy's warnings, as the Python loop)
  *   (9, packed, keep)                  zeros: packed = bytes of (pointer, bytes) pairs
+ *   (10, packed, i, keep)              pushes into the histories of a multi-rate plan with
+ *                                      extrapolation 1 (_History.push) at times[i]: packed =
+ *                                      bytes of hist_spec
+ *   (11, packed, fallbacks, mode, i, keep)
+ *                                      a gather of a multi-rate plan with extrapolation 1
+ *                                      (packed = bytes of hist_link): held values copied
+ *                                      from their sample, lines as Master._gather (mode 0:
+ *                                      at times[0], h = times[i] - times[0]) or
+ *                                      Master._gather_at (mode 1: at times[i]) computes
+ *                                      them with numpy, in the same operations on doubles;
+ *                                      where a value or slope is not finite, fallbacks[j]
+ *                                      (as for op 8) computes link j with numpy instead
  *
  * rec: True (recorder.sample(name, tick, t)) or (group, interval) for onorbit-cosim's
  * Recorder: where group.last_bucket is the int tick // interval, Recorder.sample only sets
@@ -85,6 +97,111 @@ typedef struct {
     double *dd;         /* kind 1: the derivative input (interp) */
     long long interp;   /* kind 1: the slave interpolates its inputs */
 } link_spec;
+
+typedef struct {
+    double *meta;       /* [times of the depth rows, head, samples] */
+    char *rows;         /* depth rows of row_bytes */
+    const char *arr;    /* the source output */
+    Py_ssize_t row_bytes;
+    Py_ssize_t depth;
+} hist_spec;
+
+typedef struct {
+    long long kind;     /* 0: held (the sample's bytes, dd zeroed); 1: a line */
+    char *du;
+    char *dd;           /* the derivative input (NULL: none) */
+    Py_ssize_t dd_bytes;
+    double *meta;       /* the source's history (hist_spec.meta, .rows, ...) */
+    const char *rows;
+    Py_ssize_t row_bytes;
+    Py_ssize_t depth;
+    Py_ssize_t offset;  /* the link's slice in a row, bytes */
+    Py_ssize_t n;       /* kind 0: bytes; kind 1: numbers */
+    Py_ssize_t back;    /* the sample: back from the newest (a line: and back + 1) */
+    long long interp;   /* kind 1, mode 0: the slave interpolates its inputs */
+} hist_link;
+
+/* op 10 */
+static void hist_push(PyObject *op, PyObject *times)
+{
+    PyObject *packed = PyTuple_GET_ITEM(op, 1);
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(times,
+                                                  PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 2))));
+    const hist_spec *r = (const hist_spec *)PyBytes_AS_STRING(packed);
+    Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(hist_spec);
+    for (Py_ssize_t j = 0; j < m; j++) {
+        double *meta = r[j].meta;
+        Py_ssize_t depth = r[j].depth;
+        Py_ssize_t head = (Py_ssize_t)meta[depth];
+        if (!(meta[depth + 1] > 0.0 && meta[head] == t)) {  /* (else rewritten) */
+            head = (head + 1) % depth;
+            meta[head] = t;
+            meta[depth] = (double)head;
+            if (meta[depth + 1] < (double)depth)
+                meta[depth + 1] += 1.0;
+        }
+        memmove(r[j].rows + head * r[j].row_bytes, r[j].arr, (size_t)r[j].row_bytes);
+    }
+}
+
+/* op 11; 0 or -1 */
+static int hist_gather(PyObject *op, PyObject *times, double tv)
+{
+    PyObject *packed = PyTuple_GET_ITEM(op, 1), *fallbacks = PyTuple_GET_ITEM(op, 2);
+    long mode = PyLong_AsLong(PyTuple_GET_ITEM(op, 3));
+    PyObject *at = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4)));
+    double h = PyFloat_AS_DOUBLE(at) - tv;
+    double t = mode == 1 ? PyFloat_AS_DOUBLE(at) : tv;
+    const hist_link *lk = (const hist_link *)PyBytes_AS_STRING(packed);
+    Py_ssize_t m = PyBytes_GET_SIZE(packed) / (Py_ssize_t)sizeof(hist_link);
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const hist_link *L = &lk[j];
+        Py_ssize_t depth = L->depth;
+        Py_ssize_t a = ((Py_ssize_t)L->meta[depth] - L->back + 2 * depth) % depth;
+        const char *ra = L->rows + a * L->row_bytes + L->offset;
+        if (L->kind == 0) {
+            memmove(L->du, ra, (size_t)L->n);
+            if (L->dd != NULL)
+                memset(L->dd, 0, (size_t)L->dd_bytes);
+            continue;
+        }
+        Py_ssize_t b = (a - 1 + depth) % depth;
+        const double *va = (const double *)ra;
+        const double *vb = (const double *)(L->rows + b * L->row_bytes + L->offset);
+        double *du = (double *)L->du, *dd = (double *)L->dd;
+        double ta = L->meta[a], dt = ta - L->meta[b];
+        int slope_in = mode == 0 && L->interp;
+        double sc = mode == 0 && !L->interp ? t + 0.5 * h - ta : t - ta;
+        int ok = 1;
+        for (Py_ssize_t i = 0; i < L->n; i++) {
+            double q = (va[i] - vb[i]) / dt;
+            double x = va[i] + sc * q;
+            if (!isfinite(x) || !isfinite(q)) {
+                ok = 0;
+                break;
+            }
+            du[i] = x;
+            dd[i] = slope_in ? q : 0.0;
+        }
+        if (!ok) {
+            PyObject *r;
+            if (mode == 1) {
+                r = PyObject_CallOneArg(PyTuple_GET_ITEM(fallbacks, j), at);
+            } else {
+                PyObject *hh = PyFloat_FromDouble(h);
+                if (hh == NULL)
+                    return -1;
+                r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(fallbacks, j),
+                                                 PyTuple_GET_ITEM(times, 0), hh, NULL);
+                Py_DECREF(hh);
+            }
+            if (r == NULL)
+                return -1;
+            Py_DECREF(r);
+        }
+    }
+    return 0;
+}
 
 /* op 8; 0 or -1 */
 static int gather(PyObject *op, PyObject *times, double tv)
@@ -435,6 +552,13 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             break;
         case 8:
             if (gather(op, times, tv) < 0)
+                goto error;
+            break;
+        case 10:
+            hist_push(op, times);
+            break;
+        case 11:
+            if (hist_gather(op, times, tv) < 0)
                 goto error;
             break;
         case 9: {

@@ -180,6 +180,32 @@ def test_plan_makes_the_general_loops_calls(special, span):
     assert ran["multi-rate C"] >= 6 or master_loop.tick_function() is None, ran
 
 
+@pytest.mark.parametrize("special, span", [
+    (["hint", "lsys"], 0.1), (["hint"], 0.4), (["ender", "rejector"], 0.1),
+    (["nan", "big"], 0.1)])
+def test_extrapolated_plan_makes_the_general_loops_calls(special, span):
+    """The multi-rate plan with first-order extrapolation (histories and lines in C,
+    ``_MultiRatePlan.native1``) against the general loop: lines through the samples of
+    sources faster and slower than their readers, at the midpoint for holding slaves, at t
+    with the slope for interpolating ones, deferred refreshes, re-reads after a
+    Gauss-Seidel feedthrough step; overflowing lines (numpy's warnings) and typed links."""
+    ran = 0
+    for seed in range(24):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(300 + seed, special)
+            kw["extrapolation"] = 1
+            kw["stop_time"] = round(kw["start_time"] + span, 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        got, loop = _log(make, planned=True)
+        assert got == ref[0], f"seed {seed}, {loop}"
+        ran += loop == "multi-rate C"
+    assert ran >= 5 or master_loop.tick_function() is None, ran
+
+
 @pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
 def test_held_single_rate_loop_makes_the_general_loops_calls(special):
     """The compiled single-rate loop with held inputs (``Master._run_single_rate``), its
@@ -270,12 +296,13 @@ class _Count(Slave):
         self.output(t + h)
 
 
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
+@pytest.mark.parametrize("algorithm, multi", [("jacobi", False), ("gauss-seidel", False),
+                                               ("jacobi", True), ("gauss-seidel", True)])
+def test_extrapolated_loop_on_overflow_and_vectors(algorithm, multi):
     """Lines that overflow (numpy's warnings, in the same order), vector links (3-vectors
     through a feedthrough linear system that interpolates its inputs) and typed (held)
-    links, one from a slave to itself, in the compiled extrapolating loop, against the
-    general loop."""
+    links, one from a slave to itself, in the compiled extrapolating loop (single-rate) and
+    the multi-rate plan with extrapolation 1, against the general loop."""
     def make():
         eye = np.eye(3).tolist()
         slaves = {"flip": _Flip("flip"), "g": Gain("g", k=2.0), "hold": _HoldingIntegrator(
@@ -289,14 +316,19 @@ def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
                  Connection("flip", "y", "int", "u"), Connection("c", "y", "gv", "u"),
                  Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u"),
                  Connection("count", "n", "count", "k"), Connection("count", "y", "gc", "u")]
+        steps = {"int": 2e-3, "hold": 3e-3, "gv2": 2e-3, "gc": 5e-3} if multi else {}
         return slaves, conns, dict(algorithm=algorithm, extrapolation=1, stop_time=0.02,
-                                   nonfinite="warn")
+                                   nonfinite="warn", slave_steps=steps)
 
     ref, _ = _log(make, planned=False)
     c = "" if master_loop.tick_function() is None else " C"
     for native in (True, False):
         got, loop = _log(make, planned=True, native=native)
-        assert loop == "extrapolated" + (c if native else "") and got == ref, loop
+        if multi:  # (the multi-rate plan with extrapolation 1: C only)
+            assert loop == ("multi-rate C" if native and c else "general"), loop
+        else:
+            assert loop == "extrapolated" + (c if native else ""), loop
+        assert got == ref
     # the lines' own warnings (numpy's, in the master), not only the slaves'
     assert any(e[0] == "warning" and e[1] == "overflow encountered in subtract"
                for e in ref[0])
