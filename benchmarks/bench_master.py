@@ -60,10 +60,11 @@ Each chain runs on one rate (all slaves at 1 ms) with held inputs (``ex`` 0: the
 single-rate loop, ``_run_single_rate``) and with first-order extrapolation (``ex`` 1, the
 scenario files' default: the single-rate loop for extrapolated links, ``_run_extrapolated``,
 lines through the last two samples of each source), and, in the rows marked ``multi``, with
-the last slave at 2 ms and held inputs (the compiled multi-rate plan, ``_MultiRatePlan``:
+the last slave at 2 ms, held inputs (the compiled multi-rate plan, ``_MultiRatePlan``:
 the general loop's histories and deferred feedthrough refreshes replayed once over the 2 ms
-hyperperiod). The ``loop`` column names the loop that ran (``Master.loop``: ``held``,
-``extrap``, ``multi`` or ``general``).
+hyperperiod) and first-order extrapolation (the same plan, its histories and lines in C).
+The ``loop`` column names the loop that ran (``Master.loop``: ``held``, ``extrap``,
+``multi`` or ``general``).
 
 Run: ``python benchmarks/bench_master.py [--quick] [--profile] [--compare]`` (needs
 ``make fmus``); ``--quick`` (a smoke run of about a minute): N = 2 and 10, best of 3, half
@@ -290,8 +291,8 @@ def main(argv=None) -> int:
                     help="best of this many repeats (default 7, --quick 3)")
     ap.add_argument("--budget", type=float, default=None,
                     help="CPU s of the master's run of S steps (default 0.03, --quick 0.015)")
-    ap.add_argument("--configs", default="single0,multi0,single1",
-                    help="rates and extrapolation orders (default: all three rows)")
+    ap.add_argument("--configs", default="single0,multi0,single1,multi1",
+                    help="rates and extrapolation orders (default: all four rows)")
     ap.add_argument("--profile", action="store_true", help="cProfile the largest overhead")
     ap.add_argument("--sizes", default=None, help="chain lengths N (default 2,10,50; "
                     "--quick 2,10)")

@@ -67,9 +67,15 @@ a compiled plan (``_MultiRatePlan``, run by ``_run_planned``): the schedule repe
 hyperperiod (the least common multiple of the slave steps), so the general loop is replayed
 once without data (``_Trace``) and each visited tick compiled into the copies, slave calls,
 records and finite checks it makes; again the same slave calls with the same values, in the
-same order. Everything else (multi-rate runs with extrapolated inputs, rollback, adaptive
-stepping, iterated loops, a multi-rate run from a negative start time or with a hyperperiod
-of more than 33 000 base steps) runs the general loop, in which a link copies a history row
+same order. A multi-rate run with inputs extrapolated to order 1 takes the plan too where
+its ticks can run in C (below): the trace then reads as :meth:`_gather` and
+:meth:`_gather_at` do (:meth:`_Trace._read1`: which samples, counted back from the newest,
+each value or line comes from), and the plan keeps a copy of every history, pushed where
+the general loop pushes, through whose samples C draws the same lines
+(:meth:`_MultiRatePlan.native1`). Everything else (rollback, adaptive stepping, iterated
+loops, a multi-rate run from a negative start time or with a hyperperiod of more than
+33 000 base steps, a multi-rate run with extrapolation 1 without the C helper) runs the
+general loop, in which a link copies a history row
 only if the destination does not hold it already (row write stamps), and a deferred
 multi-rate feedthrough refresh whose inputs did not change since the slave's own update at
 that time is not repeated. ``Master.loop`` names the loop a run took (``held``,
