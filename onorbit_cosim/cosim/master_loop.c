@@ -49,9 +49,12 @@
  *                                      where a value or slope is not finite, fallbacks[j]
  *                                      (as for op 8) computes link j with numpy instead
  *
- * rec: True (recorder.sample(name, tick, t)) or (group, interval) for onorbit-cosim's
- * Recorder: where group.last_bucket is the int tick // interval, Recorder.sample only sets
- * group.pending_t = t, which is done here; else recorder.sample is called.
+ * rec: True (recorder.sample(name, tick, t)) or (group, interval, row) for onorbit-cosim's
+ * Recorder (Recorder.skip_slot): where group.last_bucket is the int tick // interval,
+ * Recorder.sample only sets group.pending_t = t, which is done here; else, with a row spec
+ * (bytes), the row is written here as _Group.sample writes it (then group.flush() when the
+ * part is full, recorder.flush() when recorder._deadline of time.monotonic has passed), or
+ * recorder.sample is called.
  * chk: bytes of (const double *, n) pairs, finite iff every number is (Python's checks test
  * a sum or a dot product against zeros: those fail where a number is NaN or inf, and on an
  * overflow of finite numbers, where Master._check_finite then finds nothing: the same
@@ -65,7 +68,9 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
+#include <time.h>
 
 typedef struct {
     char *dst;
@@ -289,7 +294,7 @@ static void push(PyObject *op, PyObject *times)
 }
 
 static PyObject *s_terminate_requested, *s_terminated_at, *s_last_bucket, *s_pending_t;
-static PyObject *s_sample, *one;
+static PyObject *s_sample, *s_n, *s_flush, *s_deadline, *one;
 
 /* 1: finite, 0: not, -1: error */
 static int all_finite(PyObject *chk)
@@ -313,6 +318,71 @@ static int all_finite(PyObject *chk)
     return ok;
 }
 
+/* a call of obj.name(); 0 or -1 */
+static int call_method(PyObject *obj, PyObject *name)
+{
+    PyObject *r = PyObject_CallMethodNoArgs(obj, name);
+    if (r == NULL)
+        return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
+/* Recorder.sample's row of a group (Recorder.skip_slot's row spec) at a new bucket; 0 or
+ * -1 */
+static int write_row(PyObject *recorder, PyObject *group, PyObject *spec, long long bucket,
+                     PyObject *t)
+{
+    const unsigned long long *sp = (const unsigned long long *)PyBytes_AS_STRING(spec);
+    Py_ssize_t k = (PyBytes_GET_SIZE(spec) / 8 - 3) / 3;
+    PyObject *b = PyLong_FromLongLong(bucket);
+    if (b == NULL)
+        return -1;
+    int bad = PyObject_SetAttr(group, s_last_bucket, b);
+    Py_DECREF(b);
+    if (bad < 0 || PyObject_SetAttr(group, s_pending_t, Py_None) < 0)
+        return -1;
+    PyObject *no = PyObject_GetAttr(group, s_n);
+    if (no == NULL)
+        return -1;
+    long long n = PyLong_AsLongLong(no);
+    Py_DECREF(no);
+    if (n == -1 && PyErr_Occurred())
+        return -1;
+    if (n < 0 || (unsigned long long)n >= sp[2]) {
+        PyErr_SetString(PyExc_RuntimeError, "recorder: row out of the buffer");
+        return -1;
+    }
+    char *row = (char *)(uintptr_t)sp[0] + n * (long long)sp[1];
+    double tv = PyFloat_AsDouble(t);
+    memcpy(row, &tv, sizeof(double));
+    for (Py_ssize_t j = 0; j < k; j++) {
+        const unsigned long long *a = sp + 3 + 3 * j;
+        memmove(row + a[2], (const char *)(uintptr_t)a[0], (size_t)a[1]);
+    }
+    PyObject *n1 = PyLong_FromLongLong(n + 1);
+    if (n1 == NULL)
+        return -1;
+    bad = PyObject_SetAttr(group, s_n, n1);
+    Py_DECREF(n1);
+    if (bad < 0)
+        return -1;
+    if ((unsigned long long)(n + 1) == sp[2] && call_method(group, s_flush) < 0)
+        return -1;
+    PyObject *dl = PyObject_GetAttr(recorder, s_deadline);
+    if (dl == NULL)
+        return -1;
+    double deadline = PyFloat_AsDouble(dl);
+    Py_DECREF(dl);
+    if (deadline == -1.0 && PyErr_Occurred())
+        return -1;
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);  /* time.monotonic's clock */
+    if ((double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec >= deadline)
+        return call_method(recorder, s_flush);
+    return 0;
+}
+
 /* recorder.sample(name, tick, t) as Recorder.sample does it; 0 or -1 (error) */
 static int record(PyObject *recorder, PyObject *rec, PyObject *name, long long tick,
                   PyObject *t)
@@ -322,6 +392,7 @@ static int record(PyObject *recorder, PyObject *rec, PyObject *name, long long t
         long long interval = PyLong_AsLongLong(PyTuple_GET_ITEM(rec, 1));
         if (interval == -1 && PyErr_Occurred())
             return -1;
+        long long bucket = tick / interval;  /* (tick >= 0, interval > 0) */
         PyObject *last = PyObject_GetAttr(group, s_last_bucket);
         if (last == NULL)
             return -1;
@@ -329,11 +400,14 @@ static int record(PyObject *recorder, PyObject *rec, PyObject *name, long long t
             int overflow;
             long long lb = PyLong_AsLongLongAndOverflow(last, &overflow);
             Py_DECREF(last);
-            if (!overflow && lb == tick / interval)  /* (tick >= 0, interval > 0) */
+            if (!overflow && lb == bucket)
                 return PyObject_SetAttr(group, s_pending_t, t);
         } else {
             Py_DECREF(last);
         }
+        PyObject *spec = PyTuple_GET_ITEM(rec, 2);
+        if (PyBytes_Check(spec))
+            return write_row(recorder, group, spec, bucket, t);
     }
     PyObject *tk = PyLong_FromLongLong(tick);
     if (tk == NULL)
@@ -597,9 +671,12 @@ PyMODINIT_FUNC PyInit__master_loop(void)
     s_last_bucket = PyUnicode_InternFromString("last_bucket");
     s_pending_t = PyUnicode_InternFromString("pending_t");
     s_sample = PyUnicode_InternFromString("sample");
+    s_n = PyUnicode_InternFromString("n");
+    s_flush = PyUnicode_InternFromString("flush");
+    s_deadline = PyUnicode_InternFromString("_deadline");
     one = PyLong_FromLong(1);
     if (!s_terminate_requested || !s_terminated_at || !s_last_bucket || !s_pending_t
-            || !s_sample || !one)
+            || !s_sample || !s_n || !s_flush || !s_deadline || !one)
         return NULL;
     return PyModule_Create(&module);
 }

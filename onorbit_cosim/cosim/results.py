@@ -341,15 +341,31 @@ class Recorder:
         return slave in self.groups
 
     def skip_slot(self, slave: str):
-        """``(group, interval)`` for the master's compiled loop in C (``master_loop.c``),
-        which makes :meth:`sample`'s common case itself: where ``group.last_bucket`` is
-        ``tick // interval``, a sample only sets ``group.pending_t = t``; it calls
-        :meth:`sample` otherwise. None (call :meth:`sample` always) without an interval,
-        for a slave not recorded, or where a subclass changes :meth:`sample`."""
+        """``(group, interval, row)`` for the master's compiled loops in C
+        (``master_loop.c``), which make :meth:`sample` themselves: where
+        ``group.last_bucket`` is ``tick // interval``, a sample only sets
+        ``group.pending_t = t``; otherwise, where ``row`` is not None (a group of float64
+        ports only, in contiguous buffers), they write the row as :meth:`_Group.sample`
+        does (``row``: bytes of the row buffer's address, the row's bytes, the rows per
+        part, then ``(address, bytes, offset in the row)`` of each port), count it in
+        ``group.n``, call ``group.flush()`` when the part is full and :meth:`flush` when
+        ``_deadline`` (of ``time.monotonic``) has passed; they call :meth:`sample`
+        otherwise. None (call :meth:`sample` always) without an interval, for a slave not
+        recorded, or where a subclass changes :meth:`sample` or :meth:`flush`."""
         g = self.groups.get(slave)
-        if g is None or self.interval is None or type(self).sample is not Recorder.sample:
+        if (g is None or self.interval is None or type(self).sample is not Recorder.sample
+                or type(self).flush is not Recorder.flush or type(g) is not _Group):
             return None
-        return g, int(self.interval)
+        row = None
+        if (not g.typed.ports and g.buf.flags.c_contiguous and g.buf.dtype == np.float64
+                and all(a.dtype == np.float64 and a.flags.c_contiguous for a in g.arrays)):
+            spec = [g.buf.__array_interface__["data"][0], g.buf.strides[0], g.rows_per_part]
+            off = 8  # (the time first)
+            for a in g.arrays:
+                spec += [a.__array_interface__["data"][0], a.nbytes, off]
+                off += a.nbytes
+            row = np.array(spec, dtype=np.uint64).tobytes()
+        return g, int(self.interval), row
 
     def sample(self, slave: str, tick: int, t: float) -> None:
         g = self.groups.get(slave)

@@ -418,11 +418,13 @@ def test_inlined_finite_checks_agree_with_the_check(sizes):
         assert truth == (not flagged or chk.find() is None)
 
 
-def test_plan_in_c_records_as_the_recorder_does(tmp_path):
-    """The C loop makes the common case of ``Recorder.sample`` itself (a sample in the
-    bucket of the last one only keeps its time: ``Recorder.skip_slot``): the part files
-    and the final kept point of a run with a recording interval are those of the Python
-    loop, which calls ``sample`` every time."""
+@pytest.mark.parametrize("part_rows, flush_seconds", [(None, None), (5, None), (None, 0.0)])
+def test_plan_in_c_records_as_the_recorder_does(tmp_path, part_rows, flush_seconds):
+    """The C loop makes ``Recorder.sample`` itself (``Recorder.skip_slot``: a sample in the
+    bucket of the last one only keeps its time, a new one writes its row, a full part and
+    a passed deadline flush): the part files and the final kept point of a run with a
+    recording interval are those of the Python loop, which calls ``sample`` every time;
+    also with parts of 5 rows, and with a flush at every row."""
     import pyarrow.parquet as pq
 
     from onorbit_cosim.cosim.results import Recorder
@@ -443,8 +445,10 @@ def test_plan_in_c_records_as_the_recorder_does(tmp_path):
                 break
             out = tmp_path / f"{seed}{native}"
             rec = Recorder(out, slaves, [(n, p) for n, s in slaves.items() for p in s.y],
-                           interval_ticks=4)
+                           interval_ticks=4, flush_seconds=flush_seconds)
             rec.open()
+            for g in rec.groups.values():
+                g.rows_per_part = part_rows or g.rows_per_part
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
