@@ -54,8 +54,12 @@ def _offset(a: np.ndarray, base: np.ndarray) -> int:
 class _Body:
     """One skeleton of the world with its port-name prefix ('' or 'target_')."""
 
-    def __init__(self, tree, skel, bodies, prefix):
+    def __init__(self, tree, skel, bodies, prefix, valid: bytearray, stale: bytearray,
+                 index: int):
         self.tree, self.skel, self.bodies, self.prefix = tree, skel, bodies, prefix
+        # J_valid, and whether J's constant entries are DART's (jt_stale): bytes of the
+        # slave's that the C driver reads
+        self._valid, self._stale, self._index = valid, stale, index
         self.n = tree.n_dof
         self.L = tree.n_links
         self.ndof = 6 + self.n
@@ -69,9 +73,14 @@ class _Body:
         self.gather_idx = None  # indices of `gathered` in the slave's flat input buffer
         self.ui_joint_torque = None  # joint_torque in the slave's interpolated inputs
         # stacked world Jacobians of the link CoMs, rows [omega_k; v_ck] (6L x (6+n)), and
-        # whether they belong to the skeleton's current configuration
+        # whether they belong to the skeleton's current configuration (J_valid)
         self.J = np.zeros((6 * self.L, self.ndof))
+        self.J_flat = self.J.reshape(-1)
         self.J_valid = False
+        # with the compiled output function: its Jacobian entries that are not constants
+        # of the structure (jt_nz), their places in J_flat (jt_index) and the whole J with
+        # the constants (jt_constant: J holds them from the start, compiled_outputs.py)
+        self.jt_nz = self.jt_index = self.jt_constant = None
         self.fast = None  # compiled output function (compiled_outputs.py), if any
         # link attitudes by a quaternion chain (cheaper from Python than one
         # getWorldTransform per link), named-frame offsets and link CoMs: immutable data
@@ -121,6 +130,16 @@ class _Body:
         self.jac_items = [(self.J[6 * k:6 * k + 6], body, self.local_com[k])
                           for k, body in enumerate(self.bodies)]
 
+    @property
+    def J_valid(self) -> bool:
+        """Whether ``J`` is of the skeleton's current configuration (a byte of the slave's
+        ``_valid``, which the RK4 driver's gate of ``do_step`` reads)."""
+        return bool(self._valid[self._index])
+
+    @J_valid.setter
+    def J_valid(self, value: bool) -> None:
+        self._valid[self._index] = 1 if value else 0
+
     def link_quaternions(self, x) -> list:
         """Unit quaternions ``(x, y, z, w)`` link -> F_g of every link, in link order."""
         xl = x.tolist()
@@ -131,6 +150,17 @@ class _Body:
         for Jk, body, com in self.jac_items:
             Jk[:] = get(body, com)
         self.J_valid = True
+        if self.fast is not None:
+            self._stale[self._index] = 1  # J's constant entries are DART's numbers now
+
+    def scatter_jt(self) -> None:
+        """After a call of the compiled output function: its Jacobian entries into ``J``
+        (the constants put back first if DART's ``update_jacobians`` has overwritten them;
+        the RK4 driver does the same after its call: dart_direct.py)."""
+        if self._stale[self._index]:
+            self.J_flat[:] = self.jt_constant
+            self._stale[self._index] = 0
+        self.J_flat[self.jt_index] = self.jt_nz
 
 
 class DartSlave(Slave):
@@ -190,13 +220,16 @@ class DartSlave(Slave):
 
     The per-link outputs, the momentum and the CoM Jacobians of ``J^T w`` come from one
     generated C function per body (``output_kinematics: compiled``, default;
-    compiled_outputs.py, checked against DART's own calls in the tests), or from DART's
+    compiled_outputs.py, checked against DART's own calls in the tests; it writes only the
+    Jacobian entries that are not constants of the structure), or from DART's
     ``getWorldJacobian``/``getCOM``/``getMassMatrix`` (``dart``, also used when no C
     compiler is found). The dynamics are DART's either way. With ``rk4`` a step is one C
     call (multibody/dart_direct.py) that calls DART's functions of the four stages without
     dartpy's numpy <-> Eigen conversions, the generated stage arithmetic and, after the
     last sub-step, the compiled output function (the same numbers as through dartpy, bit
-    for bit); without a C compiler the calls go through dartpy.
+    for bit); in the common case (held inputs, one sub-step) the generalised forces and
+    the tests of that case are in the same call, which ``do_step`` makes as a Python
+    built-in function. Without a C compiler the calls go through dartpy.
 
     Named frames are the model's massless fixed leaf links (model/urdf.py): e.g. ETS-VII
     ``end_effector``; humanoid ``left_grasp``, ``right_grasp``, ``head_camera`` (OpenCV
@@ -353,8 +386,11 @@ class DartSlave(Slave):
                              f"(the rk4 integrator has no contact solver)")
         trees = self._trees()
         self._dw = DartWorld(trees, contacts=p["contacts"], time_step=p["internal_step"])
+        # the bodies' J_valid flags (one byte each, read by the RK4 driver's do_step gate)
+        self._valid, self._stale = bytearray(len(trees)), bytearray(len(trees))
         self._bodies = [
-            _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_")
+            _Body(tree, self._dw.skeletons[i], self._dw.bodies[i], "" if i == 0 else "target_",
+                  self._valid, self._stale, i)
             for i, tree in enumerate(trees)]
         self._skels = tuple(b.skel for b in self._bodies)
         self._taus = tuple(b.force for b in self._bodies)  # what _generalised_force fills
@@ -362,7 +398,8 @@ class DartSlave(Slave):
         self._post = self._posted = False  # outputs written by the RK4 driver (_bind_plan)
         self._fast = None  # the common case's bound objects (_bind_plan)
         self._fast_c = False  # ... with the generalised forces in the driver
-        self._fast_call = None  # ... and its C call (do_step)
+        self._do_call = None  # ... and the whole do_step in C behind its gate (do_step)
+        self._gate = None  # ... as a built-in function
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -424,7 +461,10 @@ class DartSlave(Slave):
 
         f = compiled_outputs(b.tree, b.chain)
         pre, y = b.prefix, self.y
-        outs = {"JT": b.J.reshape(-1)}
+        b.jt_nz = np.zeros(f.outputs["JT_nz"].size)
+        b.jt_index, b.jt_constant = f.jt_index, f.jt_constant
+        b.J_flat[:] = f.jt_constant  # (once: the function writes the other entries)
+        outs = {"JT_nz": b.jt_nz}
         for key in ("link_com_position", "link_quaternion", "link_omega", "link_com_velocity",
                     "linear_momentum", "angular_momentum", "com_position", "kinetic_energy"):
             outs[key] = y[pre + key]
@@ -490,32 +530,32 @@ class DartSlave(Slave):
         return F
 
     def do_step(self, t: float, h: float) -> bool:
-        """``Slave.do_step``; the common case (the step of the last call, one sub-step,
-        held inputs, the Jacobians valid, the whole step in the RK4 driver: see step) is
-        one C call without step()'s look-ups."""
-        c = self._fast_call
-        if c is None:
-            return self.step(t, h) is not False
-        sp = self._split
-        if h != sp[0] and h > 0.0:
-            # a new step size (the master's h = t_(k+1) - t_k varies in its last bits from
-            # step to step): split it as step() does, so that the fast path stays taken
-            nsub = max(1, math.ceil(h / self.p["internal_step"] - 1e-9))
-            sp = self._split = (h, nsub, h / nsub)
-        if h == sp[0] and sp[1] == 1 and not np.count_nonzero(self._du_all):
-            fn, arg, plan, bodies, error = c
-            for b in bodies:
-                if not b.J_valid:
-                    return self.step(t, h) is not False
-            self._interp = False
-            if plan.h != h:
-                plan.set_step(h)
-            err = fn(arg)
-            if err:
-                raise error(err)
-            if not math.isfinite(plan.total[0]):
-                self._check_finite(t + h)  # (raises unless the sum alone overflowed)
-            return True  # (the Jacobians stay valid: the driver has recomputed them)
+        """``Slave.do_step``; the common case (one sub-step, held inputs, the Jacobians
+        valid, the generalised forces and outputs in the RK4 driver: see step) is one C call
+        (``DirectStep.set_gate``) that checks these conditions itself, sets the step
+        coefficients when ``h`` changed (the master's ``h = t_(k+1) - t_k`` varies in its
+        last bits from step to step) and tests the new state for finite values; where a
+        condition does not hold it does nothing and :meth:`step` takes the step. The call
+        is a built-in function where one can be compiled (``DirectStep.gate_function``:
+        without ctypes' argument conversion, about 1 us per call), else through ctypes."""
+        g = self._gate
+        if g is not None:
+            return g(t, h)  # (True, or what _do_step_rest returns)
+        c = self._do_call
+        if c is not None:
+            err = c[0](c[1], h)
+            if not err:
+                return True  # (the Jacobians stay valid: the driver has recomputed them)
+            return self._do_step_rest(t, h, err)
+        return self.step(t, h) is not False
+
+    def _do_step_rest(self, t: float, h: float, err: int) -> bool:
+        """do_step after the driver's gate returned ``err`` (not 0)."""
+        if err == 4:
+            self._check_finite(t + h)  # (raises unless the sum alone overflowed)
+            return True
+        if err != 5:
+            raise self._do_call[2](err)
         return self.step(t, h) is not False
 
     def step(self, t: float, h: float):
@@ -666,8 +706,9 @@ class DartSlave(Slave):
             if plan is not self._plan_seen:
                 self._bind_plan(plan)
             if self._plan_fast:
-                for f, res, idx, y_block, y_bq in self._plan_fast:
+                for f, res, idx, y_block, y_bq, b in self._plan_fast:
                     f()
+                    b.scatter_jt()
                     res.take(idx, out=y_block, mode="clip")  # base pose and twist, q, qd
                     if y_bq[3] < 0.0:
                         np.negative(y_bq, out=y_bq)  # w >= 0
@@ -747,13 +788,14 @@ class DartSlave(Slave):
             except (KeyError, ValueError):
                 fast = None
                 break
-            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1]))
+            fast.append((b.fast, plan.res, idx, y_block, b.y_base[1], b))
         self._plan_fast = fast
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
-        self._fast, self._fast_c, self._fast_call = None, False, None
+        self._fast, self._fast_c, self._do_call, self._gate = None, False, None, None
         if self._post:
-            plan.direct.set_outputs(fast)
+            plan.direct.set_outputs([(*e, (b.jt_nz, b.jt_index, b.J_flat, b.jt_constant,
+                                           self._stale, b._index)) for *e, b in fast])
             if not self._accel_mode and all(b.gather_idx is not None for b in self._bodies):
                 self._fast = (plan, [(self._u_all.take, b.gather_idx, b.gathered, np.add,
                                       b.g_root, b.g_base, np.dot, b.w_flat, b.J, b.force,
@@ -765,8 +807,12 @@ class DartSlave(Slave):
                      for b in self._bodies])
                 if self._fast_c:
                     plan.direct.set_taus(self._taus)
-                    self._fast_call = (*plan.direct.forces_call(), plan, self._bodies,
-                                       plan.direct.error)
+                    # do_step's common case in one call: its conditions (the Jacobians
+                    # valid, no input derivatives, one sub-step) checked by the driver
+                    self._do_call = (*plan.direct.set_gate(
+                        self._du_all, self._valid, float(self.p["internal_step"])),
+                        plan.direct.error)
+                    self._gate = plan.direct.gate_function(self._do_step_rest)
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:
@@ -781,6 +827,7 @@ class DartSlave(Slave):
         fi["v"][:] = v
         fi["quat_b"][:] = bq
         f()
+        b.scatter_jt()
         b.J_valid = True
         DartSlave._write_base(b, x, v, bq)
 
