@@ -463,3 +463,22 @@ def test_plan_in_c_records_as_the_recorder_does(tmp_path, part_rows, flush_secon
             assert tables[0] == tables[1], f"seed {seed}"
             ran += 1
     assert ran >= 4
+
+
+def test_tick_helper_compiled_into_the_cache_or_absent(tmp_path, monkeypatch):
+    """``master_loop.c`` is compiled into $ONORBIT_COSIM_CACHE on first use (this machine
+    and CI have a C compiler and the Python headers, so the tests above ran the C loops);
+    with ONORBIT_COSIM_NO_COMPILE there is none and the compiled loops run in Python."""
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(tmp_path))
+    assert master_loop.tick_function() is not None
+    assert [p.name[:12] for p in tmp_path.iterdir()] == ["master_loop_"]
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_NO_COMPILE", "1")
+    assert master_loop.tick_function() is None
+    m = M.Master({"a": Integrator("a", k=-1.0, x0=[1.0]), "b": Gain("b", k=2.0)},
+                 [Connection("a", "y", "b", "u")],
+                 M.MasterOptions(step=1e-3, stop_time=0.01, slave_steps={"b": 2e-3}))
+    m.run()
+    assert m.loop == "multi-rate" and not m.native
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)  # (found again later)
