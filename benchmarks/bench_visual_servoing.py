@@ -39,6 +39,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from onorbit_cosim.api import execute
+from onorbit_cosim.multibody import dart_direct
 from onorbit_cosim.scenario import prepare
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,8 +135,12 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
             run_cpu[0] += clock() - c0
 
     master.run = run
-    with tempfile.TemporaryDirectory() as out:
-        res = execute(built, master, Path(out))
+    dart_direct.stage_timing(True)  # DART's share of this run (see dart_in_run)
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            res = execute(built, master, Path(out))
+    finally:
+        timed_dart = dart_direct.stage_timing(False)
     cpu = run_cpu[0]
     sm = res.summary
     wall = clean["run_wall_time"]
@@ -165,7 +170,13 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     print(f"camera: {cam.frames_taken} frames; per simulated s, rendering "
           f"{1e3 * per_s.get('render', 0.0):.1f} ms and ArUco detection + pose "
           f"{1e3 * per_s.get('detect', 0.0):.1f} ms of CPU")
-    return {"camera_per_s": sum(per_s.values()),
+    dart_per_s = None
+    if timed_dart is not None and timed_dart[1]:
+        dart_s, n_timed = timed_dart
+        dart_per_s = dart_s / n_timed * steps / sm["simulated_time"]
+        print(f"DART in this run: {1e3 * dart_per_s:.1f} ms per simulated s (its RK4 stages "
+              f"timed inside the C driver, {n_timed} of {steps:.0f} steps)")
+    return {"camera_per_s": sum(per_s.values()), "dart_per_s": dart_per_s,
             "cpu_per_s": clean_cpu / clean["simulated_time"],
             "rtf_wall": clean["real_time_factor"],
             "rtf_cpu": clean["simulated_time"] / clean_cpu}
@@ -242,12 +253,53 @@ def floor(camera_per_s: float, fd_per_step: float, steps_per_s: int = 1000) -> f
     return out["rk4"]
 
 
+def timing_cost(n: int = 3000) -> float:
+    """CPU seconds per step that the driver's stage timing adds (two thread-CPU clock reads):
+    the same driver step with the timing on and off, alternating, best of 5."""
+    from bench_multibody import _visual_servoing_slave, driver_step  # this folder
+
+    step = driver_step(_visual_servoing_slave())
+    if step is None:
+        return 0.0
+    best = float("inf")
+    for _ in range(5):
+        per = []
+        for on in (False, True):
+            dart_direct.stage_timing(on)
+            c0 = time.process_time()
+            for _ in range(n):
+                step()
+            per.append((time.process_time() - c0) / n)
+        best = min(best, per[1] - per[0])
+    dart_direct.stage_timing(False)
+    return max(best, 0.0)
+
+
+def dart_in_run(run: dict, tight: float) -> float:
+    """The floor of target 1 "measured in the same run" (the issue's words): OpenCV as timed
+    inside the run and DART's RK4 stages as timed inside the run by the C driver, less the
+    timing's own cost per step (all of it, though only part of it falls inside the timed
+    interval: the floor is not overstated). In the run DART finds its data colder in the
+    caches than in :func:`bench_physics_floor`'s loop, so it costs more there; both floors
+    are printed, the verdict is on this one. Falls back to the loop's floor ``tight``."""
+    if run.get("dart_per_s") is None:
+        print("(DART was not timed in the run: the floor is the loop's)")
+        return tight
+    over = timing_cost()
+    dart = run["dart_per_s"] - 1000 * over
+    lib = run["camera_per_s"] + dart
+    print(f"floor in this run (rk4): OpenCV {1e3 * run['camera_per_s']:.0f} ms + DART "
+          f"{1e3 * dart:.0f} ms per simulated s (the timing's own {1e6 * over:.2f} us per step "
+          f"taken out) = {1e3 * lib:.0f} ms, against {1e3 * tight:.0f} ms from DART's loop")
+    return lib
+
+
 def verdict(run: dict, lib: float) -> None:
     """Issue 16, target 1: the figures, the targets and whether they hold."""
     ratio = run["cpu_per_s"] / lib
     print(f"target 1: the run costs {1e3 * run['cpu_per_s']:.0f} ms CPU per simulated s, the "
-          f"floor (rk4) {1e3 * lib:.0f} ms: ratio {ratio:.2f} (target <= 1.5): "
-          f"{'holds' if ratio <= 1.5 else 'does not hold'}")
+          f"floor (rk4, measured in the run) {1e3 * lib:.0f} ms: ratio {ratio:.2f} "
+          f"(target <= 1.5): {'holds' if ratio <= 1.5 else 'does not hold'}")
     print(f"target 1: real-time factor {run['rtf_wall']:.2f} wall, {run['rtf_cpu']:.2f} CPU "
           f"(target >= 5 on one free core, goal 10): "
           f"{'holds' if run['rtf_wall'] >= 5 else 'does not hold'} on wall time"
@@ -300,4 +352,5 @@ if __name__ == "__main__":
         sys.exit(0)
     run = main(*(float(a) for a in sys.argv[1:2]))
     bench_planner()
-    verdict(run, floor(run["camera_per_s"], bench_physics_floor()))
+    tight = floor(run["camera_per_s"], bench_physics_floor())
+    verdict(run, dart_in_run(run, tight))

@@ -62,6 +62,22 @@ _SOURCE = r"""
 /* onorbit_cosim/multibody/dart_direct.py: one RKMK4 step of DART skeletons. */
 #include <math.h>
 #include <stddef.h>
+#include <time.h>
+
+/* Optional timing of the stages (benchmarks/bench_visual_servoing.py, off by default): the
+   CPU time of this thread from the first read of the state to the last set of the step,
+   i.e. DART's functions and the generated stage arithmetic (what the benchmark's floor
+   counts), summed over the steps made while it is on. */
+static int timing_on = 0;
+static long long timing_ns = 0, timing_steps = 0;
+void onorbit_timing(int on) { timing_on = on; }
+long long onorbit_timing_ns(void) { return timing_ns; }
+long long onorbit_timing_steps(void) { return timing_steps; }
+static long long thread_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
 
 typedef struct { double *data; ptrdiff_t rows; } vecxd;  /* Eigen::VectorXd */
 typedef void (*set_vec_fn)(void *self, const vecxd *v);  /* MetaSkeleton::setX(VectorXd) */
@@ -170,6 +186,8 @@ int onorbit_rk4_step(const step_args *args) {
     for (ptrdiff_t k = 0; k < args->nforce; ++k) forces(args->dgemv, &args->forces[k]);
     for (ptrdiff_t s = 0; s < nskel; ++s)  /* the skeletons as they were bound */
         if ((ptrdiff_t)api->num_dofs(items[s].skel) != items[s].n) return 3;
+    const int timed = timing_on;
+    const long long t_start = timed ? thread_ns() : 0;
     for (ptrdiff_t s = 0; s < nskel; ++s) {
         skel_item *it = &items[s];
         read_dofs(api->get_position, it->dofs, it->n, it->x0);
@@ -188,6 +206,10 @@ int onorbit_rk4_step(const step_args *args) {
     for (ptrdiff_t s = 0; s < nskel; ++s) {
         set_vec(api->set_positions, items[s].meta, items[s].x, items[s].n);
         set_vec(api->set_velocities, items[s].meta, items[s].v, items[s].n);
+    }
+    if (timed) {
+        timing_ns += thread_ns() - t_start;
+        ++timing_steps;
     }
     for (ptrdiff_t k = 0; k < npost; ++k) {
         const post_item *p = &posts[k];
@@ -387,6 +409,23 @@ def _driver():
     drv.onorbit_do_step.restype = ctypes.c_int
     drv.onorbit_do_step.argtypes = [c_void_p, ctypes.c_double]
     return drv
+
+
+def stage_timing(on: bool | None = None) -> tuple[float, int] | None:
+    """The driver's optional timing of its RK4 steps (for benchmarks): ``on`` True/False
+    switches it (off by default); returns the CPU seconds of this process's threads inside
+    the stages so far (DART's functions from the first read of the state to the last set,
+    with the generated stage arithmetic, as ``benchmarks/bench_multibody.driver_step``
+    times them in a loop) and the number of steps timed, or None without the driver."""
+    api = _loaded()
+    if api is None:
+        return None
+    drv = api[0]
+    if on is not None:
+        drv.onorbit_timing(ctypes.c_int(1 if on else 0))
+    drv.onorbit_timing_ns.restype = ctypes.c_longlong
+    drv.onorbit_timing_steps.restype = ctypes.c_longlong
+    return 1e-9 * drv.onorbit_timing_ns(), int(drv.onorbit_timing_steps())
 
 
 def _py_gate():
