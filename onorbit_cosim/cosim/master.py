@@ -67,14 +67,34 @@ a compiled plan (``_MultiRatePlan``, run by ``_run_planned``): the schedule repe
 hyperperiod (the least common multiple of the slave steps), so the general loop is replayed
 once without data (``_Trace``) and each visited tick compiled into the copies, slave calls,
 records and finite checks it makes; again the same slave calls with the same values, in the
-same order. Everything else (multi-rate runs with extrapolated inputs, rollback, adaptive
-stepping, iterated loops, a multi-rate run from a negative start time or with a hyperperiod
-of more than 33 000 base steps) runs the general loop, in which a link copies a history row
+same order. A multi-rate run with inputs extrapolated to order 1 takes the plan too where
+its ticks can run in C (below): the trace then reads as :meth:`_gather` and
+:meth:`_gather_at` do (:meth:`_Trace._read1`: which samples, counted back from the newest,
+each value or line comes from), and the plan keeps a copy of every history, pushed where
+the general loop pushes, through whose samples C draws the same lines
+(:meth:`_MultiRatePlan.native1`). Everything else (rollback, adaptive stepping, iterated
+loops, a multi-rate run from a negative start time or with a hyperperiod of more than
+33 000 base steps, a multi-rate run with extrapolation 1 without the C helper) runs the
+general loop, in which a link copies a history row
 only if the destination does not hold it already (row write stamps), and a deferred
 multi-rate feedthrough refresh whose inputs did not change since the slave's own update at
 that time is not repeated. ``Master.loop`` names the loop a run took (``held``,
 ``extrapolated``, ``multi-rate``, ``general``); ``benchmarks/bench_master.py`` prints the
 overhead per slave-step of each.
+
+The three compiled loops run each tick in one call into C (``master_loop.c``, compiled on
+first use like ``fmu_step.c``: :mod:`.master_loop`): the tick is compiled once more into a
+tuple of operations (copies as ``memmove`` of packed ``(destination, source, bytes)``
+triples, slave calls, the extrapolating loop's rings and lines in C doubles with the same
+operations in the same order, records, finite checks as one scan of the same buffers), so
+that the Python interpreter runs a few lines per tick instead of per slave and link
+(:class:`_Ops`, :meth:`_MultiRatePlan.native`, :meth:`Master._single_rate_ops`,
+:meth:`Master._extrapolated_ops`). A line that is not finite is computed by the Python code
+instead, for numpy's warnings; slave errors, rejected steps and ends come back to Python,
+which raises or ends as the Python loops do. ``Master.native`` says whether a run's ticks ran
+in C; ``native_ticks = False`` (or no C compiler, ``ONORBIT_COSIM_NO_COMPILE=1``) keeps the
+Python loops, which make the same calls with the same values
+(``tests/cosim/test_master_plan.py`` compares both with the general loop).
 
 Stopping early: :meth:`Master.request_stop` (e.g. from a SIGINT/SIGTERM handler) makes the
 run end at the next communication point with :class:`RunInterrupted`.
@@ -132,7 +152,7 @@ class _FiniteCheck:
     cheaper than a numpy call there: the sum is NaN or inf if a number is, and an overflow
     of finite numbers only sends the run to :meth:`find`, which then finds nothing."""
 
-    __slots__ = ("slave", "checks", "small", "one", "dot")
+    __slots__ = ("slave", "arrays", "checks", "small", "one", "dot")
     SMALL = 32
 
     def __init__(self, slave: Slave):
@@ -145,6 +165,7 @@ class _FiniteCheck:
             use = b if (b is not None and b.ndim == 1 and b.dtype == np.float64
                         and b.flags.c_contiguous) else a
             bases[id(use)] = use
+        self.arrays = list(bases.values())  # every number ok() tests (the C loop's check)
         small = [b for b in bases.values() if b.size <= self.SMALL and b.dtype == np.float64
                  and b.ndim == 1 and b.flags.c_contiguous]
         self.checks = [(b.dot, np.zeros(b.size)) for b in bases.values()
@@ -490,7 +511,8 @@ class _Tick:
     visited tick, ``final`` the refreshes at the stop tick (on the last tick only),
     ``ending`` what settles if a slave asks to end the run here."""
 
-    __slots__ = ("at", "settle", "pre", "steps", "offs", "after", "nxt", "final", "ending")
+    __slots__ = ("at", "settle", "pre", "steps", "offs", "after", "nxt", "final", "ending",
+                 "final_ops")
 
     def __init__(self, at: int):
         self.at = at
@@ -501,6 +523,7 @@ class _Tick:
         self.after: list = []
         self.nxt = 0
         self.ending: list = []
+        self.final_ops = None
 
 
 class _Trace:
@@ -521,6 +544,10 @@ class _Trace:
         self.m = m
         self.n_stop = n_stop
         self.jacobi = m.options.algorithm == "jacobi"
+        # extrapolation 1: the reads are _Trace._read1's (lines through the rings), for a
+        # plan that keeps the histories itself (_MultiRatePlan.native1)
+        self.order1 = m.options.extrapolation == 1 and not all(lk.held for lk in m.links)
+        self.held = [lk.held for lk in m.links]
         self.src_of = [lk.src for lk in m.links]
         self.into = {n: [i for i, lk in enumerate(m.links) if lk.dst == n] for n in m.slaves}
         depths = {h.depth for h in m.history.values()}
@@ -559,22 +586,55 @@ class _Trace:
         if len(r) > self.depth:
             del r[0]
 
-    def _read(self, n: str, limit: int) -> list[tuple[int, bool]]:
+    def _read1(self, n: str, limit: int, at: bool) -> list[tuple]:
+        """Extrapolation 1: the reads of :meth:`Master._gather` (``at`` False, time limit
+        ``limit``) or :meth:`Master._gather_at` (``at`` True, at ``limit``) of ``n``'s
+        inputs, as ``(link, a, b, at, n)``: ``a`` (``b``) the sample the value (the line's
+        second point) comes from, counted back from the newest sample of the source's
+        history (``b`` None: the value of ``a``, held); the held reads of a sample the
+        destination holds already are left out, as there."""
+        out = []
+        src_of, ring, seen, held = self.src_of, self.ring, self.seen, self.held
+        for i in self.into[n]:
+            r = ring[src_of[i]]
+            last = len(r) - 1
+            if r[last][0] <= limit and (held[i] or last == 0):
+                k = last  # the newest sample, held
+            else:
+                k = last
+                while k > 0 and r[k][0] > limit:
+                    k -= 1
+                if not held[i] and k > 0:  # a line through samples k and k - 1
+                    seen[i] = None
+                    out.append((i, last - k, last - k + 1, at, n))
+                    continue
+            stamp = r[k][1]
+            if stamp == seen[i]:
+                continue
+            seen[i] = stamp
+            out.append((i, last - k, None, at, n))
+        return out
+
+    def _read(self, n: str, limit: int, at: bool = False) -> list[tuple]:
         """The copies of a gather of ``n``'s inputs with time limit ``limit`` (the newest
         sample at or before it, else the oldest: _History.locate), skipping those whose
-        destination holds that sample already: ``(link, from the previous output)``."""
+        destination holds that sample already: ``(link, from the previous output)``.
+        Extrapolation 1: :meth:`_read1`'s reads."""
+        if self.order1:
+            return self._read1(n, limit, at)
         out = []
+        src_of, ring, seen, ver = self.src_of, self.ring, self.seen, self.ver
         for i in self.into[n]:
-            s = self.src_of[i]
-            r = self.ring[s]
+            s = src_of[i]
+            r = ring[s]
             k = len(r) - 1
             while k > 0 and r[k][0] > limit:
                 k -= 1
             _, stamp, v = r[k]
-            if stamp == self.seen[i]:
+            if stamp == seen[i]:
                 continue
-            self.seen[i] = stamp
-            if v == self.ver[s]:
+            seen[i] = stamp
+            if v == ver[s]:
                 out.append((i, False))
             elif v == self.saved[s]:
                 out.append((i, True))
@@ -593,7 +653,7 @@ class _Trace:
         for n in self.m.ft_order:
             if n not in names:
                 continue
-            copies = self._read(n, at)
+            copies = self._read(n, at, True)
             if not copies and self.upd[n] == at:
                 refresh.append((n, copies, False))  # outputs already computed from these
                 continue
@@ -604,8 +664,10 @@ class _Trace:
         return refresh, list(names)
 
     # ------------------------------------------------------------------ loop
-    def advance(self) -> _Tick:
-        """The visited tick ``self.tick`` (one pass of Master.run's loop)."""
+    def advance(self, what_if: bool = False) -> _Tick:
+        """The visited tick ``self.tick`` (one pass of Master.run's loop); ``what_if``:
+        with ``ending``, what settles if a slave asks to end the run there (else None:
+        :meth:`_MultiRatePlan.ending` traces again for it, it is needed once at most)."""
         m = self.m
         tick = self.tick
         e = _Tick(tick)
@@ -625,7 +687,7 @@ class _Trace:
             if not self.jacobi:
                 if n in m.ft_slaves:  # (no algebraic loops in a plan)
                     if n in m._reread:
-                        post = self._read(n, end)
+                        post = self._read(n, end, True)
                     self.ver[n] += 1
                     self.upd[n] = end
                     update = True
@@ -642,7 +704,7 @@ class _Trace:
             e.after.append((n, deferred, nt[n]))
         self.tick = min(self.next_due.values())
         e.nxt = self.tick - tick
-        e.ending = self._what_if_ending(tick)
+        e.ending = self._what_if_ending(tick) if what_if else None
         if self.tick >= self.n_stop:
             e.final = self._settle(self.tick)
         return e
@@ -709,17 +771,21 @@ class _MultiRatePlan:
         # slaves the recorder keeps (Recorder.records: the others' samples are dropped
         # there, so they are not handed over)
         self.recording = recording
+        self.order1 = False  # extrapolation 1 (build: native1)
 
     def records(self, n: str) -> bool:
         rec = self.recording
         return rec if isinstance(rec, bool) else n in rec
 
     @classmethod
-    def build(cls, m: Master, n_stop: int, recording) -> _MultiRatePlan | None:
+    def build(cls, m: Master, n_stop: int, recording,
+              recorder=None) -> _MultiRatePlan | None:
         opt = m.options
         if m.single_rate or opt.adaptive or opt.rollback or not m.slaves or m.loop_slaves:
             return None
-        if opt.extrapolation != 0 and not all(lk.held for lk in m.links):
+        order1 = opt.extrapolation != 0 and not all(lk.held for lk in m.links)
+        # extrapolation 1: a plan of the C loop only (lines and histories in C: native1)
+        if order1 and (_tick_function(m) is None or np.geterr()["under"] != "ignore"):
             return None
         # times as ticks: t + h (Gauss-Seidel) is the float of the end tick when t >= h >= 0
         # (Sterbenz), so from t0 >= 0 on only the first steps need a look; and one tick
@@ -744,14 +810,23 @@ class _MultiRatePlan:
         try:
             tr = _Trace(m, n_trace)
             entries, keys = [], {}
+            k = None  # the first k with the same state at k and k + 1 hyperperiods
             while tr.tick < n_trace:
-                if repeats and tr.tick % hyper == 0 and tr.tick // hyper <= k_max + 1:
-                    keys[tr.tick // hyper] = tr.key()
+                j = tr.tick // hyper
+                if repeats and k is None and tr.tick % hyper == 0 and j <= k_max + 1:
+                    keys[j] = tr.key()
+                    if j >= 2 and keys[j - 1] == keys[j]:
+                        # found: the trace ends one hyperperiod (and the rest) after the
+                        # body instead of k_max + 1 (every slave is due at this tick, and
+                        # none of its steps so far reached the end of the run: the ticks
+                        # traced are those of a trace to the shorter end)
+                        k = j - 1
+                        repeats += k_max - k
+                        n_trace = tr.n_stop = n_stop - repeats * hyper
                 entries.append(tr.advance())
         except _PlanUnfit:
             return None
         if repeats:
-            k = next((k for k in range(1, k_max + 1) if keys[k] == keys[k + 1]), None)
             if k is None:
                 return None
             lo, hi = k * hyper, (k + 1) * hyper
@@ -761,8 +836,26 @@ class _MultiRatePlan:
         else:
             segments = [(0, hyper, 1, entries)]
         plan = cls(segments, {}, recording)
+        plan.n_trace = n_trace
+        plan.order1 = order1
+        if order1:
+            plan.m, plan._finite = m, m._finite
+            plan.segments1 = plan.native1(recorder)
+            return plan if plan.segments1 is not None else None
         plan.compile(m, tr.prev_reads)
         return plan
+
+    def ending(self, e: _Tick) -> list:
+        """``e.ending``: the trace is replayed to ``e.at`` again (it is deterministic, and
+        the compiled loop leaves the histories and links it starts from as they were)."""
+        if e.ending is None:
+            tr = _Trace(self.m, self.n_trace)
+            while tr.tick < e.at:
+                tr.advance()
+            if tr.tick != e.at:
+                raise RuntimeError(f"multi-rate plan: tick {e.at} not visited again")
+            e.ending = tr.advance(what_if=True).ending
+        return e.ending
 
     def compile(self, m: Master, prev_reads: set[int]) -> None:
         """The symbolic ticks into views and bound methods (in place)."""
@@ -836,21 +929,203 @@ class _MultiRatePlan:
 
     def settle(self, sym):
         """``(refreshes [(name, copies, update or None)], names to record, finite checks,
-        names)``, or None where there is nothing to do. A refresh the general loop skips copies
-        nothing and calls nothing: left out. Only the refreshed slaves' outputs are checked:
-        the others have not changed since their check after their step."""
+        names, the names of the checked slaves)``, or None where there is nothing to do. A
+        refresh the general loop skips copies nothing and calls nothing: left out. Only the
+        refreshed slaves' outputs are checked: the others have not changed since their check
+        after their step."""
         if sym is None:
             return None
         refresh, names = sym
         slaves = self.m.slaves
         work = [(n, self.copies(c), slaves[n].update_outputs if upd else None)
                 for n, c, upd in refresh if c or upd]
-        checks = [self.check(n) for n, _, upd in refresh if upd]
-        checks = [c for c in checks if c[0]]
+        checked = [n for n, _, upd in refresh if upd and self.check(n)[0]]
+        checks = [self.check(n) for n in checked]
         record = [n for n in names if self.records(n)]
         if not (work or record or checks):
             return None
-        return work, record, checks, names
+        return work, record, checks, names, checked
+
+    # ------------------------------------------------ the tick in one call into C
+    def native(self, recorder) -> list | None:
+        """The segments with each tick's operations for ``master_loop.c``'s ``tick``
+        (:meth:`Master._run_planned`): ``[(first, stride, count, [(tick, ops, offs)])]``,
+        or None where a copy cannot be a ``memmove`` (:class:`_Ops`): then the Python loop
+        runs the plan."""
+        self._n = _Ops(self.m, recorder, self._finite)
+        try:
+            return [(first, stride, count, [(e, self._ops(e), e.offs) for e in ticks])
+                    for first, stride, count, ticks in self.segments]
+        except _PlanUnfit:
+            return None
+
+    # ------------------------------- extrapolation 1: histories and lines in C
+    def native1(self, recorder) -> list | None:
+        """The segments as :meth:`native` gives them, of a plan with extrapolation 1,
+        from the symbolic ticks (:meth:`_Trace._read1`'s reads): the plan keeps a copy of
+        every history (the same depth, rows and times; ``master_loop.c`` pushes where the
+        general loop pushes) and each gather reads its samples there (op 11: held values,
+        lines through two samples, as :meth:`Master._gather` and
+        :meth:`Master._gather_at`); None where a buffer is not plain memory."""
+        m = self.m
+        self._n = nat = _Ops(m, recorder, self._finite)
+        hists: dict[int, tuple] = {}  # id(_History) -> (meta, rows, spec)
+
+        def ptr(a: np.ndarray) -> int:
+            return a.__array_interface__["data"][0]
+
+        def hist(h: _History):
+            got = hists.get(id(h))
+            if got is None:
+                if (h.arr.dtype.hasobject or not h.arr.flags.c_contiguous
+                        or h.arr.ndim != 1):
+                    raise _PlanUnfit("a history of a buffer that is not plain memory")
+                rows = h.buf.copy()
+                meta = np.array([*h.times, h.head, h.n], dtype=np.float64)
+                got = hists[id(h)] = (meta, rows, [ptr(meta), ptr(rows), ptr(h.arr),
+                                                   rows.strides[0], h.depth], h)
+            return got
+
+        def push(names, at: int) -> list:
+            specs, keep = [], []
+            for n in names:
+                for h in m.hist_of[n]:
+                    got = hist(h)
+                    specs += got[2]
+                    keep.append(got)
+            return [(10, np.array(specs, dtype=np.uint64).tobytes(), at, keep)] if specs else []
+
+        interp = {n: bool(s_.can_interpolate_inputs) for n, s_ in m.slaves.items()}
+
+        def fallback(lk, meta, rows, back, mode):
+            h = lk.hist
+            s0, s1 = lk.conn.src_slice or (0, h.arr.size)
+            depth = h.depth
+            du, dd = lk.du_dst, lk.dd_dst
+            slope_in = mode == 0 and interp[lk.dst]
+
+            def line(t, h_=None):  # (Master._gather / _gather_at, the same numpy operations)
+                a = (int(meta[depth]) - back) % depth
+                b = (a - 1) % depth
+                ta = float(meta[a])
+                va = rows[a][s0:s1]
+                slope = (va - rows[b][s0:s1]) / (ta - float(meta[b]))
+                if mode == 0 and not slope_in:
+                    np.copyto(du, va + (t + 0.5 * h_ - ta) * slope)
+                else:
+                    np.copyto(du, va + (t - ta) * slope)
+                if slope_in:
+                    np.copyto(dd, slope)
+                else:
+                    dd.fill(0.0)
+            return line
+
+        def gather(reads, mode: int, at: int) -> list:
+            specs, fbs = [], []
+            for i, back, b, _, n in reads:
+                lk = m.links[i]
+                meta, rows, _, _ = hist(lk.hist)
+                s0 = (lk.conn.src_slice or (0, 0))[0]
+                du, dd = lk.du_dst, lk.dd_dst
+                if not (du.flags.c_contiguous and du.flags.writeable and not du.dtype.hasobject
+                        and dd.flags.c_contiguous and dd.flags.writeable
+                        and not dd.dtype.hasobject and du.dtype == rows.dtype):
+                    raise _PlanUnfit("an input that is not plain memory")
+                line = b is not None
+                specs += [int(line), ptr(du), ptr(dd), dd.nbytes, ptr(meta), ptr(rows),
+                          rows.strides[0], lk.hist.depth, s0 * rows.itemsize,
+                          du.size if line else du.nbytes, back,
+                          int(mode == 0 and interp[n])]
+                fbs.append(fallback(lk, meta, rows, back, mode) if line else None)
+            if not specs:
+                return []
+            return [(11, np.array(specs, dtype=np.uint64).tobytes(), tuple(fbs), mode, at,
+                     reads)]
+
+        def settle_ops(sym, at: int) -> list:
+            if sym is None:
+                return []
+            refresh, names = sym
+            ops, checked = [], []
+            for n, reads, upd in refresh:
+                ops += gather(reads, 1, at)
+                if upd:
+                    ops.append((2, n, m.slaves[n].update_outputs, at))
+                    ops += push([n], at)
+                    if nat.check(n) is not None:
+                        checked.append(n)
+            ops += [(5, n, nat.rec[n], 0, at) for n in names if n in nat.rec]
+            if checked:
+                ops.append((6, tuple(names), tuple(nat.check(n) for n in checked)))
+            return ops
+
+        def tick_ops(e: _Tick) -> tuple:
+            offs = sorted({nt for _, _, nt, _, _ in e.steps})
+            e.offs = offs
+            idx = {n: 1 + offs.index(nt) for n, _, nt, _, _ in e.steps}
+            ops = settle_ops(e.settle, 0)
+            for n in idx:  # Jacobi: every gather first, each with its own step
+                ops += gather([x for x in e.pre if x[4] == n], 0, idx[n])
+            for n, reads, _, post, upd in e.steps:
+                ops += gather(reads, 0, idx[n])
+                after = []
+                if not self_jacobi:
+                    after += gather(post, 1, idx[n])
+                    if upd:
+                        after.append((2, n, m.slaves[n].update_outputs, idx[n]))
+                    after += push([n], idx[n])
+                ops.append((1, n, m.slaves[n].do_step, idx[n], len(after)))
+                ops += after
+            ops.append((3,))
+            if self_jacobi:
+                for n in idx:
+                    ops += push([n], idx[n])
+            for n, deferred, nt in e.after:
+                ops.append((4, n, m.slaves[n], nat.rec.get(n) if not deferred else None, nt,
+                            idx[n], nat.check(n), (n,)))
+            e.final_ops = tuple(settle_ops(e.final, 0)) if e.final is not None else None
+            return tuple(ops)
+
+        self_jacobi = m.options.algorithm == "jacobi"
+        self.settle_ops1 = lambda sym: tuple(settle_ops(sym, 0))
+        self._hists = hists
+        try:
+            return [(first, stride, count, [(e, tick_ops(e), e.offs) for e in ticks])
+                    for first, stride, count, ticks in self.segments]
+        except _PlanUnfit:
+            return None
+
+    def _settle_ops(self, settle, time_index: int) -> list:
+        refresh, record, _, names, checked = settle
+        nat = self._n
+        ops = []
+        for n, copies, update in refresh:
+            ops += nat.copy(copies)
+            if update is not None:
+                ops.append((2, n, update, time_index))
+        for n in record:
+            ops.append((5, n, nat.rec[n], 0, time_index))
+        if checked:
+            ops.append((6, tuple(names), tuple(nat.check(n) for n in checked)))
+        return ops
+
+    def _ops(self, e: _Tick) -> tuple:
+        """One compiled tick as operations (times: ``(t, *ends)``)."""
+        nat = self._n
+        ops = [] if e.settle is None else self._settle_ops(e.settle, 0)
+        ops += nat.copy(e.pre)
+        for n, do_step, copies, i, post, update in e.steps:
+            ops += nat.copy(copies)
+            after = nat.copy(post)
+            if update is not None:
+                after.append((2, n, update, 1 + i))
+            ops.append((1, n, do_step, 1 + i, len(after)))
+            ops += after
+        ops.append((3,))
+        for n, s, record, off, i, *_ in e.after:
+            ops.append((4, n, s, nat.rec[n] if record else None, off, 1 + i,
+                        nat.check(n), (n,)))
+        return tuple(ops)
 
     def _compile_tick(self, e: _Tick) -> None:
         slaves = self.m.slaves
@@ -861,13 +1136,86 @@ class _MultiRatePlan:
         e.offs = offs
         # the input copies, then the copies of the previous outputs (independent: inputs
         # are written, outputs read), as one list
-        e.steps = [(n, slaves[n].do_step, self.copies(c) + list(self.saves.get(n, ())),
+        e.steps = [(n, slaves[n].do_step,
+                    self.copies(c) + self.saves[n] if n in self.saves else self.copies(c),
                     offs.index(nt), self.copies(post),
                     slaves[n].update_outputs if upd else None)
                    for n, c, nt, post, upd in e.steps]
         e.after = [(n, slaves[n], not deferred and self.records(n), nt, offs.index(nt),
                     *self.check(n))
                    for n, deferred, nt in e.after]
+
+
+class _Ops:
+    """The parts of the operations of ``master_loop.c``'s ``tick`` (see its header) that
+    the compiled loops share: copy lists packed as ``(destination, source, bytes)``
+    triples, finite checks as ``(pointer, size)`` pairs, record slots. A copy that is not
+    a plain ``memmove`` (value types that differ or hold Python objects, views that are
+    not contiguous, a destination that cannot be written) raises :class:`_PlanUnfit`."""
+
+    def __init__(self, m: Master, recorder, finite: Mapping[str, _FiniteCheck]):
+        slot = getattr(recorder, "skip_slot", None)
+        recorded = m._recorded(recorder)
+        # per recorded slave: True (call recorder.sample) or Recorder.skip_slot's pair
+        self.rec = {n: (slot(n) if slot is not None else None) or True for n in m.slaves
+                    if (recorded if isinstance(recorded, bool) else n in recorded)}
+        self.finite = finite
+        self._packs: dict[tuple, tuple] = {}
+        self._lists: dict[int, tuple] = {}
+        self._chk: dict[str, object] = {}
+
+    def copy(self, pairs: Sequence) -> list:
+        """``[(0, packed triples, pairs)]`` of a list of ``(destination, source)`` views
+        (``dst[...] = src``), or ``[]`` when it is empty."""
+        if not pairs:
+            return []
+        mine = self._lists.get(id(pairs))  # (the same list: kept alive here)
+        if mine is not None:
+            return [mine[1]]
+        key = tuple(id(x) for pair in pairs for x in pair[:2])  # (the views are kept)
+        got = self._packs.get(key)
+        if got is None:
+            out = []
+            for d, s_, *_ in pairs:
+                if (d.dtype != s_.dtype or d.dtype.hasobject or d.nbytes != s_.nbytes
+                        or not (d.flags.c_contiguous and s_.flags.c_contiguous
+                                and d.flags.writeable)):
+                    raise _PlanUnfit("a copy that is not a memmove")
+                if d.nbytes:
+                    out += [d.__array_interface__["data"][0],
+                            s_.__array_interface__["data"][0], d.nbytes]
+            got = self._packs[key] = (0, np.array(out, dtype=np.uintp).tobytes(),
+                                      list(pairs))
+        self._lists[id(pairs)] = (pairs, got)
+        return [got]
+
+    def check(self, n: str):
+        """Slave ``n``'s finite check: bytes of ``(pointer, size)`` of every float64
+        buffer :meth:`_FiniteCheck.ok` tests, its ``ok`` where a buffer is of another type,
+        or None (no check)."""
+        if n not in self._chk:
+            chk = self.finite.get(n)
+            spec = None
+            if chk is not None:
+                spec = chk.ok
+                if all(a.dtype == np.float64 and a.flags.c_contiguous for a in chk.arrays):
+                    spec = np.array([x for a in chk.arrays
+                                     for x in (a.__array_interface__["data"][0], a.size)],
+                                    dtype=np.uintp).tobytes()
+            self._chk[n] = spec
+        return self._chk[n]
+
+
+def _tick_function(m: Master):
+    """``master_loop.c``'s ``tick``, or None (not available, or ``m.native_ticks`` is
+    False)."""
+    if not m.native_ticks:
+        return None
+    try:
+        from .master_loop import tick_function
+    except ImportError:  # a partial copy of the package (inside a Python FMU)
+        return None
+    return tick_function()
 
 
 class Master:
@@ -1366,8 +1714,10 @@ class Master:
         fast = self._single_rate_plan()
         lined = self._extrapolated_plan(n_stop) if fast is None else None
         planned = (None if fast is not None or lined is not None
-                   else _MultiRatePlan.build(self, n_stop, self._recorded(recorder)))
+                   else _MultiRatePlan.build(self, n_stop, self._recorded(recorder),
+                                             recorder))
         self.planned = planned is not None  # (tests and benchmarks: which loop ran)
+        self.native = False  # (set by the compiled loops: whether their ticks ran in C)
         # which loop ran: "held" (_run_single_rate), "extrapolated" (_run_extrapolated),
         # "multi-rate" (_run_planned) or "general"
         self.loop = ("held" if fast is not None else "extrapolated" if lined is not None
@@ -1543,6 +1893,12 @@ class Master:
         steps = plan["steps"]
         refresh = plan["refresh"]
         general_refresh = plan["general_refresh"]
+        run_tick = _tick_function(self) if general_refresh is None else None
+        ops = self._single_rate_ops(plan, recorder, period, n_stop) if run_tick else None
+        self.native = ops is not None  # (tests and benchmarks: which loop ran)
+        if ops is not None:
+            return self._run_single_rate_c(run_tick, ops, period, n_stop, progress,
+                                           progress_interval, wall0, recorder)
         recorded = self._recorded(recorder)
         # per slave: whether its samples go to the recorder, its finite check inlined
         slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
@@ -1636,6 +1992,75 @@ class Master:
                 t_end = self.slaves[ending].terminated_at
                 stats.ended_at = t_end if t_end is not None else t1
                 break
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
+    def _single_rate_ops(self, plan, recorder, period: int, n_stop: int):
+        """:meth:`_run_single_rate`'s tick as operations for ``master_loop.c``'s ``tick``
+        (times ``(t, t + h)``): ``(ops, ops of the last tick)`` (the last step may be
+        shorter: its records are at the stop tick), or None where a copy is not a
+        ``memmove`` (:class:`_Ops`)."""
+        nat = _Ops(self, recorder, self._finite)
+        try:
+            ops = nat.copy(plan["jacobi_copies"])
+            for n, s, pre, post, again in plan["steps"]:
+                ops += nat.copy(pre)
+                after = nat.copy(again) + [(2, n, post, 1)] if post is not None else []
+                ops.append((1, n, s.do_step, 1, len(after)))
+                ops += after
+            ops.append((3,))
+            for n, cp, update in plan["refresh"]:
+                ops += nat.copy(cp)
+                ops.append((2, n, update, 1))
+        except _PlanUnfit:
+            return None
+
+        def after(off):
+            return tuple(ops) + tuple((4, n, s, nat.rec.get(n), off, 1, nat.check(n), (n,))
+                                      for n, s, *_ in plan["steps"])
+
+        last = n_stop % period
+        return after(period), after(last) if last else None
+
+    def _run_single_rate_c(self, run_tick, ops, period, n_stop, progress, progress_interval,
+                           wall0, recorder) -> int:
+        """:meth:`_run_single_rate` with each tick in one call into C (``master_loop.c``,
+        operations from :meth:`_single_rate_ops`): the same copies, slave calls, records
+        and checks in the same order."""
+        stats = self.stats
+        ops, ops_last = ops
+        ctx = (recorder, stats.steps, self._check_finite, self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        tick = self._tick = 0
+        last_report = wall0
+        while tick < n_stop:
+            t = (ta + tick * tb) / tc
+            if self.stop_reason is not None:
+                raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+            nxt = tick + period
+            if nxt > n_stop:
+                nxt = n_stop
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops_last, (t, t1), tick, ctx)
+            else:
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops, (t, t1), tick, ctx)
+            if out is not None:
+                if out[0] != 4:
+                    self._raise_planned(out, t)
+                tick = self._tick = nxt  # a slave asked to end the simulation
+                stats.ended_by = out[1]
+                t_end = self.slaves[out[1]].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            tick = self._tick = nxt
             if progress is not None:
                 now = _time.perf_counter()
                 if now - last_report >= progress_interval:
@@ -1874,6 +2299,12 @@ class Master:
         refresh = plan["refresh"]
         rings = plan["rings"]
         gather, gather_at = self._gather_line, self._gather_line_at
+        run_tick = _tick_function(self) if np.geterr()["under"] == "ignore" else None
+        ops = self._extrapolated_ops(plan, recorder, period, n_stop) if run_tick else None
+        self.native = ops is not None  # (tests and benchmarks: which loop ran)
+        if ops is not None:
+            return self._run_extrapolated_c(run_tick, ops, period, n_stop, progress,
+                                            progress_interval, wall0, recorder)
         recorded = self._recorded(recorder)
         slaves = [(n, s, recorded if isinstance(recorded, bool) else n in recorded,
                    *_finite_parts(finite.get(n))) for n, s, _, _, _, _ in steps]
@@ -1972,13 +2403,272 @@ class Master:
                     progress(t1, stats)
         return tick
 
+    def _extrapolated_ops(self, plan, recorder, period: int, n_stop: int):
+        """:meth:`_run_extrapolated`'s tick as operations for ``master_loop.c``'s ``tick``
+        (times ``(t, t1, t + h)``, ``h = t1 - t``): ``(ops, ops of the last tick or
+        None)``, or None where a copy or a ring is not plain memory (:class:`_Ops`). The
+        rings' times, head and count move to one float64 array per ring that C updates
+        (their rows are shared); a link whose line is not finite is computed by
+        :meth:`_gather_line` / :meth:`_gather_line_at` (numpy and its warnings), with its
+        ring's state read back first."""
+        nat = _Ops(self, recorder, self._finite)
+        metas: dict[int, np.ndarray] = {}
+
+        def meta(r: _Ring) -> np.ndarray:
+            got = metas.get(id(r))
+            if got is None:
+                base = r.rows[0].base
+                if (base is None or base.shape != (2, r.arr.size) or not base.flags.c_contiguous
+                        or r.arr.dtype != np.float64 or not r.arr.flags.c_contiguous):
+                    raise _PlanUnfit("a ring that is not plain memory")
+                got = metas[id(r)] = np.array([*r.times, r.head, r.n], dtype=np.float64)
+            return got
+
+        def ptr(a: np.ndarray) -> int:
+            return a.__array_interface__["data"][0]
+
+        def sync(r: _Ring, m: np.ndarray) -> None:
+            r.times[0], r.times[1] = float(m[0]), float(m[1])
+            r.head, r.n = int(m[2]), int(m[3])
+
+        def fallback(x, mode):
+            r = x[0]
+            m = metas[id(r)]
+            if mode == 0:
+                g0 = [x]
+
+                def line(t, h):
+                    sync(r, m)
+                    self._gather_line(g0, t, h)
+                return line
+            one = x[6]  # recomputed from the samples (no value or slope kept from before)
+            g1 = [(*x[:6], None if one is None else (*one[:3], None), x[7], None)]
+
+            def line_at(t):
+                sync(r, m)
+                self._gather_line_at(g1, t)
+            return line_at
+
+        def gather(g, mode: int, at: int):
+            specs, fbs = [], []
+            for x in g:
+                r, v, du, dd, _, interp, *_ = x
+                if r is None:
+                    (c,) = nat.copy([(du, v)])
+                    (d, s_, n) = np.frombuffer(c[1], dtype=np.uintp).tolist() or (0, 0, 0)
+                    specs += [0, d, s_, n, 0, 0, 0, 0, 0, 0]
+                    fbs.append(None)
+                    continue
+                m = meta(r)
+                if not (du.dtype == dd.dtype == np.float64 and du.flags.c_contiguous
+                        and dd.flags.c_contiguous and du.flags.writeable):
+                    raise _PlanUnfit("an extrapolated input that is not plain memory")
+                s0 = (ptr(v[0]) - ptr(r.rows[0])) // 8
+                specs += [1, ptr(du), 0, du.size, ptr(m), ptr(r.rows[0]), r.arr.size, s0,
+                          ptr(dd), int(bool(interp))]
+                fbs.append(fallback(x, mode))
+            keep = (g, [metas[id(x[0])] for x in g if x[0] is not None])
+            return [(8, np.array(specs, dtype=np.uint64).tobytes(), tuple(fbs), mode, at,
+                     keep)] if specs else []
+
+        def push(rings, at: int):
+            if not rings:
+                return []
+            specs = []
+            for r in rings:
+                m = meta(r)
+                specs += [ptr(m), ptr(r.rows[0]), ptr(r.arr), r.arr.size]
+            return [(7, np.array(specs, dtype=np.uint64).tobytes(), at, (rings, metas))]
+
+        jacobi = plan["jacobi"]
+        try:
+            ops = []
+            if jacobi:
+                for _, _, g, _, _, _ in plan["steps"]:
+                    ops += gather(g, 0, 0)
+            for n, s, g, post, reread, own in plan["steps"]:
+                after = []
+                if not jacobi:
+                    ops += gather(g, 0, 0)
+                    if post is not None:
+                        after += gather(reread, 1, 2) if reread else []
+                        after.append((2, n, post, 2))
+                    after += push(own, 2)
+                ops.append((1, n, s.do_step, 1, len(after)))
+                ops += after
+            ops.append((3,))
+            if jacobi:
+                ops += push(plan["rings"], 1)
+            for n, cp, dds, update, own in plan["refresh"]:
+                ops += nat.copy(cp)
+                if any(not (dd.flags.c_contiguous and dd.flags.writeable) for dd in dds):
+                    return None
+                if dds:
+                    ops.append((9, np.array([x for dd in dds for x in (ptr(dd), 0, dd.nbytes)],
+                                            dtype=np.uintp).tobytes(), dds))
+                ops.append((2, n, update, 1))
+                ops += push(own, 1)
+        except _PlanUnfit:
+            return None
+
+        def after(off):
+            return tuple(ops) + tuple((4, n, s, nat.rec.get(n), off, 1, nat.check(n), (n,))
+                                      for n, s, *_ in plan["steps"])
+
+        last = n_stop % period
+        return after(period), after(last) if last else None
+
+    def _run_extrapolated_c(self, run_tick, ops, period, n_stop, progress, progress_interval,
+                            wall0, recorder) -> int:
+        """:meth:`_run_extrapolated` with each tick in one call into C (``master_loop.c``,
+        operations from :meth:`_extrapolated_ops`): the same inputs, slave calls, records,
+        checks and warnings in the same order."""
+        stats = self.stats
+        ops, ops_last = ops
+        ctx = (recorder, stats.steps, self._check_finite, self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        tick = self._tick = 0
+        last_report = wall0
+        while tick < n_stop:
+            t = (ta + tick * tb) / tc
+            if self.stop_reason is not None:
+                raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+            nxt = tick + period
+            if nxt > n_stop:
+                nxt = n_stop
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops_last, (t, t1, t + (t1 - t)), tick, ctx)
+            else:
+                t1 = (ta + nxt * tb) / tc
+                out = run_tick(ops, (t, t1, t + (t1 - t)), tick, ctx)
+            if out is not None:
+                if out[0] != 4:
+                    self._raise_planned(out, t)
+                tick = self._tick = nxt  # a slave asked to end the simulation
+                stats.ended_by = out[1]
+                t_end = self.slaves[out[1]].terminated_at
+                stats.ended_at = t_end if t_end is not None else t1
+                break
+            tick = self._tick = nxt
+            if progress is not None:
+                now = _time.perf_counter()
+                if now - last_report >= progress_interval:
+                    last_report = now
+                    stats.simulated_time = t1 - t0
+                    stats.wall_time = now - wall0
+                    progress(t1, stats)
+        return tick
+
     # ------------------------------------------------------ multi-rate planned loop
+    #: whether a multi-rate plan runs its ticks in C (``master_loop.c``) where the helper
+    #: is available (False: always the Python loop; tests and benchmarks compare the two)
+    native_ticks = True
+
     def _run_planned(self, plan: _MultiRatePlan, recorder, progress, progress_interval,
                      wall0) -> int:
         """The loop of :meth:`run` for a multi-rate run with held inputs and without
-        algebraic loops (:meth:`_MultiRatePlan.build`): the compiled ticks, in order; the
-        same slave calls with the same values as the general loop. Returns the tick
+        algebraic loops (:meth:`_MultiRatePlan.build`): the compiled ticks, in order, each
+        in one call into C (``master_loop.c``: the same copies, slave calls, records and
+        checks as :meth:`_run_planned_py`, which runs where the helper is not available);
+        the same slave calls with the same values as the general loop. Returns the tick
         reached (also kept in ``self._tick`` for a run that raises)."""
+        run_tick = _tick_function(self)
+        order1 = plan.order1  # (a plan of the C loop only: native1)
+        if order1:
+            segments = plan.segments1
+        else:
+            segments = plan.native(recorder) if run_tick is not None else None
+        self.native = segments is not None  # (tests and benchmarks: which loop ran)
+        if segments is None:
+            return self._run_planned_py(plan, recorder, progress, progress_interval, wall0)
+        stats = self.stats
+        ctx = (recorder, stats.steps, self._check_finite,
+               self.options.algorithm == "jacobi")
+        ta, tb, tc = self._ta, self._tb, self._tc
+        t0 = float(self.t0)
+        last_report = wall0
+        tick = self._tick = 0
+        for first, stride, count, ticks in segments:
+            for shift in range(first, first + count * stride, stride):
+                for e, ops, offs in ticks:
+                    tick = self._tick = shift + e.at
+                    t = (ta + tick * tb) / tc
+                    if self.stop_reason is not None:
+                        raise RunInterrupted(f"{self.stop_reason} at t = {t:g} s", time=t)
+                    times = ((t, (ta + (tick + offs[0]) * tb) / tc) if len(offs) == 1
+                             else (t, *[(ta + (tick + o) * tb) / tc for o in offs]))
+                    out = run_tick(ops, times, tick, ctx)
+                    if out is not None:
+                        if out[0] == 4:  # a slave asked to end the simulation
+                            return self._end_planned(plan, e, tick, out[1], times[out[2]],
+                                                     recorder, run_tick, ctx)
+                        self._raise_planned(out, t)
+                    tick = self._tick = tick + e.nxt
+                    if e.final is not None:
+                        t_f = (ta + tick * tb) / tc
+                        if order1:
+                            out = run_tick(e.final_ops, (t_f,), tick, ctx)
+                            if out is not None:
+                                self._raise_planned(out, t_f)
+                        else:
+                            self._settle_planned(e.final, tick, t_f, recorder)
+                    if progress is not None:
+                        now = _time.perf_counter()
+                        if now - last_report >= progress_interval:
+                            last_report = now
+                            t1 = (ta + tick * tb) / tc
+                            stats.simulated_time = t1 - t0
+                            stats.wall_time = now - wall0
+                            progress(t1, stats)
+        return tick
+
+    def _raise_planned(self, out: tuple, t: float) -> None:
+        """The error of a tick run in C (``master_loop.c``'s results 1 to 3), as
+        :meth:`_run_planned_py` raises it."""
+        if out[0] == 1:
+            raise self._step_error(out[1], out[2], out[3]) from out[3]
+        if out[0] == 2:
+            raise self._output_error(out[1], out[2], out[3]) from out[3]
+        rejected = out[1]
+        self.rejected_by = [n for n, _ in rejected]
+        who = (f"slave {rejected[0][0]!r}" if len(rejected) == 1
+               else f"slaves {self.rejected_by}")
+        raise RunError(
+            f"{who} rejected the step from t = {t:g} s (h = {rejected[0][1]:g} s); "
+            "enable master.rollback to retry with smaller steps",
+            time=t, slave=rejected[0][0],
+        )
+
+    def _end_planned(self, plan, e, tick: int, n: str, t_end: float, recorder, run_tick,
+                     ctx) -> int:
+        """The end of a planned run that slave ``n`` asked for at the visited tick ``e``
+        (at ``tick``; ``t_end`` the end of its step), as :meth:`_run_planned_py` ends it:
+        every pending refresh, then the stop."""
+        ta, tb, tc = self._ta, self._tb, self._tc
+        for rel, sym in plan.ending(e):
+            at = tick + rel
+            t_at = (ta + at * tb) / tc
+            if plan.order1:
+                out = run_tick(plan.settle_ops1(sym), (t_at,), at, ctx)
+                if out is not None:
+                    self._raise_planned(out, t_at)
+                continue
+            sym = plan.settle(sym)
+            if sym is not None:
+                self._settle_planned(sym, at, t_at, recorder)
+        stats = self.stats
+        stats.ended_by = n
+        t_ter = self.slaves[n].terminated_at
+        stats.ended_at = t_ter if t_ter is not None else t_end
+        # (the step lengths: e.after compiled, or symbolic in a plan with extrapolation 1)
+        tick = self._tick = tick + max(a[2] if plan.order1 else a[3] for a in e.after)
+        return tick
+
+    def _run_planned_py(self, plan: _MultiRatePlan, recorder, progress, progress_interval,
+                        wall0) -> int:
+        """:meth:`_run_planned` in Python (where ``master_loop.c`` is not available, or
+        ``native_ticks`` is False)."""
         stats = self.stats
         counts = stats.steps
         jacobi = self.options.algorithm == "jacobi"
@@ -2052,7 +2742,7 @@ class Master:
                                 self._check_finite((n,), tick + off)
                     if ending is not None:
                         # a slave asked to end the simulation: every pending refresh, then stop
-                        for rel, sym in e.ending:
+                        for rel, sym in plan.ending(e):
                             at = tick + rel
                             sym = plan.settle(sym)
                             if sym is not None:
@@ -2079,7 +2769,7 @@ class Master:
     def _settle_planned(self, settle, tick: int, t: float, recorder) -> None:
         """A compiled settle (deferred feedthrough refreshes at ``t``, then their records
         and finite checks, as Master.run's settle)."""
-        refresh, record, checks, names = settle
+        refresh, record, checks, names, _ = settle
         for n, copies, update in refresh:
             for dst, src in copies:
                 dst[...] = src
