@@ -180,15 +180,15 @@ def _get(name: str, kind: str, fallback: str | None, build_kw: dict, load):
 
 
 def extension(name: str, source: str | Path, *, flags: Sequence[str] = FLAGS,
-              libraries: Sequence[str] = (), fallback: str | None = None
-              ) -> ModuleType | None:
-    """The CPython extension module ``name`` (``source`` defines ``PyInit_<name>``), built
-    by :func:`shared_object` and loaded once per process; None where it cannot be had
-    (:func:`reason` says why; a failure is printed on stderr after ``fallback``, what the
-    caller does instead)."""
+              libraries: Sequence[str] = (), module: str | None = None,
+              fallback: str | None = None) -> ModuleType | None:
+    """The CPython extension module ``module`` (default ``name``; ``source`` defines
+    ``PyInit_<module>``) built by :func:`shared_object` as ``name`` and loaded once per
+    process; None where it cannot be had (:func:`reason` says why; a failure is printed on
+    stderr after ``fallback``, what the caller does instead)."""
     return _get(name, "extension", fallback,
                 {"source": source, "flags": flags, "libraries": libraries, "extension": True},
-                lambda path: _load_extension(name, path))
+                lambda path: _load_extension(module or name, path))
 
 
 def library(name: str, source: str | Path, *, flags: Sequence[str] = FLAGS,
