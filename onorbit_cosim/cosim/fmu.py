@@ -191,6 +191,10 @@ class FmuSlave(Slave):
     #: False (on the class or an instance, before ``enter_initialization_mode``): the Python
     #: path, three ctypes calls per step (the same calls, for comparisons)
     one_call_step = True
+    #: ``update_outputs`` with the inputs of the last set makes no FMI call (one-call path;
+    #: see :meth:`update_outputs`); False (before ``enter_initialization_mode``): every
+    #: ``update_outputs`` makes its sets and gets (for comparisons)
+    reuse_held_outputs = True
 
     def __init__(self, name: str = "fmu", path: str | os.PathLike | None = None, **params: Any):
         if path is None:
@@ -221,6 +225,7 @@ class FmuSlave(Slave):
         self._pull_calls: list = []
         self._one_call = None  # the one-call step (_bind_one_call)
         self._one_update = None  # the one-call update_outputs (_bind_one_call)
+        self._fresh = None  # the one-call plans' flag of held outputs (_bind_one_call)
         self._time = 0.0
         # FMI 3 early return: allowed when the FMU says it might (mightReturnEarlyFromDoStep;
         # do_step then completes the step). Event Mode: used when the FMU has it and might
@@ -353,6 +358,8 @@ class FmuSlave(Slave):
         from fmpy.fmi1 import FMICallException
 
         since = self._n_logged
+        if self._fresh is not None:  # another FMI call: the held outputs are not known
+            self._fresh.value = 0
         try:
             return fn(*args)
         except FMICallException as e:
@@ -613,7 +620,7 @@ class FmuSlave(Slave):
         failed), as the Python path converts it next to its call: the two C functions are
         then wrapped in :func:`_converting`, else called as they are (nothing added to a
         step of an FMU without converters)."""
-        self._one_call = self._one_update = None
+        self._one_call = self._one_update = self._fresh = None
         if not self.one_call_step or any(b.kind in ("string", "binary")
                                          for b in self._in + self._out):
             return
@@ -630,10 +637,12 @@ class FmuSlave(Slave):
                          self._der_buf, self._der_n, self._der_order))
             names.append("fmi2SetRealInputDerivatives")
         gets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._out]
+        fresh = ctypes.c_longlong(0) if self.reuse_held_outputs else None
         times, plans, self._one_keep = fmu_step.build_plans(
             self._component, self._do_step_fn, self.fmi3, sets, gets,
             getattr(self, "_flag_mem", None) if self.fmi3 else None,
-            self._last_time if self.fmi3 else None)
+            self._last_time if self.fmi3 else None, fresh)
+        self._fresh = fresh
         self._one_plans = plans
         self._one_names = (names, [b.fn.__name__ for b in self._out])
         set_convs = tuple(b.call[2] for b in self._in if b.call[2] is not None)
@@ -646,23 +655,31 @@ class FmuSlave(Slave):
         self._one_call = (step, times, addr[:2])
         self._one_update = (update, addr[2])
 
-    def _push_inputs(self, t: float) -> None:
-        since = self._n_logged
-        for buf in self._in:
-            st = buf.push()
+    def _set_inputs(self, since: int, t: float) -> None:
+        """The value sets one by one (the path without a plan): each buffer's converter,
+        then its ``fmi?Set*``; an error names the call, ``t`` and the FMU's messages since
+        ``since``. Clears the flag of held outputs (these calls are not the plan's)."""
+        if self._fresh is not None:
+            self._fresh.value = 0
+        for fn, args, conv in self._push_calls:
+            if conv is not None:
+                conv()
+            st = fn(*args)
             if st > 1:
-                self._fail(buf.fn.__name__, st, since, t)
+                self._fail(fn.__name__, st, since, t)
 
-    def _pull_outputs(self, t: float) -> None:
-        since = self._n_logged
-        for buf in self._out:
-            st = buf.pull()
+    def _get_outputs(self, since: int, t: float) -> None:
+        """The gets one by one: each buffer's ``fmi?Get*``, then its converter."""
+        for fn, args, conv in self._pull_calls:
+            st = fn(*args)
             if st > 1:
-                self._fail(buf.fn.__name__, st, since, t)
+                self._fail(fn.__name__, st, since, t)
+            if conv is not None:
+                conv()
 
     def exit_initialization_mode(self) -> None:
         t0 = self.start_time
-        self._push_inputs(t0)
+        self._set_inputs(self._n_logged, t0)
         self.terminate_requested = False
         self.terminated_at = None
         self._call("fmi3ExitInitializationMode" if self.fmi3 else "fmi2ExitInitializationMode",
@@ -678,7 +695,7 @@ class FmuSlave(Slave):
                 self._fmi_state = "step"
         else:
             self._fmi_state = "step"
-        self._pull_outputs(t0)
+        self._get_outputs(self._n_logged, t0)
         self._time = t0
         self._initialized = True
 
@@ -706,12 +723,7 @@ class FmuSlave(Slave):
                 self._time = t_end
                 return True
         since = self._n_logged
-        for fn, args, conv in self._push_calls:
-            if conv is not None:
-                conv()
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
+        self._set_inputs(since, t)
         if self._has_der:
             st = self._der_fn(*self._der_args)
             if st > 1:
@@ -732,12 +744,7 @@ class FmuSlave(Slave):
         t_end = t + h  # the common case, inline (the end of _after_do_step)
         if self.terminate_requested:
             self.terminated_at = t_end
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t_end)
-            if conv is not None:
-                conv()
+        self._get_outputs(since, t_end)
         self._time = t_end
         return True
 
@@ -796,12 +803,7 @@ class FmuSlave(Slave):
                 t_end = reached
         if self.terminate_requested:
             self.terminated_at = t_end
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t + h)
-            if conv is not None:
-                conv()
+        self._get_outputs(since, t + h)
         self._time = t_end
         return True
 
@@ -925,7 +927,24 @@ class FmuSlave(Slave):
         of ``do_step`` (not ``fmi2SetRealInputDerivatives``), then its ``fmi?Get*`` calls.
         One call into C (``oc_fmu_update``) where ``do_step`` is one; an error names the
         failing call, ``t`` and the messages the FMU logged since the first set (the last
-        three if none), on both paths."""
+        three if none), on both paths.
+
+        Held outputs (one-call path, :attr:`reuse_held_outputs`): no FMI call at all when
+        every input buffer is bitwise what the last complete one-call ``do_step`` or
+        ``update_outputs`` passed to the FMU, that ``do_step`` set no input derivative, and
+        no other FMI call was made on the instance since (``set_state``, ``terminate``, Event
+        Mode, a failed or Python-path step: every call outside the plans clears the flag,
+        ``fmu_step.c``'s ``*fresh``); ``self.y`` keeps the outputs the FMU returned then.
+        The Gauss-Seidel master calls ``update_outputs(t + h)`` right after the step of a
+        feedthrough slave with the very inputs the step used, so this skips every such
+        call. FMI-conformant: after ``fmi2DoStep`` / ``fmi3DoStep`` the outputs are those at
+        ``t + h`` computed from the state reached and the inputs as set (held over the step,
+        no derivatives; FMI 2.0 sec. 4.2.1-4.2.2, FMI 3.0 sec. 4.2.1: ``fmi?Get*`` returns
+        the values of the current state and inputs), and an input set to the value it has
+        changes neither, so setting the same values and getting the outputs returns the
+        numbers already held (the six bundled scenarios: bit-identical; call traces:
+        tests/cosim/test_fmu_step.py). The compare is in C, inside the one ``oc_fmu_update``
+        call (``memcmp`` of the buffers against a copy the sets keep)."""
         since = self._n_logged
         upd = self._one_update
         if upd is not None:
@@ -937,18 +956,8 @@ class FmuSlave(Slave):
                     self._fail(self._one_names[0][i], st, since, t)
                 self._failed_get(i - p.n_set - 1, st, since, t)
             return
-        for fn, args, conv in self._push_calls:
-            if conv is not None:
-                conv()
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
-            if conv is not None:
-                conv()
+        self._set_inputs(since, t)
+        self._get_outputs(since, t)
 
     def terminate(self) -> None:
         """``fmi?Terminate``, from the states that allow it only (FMI 2: stepComplete,
@@ -965,6 +974,8 @@ class FmuSlave(Slave):
         if self._fmu is not None:
             fmu, self._fmu = self._fmu, None
             self._fmi_state = "none"
+            if self._fresh is not None:
+                self._fresh.value = 0
             try:
                 if self.fmi3:
                     fmu.fmi3FreeInstance(fmu.component)

@@ -13,10 +13,20 @@
  * oc_fmu_update makes a plan's sets and then its gets, without a doStep: FmuSlave's
  * update_outputs (direct feedthrough), on a plan whose sets are the value sets only (no
  * fmi2SetRealInputDerivatives, which update_outputs does not call); it stops at the first
- * call that returns more than Warning, as oc_fmu_step does.
+ * call that returns more than Warning, as oc_fmu_step does. It makes no call at all when
+ * the outputs in the buffers are already those of the inputs in the buffers: *fresh (one
+ * flag per instance, shared by its plans) is set by a complete oc_fmu_step whose plan
+ * sets no input derivative (held) and by a complete oc_fmu_update, cleared at the start
+ * of each oc_fmu_step / oc_fmu_update and by FmuSlave at every other FMI call, and each
+ * value set copies the bytes it passed into its call's `last`; when *fresh is set and
+ * every value buffer is bitwise its `last`, the sets would pass the FMU the very values
+ * it computed its current outputs with (FMI 2.0 / 3.0: after doStep the outputs are those
+ * at t + h of the inputs as set, held without derivatives; outputs depend on the state
+ * and the inputs only), so the gets would return the numbers already in the buffers.
  *
  * Every function pointer is called with exactly its FMI signature. */
 #include <stddef.h>
+#include <string.h>
 #include <stdbool.h>
 
 typedef int (*fmi2_values_fn)(void *, const unsigned int *, size_t, void *);
@@ -40,6 +50,8 @@ typedef struct {
     void *values;
     size_t n_values;
     const int *order; /* OC_FMI2_DER only */
+    void *last;       /* value sets: the bytes passed at the last call (NULL: none kept) */
+    size_t n_bytes;   /* their number */
 } oc_call;
 
 typedef struct {
@@ -56,6 +68,9 @@ typedef struct {
     const double *times;    /* the step: currentCommunicationPoint, communicationStepSize */
     long long stop_index;   /* out: the call a step stopped at: set i, n_set (doStep), */
     long long stop_status;  /* n_set + 1 + j (get j); and that call's status */
+    long long *fresh;       /* the instance's flag: outputs are those of the inputs kept in
+                               the calls' `last` (NULL: the flag is not kept) */
+    long long held;         /* step plans: 1 when no set is an input derivative */
 } oc_plan;
 
 static int oc_call_one(void *instance, const oc_call *c) {
@@ -70,7 +85,8 @@ static int oc_call_one(void *instance, const oc_call *c) {
     }
 }
 
-/* calls[0..n) in order; at the first status above Warning: stop_index = base + i, 1 */
+/* calls[0..n) in order; at the first status above Warning: stop_index = base + i, 1.
+ * A call with `last` (a value set) copies the bytes it passed there. */
 static int oc_calls(oc_plan *p, const oc_call *calls, size_t n, size_t base) {
     size_t i;
     int st;
@@ -81,14 +97,29 @@ static int oc_calls(oc_plan *p, const oc_call *calls, size_t n, size_t base) {
             p->stop_status = st;
             return 1;
         }
+        if (calls[i].last != NULL)
+            memcpy(calls[i].last, calls[i].values, calls[i].n_bytes);
     }
     return 0;
+}
+
+/* every value set's buffer is bitwise the bytes its last call passed */
+static int oc_same_inputs(const oc_plan *p) {
+    size_t i;
+    for (i = 0; i < p->n_set; i++) {
+        const oc_call *c = &p->set[i];
+        if (c->last == NULL || memcmp(c->last, c->values, c->n_bytes) != 0)
+            return 0;
+    }
+    return 1;
 }
 
 /* 0: every call made, each returned OK or Warning. 1: stopped (stop_index, stop_status). */
 int oc_fmu_step(oc_plan *p) {
     const double t = p->times[0], h = p->times[1];
     int st;
+    if (p->fresh != NULL)
+        *p->fresh = 0;
     if (oc_calls(p, p->set, p->n_set, 0))
         return 1;
     if (p->fmi3) {
@@ -108,13 +139,25 @@ int oc_fmu_step(oc_plan *p) {
             return 1;
         }
     }
-    return oc_calls(p, p->get, p->n_get, p->n_set + 1);
+    if (oc_calls(p, p->get, p->n_get, p->n_set + 1))
+        return 1;
+    if (p->fresh != NULL)
+        *p->fresh = p->held;
+    return 0;
 }
 
-/* The sets, then the gets, no doStep (stop_index as oc_fmu_step's: set i, n_set + 1 + j).
- * 0: every call made, each returned OK or Warning. 1: stopped. */
+/* The sets, then the gets, no doStep (stop_index as oc_fmu_step's: set i, n_set + 1 + j);
+ * no call when *fresh is set and the inputs are those of the last sets (see the top).
+ * 0: every call made (or none needed), each returned OK or Warning. 1: stopped. */
 int oc_fmu_update(oc_plan *p) {
-    if (oc_calls(p, p->set, p->n_set, 0))
+    if (p->fresh != NULL) {
+        if (*p->fresh && oc_same_inputs(p))
+            return 0;
+        *p->fresh = 0;
+    }
+    if (oc_calls(p, p->set, p->n_set, 0) || oc_calls(p, p->get, p->n_get, p->n_set + 1))
         return 1;
-    return oc_calls(p, p->get, p->n_get, p->n_set + 1);
+    if (p->fresh != NULL)
+        *p->fresh = 1;
+    return 0;
 }

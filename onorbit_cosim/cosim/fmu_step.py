@@ -53,7 +53,8 @@ class OcCall(ctypes.Structure):
     _fields_ = [("fn", ctypes.c_void_p), ("kind", ctypes.c_longlong),
                 ("vr", ctypes.c_void_p), ("n_vr", ctypes.c_size_t),
                 ("values", ctypes.c_void_p), ("n_values", ctypes.c_size_t),
-                ("order", ctypes.c_void_p)]
+                ("order", ctypes.c_void_p), ("last", ctypes.c_void_p),
+                ("n_bytes", ctypes.c_size_t)]
 
 
 class OcPlan(ctypes.Structure):
@@ -66,7 +67,8 @@ class OcPlan(ctypes.Structure):
                 ("set", ctypes.c_void_p), ("n_set", ctypes.c_size_t),
                 ("get", ctypes.c_void_p), ("n_get", ctypes.c_size_t),
                 ("times", ctypes.c_void_p),
-                ("stop_index", ctypes.c_longlong), ("stop_status", ctypes.c_longlong)]
+                ("stop_index", ctypes.c_longlong), ("stop_status", ctypes.c_longlong),
+                ("fresh", ctypes.c_void_p), ("held", ctypes.c_longlong)]
 
 
 _UNSET = object()
@@ -136,8 +138,10 @@ def update_function():
     return _UPDATE if library() is not None else None
 
 
-def _calls(specs) -> ctypes.Array:
-    """An ``oc_call`` array of (function, kind, vr, n_vr, values, n_values, order)."""
+def _calls(specs, keep: list | None = None) -> ctypes.Array:
+    """An ``oc_call`` array of (function, kind, vr, n_vr, values, n_values, order);
+    ``keep``: a list, the value sets (not the derivatives) get a ``last`` buffer of their
+    values' size, appended to it."""
     arr = (OcCall * max(1, len(specs)))()
     for c, (fn, kind, vr, n_vr, values, n_values, order) in zip(arr, specs, strict=False):
         c.fn = ctypes.cast(fn, ctypes.c_void_p).value
@@ -147,11 +151,15 @@ def _calls(specs) -> ctypes.Array:
         c.values = ctypes.addressof(values)
         c.n_values = n_values
         c.order = ctypes.addressof(order) if order is not None else None
+        if keep is not None and kind != FMI2_DER:
+            last = (ctypes.c_char * max(1, ctypes.sizeof(values)))()
+            keep.append(last)
+            c.last, c.n_bytes = ctypes.addressof(last), ctypes.sizeof(values)
     return arr
 
 
 def build_plans(instance: ctypes.c_void_p, do_step, fmi3: bool, sets, gets,
-                flags=None, last_time=None
+                flags=None, last_time=None, fresh: ctypes.c_longlong | None = None
                 ) -> tuple[ctypes.Array, tuple[OcPlan, OcPlan, OcPlan], tuple]:
     """(``times``, the three plans, the memory they point to) of one instance: ``times`` the
     two doubles (t, h) that the step plans read; the step plans for
@@ -160,8 +168,12 @@ def build_plans(instance: ctypes.c_void_p, do_step, fmi3: bool, sets, gets,
     long as the plans. ``sets`` / ``gets``: (C function, kind, vr array, n_vr, values
     array, n_values, order array or None), in call order (input derivatives last);
     ``flags``: FMI 3, the ctypes object of the three flag bytes; ``last_time``: FMI 3, the
-    ``c_double`` of ``lastSuccessfulTime``."""
-    set_arr, get_arr = _calls(sets), _calls(gets)
+    ``c_double`` of ``lastSuccessfulTime``; ``fresh``: the ``c_longlong`` flag of held
+    outputs (``oc_fmu_update`` makes no call while it is set and the inputs are bitwise
+    those of the last sets; whoever makes another FMI call on the instance clears it), or
+    None: no flag, no copy of the inputs, every ``oc_fmu_update`` makes its calls."""
+    lasts: list | None = [] if fresh is not None else None
+    set_arr, get_arr = _calls(sets, lasts), _calls(gets)
     times = (ctypes.c_double * 2)()
     plans = []
     n_values = sum(1 for c in sets if c[1] != FMI2_DER)  # the derivatives come last
@@ -178,5 +190,8 @@ def build_plans(instance: ctypes.c_void_p, do_step, fmi3: bool, sets, gets,
         p.get, p.n_get = ctypes.addressof(get_arr), len(gets)
         p.times = ctypes.addressof(times)
         p.stop_index = p.stop_status = -1
+        p.fresh = ctypes.addressof(fresh) if fresh is not None else None
+        p.held = int(p.n_set == n_values)
         plans.append(p)
-    return times, (plans[0], plans[1], plans[2]), (set_arr, get_arr, list(sets), list(gets))
+    return times, (plans[0], plans[1], plans[2]), (set_arr, get_arr, list(sets), list(gets),
+                                                   lasts, fresh)

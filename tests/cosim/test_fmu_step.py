@@ -114,7 +114,7 @@ def _spy(s: FmuSlave, trace: list) -> list:
     if s._one_call is None:
         return keep
     # the C path: each function pointer of the plans replaced by a recording callback
-    set_arr, get_arr, sets, gets = s._one_keep
+    set_arr, get_arr, sets, gets = s._one_keep[:4]
     plans = s._one_plans
     for arr, specs, is_get in ((set_arr, sets, False), (get_arr, gets, True)):
         for c, spec in zip(arr, specs, strict=False):
@@ -159,6 +159,7 @@ def _both(path, script, params=None, inputs=None, may_restore=False, cls=FmuSlav
         s.exit_initialization_mode()
         trace: list = []
         keep = _spy(s, trace)
+        s._trace = trace  # for a script's marks, ("mark", label)
         outcome = []
         try:
             script(s, outcome)
@@ -347,11 +348,92 @@ def test_update_outputs_errors(fmus, v):
     def bad_get(s, out):
         _steps(0.1, 2)(s, out)
         s._out[0].vr[0] = 999
+        s.u["u"][0] += 0.5  # (with the inputs of the step, update_outputs makes no call)
         s.update_outputs(0.2)
 
     _, out = _same(fmus("Dahlquist", v), bad_get)
     err = out[2][1]
     assert "Get" in err and "returned error" in err and "at t = 0.2:" in err
+
+
+def _segments(trace: list) -> list:
+    """[(label, the calls after the mark)] of a trace cut at a script's marks."""
+    out: list = []
+    for r in trace:
+        if r[0] == "mark":
+            out.append((r[1], []))
+        elif out:
+            out[-1][1].append(r)
+    return out
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+def test_update_outputs_with_held_inputs_make_no_call(fmus, v):
+    """update_outputs(t + h) right after a step, with the inputs the step used (what the
+    Gauss-Seidel master does for a feedthrough slave): on the one-call path no FMI call at
+    all, and self.y bitwise what the Python path gets from the FMU by setting the same
+    inputs again and getting the outputs (the truth: the FMU's own answer), F_c the closed
+    form. Not after an FMI 2 step with input derivatives (MassSpring: canInterpolateInputs,
+    the outputs at t + h are those of the interpolated inputs); again after an update with
+    the same inputs; calls again after an input changed by one bit (0.0 -> -0.0) and after
+    set_state. Gain: the same with a converter (n_steps, Integer / Int32)."""
+    k_c, d_c = 2.0, 0.1
+    setter, getter = ("fmi3SetFloat64", "fmi3GetFloat64") if v == "3.0" else (
+        "fmi2SetReal", "fmi2GetReal")
+
+    def mass_spring(s, out):
+        def update(label, t):
+            s._trace.append(("mark", label))
+            s.update_outputs(t)
+            y, u = s.y, s.u
+            f_c = k_c * (y["x"][0] - u["x_c"][0]) + d_c * (y["v"][0] - u["v_c"][0])
+            out.append((label, bool(abs(y["F_c"][0] - f_c) <= 1e-14 * max(1.0, abs(f_c)))))
+
+        for i in range(3):
+            s._trace.append(("mark", "step"))
+            s.u["x_c"][0], s.u["v_c"][0], s.u["F"][0] = 0.01 * i, 0.2 - 0.1 * i, 0.5 * i
+            s.du["F"][0] = 0.5
+            out.append(s.do_step(i * 0.05, 0.05))
+            update("held", (i + 1) * 0.05)
+            update("again", (i + 1) * 0.05)
+        s.u["x_c"][0] = 0.0
+        update("changed", 0.15)
+        s.u["x_c"][0] = -0.0
+        update("changed", 0.15)
+        s.set_state(s.get_state())
+        update("changed", 0.15)
+        update("again", 0.15)
+
+    (py_trace, py_out), (c_trace, c_out) = _both(fmus("MassSpring", v), mass_spring,
+                                                params={"k_c": k_c, "d_c": d_c})
+    assert c_out == py_out  # the outputs, bit for bit, after every update
+    assert all(x is True or x[1] is True for x in py_out[:13]), py_out[:13]
+    skipped = {"again"} | ({"held"} if v == "3.0" else set())  # FMI 3: no derivatives
+    segments = list(zip(_segments(py_trace), _segments(c_trace), strict=True))
+    assert len(segments) == 13
+    for (label, py_calls), (c_label, c_calls) in segments:
+        assert label == c_label
+        if label in skipped:
+            assert c_calls == [] and [r[0] for r in py_calls] == [setter, getter]
+        else:
+            assert c_calls == py_calls
+
+    def gain(s, out):
+        for i in range(3):
+            s._trace.append(("mark", "step"))
+            s.u["u"][:] = [i, -0.5 * i, 0.25]
+            out.append(s.do_step(0.1 * i, 0.1))
+            s._trace.append(("mark", "held"))
+            s.update_outputs(0.1 * (i + 1))
+            out.append((list(s.y["y"]) == [3.0 * x for x in s.u["u"]],
+                        int(s.y["n_steps"][0]) == i + 1))
+
+    (py_trace, py_out), (c_trace, c_out) = _both(fmus("Gain", v), gain, params={"k": 3.0})
+    assert c_out == py_out and py_out[:6] == [True, (True, True)] * 3
+    for (label, py_calls), (_, c_calls) in zip(_segments(py_trace), _segments(c_trace),
+                                               strict=True):
+        assert c_calls == ([] if label == "held" else py_calls)
+        assert label == "step" or len(py_calls) == 3  # set u, get y, get n_steps
 
 
 class NumericFeedthrough(FmuSlave):
