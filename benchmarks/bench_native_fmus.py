@@ -47,7 +47,12 @@ Last, the controller FMU (built here for ETS-VII, law 3) against the Python
 set, then every get, no doStep) of Perturbation on 15 links, and the test FMU Gain (an
 Integer / Int32 output: a buffer with a converter) through ``do_step`` and
 ``update_outputs``, one call into C (``oc_fmu_update`` / ``oc_fmu_step``) against the Python
-path, timed alternately in one process (``--update-only``: that table alone).
+path, timed alternately in one process (``--update-only``: that table alone), with a third
+column "no reuse" (``reuse_held_outputs = False``: every ``update_outputs`` makes its sets
+and gets, the one-call path before held outputs) and the rows of held outputs: an
+``update_outputs`` with the inputs of the last one, and a step followed by
+``update_outputs(t + h)`` with the step's inputs (the Gauss-Seidel master's calls for a
+feedthrough slave: no FMI call for the update on the one-call path).
 FMUs built before b241046's successor link no libm; the C loop preloads it for them.
 """
 
@@ -102,15 +107,19 @@ def _controller_inputs():
             "link_force": rng.normal(size=21) * 1e-3}
 
 
-def _make_step(kind: str, path: str, one_call: bool = True):
+def _make_step(kind: str, path: str, one_call: bool = True, reuse: bool = True):
     """(slave, step(t)) of one benchmark FMU set up as in a run. ``kind`` ``X:raw``: the
     FMI calls FmuSlave makes, from its bound objects without FmuSlave's logic (what any
     Python host pays): the three ctypes calls of the Python path, or (``one_call``) the one
-    ``oc_fmu_step`` call."""
+    ``oc_fmu_step`` call. ``X-upd``: a changed input, then ``update_outputs``; ``X-held``:
+    a step with a changed input, then ``update_outputs(t + h)`` with the step's inputs (the
+    Gauss-Seidel master's calls for a feedthrough slave); ``X-same``: ``update_outputs``
+    with the inputs of the last one. ``reuse``: FmuSlave.reuse_held_outputs."""
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
-    kind, upd = kind.removesuffix("-upd"), kind.endswith("-upd")  # update_outputs, not a step
+    kind, _, call = kind.partition("-")  # upd, held, same: update_outputs, not a step alone
+    upd = call == "upd"
 
     if kind == "ctrl-py":  # the Python task_space_controller slave
         from onorbit_cosim.control.slave import ControllerSlave
@@ -128,6 +137,7 @@ def _make_step(kind: str, path: str, one_call: bool = True):
         s = FmuSlave("bench", path=path, **params)
     if hasattr(s, "one_call_step"):
         s.one_call_step = one_call
+        s.reuse_held_outputs = reuse
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
     if start:
@@ -140,6 +150,14 @@ def _make_step(kind: str, path: str, one_call: bool = True):
         def step(t):
             u[0] += 1e-6
             s.update_outputs(t)
+    elif call in ("held", "same"):
+        u = s.u["link_com_position" if kind == "pert" else "u"]
+
+        def step(t):
+            if call == "held":
+                u[0] += 1e-6
+                s.do_step(t, 1e-3)
+            s.update_outputs(t + 1e-3)
     elif kind == "gain":
         def step(t):
             s.u["u"][0] += 1e-6
@@ -200,10 +218,11 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
     each continuing its own time). ``count``: run exactly that many steps of the first path
     between a callgrind zero (``os.getppid``) and dump (``os.getpgrp``), untimed (see
     ``_python_instructions``)."""
-    names = {"one": ["one"], "py": ["py"], "both": ["one", "py"]}[paths]
+    names = {"one": ["one"], "py": ["py"], "both": ["one", "py"],
+             "three": ["one", "noreuse", "py"]}[paths]
     runs = {}
     for name in names:
-        s, step = _make_step(kind, path, one_call=name == "one")
+        s, step = _make_step(kind, path, one_call=name != "py", reuse=name != "noreuse")
         if step is None:
             return {name: [float("nan")] for name in names}
         runs[name] = [s, step, 0]  # continuous communication points k * 1 ms
@@ -437,7 +456,7 @@ def main(argv=None) -> int:
 
     def timed(kind, f, n, env=None, reps=args.reps, paths="one"):
         """{path: 'min/median'} of one --one process."""
-        names = ["one", "py"] if paths == "both" else [paths]
+        names = {"both": ["one", "py"], "three": ["one", "noreuse", "py"]}.get(paths, [paths])
         if not f.is_file():
             return dict.fromkeys(names, "not built")
         out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n),
@@ -493,17 +512,23 @@ def main(argv=None) -> int:
                       f"{pyf:>12s} {target:6.1f} {raws['py']:>10s} {raws['one']:>10s} "
                       f"{c[0]:>7s} {c[1]:>6s} {c[2]:>11s} {c[3]:>9s}", flush=True)
         print(f"update_outputs (every set, every get; {L} links of 32) and a buffer with a "
-              f"converter (Gain: n_steps Integer / Int32): one call into C and the Python "
-              f"path, timed alternately in one process, us of process CPU time, min/median "
-              f"of {args.reps} x {args.n} calls")
-        print(f"  {'FMU':34s} {'call':>15s} {'one call':>10s} {'Python':>10s}")
-        for kind, native, call in (("pert-upd", "Perturbation", "update_outputs"),
-                                   ("gain", "Gain", "do_step"),
-                                   ("gain-upd", "Gain", "update_outputs")):
+              f"converter (Gain: n_steps Integer / Int32): one call into C, the same with "
+              f"reuse_held_outputs = False (every update makes its calls: the path before "
+              f"held outputs) and the Python path, timed alternately in one process, us of "
+              f"process CPU time, min/median of {args.reps} x {args.n} calls")
+        print(f"  {'FMU':22s} {'call':>27s} {'one call':>10s} {'no reuse':>10s} "
+              f"{'Python':>10s}")
+        for kind, native, call in (
+                ("pert-upd", "Perturbation", "update (input changed)"),
+                ("pert-same", "Perturbation", "update (inputs held)"),
+                ("pert-held", "Perturbation", "do_step + update(t + h)"),
+                ("gain", "Gain", "do_step"),
+                ("gain-upd", "Gain", "update (input changed)"),
+                ("gain-held", "Gain", "do_step + update(t + h)")):
             for sub in ("fmi2", "fmi3"):
-                both = timed(kind, d / sub / f"{native}.fmu", args.n, paths="both")
-                print(f"  {sub + '/' + native:34s} {call:>15s} {both['one']:>10s} "
-                      f"{both['py']:>10s}", flush=True)
+                r = timed(kind, d / sub / f"{native}.fmu", args.n, paths="three")
+                print(f"  {sub + '/' + native:22s} {call:>27s} {r['one']:>10s} "
+                      f"{r['noreuse']:>10s} {r['py']:>10s}", flush=True)
         if not args.no_controller and not args.update_only:
             from onorbit_cosim.fmu_build import controller
 

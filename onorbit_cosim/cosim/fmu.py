@@ -18,7 +18,10 @@ set, the doStep and every get of a plan built at ``enter_initialization_mode``, 
 to Python at anything but OK / Warning or an FMI 3 flag, where the Python code finishes the
 step as before (the same calls in the same order, tests/cosim/test_fmu_step.py);
 ``update_outputs`` (direct feedthrough) is one call too, the sets then the gets of the same
-plan. Buffers the ports see in another type (FMI 2 Integer / Enumeration / Boolean, FMI 3
+plan, and none at all into the FMU when the inputs are bitwise those of the last step (held,
+no input derivative) or update and no other FMI call came between (held outputs: the
+Gauss-Seidel master's update right after a step; see :meth:`FmuSlave.update_outputs`).
+Buffers the ports see in another type (FMI 2 Integer / Enumeration / Boolean, FMI 3
 Float32, Int8 ... UInt32, Boolean, Enumeration) are converted in Python before the call
 (sets) and after it (gets). Otherwise each call is a ctypes call with arguments built once
 (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`); ``one_call_step = False`` chooses

@@ -12,7 +12,15 @@ much as the FMU's work on a small FMU (1-1.5 us on a loaded machine), so one cal
 three (set, doStep, get) is most of a step's cost that Python can save.
 ``oc_fmu_update(plan)`` makes a plan's sets and then its gets, without a doStep: FmuSlave's
 ``update_outputs`` (direct feedthrough), on a third plan whose sets are the value sets only
-(``update_outputs`` does not call ``fmi2SetRealInputDerivatives``).
+(``update_outputs`` does not call ``fmi2SetRealInputDerivatives``). Held outputs: each value
+set copies the bytes it passed into a buffer of its own (``oc_call.last``) and the plans
+share one flag per instance (``oc_plan.fresh``), set by a complete step that set no input
+derivative and by a complete update, cleared at the start of every step and update and, by
+FmuSlave, at every FMI call outside the plans; ``oc_fmu_update`` with the flag set and every
+value buffer bitwise its copy makes no call (the outputs in the buffers are those of these
+inputs: see :meth:`FmuSlave.update_outputs <onorbit_cosim.cosim.fmu.FmuSlave.update_outputs>`
+for why that is FMI-conformant). The Gauss-Seidel master's ``update_outputs(t + h)`` right
+after a feedthrough slave's step is such a call.
 
 Buffers whose values the ports hold in another type (FMI 2 Integer / Boolean, FMI 3 types
 other than Float64 / Int64 / UInt64) take the plan too: FmuSlave runs their set converters
