@@ -612,8 +612,9 @@ class FmuSlave(Slave):
         self._bind_one_call()
 
     def _bind_one_call(self) -> None:
-        """``self._one_call``: (``oc_fmu_step``, the (t, h) array its plans read, the plans'
-        addresses by ``noSetFMUStatePriorToCurrentPoint``) and ``self._one_update``:
+        """``self._one_call``: (``oc_fmu_step``, a float64 memoryview of the (t, h) array its
+        plans read, the plans' addresses by ``noSetFMUStatePriorToCurrentPoint``) and
+        ``self._one_update``:
         (``oc_fmu_update``, its plan's address) when a step can be one call into C
         (:mod:`~onorbit_cosim.cosim.fmu_step`): no String or Binary buffer,
         :attr:`one_call_step` true and the helper library available; else None (the Python
@@ -655,7 +656,8 @@ class FmuSlave(Slave):
         if set_convs or get_convs:
             step, update = (_converting(step, set_convs, get_convs),
                             _converting(update, set_convs, get_convs))
-        self._one_call = (step, times, addr[:2])
+        # (t, h) written through a memoryview: 50 ns less per step than ctypes' item setter
+        self._one_call = (step, memoryview(times).cast("B").cast("d"), addr[:2])
         self._one_update = (update, addr[2])
 
     def _set_inputs(self, since: int, t: float) -> None:
