@@ -54,8 +54,9 @@ accel_desired       output     6       m/s^2,    desired [a; omegadot], F_g
 
 Each step evaluates the closed form in one compiled call (the Python closed form without a C
 compiler: the same numbers). A re-plan starts at the current desired pose, twist and acceleration
-(``replan_from = "desired"``, continuous reference) or, as in the paper's Fig. 6, at the
-measured pose ``pose_current`` from rest (``"measured"``).
+(``replan_from = "desired"``, continuous reference; one compiled call too, the numbers of
+``PoseTrajectory.plan``) or, as in the paper's Fig. 6, at the measured pose ``pose_current``
+from rest (``"measured"``).
 
 Tests against independent truths:
 
@@ -68,11 +69,13 @@ Tests against independent truths:
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from onorbit_cosim.control import fastcall
 from onorbit_cosim.control.controller import (
     Gains,
     Mismatch,
@@ -80,7 +83,7 @@ from onorbit_cosim.control.controller import (
     resolve_actuated,
 )
 from onorbit_cosim.control.laws import law_number
-from onorbit_cosim.control.planner import PoseTrajectory, evaluate_function
+from onorbit_cosim.control.planner import PoseTrajectory, evaluate_function, plan_function
 from onorbit_cosim.cosim.slave import (
     IDENTITY_POSE,
     POSE_UNIT,
@@ -93,11 +96,11 @@ from onorbit_cosim.cosim.slave import (
 from onorbit_cosim.model.urdf import load_model_parameter
 from onorbit_cosim.rotations import (
     quat_angle,
+    quat_from_matrix,
     quat_from_rotvec,
     quat_mul,
     quat_normalized,
     quat_to_matrix,
-    rotation_log,
     rotvec_from_unit_quat,
 )
 
@@ -111,6 +114,22 @@ def _opt_array(slave: Slave, key: str, sizes: tuple[int, ...]):
         raise SlaveError(f"slave {slave.name!r}: parameter {key!r} needs 1 or "
                          f"{' or '.join(str(s) for s in sizes)} numbers, got {a.size}")
     return a if a.size > 1 else float(a[0])
+
+
+def _raw_call(f):
+    """The compiled function ``f`` (:class:`~onorbit_cosim.symbolic.codegen.
+    CompiledFunction`) as a callable without arguments that returns the generated code's
+    status (0: success), for the per-step path of the controller and the planner: the
+    C-level caller of :mod:`onorbit_cosim.control.fastcall` (ctypes' own call costs several
+    microseconds more once the other slaves of a run have evicted it from the caches), else
+    the ctypes function bound to its ready arguments (without the Python frame of
+    ``CompiledFunction.__call__``); without a compiler (CasADi's virtual machine) ``f``'s
+    own evaluation. The same machine code on the same buffers in every case. Valid across
+    ``f.bind`` (the argument arrays stay, their entries change)."""
+    if f.info.get("compiled"):
+        fast = fastcall.caller(f)
+        return fast if fast is not None else functools.partial(f._fn, *f._args)
+    return f._call_sx
 
 
 def _contiguous_inputs(slave: Slave) -> np.ndarray:
@@ -264,16 +283,27 @@ class ControllerSlave(Slave):
         self.ctrl.bind({k: self.u[k] for k in self.ctrl.inputs if k in self.u},
                        {k: self.y[k] for k in self.ctrl.outputs})
         self._quat_d = self.u["pose_desired"][3:7]
-        self._law = self.ctrl.function
         # the law is a function of its input buffers alone (no time, no state): outputs for
         # the very inputs of the last evaluation are still in y. A Gauss-Seidel master asks
         # again after a step and at the end of the interval, often with unchanged inputs;
         # the bytes of the input ports (one contiguous buffer, see
         # enter_initialization_mode; not ==, which equates 0.0 and -0.0) and the version of
-        # the controller's constant buffers (gains, q_s, inertial) decide.
-        self._law_key = None
-        self._law_version = None
+        # the controller's constant buffers (gains, q_s, inertial) decide: the comparison
+        # and the call in one C call (control.fastcall; fastcall.Memo without it)
+        law = self.ctrl.function
+        memo = fastcall.caller(law, self._u_all)
+        self._law = memo if memo is not None else fastcall.Memo(_raw_call(law), self._u_all)
+        self._law_version = self.ctrl.version
         self.output(t0)
+
+    def _refuse(self, status: int):
+        """The error of an evaluation that failed (status -1) or had a zero desired
+        quaternion; the next call evaluates again."""
+        self._law.invalidate()
+        if status < 0:
+            return SlaveError(f"slave {self.name!r}: the generated control law returned an "
+                              f"error")
+        return SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero quaternion")
 
     def enter_initialization_mode(self) -> None:
         """As :meth:`Slave.enter_initialization_mode`, with every input port a view of one
@@ -283,20 +313,25 @@ class ControllerSlave(Slave):
         self._u_all = _contiguous_inputs(self)
 
     def output(self, t: float) -> None:
-        key = self._u_all.tobytes()
-        if key != self._law_key or self.ctrl.version != self._law_version:
-            if not any(self._quat_d.tolist()):  # (ndarray.any() costs microseconds)
-                raise SlaveError(f"slave {self.name!r}: input 'pose_desired' has a zero "
-                                 f"quaternion")
-            self._law()
-            self._law_key = key
+        if self.ctrl.version != self._law_version:  # gains, q_s or the model changed
+            self._law.invalidate()
             self._law_version = self.ctrl.version
+        status = self._law()  # 1: evaluated, 0: the same inputs as the last time, -1: failed
+        # (a zero desired quaternion gives NaN torques: refused once evaluated, by name)
+        if status and (status < 0 or not any(self._quat_d.tolist())):
+            raise self._refuse(status)
 
     # the master's calls go straight to output() (one Python call less per step)
     update_outputs = output
 
     def do_step(self, t: float, h: float) -> bool:
-        self.output(t)
+        # output(t) written out (the 1 kHz path: one Python call less)
+        if self.ctrl.version != self._law_version:
+            self._law.invalidate()
+            self._law_version = self.ctrl.version
+        status = self._law()
+        if status and (status < 0 or not any(self._quat_d.tolist())):
+            raise self._refuse(status)
         return True
 
     def step(self, t: float, h: float) -> bool:
@@ -350,9 +385,29 @@ class PlannerSlave(Slave):
         # the closed form compiled (one C call per step, the same numbers), if a compiler is
         # there; it reads the plan's parameters and t and writes the three output ports
         self._fn = evaluate_function()
+        self._call = None
         if self._fn is not None:
             self._fn.bind(outputs={"out": self._y_all})
             self._t_in, self._plan_in = self._fn.inputs["t"], self._fn.inputs["plan"]
+            self._call = _raw_call(self._fn)
+        self._goal_in = self.u["pose_goal"]
+        # a re-plan compiled too (from the desired state, the case of every camera frame):
+        # it reads the goal port and the start state and writes the plan straight into the
+        # closed form's input; the PoseTrajectory is then made only when asked for (traj)
+        self._plan_fn = plan_function() if self._fn is not None else None
+        if self._plan_fn is not None:
+            pf = self._plan_fn
+            pf.bind({"goal": self._goal_in}, {"plan": self._plan_in})
+            pf.inputs["consts"][:] = (float(self.p["duration"]), 3.0, 4.0, 5.0, -1.0)
+            self._plan_t0, self._plan_start = pf.inputs["t0"], pf.inputs["start"]
+            self._plan_check = pf.outputs["check"]
+            self._plan_call = _raw_call(pf)
+        # the 1 kHz call: the goal's bytes against those of the last re-plan check, t and
+        # the closed form in one C call (control.fastcall; fastcall.Guard without it)
+        self._step = None
+        if self._fn is not None:
+            self._step = (fastcall.guarded_caller(self._fn, self._goal_in, self._t_in)
+                          or fastcall.Guard(self._call, self._goal_in, self._t_in))
         self.traj = PoseTrajectory.plan(t0, self.p["duration"], start, self.u["pose_goal"])
         self.n_plans = 1
         self._load_plan()
@@ -367,7 +422,7 @@ class PlannerSlave(Slave):
         ``replan_tol_rad`` (rotation angle of ``R_goal R_old^T``). An unchanged goal (the
         usual case between camera frames) is recognised by exact equality first."""
         g = self.u["pose_goal"].tolist()
-        old = self.traj.goal_list
+        old = self._goal_list
         if g == old:
             return False
         dx, dy, dz = g[0] - old[0], g[1] - old[1], g[2] - old[2]
@@ -386,27 +441,85 @@ class PlannerSlave(Slave):
             self.traj = PoseTrajectory.plan(t, self.p["duration"], self.u["pose_current"],
                                             self.u["pose_goal"])
         else:
-            pose, twist, acc = self.traj.evaluate_lists(t)
-            self.traj = PoseTrajectory.plan(t, self.p["duration"], pose, self.u["pose_goal"],
-                                            twist, acc)
+            if self._t_out == t and self._plan_fn is not None:
+                # the outputs hold the desired state at t: the compiled plan from them
+                self._plan_start[:] = self._y_all
+                self._plan_t0[0] = t
+                if self._plan_call():
+                    raise SlaveError(f"slave {self.name!r}: the generated re-plan code "
+                                     f"returned an error")
+                n0, n1, sn = self._plan_check.tolist()
+                # (a zero or non-finite quaternion, or a rotation below 1e-300, whose
+                # branch the compiled plan leaves out: plan() below, which refuses or
+                # takes it)
+                if n0 > 0.0 and n1 > 0.0 and sn >= 1e-300 and math.isfinite(n0 + n1):
+                    self._traj = None
+                    self._goal_list = self._goal_in.tolist()
+                    self.n_plans += 1
+                    return
+            if self._t_out == t:
+                # the outputs hold the plan at t already (the compiled closed form and
+                # evaluate_flat give the same numbers)
+                f = self._y_all.tolist()
+                pose, twist, acc = f[:7], f[7:13], f[13:]
+            else:
+                pose, twist, acc = self.traj.evaluate_lists(t)
+            # (the goal as floats: plan() reads a list faster than numpy scalars)
+            self.traj = PoseTrajectory.plan(t, self.p["duration"], pose,
+                                            self._goal_in.tolist(), twist, acc)
         self.n_plans += 1
         self._load_plan()
 
     def _write(self, t: float) -> None:
         # pose_desired, twist_desired, accel_desired: one contiguous buffer, in port order
-        if self._fn is None:
+        self._t_out = t  # the time of the outputs
+        if self._call is None:
             self._y_all[:] = self.traj.evaluate_flat(t)
         else:
             self._t_in[0] = t
-            self._fn()
+            if self._call():
+                raise SlaveError(f"slave {self.name!r}: the generated trajectory code "
+                                 f"returned an error")
 
     def do_step(self, t: float, h: float) -> bool:
-        self._maybe_replan(t)
-        self._write(t + h)
+        # the 1 kHz path with _maybe_replan and _write written out (Python calls cost
+        # more than their work here)
+        t1 = t + h
+        step = self._step
+        if step is None:  # the Python closed form
+            if self._goal_in.tolist() != self._goal_list:
+                self._maybe_replan(t)
+            self._t_out = t1
+            self._y_all[:] = self.traj.evaluate_flat(t1)
+            return True
+        status = step(t1)  # 0: evaluated at t1; 2: the goal's bytes changed, not evaluated
+        if status:
+            if status == 2:
+                # a new goal (between camera frames: the same bytes, nothing to check):
+                # re-planned if it moved more than the tolerances (_goal_moved)
+                self._maybe_replan(t)
+                step.accept()
+                status = step(t1)
+            if status:
+                raise SlaveError(f"slave {self.name!r}: the generated trajectory code "
+                                 f"returned an error")
+        self._t_out = t1
         return True
 
     def step(self, t: float, h: float) -> bool:
         return self.do_step(t, h)
+
+    @property
+    def traj(self) -> PoseTrajectory:
+        """The current plan (made from the closed form's input after a compiled re-plan)."""
+        if self._traj is None:
+            self._traj = PoseTrajectory.from_parameters(self._plan_in, self._goal_list)
+        return self._traj
+
+    @traj.setter
+    def traj(self, value: PoseTrajectory) -> None:
+        self._traj = value
+        self._goal_list = value.goal_list
 
     def get_state(self):
         # the plan (never changed once made), the plan count and the outputs
@@ -416,7 +529,10 @@ class PlannerSlave(Slave):
         self.traj, self.n_plans, y = state
         for k, v in y.items():
             self.y[k][:] = v
+        self._t_out = None  # (the time of the restored outputs is not known here)
         self._load_plan()
+        if self._step is not None:
+            self._step.invalidate()  # the goal is checked against the restored plan
 
 
 # ------------------------------------------------------------------- joint trajectory
@@ -855,12 +971,14 @@ class IndirectServo(Slave):
         self._kin.bind({"config": self._u_all[:7 + n]})
         self._config = self._kin.inputs["config"]
         self._inputs_key = None
+        self._kin_call = _raw_call(self._kin)
         self._kin()
         inertia = self._kin.outputs["M_diag"].copy()
         w, z = p["bandwidth"], p["damping_ratio"]
         self._kv = 2.0 * z * w * inertia
         self._kp = w * w * inertia
         self._q_ref = np.array(self.u["q"], dtype=float)
+        self._d2_eye = p["dls_lambda"] ** 2 * np.eye(6)  # d2 I of the damped inverse
         self._evaluate()
 
     def enter_initialization_mode(self) -> None:
@@ -879,18 +997,31 @@ class IndirectServo(Slave):
         if key == self._inputs_key:
             self._torque()
             return
-        self._kin()
+        if self._kin_call():
+            raise SlaveError(f"slave {self.name!r}: the generated kinematics returned an "
+                             f"error")
         out = self._kin.outputs
         J = out["J_m"].reshape(len(self._arm), 6).T  # column-major buffer
         x = out["pos"]
         R = out["R"].reshape(3, 3).T
         pd = self.u["pose_desired"]
-        Rd = quat_to_matrix(pd[3:7])
-        e = np.concatenate([pd[:3] - x, rotation_log(Rd @ R.T)])
+        qd = pd[3:7]
+        q = qd.tolist()
+        n = math.sqrt(qd.dot(qd))  # quat_to_matrix's norm (np.linalg.norm's arithmetic)
+        if not (math.isfinite(q[0] + q[1] + q[2] + q[3]) and n >= 1e-9):
+            quat_to_matrix(qd)  # raises, naming the problem
+        # quat_to_matrix(q) on Python floats (the same operations: the same numbers)
+        qx, qy, qz, qw = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+        Rd = np.array([
+            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+        # [x_d - x; rotation_log(R_d R^T)] (rotation_log's arithmetic, one array made)
+        p0, p1, p2 = (pd[:3] - x).tolist()
+        e = np.array((p0, p1, p2, *rotvec_from_unit_quat(quat_from_matrix(Rd @ R.T))))
         lam = self.p["gain"]
         v_r = self.u["twist_desired"] + lam * e
-        d2 = self.p["dls_lambda"] ** 2
-        qd_arm = J.T @ np.linalg.solve(J @ J.T + d2 * np.eye(6), v_r)
+        qd_arm = J.T @ np.linalg.solve(J @ J.T + self._d2_eye, v_r)
         qd_ref = self.y["qd_ref"]
         qd_ref[:] = 0.0
         qd_ref[self._arm] = qd_arm

@@ -215,3 +215,114 @@ def test_mismatched_model_is_an_input_not_a_new_build(tmp_path, monkeypatch, law
     # and the mismatch matters: the exact model's torques are not these
     ctrl.set_model(tree)
     assert np.abs(ctrl.torque(cfg, u, pose_d, twist_d, accel_d, fl, tl) - ref).max() > 1e-3
+
+
+def test_fast_caller_equals_casadi():
+    """The per-step call of the controller and planner slaves (control.slave._raw_call: the
+    C-level caller of control.fastcall where it can be compiled, else ctypes) evaluates the
+    generated code as CasADi's own virtual machine does (inputs of several sizes, a matrix
+    output), and keeps doing so after the buffers are rebound."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
+
+    def build():
+        return ca.Function("oc_fast_probe", [x, y],
+                           [ca.sin(x) * y[0] + ca.dot(x, x), ca.mtimes(x, y.T)],
+                           ["x", "y"], ["a", "B"])
+
+    f = compiled_function("oc_fast_probe", build, {"what": "fastcall test"}, verbose=False)
+    call = _raw_call(f)
+    if f.info.get("compiled") and fastcall.module() is not None:
+        assert type(call).__name__ == "Caller"  # the fast path where it exists
+    rng = np.random.default_rng(7)
+    for rebind in (False, True):
+        if rebind:  # new buffers: the caller reads the pointer arrays at each call
+            f.bind({"x": np.zeros(3), "y": np.zeros(2)}, {"a": np.zeros(3), "B": np.zeros(6)})
+        xv, yv = rng.normal(size=3), rng.normal(size=2)
+        f.inputs["x"][:], f.inputs["y"][:] = xv, yv
+        assert call() == 0
+        a, B = build()(xv, yv)
+        # the same operations in C and in CasADi's VM (libm's sin): equal to rounding
+        np.testing.assert_allclose(f.outputs["a"], a.full().ravel(), rtol=1e-15, atol=0)
+        np.testing.assert_allclose(f.out("B"), B.full(), rtol=1e-15, atol=0)
+
+
+def test_memo_evaluates_only_when_the_input_bytes_change():
+    """fastcall's memo (C, and its Python twin): same input bytes -> no evaluation (an
+    output overwritten by hand stays), other bytes (-0.0 for 0.0 included) or invalidate()
+    -> one evaluation, with CasADi's VM as the truth of the values."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    x = ca.SX.sym("x", 2)
+
+    def build():
+        return ca.Function("oc_memo_probe", [x], [ca.cos(x) + 1.0], ["x"], ["y"])
+
+    f = compiled_function("oc_memo_probe", build, {"what": "memo test"}, verbose=False)
+    watch = np.zeros(2)
+    f.bind({"x": watch})
+    memos = [fastcall.Memo(_raw_call(f), watch)]
+    fast = fastcall.caller(f, watch)
+    if fast is not None:
+        memos.append(fast)
+    for memo in memos:
+        watch[:] = (0.0, 0.5)
+        assert memo() == 1
+        np.testing.assert_allclose(f.outputs["y"], build()(watch).full().ravel(), rtol=1e-15)
+        f.outputs["y"][:] = 7.0
+        assert memo() == 0 and np.all(f.outputs["y"] == 7.0)  # not evaluated
+        watch[0] = -0.0  # == 0.0, other bytes
+        assert memo() == 1 and np.all(f.outputs["y"] != 7.0)
+        f.outputs["y"][:] = 7.0
+        memo.invalidate()
+        assert memo() == 1 and np.all(f.outputs["y"] != 7.0)
+        assert memo() == 0
+
+
+def test_guard_refuses_until_the_watched_bytes_are_accepted():
+    """fastcall's guarded caller (C, and its Python twin, the planner's 1 kHz call): a call
+    writes t and evaluates (CasADi's VM as the truth) only while the watched bytes are the
+    accepted ones; other bytes (-0.0 for 0.0 included) or invalidate() -> 2, nothing
+    written."""
+    import casadi as ca
+
+    from onorbit_cosim.control import fastcall
+    from onorbit_cosim.control.slave import _raw_call
+    from onorbit_cosim.symbolic.codegen import compiled_function
+
+    t_sym, g_sym = ca.SX.sym("t"), ca.SX.sym("g", 2)
+
+    def build():
+        return ca.Function("oc_guard_probe", [t_sym, g_sym], [ca.sin(t_sym) * g_sym],
+                           ["t", "g"], ["y"])
+
+    f = compiled_function("oc_guard_probe", build, {"what": "guard test"}, verbose=False)
+    goal, tslot = f.inputs["g"], f.inputs["t"]
+    guards = [fastcall.Guard(_raw_call(f), goal, tslot)]
+    fast = fastcall.guarded_caller(f, goal, tslot)
+    if fast is not None:
+        guards.append(fast)
+    for guard in guards:
+        goal[:] = (0.0, 2.0)
+        f.outputs["y"][:] = 7.0
+        assert guard(0.3) == 2 and tslot[0] != 0.3 and np.all(f.outputs["y"] == 7.0)
+        guard.accept()
+        assert guard(0.3) == 0 and tslot[0] == 0.3
+        np.testing.assert_allclose(f.outputs["y"], build()(0.3, goal).full().ravel(),
+                                   rtol=1e-15)
+        goal[0] = -0.0
+        f.outputs["y"][:] = 7.0
+        assert guard(0.4) == 2 and np.all(f.outputs["y"] == 7.0)
+        guard.accept()
+        assert guard(0.4) == 0
+        guard.invalidate()
+        assert guard(0.5) == 2
