@@ -156,7 +156,8 @@ def _fmi2_log_dispatcher(logger_type):
 
 def _converting(fn, set_convs: tuple, get_convs: tuple):
     """``fn(plan)`` (``oc_fmu_step`` / ``oc_fmu_update``) with the set converters run before
-    it and, when it made every call (returned 0), the get converters after it."""
+    it and, when it made every call (returned 0), the get converters after it (not after
+    an ``oc_fmu_update`` that needed no call, 2: the outputs are those converted last)."""
     def call(plan):
         for conv in set_convs:
             conv()
@@ -954,7 +955,7 @@ class FmuSlave(Slave):
         upd = self._one_update
         if upd is not None:
             fn, plan = upd
-            if fn(plan):
+            if fn(plan) == 1:  # 2: held outputs, no call needed
                 p = self._one_plans[2]
                 i, st = p.stop_index, p.stop_status
                 if i < p.n_set:

@@ -13,7 +13,7 @@
  * oc_fmu_update makes a plan's sets and then its gets, without a doStep: FmuSlave's
  * update_outputs (direct feedthrough), on a plan whose sets are the value sets only (no
  * fmi2SetRealInputDerivatives, which update_outputs does not call); it stops at the first
- * call that returns more than Warning, as oc_fmu_step does. It makes no call at all when
+ * call that returns more than Warning, as oc_fmu_step does. It makes no call (returns 2) when
  * the outputs in the buffers are already those of the inputs in the buffers: *fresh (one
  * flag per instance, shared by its plans) is set by a complete oc_fmu_step whose plan
  * sets no input derivative (held) and by a complete oc_fmu_update, cleared at the start
@@ -148,11 +148,11 @@ int oc_fmu_step(oc_plan *p) {
 
 /* The sets, then the gets, no doStep (stop_index as oc_fmu_step's: set i, n_set + 1 + j);
  * no call when *fresh is set and the inputs are those of the last sets (see the top).
- * 0: every call made (or none needed), each returned OK or Warning. 1: stopped. */
+ * 0: every call made, each returned OK or Warning. 1: stopped. 2: no call needed. */
 int oc_fmu_update(oc_plan *p) {
     if (p->fresh != NULL) {
         if (*p->fresh && oc_same_inputs(p))
-            return 0;
+            return 2;
         *p->fresh = 0;
     }
     if (oc_calls(p, p->set, p->n_set, 0) || oc_calls(p, p->get, p->n_get, p->n_set + 1))

@@ -141,8 +141,8 @@ def library():
 
 
 def update_function():
-    """``oc_fmu_update`` (sets, then gets; 0 when every call was made, 1 when it stopped),
-    or None where :func:`library` is None."""
+    """``oc_fmu_update`` (sets, then gets; 0 when every call was made, 1 when it stopped,
+    2 when no call was needed: held outputs), or None where :func:`library` is None."""
     return _UPDATE if library() is not None else None
 
 
