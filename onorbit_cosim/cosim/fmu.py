@@ -187,7 +187,12 @@ class FmuSlave(Slave):
     2.6 / 2.7 us instead of 4.0 / 4.9 us, both paths timed in one run
     (benchmarks/bench_native_fmus.py, load 1.4); update_outputs of Perturbation 5.6 / 5.1 us
     instead of 6.6 / 6.4 us, the Gain test FMU's step (an Integer output: a converter)
-    4.4 / 4.3 us instead of 7.3 / 8.6 us (the same benchmark, load 1.0).
+    4.4 / 4.3 us instead of 7.3 / 8.6 us (the same benchmark, load 1.0). Held outputs
+    (:meth:`update_outputs` with the inputs of the last step: no FMI call): a Perturbation
+    step + ``update_outputs(t + h)`` 6.7 / 6.5 us instead of 7.4 / 7.1 us, the update alone
+    1.2 / 1.3 us instead of 2.0 / 2.0 us, Gain's step + update 5.8 / 5.5 us instead of
+    7.5 / 7.0 us (``reuse_held_outputs`` false, timed alternately; the same benchmark's
+    ``--update-only``, load 2.0).
     """
 
     type_name = "fmu"
