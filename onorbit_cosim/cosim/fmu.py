@@ -950,12 +950,13 @@ class FmuSlave(Slave):
         feedthrough slave with the very inputs the step used, so this skips every such
         call. FMI-conformant: after ``fmi2DoStep`` / ``fmi3DoStep`` the outputs are those at
         ``t + h`` computed from the state reached and the inputs as set (held over the step,
-        no derivatives; FMI 2.0 sec. 4.2.1-4.2.2, FMI 3.0 sec. 4.2.1: ``fmi?Get*`` returns
-        the values of the current state and inputs), and an input set to the value it has
-        changes neither, so setting the same values and getting the outputs returns the
-        numbers already held (the six bundled scenarios: bit-identical; call traces:
-        tests/cosim/test_fmu_step.py). The compare is in C, inside the one ``oc_fmu_update``
-        call (``memcmp`` of the buffers against a copy the sets keep)."""
+        no derivatives: the co-simulation chapters of FMI 2.0 and 3.0, where ``fmi?Get*`` at
+        a communication point / in Step Mode returns the values of the current state and
+        inputs), and an input set to the value it has changes neither, so setting the same
+        values and getting the outputs returns the numbers already held (the six bundled
+        scenarios: bit-identical; call traces: tests/cosim/test_fmu_step.py). The compare is
+        in C, inside the one ``oc_fmu_update`` call (``memcmp`` of the buffers against a copy
+        the sets keep)."""
         since = self._n_logged
         upd = self._one_update
         if upd is not None:
