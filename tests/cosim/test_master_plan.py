@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from onorbit_cosim.cosim import master as M
+from onorbit_cosim.cosim import master_loop
 from onorbit_cosim.cosim.graph import Connection
 from onorbit_cosim.cosim.library import Constant, Gain, Integrator, LinearSystem, Sine, Sum
 from onorbit_cosim.cosim.slave import Port, Slave
@@ -100,10 +101,11 @@ def _wiring(seed: int, special: list[str]):
     return slaves, conns, opts
 
 
-def _log(make, planned: bool):
+def _log(make, planned: bool, native: bool = True):
     """The call log of one run (``make()``: slaves, connections, master options), and
-    whether the plan ran (``m.loop``: which loop). ``planned`` False: every compiled loop
-    is turned off (the general loop runs)."""
+    whether the plan ran (``m.loop``: which loop; ``multi-rate C`` where its ticks ran in
+    ``master_loop.c``). ``planned`` False: every compiled loop is turned off (the general
+    loop runs); ``native`` False: the multi-rate plan runs its Python loop."""
     slaves, conns, kw = make()
     try:
         m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
@@ -133,6 +135,7 @@ def _log(make, planned: bool):
             log.append(("sample", n, tick, t, values(list(slaves[n].y.values()))))
 
     build = M._MultiRatePlan.build
+    m.native_ticks = native
     if not planned:
         M._MultiRatePlan.build = classmethod(lambda cls, *a: None)
         m._single_rate_plan = lambda *a: None
@@ -148,14 +151,17 @@ def _log(make, planned: bool):
     finally:
         M._MultiRatePlan.build = build
     st = m.stats
+    loop = m.loop + (" C" if getattr(m, "native", False) else "")
     return (log, st.steps, st.simulated_time, st.ended_by, st.ended_at, st.status,
-            error), m.loop
+            error), loop
 
 
 @pytest.mark.parametrize("special, span", [
     ([], 0.1), ([], 0.4), (["ender", "rejector"], 0.1), (["nan"], 0.1)])
 def test_plan_makes_the_general_loops_calls(special, span):
-    ran = 0
+    """The plan's ticks in C (``master_loop.c``) and in Python, each against the general
+    loop."""
+    ran = {"multi-rate C": 0, "multi-rate": 0}
     for seed in range(12):
         def make(seed=seed):
             slaves, conns, kw = _wiring(seed, special)
@@ -165,10 +171,64 @@ def test_plan_makes_the_general_loops_calls(special, span):
         ref = _log(make, planned=False)
         if ref is None:
             continue
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            ran[loop] = ran.get(loop, 0) + 1
+    # the multi-rate wirings took the plan, in C (where a compiler is: CI has one) and not
+    assert ran["multi-rate"] >= 6, ran
+    assert ran["multi-rate C"] >= 6 or master_loop.tick_function() is None, ran
+
+
+@pytest.mark.parametrize("special, span", [
+    (["hint", "lsys"], 0.1), (["hint"], 0.4), (["ender", "rejector"], 0.1),
+    (["nan", "big"], 0.1)])
+def test_extrapolated_plan_makes_the_general_loops_calls(special, span):
+    """The multi-rate plan with first-order extrapolation (histories and lines in C,
+    ``_MultiRatePlan.native1``) against the general loop: lines through the samples of
+    sources faster and slower than their readers, at the midpoint for holding slaves, at t
+    with the slope for interpolating ones, deferred refreshes, re-reads after a
+    Gauss-Seidel feedthrough step; overflowing lines (numpy's warnings) and typed links."""
+    ran = 0
+    for seed in range(24):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(300 + seed, special)
+            kw["extrapolation"] = 1
+            kw["stop_time"] = round(kw["start_time"] + span, 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
         got, loop = _log(make, planned=True)
-        assert got == ref[0], f"seed {seed}"
-        ran += loop == "multi-rate"
-    assert ran >= 6  # the multi-rate wirings took the plan
+        assert got == ref[0], f"seed {seed}, {loop}"
+        ran += loop == "multi-rate C"
+    assert ran >= 5 or master_loop.tick_function() is None, ran
+
+
+@pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
+def test_held_single_rate_loop_makes_the_general_loops_calls(special):
+    """The compiled single-rate loop with held inputs (``Master._run_single_rate``), its
+    ticks in C (``master_loop.c``) and in Python, against the general loop."""
+    ran: dict[str, int] = {}
+    for seed in range(12):
+        def make(seed=seed):
+            slaves, conns, kw = _wiring(200 + seed, special + ["lsys"])
+            step = random.Random(seed).choice([1, 2]) * 1e-3
+            kw["slave_steps"] = {n: step for n in slaves}
+            kw["algorithm"] = ("jacobi", "gauss-seidel")[seed % 2]
+            kw["stop_time"] = round(kw["start_time"] + 0.05 + 1e-3 * (seed % 3), 9)
+            return slaves, conns, kw
+
+        ref = _log(make, planned=False)
+        if ref is None:
+            continue
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            ran[loop] = ran.get(loop, 0) + 1
+    assert ran.get("held", 0) >= 5, ran
+    assert ran.get("held C", 0) >= 5 or master_loop.tick_function() is None, ran
 
 
 @pytest.mark.parametrize("special", [[], ["ender", "rejector"], ["nan", "big"]])
@@ -178,7 +238,7 @@ def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
     through the last two samples, at the midpoint for holding slaves, at t with the slope
     for interpolating ones, re-read at t + h after a Gauss-Seidel feedthrough step),
     every record, warning and error the same, to the last bit."""
-    ran = {"jacobi": 0, "gauss-seidel": 0}
+    ran: dict[tuple[str, str], int] = {}
     for seed in range(22):
         def make(seed=seed):
             slaves, conns, kw = _wiring(100 + seed, special + ["hint", "lsys"])
@@ -192,11 +252,16 @@ def test_extrapolated_single_rate_loop_makes_the_general_loops_calls(special):
         ref = _log(make, planned=False)
         if ref is None:
             continue
-        got, loop = _log(make, planned=True)
-        assert got == ref[0], f"seed {seed}"
-        if loop == "extrapolated":
-            ran[make()[2]["algorithm"]] += 1
-    assert min(ran.values()) >= 3, ran  # both algorithms took the compiled loop
+        for native in (True, False):
+            got, loop = _log(make, planned=True, native=native)
+            assert got == ref[0], f"seed {seed}, {loop}"
+            if loop.startswith("extrapolated"):
+                ran[make()[2]["algorithm"], loop] = ran.get((make()[2]["algorithm"], loop),
+                                                            0) + 1
+    # both algorithms took the compiled loop, in C (where a compiler is) and in Python
+    c = "" if master_loop.tick_function() is None else " C"
+    for key in [(a, "extrapolated" + x) for a in ("jacobi", "gauss-seidel") for x in ("", c)]:
+        assert ran.get(key, 0) >= 3, ran
 
 
 class _Flip(Sine):
@@ -231,12 +296,13 @@ class _Count(Slave):
         self.output(t + h)
 
 
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
+@pytest.mark.parametrize("algorithm, multi", [("jacobi", False), ("gauss-seidel", False),
+                                               ("jacobi", True), ("gauss-seidel", True)])
+def test_extrapolated_loop_on_overflow_and_vectors(algorithm, multi):
     """Lines that overflow (numpy's warnings, in the same order), vector links (3-vectors
     through a feedthrough linear system that interpolates its inputs) and typed (held)
-    links, one from a slave to itself, in the compiled extrapolating loop, against the
-    general loop."""
+    links, one from a slave to itself, in the compiled extrapolating loop (single-rate) and
+    the multi-rate plan with extrapolation 1, against the general loop."""
     def make():
         eye = np.eye(3).tolist()
         slaves = {"flip": _Flip("flip"), "g": Gain("g", k=2.0), "hold": _HoldingIntegrator(
@@ -250,12 +316,19 @@ def test_extrapolated_loop_on_overflow_and_vectors(algorithm):
                  Connection("flip", "y", "int", "u"), Connection("c", "y", "gv", "u"),
                  Connection("gv", "y", "lv", "u"), Connection("lv", "y", "gv2", "u"),
                  Connection("count", "n", "count", "k"), Connection("count", "y", "gc", "u")]
+        steps = {"int": 2e-3, "hold": 3e-3, "gv2": 2e-3, "gc": 5e-3} if multi else {}
         return slaves, conns, dict(algorithm=algorithm, extrapolation=1, stop_time=0.02,
-                                   nonfinite="warn")
+                                   nonfinite="warn", slave_steps=steps)
 
     ref, _ = _log(make, planned=False)
-    got, loop = _log(make, planned=True)
-    assert loop == "extrapolated" and got == ref
+    c = "" if master_loop.tick_function() is None else " C"
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        if multi:  # (the multi-rate plan with extrapolation 1: C only)
+            assert loop == ("multi-rate C" if native and c else "general"), loop
+        else:
+            assert loop == "extrapolated" + (c if native else ""), loop
+        assert got == ref
     # the lines' own warnings (numpy's, in the master), not only the slaves'
     assert any(e[0] == "warning" and e[1] == "overflow encountered in subtract"
                for e in ref[0])
@@ -274,8 +347,9 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
                                    slave_steps={"slow": 3e-3, "fast": 2e-3})
 
     ref, _ = _log(make, planned=False)
-    got, loop = _log(make, planned=True)
-    assert loop == "multi-rate" and got == ref
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        assert loop.startswith("multi-rate") and got == ref
     slaves, conns, kw = make()
     m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
     m.initialize()
@@ -286,6 +360,28 @@ def test_plan_repeats_the_hyperperiod_and_reads_previous_outputs():
     assert hyper == 6 and repeats > 100  # the 6-tick hyperperiod repeated
     assert len(body) == 6  # every tick of it is visited ("sink" steps at 1 ms)
     assert len(prologue) + repeats * len(body) + len(tail) == 1000
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_plan_ends_inside_the_repeated_body(algorithm):
+    """A slave asks to end the run in the middle of a long run (a tick of the repeated
+    hyperperiod: the refreshes still pending then are traced again for that tick), with
+    feedthrough slaves whose refreshes are deferred, against the general loop."""
+    def make():
+        sink = _Ender("sink", k=-1.0, x0=[0.5])
+        sink.end_at = 0.4005
+        slaves = {"slow": Integrator("slow", k=1.0, x0=[1.0]), "fast": Gain("fast", k=2.0),
+                  "sink": sink, "g": Gain("g", k=0.5)}
+        conns = [Connection("slow", "y", "fast", "u"), Connection("fast", "y", "sink", "u"),
+                 Connection("sink", "y", "slow", "u"), Connection("slow", "y", "g", "u")]
+        return slaves, conns, dict(algorithm=algorithm, stop_time=1.0,
+                                   slave_steps={"slow": 3e-3, "fast": 2e-3, "g": 5e-3})
+
+    ref, _ = _log(make, planned=False)
+    assert ref[3] == "sink"  # ended_by
+    for native in (True, False):
+        got, loop = _log(make, planned=True, native=native)
+        assert loop.startswith("multi-rate") and got == ref, loop
 
 
 @pytest.mark.parametrize("sizes", [(3,), (40,), (3, 1), (2, 40)])
@@ -320,3 +416,69 @@ def test_inlined_finite_checks_agree_with_the_check(sizes):
             flagged = not inlined_ok()
             assert flagged == (not chk.ok()) or (flagged and chk.find() is None)
         assert truth == (not flagged or chk.find() is None)
+
+
+@pytest.mark.parametrize("part_rows, flush_seconds", [(None, None), (5, None), (None, 0.0)])
+def test_plan_in_c_records_as_the_recorder_does(tmp_path, part_rows, flush_seconds):
+    """The C loop makes ``Recorder.sample`` itself (``Recorder.skip_slot``: a sample in the
+    bucket of the last one only keeps its time, a new one writes its row, a full part and
+    a passed deadline flush): the part files and the final kept point of a run with a
+    recording interval are those of the Python loop, which calls ``sample`` every time;
+    also with parts of 5 rows, and with a flush at every row."""
+    import pyarrow.parquet as pq
+
+    from onorbit_cosim.cosim.results import Recorder
+
+    ran = 0
+    for seed in range(8):
+        tables = []
+        for native in (True, False):
+            slaves, conns, kw = _wiring(seed, [])
+            kw["slave_steps"][next(iter(slaves))] = 3e-3  # (multi-rate in any case)
+            kw["slave_steps"][list(slaves)[-1]] = 1e-3
+            kw["stop_time"] = round(kw["start_time"] + 0.051, 9)  # (not on the 4-tick grid)
+            m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
+            m.native_ticks = native
+            try:
+                m.initialize()
+            except M.MasterError:
+                break
+            out = tmp_path / f"{seed}{native}"
+            rec = Recorder(out, slaves, [(n, p) for n, s in slaves.items() for p in s.y],
+                           interval_ticks=4, flush_seconds=flush_seconds)
+            rec.open()
+            for g in rec.groups.values():
+                g.rows_per_part = part_rows or g.rows_per_part
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    m.run(recorder=rec)
+                except M.RunError:
+                    pass
+            rec.close()
+            assert m.loop == "multi-rate" and m.native == native
+            tables.append({(f.parent.name, f.name): pq.read_table(f).to_pydict()
+                           for f in sorted(out.glob("signals/*/part-*.parquet"))})
+        if tables:
+            assert tables[0] == tables[1], f"seed {seed}"
+            ran += 1
+    assert ran >= 4
+
+
+def test_tick_helper_compiled_into_the_cache_or_absent(tmp_path, monkeypatch):
+    """``master_loop.c`` is compiled into $ONORBIT_COSIM_CACHE on first use (this machine
+    and CI have a C compiler and the Python headers, so the tests above ran the C loops);
+    with ONORBIT_COSIM_NO_COMPILE there is none and the compiled loops run in Python."""
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(tmp_path))
+    assert master_loop.tick_function() is not None
+    assert [p.name[:12] for p in tmp_path.iterdir()] == ["master_loop_"]
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)
+    monkeypatch.setenv("ONORBIT_COSIM_NO_COMPILE", "1")
+    assert master_loop.tick_function() is None
+    m = M.Master({"a": Integrator("a", k=-1.0, x0=[1.0]), "b": Gain("b", k=2.0)},
+                 [Connection("a", "y", "b", "u")],
+                 M.MasterOptions(step=1e-3, stop_time=0.01, slave_steps={"b": 2e-3}))
+    m.run()
+    assert m.loop == "multi-rate" and not m.native
+    monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)  # (found again later)
