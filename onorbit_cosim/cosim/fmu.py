@@ -18,7 +18,10 @@ set, the doStep and every get of a plan built at ``enter_initialization_mode``, 
 to Python at anything but OK / Warning or an FMI 3 flag, where the Python code finishes the
 step as before (the same calls in the same order, tests/cosim/test_fmu_step.py);
 ``update_outputs`` (direct feedthrough) is one call too, the sets then the gets of the same
-plan. Buffers the ports see in another type (FMI 2 Integer / Enumeration / Boolean, FMI 3
+plan, and none at all into the FMU when the inputs are bitwise those of the last step (held,
+no input derivative) or update and no other FMI call came between (held outputs: the
+Gauss-Seidel master's update right after a step; see :meth:`FmuSlave.update_outputs`).
+Buffers the ports see in another type (FMI 2 Integer / Enumeration / Boolean, FMI 3
 Float32, Int8 ... UInt32, Boolean, Enumeration) are converted in Python before the call
 (sets) and after it (gets). Otherwise each call is a ctypes call with arguments built once
 (:func:`~onorbit_cosim.cosim.fmu_buffers.c_function`); ``one_call_step = False`` chooses
@@ -153,7 +156,8 @@ def _fmi2_log_dispatcher(logger_type):
 
 def _converting(fn, set_convs: tuple, get_convs: tuple):
     """``fn(plan)`` (``oc_fmu_step`` / ``oc_fmu_update``) with the set converters run before
-    it and, when it made every call (returned 0), the get converters after it."""
+    it and, when it made every call (returned 0), the get converters after it (not after
+    an ``oc_fmu_update`` that needed no call, 2: the outputs are those converted last)."""
     def call(plan):
         for conv in set_convs:
             conv()
@@ -183,7 +187,12 @@ class FmuSlave(Slave):
     2.6 / 2.7 us instead of 4.0 / 4.9 us, both paths timed in one run
     (benchmarks/bench_native_fmus.py, load 1.4); update_outputs of Perturbation 5.6 / 5.1 us
     instead of 6.6 / 6.4 us, the Gain test FMU's step (an Integer output: a converter)
-    4.4 / 4.3 us instead of 7.3 / 8.6 us (the same benchmark, load 1.0).
+    4.4 / 4.3 us instead of 7.3 / 8.6 us (the same benchmark, load 1.0). Held outputs
+    (:meth:`update_outputs` with the inputs of the last step: no FMI call): a Perturbation
+    step + ``update_outputs(t + h)`` 6.7 / 6.5 us instead of 7.4 / 7.1 us, the update alone
+    1.2 / 1.3 us instead of 2.0 / 2.0 us, Gain's step + update 5.8 / 5.5 us instead of
+    7.5 / 7.0 us (``reuse_held_outputs`` false, timed alternately; the same benchmark's
+    ``--update-only``, load 2.0).
     """
 
     type_name = "fmu"
@@ -191,6 +200,10 @@ class FmuSlave(Slave):
     #: False (on the class or an instance, before ``enter_initialization_mode``): the Python
     #: path, three ctypes calls per step (the same calls, for comparisons)
     one_call_step = True
+    #: ``update_outputs`` with the inputs of the last set makes no FMI call (one-call path;
+    #: see :meth:`update_outputs`); False (before ``enter_initialization_mode``): every
+    #: ``update_outputs`` makes its sets and gets (for comparisons)
+    reuse_held_outputs = True
 
     def __init__(self, name: str = "fmu", path: str | os.PathLike | None = None, **params: Any):
         if path is None:
@@ -221,6 +234,7 @@ class FmuSlave(Slave):
         self._pull_calls: list = []
         self._one_call = None  # the one-call step (_bind_one_call)
         self._one_update = None  # the one-call update_outputs (_bind_one_call)
+        self._fresh = None  # the one-call plans' flag of held outputs (_bind_one_call)
         self._time = 0.0
         # FMI 3 early return: allowed when the FMU says it might (mightReturnEarlyFromDoStep;
         # do_step then completes the step). Event Mode: used when the FMU has it and might
@@ -353,6 +367,8 @@ class FmuSlave(Slave):
         from fmpy.fmi1 import FMICallException
 
         since = self._n_logged
+        if self._fresh is not None:  # another FMI call: the held outputs are not known
+            self._fresh.value = 0
         try:
             return fn(*args)
         except FMICallException as e:
@@ -602,8 +618,9 @@ class FmuSlave(Slave):
         self._bind_one_call()
 
     def _bind_one_call(self) -> None:
-        """``self._one_call``: (``oc_fmu_step``, the (t, h) array its plans read, the plans'
-        addresses by ``noSetFMUStatePriorToCurrentPoint``) and ``self._one_update``:
+        """``self._one_call``: (``oc_fmu_step``, a float64 memoryview of the (t, h) array its
+        plans read, the plans' addresses by ``noSetFMUStatePriorToCurrentPoint``) and
+        ``self._one_update``:
         (``oc_fmu_update``, its plan's address) when a step can be one call into C
         (:mod:`~onorbit_cosim.cosim.fmu_step`): no String or Binary buffer,
         :attr:`one_call_step` true and the helper library available; else None (the Python
@@ -613,7 +630,7 @@ class FmuSlave(Slave):
         failed), as the Python path converts it next to its call: the two C functions are
         then wrapped in :func:`_converting`, else called as they are (nothing added to a
         step of an FMU without converters)."""
-        self._one_call = self._one_update = None
+        self._one_call = self._one_update = self._fresh = None
         if not self.one_call_step or any(b.kind in ("string", "binary")
                                          for b in self._in + self._out):
             return
@@ -630,10 +647,12 @@ class FmuSlave(Slave):
                          self._der_buf, self._der_n, self._der_order))
             names.append("fmi2SetRealInputDerivatives")
         gets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._out]
+        fresh = ctypes.c_longlong(0) if self.reuse_held_outputs else None
         times, plans, self._one_keep = fmu_step.build_plans(
             self._component, self._do_step_fn, self.fmi3, sets, gets,
             getattr(self, "_flag_mem", None) if self.fmi3 else None,
-            self._last_time if self.fmi3 else None)
+            self._last_time if self.fmi3 else None, fresh)
+        self._fresh = fresh
         self._one_plans = plans
         self._one_names = (names, [b.fn.__name__ for b in self._out])
         set_convs = tuple(b.call[2] for b in self._in if b.call[2] is not None)
@@ -643,26 +662,35 @@ class FmuSlave(Slave):
         if set_convs or get_convs:
             step, update = (_converting(step, set_convs, get_convs),
                             _converting(update, set_convs, get_convs))
-        self._one_call = (step, times, addr[:2])
+        # (t, h) written through a memoryview: 50 ns less per step than ctypes' item setter
+        self._one_call = (step, memoryview(times).cast("B").cast("d"), addr[:2])
         self._one_update = (update, addr[2])
 
-    def _push_inputs(self, t: float) -> None:
-        since = self._n_logged
-        for buf in self._in:
-            st = buf.push()
+    def _set_inputs(self, since: int, t: float) -> None:
+        """The value sets one by one (the path without a plan): each buffer's converter,
+        then its ``fmi?Set*``; an error names the call, ``t`` and the FMU's messages since
+        ``since``. Clears the flag of held outputs (these calls are not the plan's)."""
+        if self._fresh is not None:
+            self._fresh.value = 0
+        for fn, args, conv in self._push_calls:
+            if conv is not None:
+                conv()
+            st = fn(*args)
             if st > 1:
-                self._fail(buf.fn.__name__, st, since, t)
+                self._fail(fn.__name__, st, since, t)
 
-    def _pull_outputs(self, t: float) -> None:
-        since = self._n_logged
-        for buf in self._out:
-            st = buf.pull()
+    def _get_outputs(self, since: int, t: float) -> None:
+        """The gets one by one: each buffer's ``fmi?Get*``, then its converter."""
+        for fn, args, conv in self._pull_calls:
+            st = fn(*args)
             if st > 1:
-                self._fail(buf.fn.__name__, st, since, t)
+                self._fail(fn.__name__, st, since, t)
+            if conv is not None:
+                conv()
 
     def exit_initialization_mode(self) -> None:
         t0 = self.start_time
-        self._push_inputs(t0)
+        self._set_inputs(self._n_logged, t0)
         self.terminate_requested = False
         self.terminated_at = None
         self._call("fmi3ExitInitializationMode" if self.fmi3 else "fmi2ExitInitializationMode",
@@ -678,7 +706,7 @@ class FmuSlave(Slave):
                 self._fmi_state = "step"
         else:
             self._fmi_state = "step"
-        self._pull_outputs(t0)
+        self._get_outputs(self._n_logged, t0)
         self._time = t0
         self._initialized = True
 
@@ -706,12 +734,7 @@ class FmuSlave(Slave):
                 self._time = t_end
                 return True
         since = self._n_logged
-        for fn, args, conv in self._push_calls:
-            if conv is not None:
-                conv()
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
+        self._set_inputs(since, t)
         if self._has_der:
             st = self._der_fn(*self._der_args)
             if st > 1:
@@ -732,12 +755,7 @@ class FmuSlave(Slave):
         t_end = t + h  # the common case, inline (the end of _after_do_step)
         if self.terminate_requested:
             self.terminated_at = t_end
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t_end)
-            if conv is not None:
-                conv()
+        self._get_outputs(since, t_end)
         self._time = t_end
         return True
 
@@ -796,12 +814,7 @@ class FmuSlave(Slave):
                 t_end = reached
         if self.terminate_requested:
             self.terminated_at = t_end
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t + h)
-            if conv is not None:
-                conv()
+        self._get_outputs(since, t + h)
         self._time = t_end
         return True
 
@@ -925,30 +938,38 @@ class FmuSlave(Slave):
         of ``do_step`` (not ``fmi2SetRealInputDerivatives``), then its ``fmi?Get*`` calls.
         One call into C (``oc_fmu_update``) where ``do_step`` is one; an error names the
         failing call, ``t`` and the messages the FMU logged since the first set (the last
-        three if none), on both paths."""
+        three if none), on both paths.
+
+        Held outputs (one-call path, :attr:`reuse_held_outputs`): no FMI call at all when
+        every input buffer is bitwise what the last complete one-call ``do_step`` or
+        ``update_outputs`` passed to the FMU, that ``do_step`` set no input derivative, and
+        no other FMI call was made on the instance since (``set_state``, ``terminate``, Event
+        Mode, a failed or Python-path step: every call outside the plans clears the flag,
+        ``fmu_step.c``'s ``*fresh``); ``self.y`` keeps the outputs the FMU returned then.
+        The Gauss-Seidel master calls ``update_outputs(t + h)`` right after the step of a
+        feedthrough slave with the very inputs the step used, so this skips every such
+        call. FMI-conformant: after ``fmi2DoStep`` / ``fmi3DoStep`` the outputs are those at
+        ``t + h`` computed from the state reached and the inputs as set (held over the step,
+        no derivatives: the co-simulation chapters of FMI 2.0 and 3.0, where ``fmi?Get*`` at
+        a communication point / in Step Mode returns the values of the current state and
+        inputs), and an input set to the value it has changes neither, so setting the same
+        values and getting the outputs returns the numbers already held (the six bundled
+        scenarios: bit-identical; call traces: tests/cosim/test_fmu_step.py). The compare is
+        in C, inside the one ``oc_fmu_update`` call (``memcmp`` of the buffers against a copy
+        the sets keep)."""
         since = self._n_logged
         upd = self._one_update
         if upd is not None:
             fn, plan = upd
-            if fn(plan):
+            if fn(plan) == 1:  # 2: held outputs, no call needed
                 p = self._one_plans[2]
                 i, st = p.stop_index, p.stop_status
                 if i < p.n_set:
                     self._fail(self._one_names[0][i], st, since, t)
                 self._failed_get(i - p.n_set - 1, st, since, t)
             return
-        for fn, args, conv in self._push_calls:
-            if conv is not None:
-                conv()
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
-        for fn, args, conv in self._pull_calls:
-            st = fn(*args)
-            if st > 1:
-                self._fail(fn.__name__, st, since, t)
-            if conv is not None:
-                conv()
+        self._set_inputs(since, t)
+        self._get_outputs(since, t)
 
     def terminate(self) -> None:
         """``fmi?Terminate``, from the states that allow it only (FMI 2: stepComplete,
@@ -965,6 +986,8 @@ class FmuSlave(Slave):
         if self._fmu is not None:
             fmu, self._fmu = self._fmu, None
             self._fmi_state = "none"
+            if self._fresh is not None:
+                self._fresh.value = 0
             try:
                 if self.fmi3:
                     fmu.fmi3FreeInstance(fmu.component)
