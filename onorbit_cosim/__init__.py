@@ -22,8 +22,8 @@ __version__ = _version()
 
 
 def _native_build_settings():
-    """(C compiler or None, cache folder) for the engine's C helpers (cosim/cbuild.py,
-    cosim/fmu_step.py): the same as for the generated CasADi code."""
+    """(C compiler or None, cache folder) for the engine's C helpers (cosim/cbuild.py:
+    fmu_step, master_loop, ...): the same as for the generated CasADi code."""
     from .symbolic.codegen import cache_dir, find_compiler
 
     return find_compiler(), cache_dir()
@@ -37,11 +37,6 @@ def _configure_engine() -> None:
         pass
     else:
         cbuild.build_settings = _native_build_settings
-    try:
-        from .cosim import fmu_step
-    except ImportError:
-        return
-    fmu_step.build_settings = _native_build_settings
 
 
 _configure_engine()

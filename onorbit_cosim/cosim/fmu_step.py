@@ -27,29 +27,24 @@ other than Float64 / Int64 / UInt64) take the plan too: FmuSlave runs their set 
 before the call into C and their get converters after it (only the gets that were made,
 when one failed); String and Binary buffers keep the Python path.
 
-The library is compiled once per machine, like the CasADi code
-(:mod:`onorbit_cosim.symbolic.codegen`): ``fmu_step_<hash>.so`` in the same cache folder
-(``$ONORBIT_COSIM_CACHE``, else ``casadi/`` of the user cache), with the machine's C compiler
-(:func:`onorbit_cosim.toolchain.find_c_compiler`, handed to the engine by the package:
-:data:`build_settings`; the hash covers the source, the compiler and the flags), stored
-atomically (compiled to a temporary file, then ``os.replace``), so concurrent processes
-never load half a file. Without a compiler, with
-``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails, :func:`library` is None and
-FmuSlave keeps its Python path (three ctypes calls per step, the same results).
+The library is compiled once per machine by the engine's one builder,
+:mod:`onorbit_cosim.cosim.cbuild` (``cbuild.library("fmu_step", SOURCE)``: the machine's C
+compiler, ``fmu_step_<hash>.so`` in the cache folder, the hash covering the source, the
+compiler and the flags, stored atomically). Without a compiler, with
+``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails (a message on stderr),
+:func:`library` is None and FmuSlave keeps its Python path (three ctypes calls per step,
+the same results).
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
+from . import cbuild
+
 SOURCE = Path(__file__).with_name("fmu_step.c")
-FLAGS = ("-O2", "-fPIC", "-shared")
 
 #: kinds of a call (``oc_call.kind``)
 FMI2, FMI3, FMI2_DER = 0, 1, 2
@@ -83,54 +78,23 @@ _UNSET = object()
 _LIB = _UNSET  # the loaded library (None: not available), once per process
 _UPDATE = None  # its oc_fmu_update
 
-#: Where the library is built: a function of no argument returning (the C compiler, or None
-#: for the Python path; the cache folder). The engine imports nothing of the package above it
-#: (``tests/test_layers.py``), so the package fills this in when it is imported
-#: (``onorbit_cosim/__init__.py``: the compiler and cache folder of the generated CasADi code,
-#: :func:`onorbit_cosim.symbolic.codegen.find_compiler` and ``cache_dir``). None: FMU steps
-#: take the Python path.
-build_settings = None
-
-
-def library_path(cc: str, folder: Path) -> Path:
-    """The file in ``folder`` of the library compiled by ``cc``."""
-    h = hashlib.sha256(SOURCE.read_bytes())
-    h.update(f"|{os.path.realpath(cc)}|{' '.join(FLAGS)}|{sys.platform}".encode())
-    return Path(folder) / f"fmu_step_{h.hexdigest()[:16]}.so"
-
-
-def _compile(cc: str, lib: Path) -> None:
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        out = Path(tmp) / lib.name
-        proc = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", str(out)],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"compiling {SOURCE} with {cc} failed:\n{proc.stderr[-2000:]}")
-        os.replace(out, lib)
-
-
 def library():
     """The step function ``oc_fmu_step`` (a ctypes function: returns 0 when every call of
     the plan was made, 1 when it stopped), compiled on first use; None without a compiler,
-    with ``ONORBIT_COSIM_NO_COMPILE``, without :data:`build_settings` or when compiling
-    fails (a message on stderr)."""
+    with ``ONORBIT_COSIM_NO_COMPILE``, without ``cbuild.build_settings`` or when compiling
+    fails (a message on stderr); :func:`cbuild.reason("fmu_step")
+    <onorbit_cosim.cosim.cbuild.reason>` says why."""
     global _LIB, _UPDATE
     if _LIB is not _UNSET:
         return _LIB
     _LIB = None
-    if build_settings is None:
-        return None
-    cc, folder = build_settings()
-    if cc is None or not SOURCE.is_file():
+    dll = cbuild.library("fmu_step", SOURCE, fallback="FMU steps take the Python path "
+                         "(three ctypes calls per step)")
+    if dll is None:
         return None
     try:
-        lib = library_path(cc, folder)
-        if not lib.is_file():
-            _compile(cc, lib)
-        dll = ctypes.CDLL(str(lib))
         fn, update = dll.oc_fmu_step, dll.oc_fmu_update
-    except (OSError, RuntimeError, AttributeError) as e:
+    except AttributeError as e:
         print(f"onorbit_cosim: FMU steps take the Python path (three ctypes calls per "
               f"step): {e}", file=sys.stderr)
         return None
