@@ -107,14 +107,23 @@ def _controller_inputs():
             "link_force": rng.normal(size=21) * 1e-3}
 
 
-def _make_step(kind: str, path: str, one_call: bool = True, reuse: bool = True):
+def _make_step(kind: str, path: str, one_call: bool = True, reuse: bool = True,
+               builtin: bool = True):
     """(slave, step(t)) of one benchmark FMU set up as in a run. ``kind`` ``X:raw``: the
     FMI calls FmuSlave makes, from its bound objects without FmuSlave's logic (what any
     Python host pays): the three ctypes calls of the Python path, or (``one_call``) the one
     ``oc_fmu_step`` call. ``X-upd``: a changed input, then ``update_outputs``; ``X-held``:
     a step with a changed input, then ``update_outputs(t + h)`` with the step's inputs (the
     Gauss-Seidel master's calls for a feedthrough slave); ``X-same``: ``update_outputs``
-    with the inputs of the last one. ``reuse``: FmuSlave.reuse_held_outputs."""
+    with the inputs of the last one. ``reuse``: FmuSlave.reuse_held_outputs. ``builtin``:
+    the one-call plans called through the extension's built-in functions, else through
+    ctypes (``fmu_step.builtin``; where the extension is not built, ctypes either way)."""
+    try:
+        from onorbit_cosim.cosim import fmu_step
+    except ImportError:  # an old revision (--old-rev)
+        fmu_step = None
+    if fmu_step is not None:
+        fmu_step.builtin = builtin
     from onorbit_cosim.cosim.fmu import FmuSlave
 
     kind, _, raw = kind.partition(":")
@@ -218,11 +227,12 @@ def _time_step(kind: str, path: str, n: int, count: int | None = None,
     each continuing its own time). ``count``: run exactly that many steps of the first path
     between a callgrind zero (``os.getppid``) and dump (``os.getpgrp``), untimed (see
     ``_python_instructions``)."""
-    names = {"one": ["one"], "py": ["py"], "both": ["one", "py"],
-             "three": ["one", "noreuse", "py"]}[paths]
+    names = {"one": ["one"], "py": ["py"], "both": ["one", "ctypes", "py"],
+             "three": ["one", "ctypes", "noreuse", "py"]}[paths]
     runs = {}
     for name in names:
-        s, step = _make_step(kind, path, one_call=name != "py", reuse=name != "noreuse")
+        s, step = _make_step(kind, path, one_call=name != "py", reuse=name != "noreuse",
+                             builtin=name != "ctypes")
         if step is None:
             return {name: [float("nan")] for name in names}
         runs[name] = [s, step, 0]  # continuous communication points k * 1 ms
@@ -449,14 +459,15 @@ def main(argv=None) -> int:
           f"Python path timed alternately in one process, and (FMI 2) from a C loop with "
           f"its instructions per step" + (f"; pinned to core {args.cpu}"
                                           if args.cpu is not None else ""))
-    print(f"  {'FMU':34s} {'one call':>10s} {'Python':>10s} {'old path':>10s} "
+    print(f"  {'FMU':34s} {'one call':>10s} {'ctypes':>10s} {'Python':>10s} {'old path':>10s} "
           f"{'previous':>10s} {'pythonfmu':>12s} {'target':>6s} {'raw 3':>10s} {'raw 1':>10s} "
           f"{'C loop':>7s} {'prev':>6s} {'instr/step':>11s} {'prev':>9s}")
     prev_dir = Path(args.previous_dir) if args.previous_dir else None
 
     def timed(kind, f, n, env=None, reps=args.reps, paths="one"):
         """{path: 'min/median'} of one --one process."""
-        names = {"both": ["one", "py"], "three": ["one", "noreuse", "py"]}.get(paths, [paths])
+        names = {"both": ["one", "ctypes", "py"],
+                 "three": ["one", "ctypes", "noreuse", "py"]}.get(paths, [paths])
         if not f.is_file():
             return dict.fromkeys(names, "not built")
         out = subprocess.run([sys.executable, __file__, "--one", kind, str(f), "-n", str(n),
@@ -508,7 +519,8 @@ def main(argv=None) -> int:
                                     f"{'holds' if best <= target else 'does not hold'} "
                                     f"(one call {now}, Python path {pypath}"
                                     + (f", old path {old}" if old_env else "") + ")")
-                print(f"  {what:34s} {now:>10s} {pypath:>10s} {old:>10s} {prev:>10s} "
+                print(f"  {what:34s} {now:>10s} {both['ctypes']:>10s} {pypath:>10s} {old:>10s} "
+                      f"{prev:>10s} "
                       f"{pyf:>12s} {target:6.1f} {raws['py']:>10s} {raws['one']:>10s} "
                       f"{c[0]:>7s} {c[1]:>6s} {c[2]:>11s} {c[3]:>9s}", flush=True)
         print(f"update_outputs (every set, every get; {L} links of 32) and a buffer with a "
@@ -516,8 +528,8 @@ def main(argv=None) -> int:
               f"reuse_held_outputs = False (every update makes its calls: the path before "
               f"held outputs) and the Python path, timed alternately in one process, us of "
               f"process CPU time, min/median of {args.reps} x {args.n} calls")
-        print(f"  {'FMU':22s} {'call':>27s} {'one call':>10s} {'no reuse':>10s} "
-              f"{'Python':>10s}")
+        print(f"  {'FMU':22s} {'call':>27s} {'one call':>10s} {'ctypes':>10s} "
+              f"{'no reuse':>10s} {'Python':>10s}")
         for kind, native, call in (
                 ("pert-upd", "Perturbation", "update (input changed)"),
                 ("pert-same", "Perturbation", "update (inputs held)"),
@@ -528,7 +540,7 @@ def main(argv=None) -> int:
             for sub in ("fmi2", "fmi3"):
                 r = timed(kind, d / sub / f"{native}.fmu", args.n, paths="three")
                 print(f"  {sub + '/' + native:22s} {call:>27s} {r['one']:>10s} "
-                      f"{r['noreuse']:>10s} {r['py']:>10s}", flush=True)
+                      f"{r['ctypes']:>10s} {r['noreuse']:>10s} {r['py']:>10s}", flush=True)
         if not args.no_controller and not args.update_only:
             from onorbit_cosim.fmu_build import controller
 
@@ -557,8 +569,9 @@ def main(argv=None) -> int:
     for line in verdicts:
         print(f"target (issue 15): {line}")
     print("one call: FmuSlave.do_step crossing into C once (fmu_step.c: every set, doStep, "
-          "every get); Python: FmuSlave's Python path (one_call_step = False: one ctypes "
-          "call each), timed alternately with it in one process")
+          "every get) through the built-in function of the extension _oc_fmu_step; ctypes: "
+          "the same plans through ctypes (the fallback); Python: FmuSlave's Python path "
+          "(one_call_step = False: one ctypes call each), timed alternately with it in one process")
     print("raw 3 / raw 1: the same FMI calls without FmuSlave's logic, as the Python path "
           "makes them (3 ctypes calls) / as one oc_fmu_step call; C loop: the same calls "
           "from C (the FMU's own code); instr/step: callgrind, C loop")

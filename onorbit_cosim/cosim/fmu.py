@@ -636,9 +636,13 @@ class FmuSlave(Slave):
             return
         from . import fmu_step
 
-        step, update = fmu_step.library(), fmu_step.update_function()
-        if step is None or update is None:
-            return
+        fns = fmu_step.builtin_functions()  # built-in functions taking an int address
+        address = int
+        if fns is None:  # the ctypes functions
+            fns, address = (fmu_step.library(), fmu_step.update_function()), ctypes.c_void_p
+            if fns[0] is None or fns[1] is None:
+                return
+        step, update = fns
         kind = fmu_step.FMI3 if self.fmi3 else fmu_step.FMI2
         sets = [(b.fn, kind, b.vr, b.n_vr, b.cbuf, b.n_values, None) for b in self._in]
         names = [b.fn.__name__ for b in self._in]
@@ -658,7 +662,7 @@ class FmuSlave(Slave):
         set_convs = tuple(b.call[2] for b in self._in if b.call[2] is not None)
         self._one_get_conv_list = [b.call[2] for b in self._out]  # by get, None: no converter
         get_convs = tuple(c for c in self._one_get_conv_list if c is not None)
-        addr = tuple(ctypes.c_void_p(ctypes.addressof(p)) for p in plans)
+        addr = tuple(address(ctypes.addressof(p)) for p in plans)
         if set_convs or get_convs:
             step, update = (_converting(step, set_convs, get_convs),
                             _converting(update, set_convs, get_convs))

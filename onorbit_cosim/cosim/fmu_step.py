@@ -74,6 +74,75 @@ class OcPlan(ctypes.Structure):
                 ("fresh", ctypes.c_void_p), ("held", ctypes.c_longlong)]
 
 
+#: The CPython built-in entry points (``step(address)`` / ``update(address)``: the plan's
+#: address as an int) around the same two C functions, :data:`SOURCE` compiled into the
+#: extension module ``_oc_fmu_step``: a call costs no ctypes argument conversion. Like the
+#: ctypes functions they release the GIL for the plan's FMI calls and return the C result.
+_EXT_GLUE = r"""
+static PyObject *ext_call(PyObject *arg, int (*fn)(oc_plan *)) {
+    oc_plan *p = (oc_plan *)PyLong_AsVoidPtr(arg);
+    int r;
+    if (p == NULL) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "_oc_fmu_step: the plan's address is 0");
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    r = fn(p);
+    Py_END_ALLOW_THREADS
+    return PyLong_FromLong(r);
+}
+
+static PyObject *ext_step(PyObject *self, PyObject *arg) {
+    (void)self;
+    return ext_call(arg, oc_fmu_step);
+}
+
+static PyObject *ext_update(PyObject *self, PyObject *arg) {
+    (void)self;
+    return ext_call(arg, oc_fmu_update);
+}
+
+static PyMethodDef ext_methods[] = {
+    {"step", ext_step, METH_O, "oc_fmu_step(plan at this address)"},
+    {"update", ext_update, METH_O, "oc_fmu_update(plan at this address)"},
+    {NULL, NULL, 0, NULL}
+};
+
+static struct PyModuleDef ext_module = {
+    PyModuleDef_HEAD_INIT, "_oc_fmu_step", "fmu_step.c's oc_fmu_step / oc_fmu_update",
+    -1, ext_methods
+};
+
+PyMODINIT_FUNC PyInit__oc_fmu_step(void) { return PyModule_Create(&ext_module); }
+"""
+
+#: whether FmuSlave calls its plans through the built-in entry points
+#: (:func:`builtin_functions`) where they can be built; False: through ctypes
+#: (:func:`library`; the tests run both)
+builtin = True
+
+
+def builtin_functions():
+    """(``step``, ``update``): ``oc_fmu_step`` / ``oc_fmu_update`` as built-in functions of
+    the extension module ``_oc_fmu_step`` (:data:`SOURCE` with ``Python.h`` and a few lines
+    of glue, built by :func:`cbuild.extension <onorbit_cosim.cosim.cbuild.extension>`),
+    taking the plan's address as an int; None where the extension cannot be had (no
+    compiler or ``Python.h``, ``ONORBIT_COSIM_NO_COMPILE``; a failure is printed on stderr)
+    or :data:`builtin` is false: FmuSlave then takes the ctypes functions (:func:`library`).
+    """
+    if not builtin:
+        return None
+    try:
+        text = SOURCE.read_text()
+    except OSError:
+        return None
+    mod = cbuild.extension("_oc_fmu_step",
+                           "#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n" + text + _EXT_GLUE,
+                           fallback="FMU steps call fmu_step.c through ctypes")
+    return None if mod is None else (mod.step, mod.update)
+
+
 _UNSET = object()
 _LIB = _UNSET  # the loaded library (None: not available), once per process
 _UPDATE = None  # its oc_fmu_update

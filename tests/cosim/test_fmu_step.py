@@ -19,7 +19,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from onorbit_cosim.cosim import fmu_step
+from onorbit_cosim.cosim import cbuild, fmu_step
 from onorbit_cosim.cosim.fmu import FmuSlave
 from onorbit_cosim.cosim.slave import SlaveError
 
@@ -47,6 +47,14 @@ def fmus():
     for name in NAMES:
         build.build_all(out, only=name, verbose=False)
     return lambda name, v: build.fmu_path(name, v, out)
+
+
+@pytest.fixture(params=("builtin", "ctypes"))
+def entry(request, monkeypatch):
+    """The plans called through the extension's built-in functions, then through ctypes
+    (the fallback where the extension cannot be built): the same calls on both."""
+    monkeypatch.setattr(fmu_step, "builtin", request.param == "builtin")
+    return request.param
 
 
 def _values(kind, args, size: int) -> tuple:
@@ -168,6 +176,10 @@ def _both(path, script, params=None, inputs=None, may_restore=False, cls=FmuSlav
         outcome += [("y", {k: v.tobytes() for k, v in s.y.items()}),
                     ("end", s.terminate_requested, s.terminated_at, s._time, s._fmi_state),
                     ("log", s.log_messages)]
+        if one and not fmu_step.builtin:  # the ctypes functions take a c_void_p
+            assert isinstance(s._one_update[1], ctypes.c_void_p)
+        elif one:  # the built-in ones an int
+            assert isinstance(s._one_update[1], int), cbuild.reason("_oc_fmu_step")
         runs.append((s._one_call is not None and s._one_update is not None, trace, outcome))
         del keep
         s.free()
@@ -193,7 +205,7 @@ def _same(path, script, **kw):
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
 @pytest.mark.parametrize("may_restore", (False, True))
-def test_steps_make_the_same_calls(fmus, v, may_restore):
+def test_steps_make_the_same_calls(fmus, v, may_restore, entry):
     """Dahlquist with a changing input: the same sets, doSteps (noSetFMUStatePrior...
     following may_restore_state) and gets, with the same values."""
     def change(s, i):
@@ -222,7 +234,7 @@ def test_input_derivatives_are_in_the_plan(fmus):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_do_step_error_and_discard(fmus, v):
+def test_do_step_error_and_discard(fmus, v, entry):
     """FailAt: doStep returns fmiError at t_fail (the same message, with the FMU's log);
     Rejecting: a discard, then doStep refused (illegal call sequence), a restored state."""
     _, out = _same(fmus("FailAt", v), _steps(0.05, 10), params={"t_fail": 0.25})
@@ -244,7 +256,7 @@ def test_do_step_error_and_discard(fmus, v):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_set_and_get_errors(fmus, v):
+def test_set_and_get_errors(fmus, v, entry):
     """A set failing (Dahlquist after terminate) and a get failing (an output's value
     reference made invalid, in the buffer both paths share): the same call, the same
     message, on both paths."""
@@ -298,7 +310,7 @@ def test_structural_int_and_uint64(fmus):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_update_outputs_make_the_same_calls(fmus, v):
+def test_update_outputs_make_the_same_calls(fmus, v, entry):
     """MassSpring's F_c = k_c (x - x_c) + d_c (v - v_c) (feedthrough from x_c, v_c) through
     update_outputs before and after each step: the sets and the gets of do_step, without
     fmi2SetRealInputDerivatives and without a doStep, in C as in Python."""
@@ -331,7 +343,7 @@ def test_update_outputs_make_the_same_calls(fmus, v):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_update_outputs_errors(fmus, v):
+def test_update_outputs_errors(fmus, v, entry):
     """update_outputs with a set failing (Dahlquist after terminate) and with a get failing
     (an invalid value reference): the same call, the same message, the same log, on both
     paths; the message names the failing function, the time and the FMU's log."""
@@ -368,7 +380,7 @@ def _segments(trace: list) -> list:
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_update_outputs_with_held_inputs_make_no_call(fmus, v):
+def test_update_outputs_with_held_inputs_make_no_call(fmus, v, entry):
     """update_outputs(t + h) right after a step, with the inputs the step used (what the
     Gauss-Seidel master does for a feedthrough slave): on the one-call path no FMI call at
     all, and self.y bitwise what the Python path gets from the FMU by setting the same
@@ -446,7 +458,7 @@ class NumericFeedthrough(FmuSlave):
 
 
 @pytest.mark.parametrize("v", ("2.0", "3.0"))
-def test_buffers_with_converters_take_the_one_call_path(fmus, v):
+def test_buffers_with_converters_take_the_one_call_path(fmus, v, entry):
     """Gain (n_steps: an Integer / Int32 output) and the numeric Feedthrough (FMI 2 Integer,
     Boolean; FMI 3 Float32, Int8 ... UInt32, Boolean inputs and outputs): the set converters
     before the call into C, the get converters after it; the same calls with the same bytes
