@@ -13,10 +13,11 @@ loads the library and makes the instance; a step's calls (``fmi?Set*``, ``fmi?Do
 ``fmi?Get*``: one per variable type) go to the FMU's C functions directly, the other calls
 through fmpy. Where no input or output is a String or Binary and a C compiler is
 available, ``do_step`` crosses from Python into C once: a helper of ours
-(:mod:`~onorbit_cosim.cosim.fmu_step`, compiled once per machine into the cache) makes every
-set, the doStep and every get of a plan built at ``enter_initialization_mode``, and returns
-to Python at anything but OK / Warning or an FMI 3 flag, where the Python code finishes the
-step as before (the same calls in the same order, tests/cosim/test_fmu_step.py);
+(:mod:`~onorbit_cosim.cosim.fmu_step`, compiled once per machine into the cache and called
+as a built-in function of a CPython extension, or through ctypes without ``Python.h``)
+makes every set, the doStep and every get of a plan built at ``enter_initialization_mode``,
+and returns to Python at anything but OK / Warning or an FMI 3 flag, where the Python code
+finishes the step as before (the same calls in the same order, tests/cosim/test_fmu_step.py);
 ``update_outputs`` (direct feedthrough) is one call too, the sets then the gets of the same
 plan, and none at all into the FMU when the inputs are bitwise those of the last step (held,
 no input derivative) or update and no other FMI call came between (held outputs: the

@@ -27,13 +27,22 @@ other than Float64 / Int64 / UInt64) take the plan too: FmuSlave runs their set 
 before the call into C and their get converters after it (only the gets that were made,
 when one failed); String and Binary buffers keep the Python path.
 
-The library is compiled once per machine by the engine's one builder,
-:mod:`onorbit_cosim.cosim.cbuild` (``cbuild.library("fmu_step", SOURCE)``: the machine's C
-compiler, ``fmu_step_<hash>.so`` in the cache folder, the hash covering the source, the
+FmuSlave calls the two C functions through built-in functions of a CPython extension
+module, ``_oc_fmu_step`` (:func:`builtin_functions`: ``fmu_step.c`` with ``Python.h`` and a
+few lines of glue taking the plan's address as an int), which spares ctypes' argument and
+result conversion: a SimpleOrbit step 2.7 / 3.0 us instead of 3.4 / 3.8 us through ctypes
+(FMI 2 / 3), a Perturbation ``update_outputs`` with held inputs 0.8 / 1.2 us instead of
+1.3 / 2.0 us (benchmarks/bench_native_fmus.py, both entries timed alternately in one
+process, load 1.0-1.2). Where the extension cannot be built (no ``Python.h``) it calls
+them through ctypes (:func:`library`): the same calls, the same results.
+
+Both are compiled once per machine by the engine's one builder,
+:mod:`onorbit_cosim.cosim.cbuild` (``cbuild.library("fmu_step", SOURCE)`` and
+``cbuild.extension("_oc_fmu_step", ...)``: the machine's C compiler, ``fmu_step_<hash>.so``
+/ ``_oc_fmu_step_<hash><EXT_SUFFIX>`` in the cache folder, the hash covering the source, the
 compiler and the flags, stored atomically). Without a compiler, with
-``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails (a message on stderr),
-:func:`library` is None and FmuSlave keeps its Python path (three ctypes calls per step,
-the same results).
+``ONORBIT_COSIM_NO_COMPILE=1``, or if the compilation fails (a message on stderr), both are
+None and FmuSlave keeps its Python path (three ctypes calls per step, the same results).
 """
 
 from __future__ import annotations
