@@ -529,3 +529,25 @@ def test_library_compiled_into_the_cache_or_absent(tmp_path, monkeypatch, fmus):
     assert s._one_call is None and s._one_update is None and s.do_step(0.0, 0.1)
     assert np.isfinite(s.y["x"][0])
     s.free()
+
+
+def test_without_python_headers_the_plans_go_through_ctypes(tmp_path, monkeypatch, fmus):
+    """No Python.h: no built-in entry (the reason kept), the ctypes functions take the plans
+    (a c_void_p address), one call per step, the outputs of the Python path."""
+    monkeypatch.setenv("ONORBIT_COSIM_CACHE", str(tmp_path))
+    monkeypatch.setattr(cbuild, "python_include", lambda: None)
+    assert fmu_step.builtin_functions() is None
+    assert "Python.h" in cbuild.reason("_oc_fmu_step")
+    ys = []
+    for one in (True, False):
+        s = FmuSlave("d", fmus("Dahlquist", "2.0"))
+        s.one_call_step = one
+        s.setup_experiment(0.0)
+        s.enter_initialization_mode()
+        s.exit_initialization_mode()
+        if one:
+            assert isinstance(s._one_update[1], ctypes.c_void_p)
+        assert s.do_step(0.0, 0.1)
+        ys.append(s.y["x"].tobytes())
+        s.free()
+    assert ys[0] == ys[1]
