@@ -235,10 +235,17 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
     time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)  # warm-up (untimed)
     short, _, _, m = time_master(kind, n, s0, algorithm, multi=multi, extrapolation=ex)
     long, _, _, _ = time_master(kind, n, 3 * s0, algorithm, multi=multi, extrapolation=ex)
-    per_step = max((long - short) / (2 * s0), 1e-9)  # marginal CPU s per step, roughly
+    per_step = (long - short) / (2 * s0)  # marginal CPU s per step, roughly
+    if per_step < 0.05 * short / s0:
+        # the difference is noise (a fast loop on a busy machine): the mean cost per step,
+        # fixed cost included, bounds it from above (else the step count below explodes:
+        # 30 million steps and 12 GB of call logs were seen once)
+        per_step = short / s0
     fixed = max(0.0, short - s0 * per_step)  # and the fixed cost per run, roughly
-    # >= 1000 slave-steps, and a marginal part of at least twice the fixed cost
+    # >= 1000 slave-steps, and a marginal part of at least twice the fixed cost; at most
+    # 2e6 slave calls per call log
     steps = max(20, -(-1000 // n), int(budget / per_step), int(2 * fixed / per_step))
+    steps = min(steps, 1_000_000 // n)
     steps += steps & 1  # even: the slow slave's steps halve exactly
     logs = {length: call_log(kind, n, length, algorithm, multi, ex)
             for length in (steps, 2 * steps)}
