@@ -149,6 +149,28 @@ static void hist_push(PyObject *op, PyObject *times)
     }
 }
 
+/* a link whose line is not finite, computed in Python by fallbacks[j] (numpy's warnings,
+   as the Python loop): fallbacks[j](t_at) (mode 1) or fallbacks[j](t, h) (mode 0); 0 or -1 */
+static int fallback(PyObject *fallbacks, Py_ssize_t j, long mode, PyObject *at,
+                    PyObject *times, double h)
+{
+    PyObject *r;
+    if (mode == 1) {
+        r = PyObject_CallOneArg(PyTuple_GET_ITEM(fallbacks, j), at);
+    } else {
+        PyObject *hh = PyFloat_FromDouble(h);
+        if (hh == NULL)
+            return -1;
+        r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(fallbacks, j),
+                                         PyTuple_GET_ITEM(times, 0), hh, NULL);
+        Py_DECREF(hh);
+    }
+    if (r == NULL)
+        return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
 /* op 11; 0 or -1 */
 static int hist_gather(PyObject *op, PyObject *times, double tv)
 {
@@ -188,22 +210,8 @@ static int hist_gather(PyObject *op, PyObject *times, double tv)
             du[i] = x;
             dd[i] = slope_in ? q : 0.0;
         }
-        if (!ok) {
-            PyObject *r;
-            if (mode == 1) {
-                r = PyObject_CallOneArg(PyTuple_GET_ITEM(fallbacks, j), at);
-            } else {
-                PyObject *hh = PyFloat_FromDouble(h);
-                if (hh == NULL)
-                    return -1;
-                r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(fallbacks, j),
-                                                 PyTuple_GET_ITEM(times, 0), hh, NULL);
-                Py_DECREF(hh);
-            }
-            if (r == NULL)
-                return -1;
-            Py_DECREF(r);
-        }
+        if (!ok && fallback(fallbacks, j, mode, at, times, h) < 0)  /* numpy's warnings */
+            return -1;
     }
     return 0;
 }
@@ -251,22 +259,8 @@ static int gather(PyObject *op, PyObject *times, double tv)
             if (L->interp)
                 L->dd[i] = mode == 1 ? 0.0 : q;
         }
-        if (!ok) {  /* in Python: numpy's warnings, as the Python loop */
-            PyObject *r;
-            if (mode == 1) {
-                r = PyObject_CallOneArg(PyTuple_GET_ITEM(fallbacks, j), at);
-            } else {
-                PyObject *hh = PyFloat_FromDouble(h);
-                if (hh == NULL)
-                    return -1;
-                r = PyObject_CallFunctionObjArgs(PyTuple_GET_ITEM(fallbacks, j),
-                                                 PyTuple_GET_ITEM(times, 0), hh, NULL);
-                Py_DECREF(hh);
-            }
-            if (r == NULL)
-                return -1;
-            Py_DECREF(r);
-        }
+        if (!ok && fallback(fallbacks, j, mode, at, times, h) < 0)  /* numpy's warnings */
+            return -1;
     }
     return 0;
 }
