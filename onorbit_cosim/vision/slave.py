@@ -653,8 +653,65 @@ class GraspGoal(Slave):
 
 
 # -------------------------------------------------------------------------- ServoMonitor
+def _monitor_arithmetic(v, offset, sqrt, atan2, fabs, two, check=None):
+    """The servo monitor's arithmetic, written once for both its paths: on Python floats
+    (:meth:`ServoMonitor._evaluate_python`: ``math.sqrt``, ``math.atan2``, ``abs``,
+    ``two = 2``) and on CasADi symbols (:func:`_monitor_sx`, compiled). Scalar arithmetic on
+    the 7-vectors (no 4x4 matrices): the operations of quat_normalized, quat_rotate,
+    quat_mul and quat_angle, each written out in the same order (the same numbers).
+
+    ``v``: the 21 input numbers (pose_desired, hand_pose, grasp_true: xyz and quaternion
+    xyzw each); ``offset``: p_T_h's xyz and quaternion (7). ``check(stage, values)``, if
+    given, is called with (0, (sum of v, nd, nx, ng)) before the quaternions are divided by
+    their norms and with (1, (nh,)) before the grasp attitude is (it may raise). Returns the
+    four errors (tracking_error, tracking_error_rot, grasp_error, grasp_error_rot) and the
+    check values ``(sum of v, nd, nx, ng)``."""
+    dx, dy, dz, d0, d1, d2, d3, xx, xy, xz, x0, x1, x2, x3, gx, gy, gz, g0, g1, g2, g3 = v
+    total = v[0]
+    for i in range(1, 21):  # Python's sum(), left to right
+        total = total + v[i]
+    nd = sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
+    nx = sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
+    ng = sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
+    if check is not None:
+        check(0, (total, nd, nx, ng))
+    # the unit quaternions (quat_normalized: the same norms as nd, nx, ng)
+    d0, d1, d2, d3 = d0 / nd, d1 / nd, d2 / nd, d3 / nd
+    x0, x1, x2, x3 = x0 / nx, x1 / nx, x2 / nx, x3 / nx
+    g0, g1, g2, g3 = g0 / ng, g1 / ng, g2 / ng, g3 / ng
+    # true grasp pose of the hand: g_T_p p_T_h, its origin R(q_g) xyz_ph + x_g
+    vx, vy, vz, bx, by, bz, bw = offset
+    tx, ty, tz = 2.0 * (g1 * vz - g2 * vy), 2.0 * (g2 * vx - g0 * vz), 2.0 * (g0 * vy - g1 * vx)
+    px = gx + (vx + g3 * tx + g1 * tz - g2 * ty)
+    py = gy + (vy + g3 * ty + g2 * tx - g0 * tz)
+    pz = gz + (vz + g3 * tz + g0 * ty - g1 * tx)
+    # its attitude q_g (x) q_ph, normalised as quat_angle does
+    h0 = g3 * bx + g0 * bw + g1 * bz - g2 * by
+    h1 = g3 * by - g0 * bz + g1 * bw + g2 * bx
+    h2 = g3 * bz + g0 * by - g1 * bx + g2 * bw
+    h3 = g3 * bw - g0 * bx - g1 * by - g2 * bz
+    nh = sqrt(h0 * h0 + h1 * h1 + h2 * h2 + h3 * h3)
+    if check is not None:
+        check(1, (nh,))
+    h0, h1, h2, h3 = h0 / nh, h1 / nh, h2 / nh, h3 / nh
+    # angles of a (x) conj(b), a and b normalised once: 2 atan2(|v|, |w|) (quat_angle)
+    ax = -d3 * x0 + d0 * x3 - d1 * x2 + d2 * x1
+    ay = -d3 * x1 + d0 * x2 + d1 * x3 - d2 * x0
+    az = -d3 * x2 - d0 * x1 + d1 * x0 + d2 * x3
+    aw = d3 * x3 + d0 * x0 + d1 * x1 + d2 * x2
+    cx = -h3 * x0 + h0 * x3 - h1 * x2 + h2 * x1
+    cy = -h3 * x1 + h0 * x2 + h1 * x3 - h2 * x0
+    cz = -h3 * x2 - h0 * x1 + h1 * x0 + h2 * x3
+    cw = h3 * x3 + h0 * x0 + h1 * x1 + h2 * x2
+    errors = (sqrt((dx - xx) ** two + (dy - xy) ** two + (dz - xz) ** two),
+              2.0 * atan2(sqrt(ax * ax + ay * ay + az * az), fabs(aw)),
+              sqrt((px - xx) ** two + (py - xy) ** two + (pz - xz) ** two),
+              2.0 * atan2(sqrt(cx * cx + cy * cy + cz * cz), fabs(cw)))
+    return errors, (total, nd, nx, ng)
+
+
 def _monitor_sx():
-    """:meth:`ServoMonitor._evaluate` as a CasADi function ``(poses (21), offset (8: p_T_h's
+    """:func:`_monitor_arithmetic` as a CasADi function ``(poses (21), offset (8: p_T_h's
     xyz and quaternion, and the number 2)) -> (errors (4), check (4))``: the same operations
     in the same order (so the same numbers, compiled without fused multiply-adds);
     ``check`` is the sum of the 21 inputs and the three quaternion norms, for the input
@@ -664,43 +721,9 @@ def _monitor_sx():
 
     v = ca.SX.sym("poses", 21)
     off = ca.SX.sym("offset", 8)
-    two = off[7]
-    dx, dy, dz, d0, d1, d2, d3, xx, xy, xz, x0, x1, x2, x3, gx, gy, gz, g0, g1, g2, g3 = (
-        v[i] for i in range(21))
-    total = v[0]
-    for i in range(1, 21):  # Python's sum(), left to right
-        total = total + v[i]
-    nd = ca.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
-    nx = ca.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
-    ng = ca.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
-    d0, d1, d2, d3 = d0 / nd, d1 / nd, d2 / nd, d3 / nd
-    x0, x1, x2, x3 = x0 / nx, x1 / nx, x2 / nx, x3 / nx
-    g0, g1, g2, g3 = g0 / ng, g1 / ng, g2 / ng, g3 / ng
-    vx, vy, vz, bx, by, bz, bw = (off[i] for i in range(7))
-    tx, ty, tz = 2.0 * (g1 * vz - g2 * vy), 2.0 * (g2 * vx - g0 * vz), 2.0 * (g0 * vy - g1 * vx)
-    px = gx + (vx + g3 * tx + g1 * tz - g2 * ty)
-    py = gy + (vy + g3 * ty + g2 * tx - g0 * tz)
-    pz = gz + (vz + g3 * tz + g0 * ty - g1 * tx)
-    h0 = g3 * bx + g0 * bw + g1 * bz - g2 * by
-    h1 = g3 * by - g0 * bz + g1 * bw + g2 * bx
-    h2 = g3 * bz + g0 * by - g1 * bx + g2 * bw
-    h3 = g3 * bw - g0 * bx - g1 * by - g2 * bz
-    nh = ca.sqrt(h0 * h0 + h1 * h1 + h2 * h2 + h3 * h3)
-    h0, h1, h2, h3 = h0 / nh, h1 / nh, h2 / nh, h3 / nh
-    ax = -d3 * x0 + d0 * x3 - d1 * x2 + d2 * x1
-    ay = -d3 * x1 + d0 * x2 + d1 * x3 - d2 * x0
-    az = -d3 * x2 - d0 * x1 + d1 * x0 + d2 * x3
-    aw = d3 * x3 + d0 * x0 + d1 * x1 + d2 * x2
-    cx = -h3 * x0 + h0 * x3 - h1 * x2 + h2 * x1
-    cy = -h3 * x1 + h0 * x2 + h1 * x3 - h2 * x0
-    cz = -h3 * x2 - h0 * x1 + h1 * x0 + h2 * x3
-    cw = h3 * x3 + h0 * x0 + h1 * x1 + h2 * x2
-    errors = ca.vertcat(
-        ca.sqrt((dx - xx) ** two + (dy - xy) ** two + (dz - xz) ** two),
-        2.0 * ca.atan2(ca.sqrt(ax * ax + ay * ay + az * az), ca.fabs(aw)),
-        ca.sqrt((px - xx) ** two + (py - xy) ** two + (pz - xz) ** two),
-        2.0 * ca.atan2(ca.sqrt(cx * cx + cy * cy + cz * cz), ca.fabs(cw)))
-    return ca.Function("servo_monitor", [v, off], [errors, ca.vertcat(total, nd, nx, ng)],
+    errors, check = _monitor_arithmetic([v[i] for i in range(21)], [off[i] for i in range(7)],
+                                        ca.sqrt, ca.atan2, ca.fabs, off[7])
+    return ca.Function("servo_monitor", [v, off], [ca.vertcat(*errors), ca.vertcat(*check)],
                        ["poses", "offset"], ["errors", "check"])
 
 
@@ -791,56 +814,23 @@ class ServoMonitor(Slave):
             self._evaluate_compiled()
 
     def _evaluate_python(self) -> None:
-        # scalar arithmetic on the 7-vectors (no 4x4 matrices). The operations of
-        # quat_normalized, quat_rotate, quat_mul and quat_angle (each written out here, in
-        # the same order: the same numbers; Python calls cost more than their arithmetic)
-        (dx, dy, dz, d0, d1, d2, d3, xx, xy, xz, x0, x1, x2, x3,
-         gx, gy, gz, g0, g1, g2, g3) = v = self._u_poses.tolist()
-        # a non-finite number or a quaternion of norm < 1e-9 (pose_to_matrix refuses it):
-        # the exact test, naming the input, only when the quick one fails
-        nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
-        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
-        ng = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
-        if not (math.isfinite(sum(v)) and nd >= 1e-9 and nx >= 1e-9 and ng >= 1e-9):
-            for name, buf in self._inputs:
-                _pose_matrix(self, name, buf)  # raises for the first bad input
-        # the unit quaternions (quat_normalized: the same norms as nd, nx, ng)
-        d0, d1, d2, d3 = d0 / nd, d1 / nd, d2 / nd, d3 / nd
-        x0, x1, x2, x3 = x0 / nx, x1 / nx, x2 / nx, x3 / nx
-        g0, g1, g2, g3 = g0 / ng, g1 / ng, g2 / ng, g3 / ng
-        # true grasp pose of the hand: g_T_p p_T_h, its origin R(q_g) xyz_ph + x_g
-        vx, vy, vz = self._xyz_ph
-        tx, ty, tz = 2.0 * (g1 * vz - g2 * vy), 2.0 * (g2 * vx - g0 * vz), \
-            2.0 * (g0 * vy - g1 * vx)
-        px = gx + (vx + g3 * tx + g1 * tz - g2 * ty)
-        py = gy + (vy + g3 * ty + g2 * tx - g0 * tz)
-        pz = gz + (vz + g3 * tz + g0 * ty - g1 * tx)
-        # its attitude q_g (x) q_ph, normalised as quat_angle does
-        bx, by, bz, bw = self._q_ph
-        h0 = g3 * bx + g0 * bw + g1 * bz - g2 * by
-        h1 = g3 * by - g0 * bz + g1 * bw + g2 * bx
-        h2 = g3 * bz + g0 * by - g1 * bx + g2 * bw
-        h3 = g3 * bw - g0 * bx - g1 * by - g2 * bz
-        nh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2 + h3 * h3)
-        if not (nh > 0.0 and math.isfinite(nh)):
+        # _monitor_arithmetic on Python floats (the compiled path's operations)
+        errors, _ = _monitor_arithmetic(self._u_poses.tolist(), (*self._xyz_ph, *self._q_ph),
+                                        math.sqrt, math.atan2, abs, 2, self._check_inputs)
+        self._y_errors[:] = errors
+
+    def _check_inputs(self, stage: int, values: tuple) -> None:
+        """The input tests of :func:`_monitor_arithmetic` (its ``check``): a non-finite
+        number or a quaternion of norm < 1e-9 (pose_to_matrix refuses it: the exact test,
+        naming the input, only when the quick one fails), a grasp attitude of norm 0."""
+        if stage == 0:
+            total, nd, nx, ng = values
+            if not (math.isfinite(total) and nd >= 1e-9 and nx >= 1e-9 and ng >= 1e-9):
+                for name, buf in self._inputs:
+                    _pose_matrix(self, name, buf)  # raises for the first bad input
+        elif not (values[0] > 0.0 and math.isfinite(values[0])):
             raise SlaveError(f"slave {self.name!r}: the grasp attitude of input "
                              f"'grasp_true' is not a rotation")
-        h0, h1, h2, h3 = h0 / nh, h1 / nh, h2 / nh, h3 / nh
-        # angles of a (x) conj(b), a and b normalised once: 2 atan2(|v|, |w|) (quat_angle)
-        ax = -d3 * x0 + d0 * x3 - d1 * x2 + d2 * x1
-        ay = -d3 * x1 + d0 * x2 + d1 * x3 - d2 * x0
-        az = -d3 * x2 - d0 * x1 + d1 * x0 + d2 * x3
-        aw = d3 * x3 + d0 * x0 + d1 * x1 + d2 * x2
-        bx = -h3 * x0 + h0 * x3 - h1 * x2 + h2 * x1
-        by = -h3 * x1 + h0 * x2 + h1 * x3 - h2 * x0
-        bz = -h3 * x2 - h0 * x1 + h1 * x0 + h2 * x3
-        bw = h3 * x3 + h0 * x0 + h1 * x1 + h2 * x2
-        # tracking_error, tracking_error_rot, grasp_error, grasp_error_rot
-        self._y_errors[:] = (
-            math.sqrt((dx - xx) ** 2 + (dy - xy) ** 2 + (dz - xz) ** 2),
-            2.0 * math.atan2(math.sqrt(ax * ax + ay * ay + az * az), abs(aw)),
-            math.sqrt((px - xx) ** 2 + (py - xy) ** 2 + (pz - xz) ** 2),
-            2.0 * math.atan2(math.sqrt(bx * bx + by * by + bz * bz), abs(bw)))
 
     def _evaluate_compiled(self) -> None:
         self._fn_call()
