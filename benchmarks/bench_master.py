@@ -14,20 +14,28 @@ rates):
   too small.)
 
 Each is timed for a run of S steps and one of 2S steps, the four runs interleaved in
-one repeat loop (master S, bare S, master 2S, bare 2S; ``gc.collect()`` before each), and
-the best (smallest) time of each of the four over ``--repeat`` repeats is kept. Then, with
-k(S) the slave-steps (``do_step`` calls) of a run of S steps:
+one repeat (master S, bare S, master 2S, bare 2S, the bare run first in every other repeat;
+``gc.collect()`` before each), ``--repeat`` repeats. With k(S) the slave-steps
+(``do_step`` calls) of a run of S steps:
 
     master   = (master(2S) - master(S)) / (k(2S) - k(S))   marginal, us per slave-step
     bare     = (bare(2S) - bare(S)) / (k(2S) - k(S))        marginal, us per slave-step
-    overhead = master - bare           (target, issue 16: <= 5 us per slave-step)
+    overhead = median over the repeats of (master - bare)  (target, issue 16: <= 5 us
+               per slave-step), each repeat's from its own four runs
     fixed    = (master(S) - k(S) master) - (bare(S) - k(S) bare)             us per run
 
-``fixed`` is what a run of the master costs once, whatever its length, beyond the slaves:
-the multi-rate plan's trace and compilation (``_MultiRatePlan.build``), the single-rate
-loop's lists, the finite checks, the check at t0. It is printed in its own column and is
-not part of the overhead per slave-step. ``noise``: the second best master(2S) minus the
-best, per slave-step: how far apart two repeats were (the machine's noise). ``upd``:
+``master``, ``bare`` and ``fixed`` are from the best (smallest) time of each of the four
+runs over the repeats. The overhead is paired instead: a master run and its bare replay are
+a fraction of a second apart, so they meet the machine at the same speed, while the best
+master and the best bare run of seven repeats may come from minutes when the machine (a
+shared virtual one: the same loop took 0.83 s and 1.5 s in one minute here) ran at
+different speeds (``python integ``, N = 50, from best-of times: -12.9 and +19.4 us per
+slave-step in one run; paired, in the next sitting: -0.9 to +2.4). ``fixed`` is what a run of the
+master costs once, whatever its length, beyond the slaves: the multi-rate plan's trace and
+compilation (``_MultiRatePlan.build``), the single-rate loop's lists, the finite checks,
+the check at t0. It is printed in its own column and is not part of the overhead per
+slave-step. ``noise``: half the interquartile range of the repeats' overheads (the
+machine's noise in the figure). ``upd``:
 ``update_outputs`` calls per slave-step (the feedthrough refreshes the master makes,
 counted as slave time). One untimed master run of each configuration comes first (imports,
 the FMU's unzip, first calls); S is chosen so that the marginal part of the master's run
@@ -35,10 +43,12 @@ of S steps takes about ``--budget`` s of CPU (from two more untimed runs of s0 a
 steps), at least 20 steps and 1000 slave-steps, and long enough that the marginal part is
 at least twice the fixed cost (N = 50 multi-rate: the plan's build): many short repeats,
 so that the best of them falls in a quiet moment of a shared machine. Where the slaves
-are expensive (``python integ``: about 70 us per step) the overhead is a small difference
-of two large figures, and the slaves' own run-to-run variation (several us per step on a
-loaded machine) shows in it as scatter of either sign: read those rows with that in mind,
-or raise ``--budget`` and ``--repeat``.
+are expensive (``python integ``: about 65 us per slave-step) the overhead is a small
+difference of two large figures, and the slaves' own run-to-run variation (up to 10 us per
+slave-step, and in a busy minute 30 us, even paired) shows in it as scatter of either sign:
+those rows are context (marked so, and left out of the target's verdict); the master's
+overhead with such slaves is the ``python no-op`` chain's, the same slaves with an empty
+step.
 
 CPU time of this process (``time.process_time``), not wall time: the figures are meant to
 be read on a shared machine, where wall time counts the other processes' work too. The
@@ -48,7 +58,11 @@ Chains:
 
 - ``python gain``: a library ``constant`` followed by N-1 library ``gain`` blocks (direct
   feedthrough, refreshed at every communication point);
-- ``python integ``: N library ``integrator`` blocks (no feedthrough; each one RK4 step);
+- ``python no-op``: N library ``integrator`` blocks whose ``step`` does nothing
+  (:class:`NoOpIntegrator`): no feedthrough, the master's work of ``python integ`` with a
+  slave cost of about 0.2-0.3 us per slave-step;
+- ``python integ``: N library ``integrator`` blocks (no feedthrough; each one RK4 step),
+  context only;
 - ``fmu gain``: N C ``Gain`` FMUs (FMI 2, 3-vectors, direct feedthrough) through FmuSlave;
 - ``fmu dahlquist``: N C ``Dahlquist`` FMUs (FMI 2, no feedthrough) through FmuSlave.
 
@@ -67,7 +81,7 @@ The ``loop`` column names the loop that ran (``Master.loop``: ``held``, ``extrap
 ``multi`` or ``general``).
 
 Run: ``python benchmarks/bench_master.py [--quick] [--profile] [--compare]`` (needs
-``make fmus``); ``--quick`` (a smoke run of about a minute): N = 2 and 10, best of 3, half
+``make fmus``); ``--quick`` (a smoke run of about a minute): N = 2 and 10, 3 repeats, half
 the budget. The compiled loops run each tick in one call into C (``master_loop.c``; the
 ``loop`` column says ``C``); ``--compare`` adds a row per configuration for their Python
 versions (``Master.native_ticks = False``), whose master runs alternate with the C ones in
@@ -109,6 +123,9 @@ def make_chain(kind: str, n: int):
     elif kind == "python integ":
         slaves = {f"s{i}": Integrator(f"s{i}", k=-1.0, x0=[1.0]) for i in range(n)}
         port_in, port_out = "u", "y"
+    elif kind == "python no-op":
+        slaves = {f"s{i}": NoOpIntegrator(f"s{i}", k=-1.0, x0=[1.0]) for i in range(n)}
+        port_in, port_out = "u", "y"
     elif kind == "fmu gain":
         from onorbit_cosim.cosim.fmu import FmuSlave
 
@@ -125,6 +142,19 @@ def make_chain(kind: str, n: int):
     conns = [Connection(f"s{i}", port_out, f"s{i + 1}", port_in) for i in range(n - 1)]
     return slaves, conns
 
+
+class NoOpIntegrator(Integrator):
+    """The ``python integ`` chain's slave with an empty ``step``: the same ports, sizes, no
+    feedthrough and life-cycle (``do_step`` as the base class makes it), so the same work
+    for the master, whose copies, calls, checks and records do not depend on what a step
+    computes, at a twentieth of the slave's cost."""
+
+    def step(self, t, h):
+        pass
+
+
+#: chains whose rows are context, not the target's verdict (see the module docstring)
+CONTEXT_ONLY = ("python integ",)
 
 _CHAINS: dict = {}
 
@@ -251,15 +281,19 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
             for length in (steps, 2 * steps)}
     runs: dict[tuple[str, int], list[float]] = {}
     loops = {}
-    for _ in range(repeat):
+    for i in range(repeat):
         for length in (steps, 2 * steps):
-            for native in natives:
-                cpu, _, _, m = time_master(kind, n, length, algorithm, multi=multi,
-                                           extrapolation=ex, native=native)
-                runs.setdefault((native, length), []).append(cpu)
-                loops[native] = loop_of(m)
-            cpu = time_bare(kind, n, length, algorithm, multi, logs[length], ex)
-            runs.setdefault(("b", length), []).append(cpu)
+            # the bare replay before the masters in every other repeat: a machine that
+            # speeds up or slows down during a repeat then favours neither
+            order = ["b", *natives] if i % 2 else [*natives, "b"]
+            for who in order:
+                if who == "b":
+                    cpu = time_bare(kind, n, length, algorithm, multi, logs[length], ex)
+                else:
+                    cpu, _, _, m = time_master(kind, n, length, algorithm, multi=multi,
+                                               extrapolation=ex, native=who)
+                    loops[who] = loop_of(m)
+                runs.setdefault((who, length), []).append(cpu)
     best = {k: min(v) for k, v in runs.items()}
 
     def n_steps(log):
@@ -273,10 +307,16 @@ def measure(kind: str, n: int, algorithm: str, multi: bool, repeat: int, budget:
         m_us = (best[(native, 2 * steps)] - best[(native, steps)]) / (k2 - k1) * 1e6
         fixed = ((best[(native, steps)] - k1 * m_us * 1e-6)
                  - (best[("b", steps)] - k1 * b_us * 1e-6))
-        # the noise: how far the second best of the master's long runs is from the best
-        two = sorted(runs[(native, 2 * steps)])[:2]
-        noise = (two[-1] - two[0]) / k2 * 1e6
-        out.append((steps, m_us, b_us, m_us - b_us, fixed * 1e6, noise, updates,
+        # the overhead of each repeat from its own four runs (paired: the master and the
+        # bare replay a fraction of a second apart, at the same speed of the machine),
+        # then the median over the repeats; the noise: half their interquartile range
+        paired = sorted(
+            ((runs[(native, 2 * steps)][i] - runs[(native, steps)][i])
+             - (runs[("b", 2 * steps)][i] - runs[("b", steps)][i])) / (k2 - k1) * 1e6
+            for i in range(repeat))
+        over = statistics.median(paired)
+        q1, _, q3 = statistics.quantiles(paired, n=4) if repeat > 1 else (over, over, over)
+        out.append((steps, m_us, b_us, over, fixed * 1e6, (q3 - q1) / 2, updates,
                     loops[native]))
     return out
 
@@ -295,7 +335,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke run)")
     ap.add_argument("--repeat", type=int, default=None,
-                    help="best of this many repeats (default 7, --quick 3)")
+                    help="repeats (default 7, --quick 3)")
     ap.add_argument("--budget", type=float, default=None,
                     help="CPU s of the master's run of S steps (default 0.03, --quick 0.015)")
     ap.add_argument("--configs", default="single0,multi0,single1,multi1",
@@ -315,7 +355,7 @@ def main(argv=None) -> int:
     sizes = [int(x) for x in (args.sizes or ("2,10" if args.quick else "2,10,50")).split(",")]
     configs = [(c.strip()[:-1] == "multi", int(c.strip()[-1]))
                for c in args.configs.split(",") if c.strip()]
-    kinds = ["python gain", "python integ"]
+    kinds = ["python gain", "python no-op", "python integ"]
     if (FMU_DIR / "Gain.fmu").is_file() and (FMU_DIR / "Dahlquist.fmu").is_file():
         kinds += ["fmu gain", "fmu dahlquist"]
     else:
@@ -323,7 +363,7 @@ def main(argv=None) -> int:
     if args.kinds:
         kinds = [k.strip() for k in args.kinds.split(",") if k.strip() in kinds]
     print(f"master overhead per slave per step [us CPU]: marginal (runs of S and 2S steps), "
-          f"best of {repeat}; target <= {TARGET_US:g} us; load average "
+          f"median of {repeat} paired repeats; target <= {TARGET_US:g} us; load average "
           + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     for kind in kinds:
         h = library_handles(kind)
@@ -352,9 +392,10 @@ def main(argv=None) -> int:
                               f"{'multi' if multi else 'single':6s} {ex:2d} {loop:9s} "
                               f"{n:3d} {steps:6d} {m_us:8.2f} {b_us:8.2f} {over:9.2f} "
                               f"{fixed:10.0f} {noise:6.2f} {upd:5.2f}  "
-                              f"{'yes' if over <= TARGET_US else 'NO'}")
+                              f"{'yes' if over <= TARGET_US else 'NO'}"
+                              f"{' (context)' if kind in CONTEXT_ONLY else ''}")
                         sys.stdout.flush()
-                        if not native:  # (the Python loops: for comparison only)
+                        if not native or kind in CONTEXT_ONLY:  # (comparison only)
                             continue
                         per_kind.setdefault(kind, []).append(over)
                         if worst is None or over > worst[0]:
