@@ -43,9 +43,13 @@ test-fast: fmus
 book: fmus
 	$(BIN)/onorbit-cosim book --check
 
-# Basilisk (the optional extra `bench`) is the peer of benchmarks/bench_basilisk.py.
+# Basilisk (the optional extra `bench`) is the peer of benchmarks/bench_basilisk.py;
+# valgrind (Debian's package, installed when missing and apt-get can) counts the
+# instructions of benchmarks/bench_instructions.py, which says so and skips without it.
 $(VENV)/.bench-stamp: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	command -v valgrind >/dev/null || (apt-get update -q && apt-get install -y -q valgrind) \
+		|| echo "valgrind not installed: benchmarks/bench_instructions.py will skip"
 	touch $@
 
 bench: fmus $(VENV)/.bench-stamp
