@@ -27,6 +27,10 @@ processes of a shared machine too, so the CPU real-time factor is printed beside
 
 ``python benchmarks/bench_visual_servoing.py --integrators [stop_time]`` (default 10 s) prints
 instead what the integrator choice costs in accuracy (:func:`integrator_accuracy`).
+
+The times here move with the machine (2x between sittings on a shared one); for a change of
+a few percent, ``benchmarks/bench_instructions.py`` counts the same run's instructions and
+simulated cache misses per step, by library, which do not.
 """
 
 from __future__ import annotations
