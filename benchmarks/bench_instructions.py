@@ -21,13 +21,16 @@ library, the FMUs' binaries, ...):
 - ``Ir``: instructions executed per step;
 - ``I1mr``: instruction fetches that missed the simulated first-level instruction cache;
 - ``D1mr``, ``D1mw``: data reads and writes that missed the first-level data cache;
-- ``LLm``: misses of the simulated last level (all three kinds).
+- ``LLm``: misses of the simulated last level (all three kinds); ``--ll 524288,8,64``
+  sizes it as one core's second-level cache, so that it counts what the run fetches from
+  beyond that cache.
 
 Valgrind simulates two levels only (the first-level caches and the last level, sized as
-this CPU reports them); the second-level cache of a real core (512 kB here) is not in the
-model, so a first-level miss costs an L2 hit on a quiet core and an L3 or memory access in
-the run, where the other slaves evict each other's code and data: that is where code that
-costs 19 us alone costs 40-50 us in the run. A library with many ``I1mr`` per step for its
+this CPU reports them, or as ``--ll`` says); by default the second-level cache of a real
+core (512 kB here) is not in the model: a first-level miss costs an L2 hit when the code or
+data is still there, and an L3 or memory access when the other slaves of the step evicted
+it. ``--ll 524288,8,64`` models that second level as the last one instead (this CPU's
+8 MB L3 is then not modelled). A library with many ``I1mr`` per step for its
 ``Ir`` is bound by fetching its own code (straight-line generated code larger than the
 instruction cache: the control law), not by its arithmetic.
 
@@ -64,14 +67,15 @@ with tempfile.TemporaryDirectory() as out:
 """
 
 
-def callgrind(stop: float, out: Path) -> Path:
-    """Run the scenario for ``stop`` simulated seconds under callgrind; its output file."""
+def callgrind(stop: float, out: Path, ll: str | None = None) -> Path:
+    """Run the scenario for ``stop`` simulated seconds under callgrind (``ll``: valgrind's
+    ``--LL=size,associativity,line`` for the simulated last level); its output file."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg",
                ONORBIT_FLUSH_SECONDS="1e9", OPENBLAS_NUM_THREADS="1")
     dest = out / f"callgrind.{stop:g}"
     cmd = ["valgrind", "--tool=callgrind", "--cache-sim=yes", "--collect-atstart=no",
-           "--toggle-collect=tick", f"--callgrind-out-file={dest}", sys.executable, "-c", RUN,
-           f"{stop:g}"]
+           "--toggle-collect=tick", f"--callgrind-out-file={dest}",
+           *([f"--LL={ll}"] if ll else []), sys.executable, "-c", RUN, f"{stop:g}"]
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not dest.is_file() or dest.stat().st_size == 0:
         sys.exit(f"valgrind run of {stop:g} s failed (exit {proc.returncode}):\n"
@@ -132,6 +136,10 @@ def main() -> int:
     ap.add_argument("--short", type=float, default=0.2, help="simulated s of the short run")
     ap.add_argument("--long", type=float, default=0.6, help="simulated s of the long run")
     ap.add_argument("--top", type=int, default=20, help="rows of the table")
+    ap.add_argument("--ll", default=None, metavar="SIZE,ASSOC,LINE",
+                    help="the simulated last level (valgrind's --LL), e.g. 524288,8,64: a "
+                    "core's 512 kB second level, so that LLm counts what the run fetches "
+                    "from beyond it (default: this CPU's last level)")
     args = ap.parse_args()
     if not (shutil.which("valgrind") and shutil.which("callgrind_annotate")):
         print("valgrind is not installed (Debian: apt-get install valgrind): nothing measured")
@@ -141,8 +149,8 @@ def main() -> int:
         sys.exit("--long must be longer than --short")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        short = per_object(callgrind(args.short, Path(tmp)))
-        long = per_object(callgrind(args.long, Path(tmp)))
+        short = per_object(callgrind(args.short, Path(tmp), args.ll))
+        long = per_object(callgrind(args.long, Path(tmp), args.ll))
         wall = time.perf_counter() - t0
     step: dict[str, list[float]] = collections.defaultdict(lambda: [0.0] * len(EVENTS))
     for k in long:
@@ -152,7 +160,7 @@ def main() -> int:
     total = [sum(v[i] for v in step.values()) for i in range(len(EVENTS))]
     print(f"{SCENARIO}: per 1 ms step inside the master's ticks, steady state "
           f"(runs of {args.short:g} and {args.long:g} s, {steps} steps apart; valgrind "
-          f"{wall:.0f} s)")
+          f"{wall:.0f} s; last level {args.ll or 'as this CPU reports it'})")
     head = (f"{'library':32s} {'Ir':>9s} {'share':>6s} {'I1mr':>7s} {'D1mr':>7s} "
             f"{'D1mw':>7s} {'LLm':>6s} {'I1mr/kIr':>9s}")
     print(head)
