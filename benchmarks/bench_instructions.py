@@ -84,36 +84,42 @@ def callgrind(stop: float, out: Path, ll: str | None = None) -> Path:
 
 
 def per_object(path: Path) -> dict[str, list[int]]:
-    """Self cost of every shared object (the events of :data:`EVENTS`), from
-    ``callgrind_annotate``'s per-function table."""
-    text = subprocess.run(
-        ["callgrind_annotate", "--threshold=100", "--show-percs=no", "--auto=no",
-         "--show=" + ",".join(EVENTS), str(path)],
-        capture_output=True, text=True, check=True).stdout
+    """Self cost of every shared object (the events of :data:`EVENTS`), read from the
+    callgrind output file itself: each cost line counts for the object of the last ``ob=``
+    line, except the line after a ``calls=`` line (the inclusive cost of a call, counted
+    where it is spent). (``callgrind_annotate``'s table is per file and function name: two
+    objects with a function of the same name, the FMUs' ``fmi2SetReal`` or the generated
+    libraries' CasADi helpers, share one row there, under one object's name.)"""
     costs: dict[str, list[int]] = collections.defaultdict(lambda: [0] * len(EVENTS))
-    table = False
-    for line in text.splitlines():
-        if line.strip().endswith("file:function"):
-            table = True
-            continue
-        tokens = line.split()
-        if not table or len(tokens) <= len(EVENTS) or "PROGRAM TOTALS" in line:
-            continue
-        nums = tokens[:len(EVENTS)]
-        if not all(t == "." or t.replace(",", "").isdigit() for t in nums):
-            continue
-        name = " ".join(tokens[len(EVENTS):])
-        if name.endswith("]"):
-            obj = Path(name.rsplit("[", 1)[1].rstrip("]")).name
-        elif "/Python-3" in name:  # the interpreter's functions, shown by source file
-            obj = "libpython"
-        elif name.startswith("./"):  # glibc's, by source file (malloc, string, math)
-            obj = "glibc"
-        else:
-            obj = name.split(":", 1)[0]
-        row = costs[obj]
-        for i, t in enumerate(nums):
-            row[i] += 0 if t == "." else int(t.replace(",", ""))
+    names: dict[str, str] = {}  # compressed object names: "(id) name" once, then "(id)"
+    cols: list[int] = []
+    obj, after_call = "???", False
+    with open(path) as f:
+        for line in f:
+            c = line[:1]
+            if c.isdigit() or c in "+-*":
+                if after_call:  # the inclusive cost of the call above
+                    after_call = False
+                    continue
+                vals = line.split()[1:]
+                row = costs[obj]
+                for i, j in enumerate(cols):
+                    if j < len(vals):
+                        row[i] += int(vals[j])
+            elif line.startswith("calls="):
+                after_call = True
+            elif line.startswith(("ob=", "cob=")):
+                key, val = line.rstrip("\n").split("=", 1)
+                if val.startswith("("):
+                    ref, _, name = val[1:].partition(")")
+                    if name.strip():
+                        names[ref] = name.strip()
+                    val = names.get(ref, "???")
+                if key == "ob":
+                    obj = Path(val).name
+            elif line.startswith("events:"):
+                have = line.split()[1:]
+                cols = [have.index(e) for e in EVENTS]
     return costs
 
 
@@ -141,7 +147,7 @@ def main() -> int:
                     "core's 512 kB second level, so that LLm counts what the run fetches "
                     "from beyond it (default: this CPU's last level)")
     args = ap.parse_args()
-    if not (shutil.which("valgrind") and shutil.which("callgrind_annotate")):
+    if not shutil.which("valgrind"):
         print("valgrind is not installed (Debian: apt-get install valgrind): nothing measured")
         return 0
     steps = round((args.long - args.short) / H)
