@@ -147,7 +147,7 @@ class NoOpIntegrator(Integrator):
     """The ``python integ`` chain's slave with an empty ``step``: the same ports, sizes, no
     feedthrough and life-cycle (``do_step`` as the base class makes it), so the same work
     for the master, whose copies, calls, checks and records do not depend on what a step
-    computes, at a twentieth of the slave's cost."""
+    computes, at 0.2-0.3 us per slave-step instead of the RK4 step's 65."""
 
     def step(self, t, h):
         pass
