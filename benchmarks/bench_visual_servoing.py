@@ -7,8 +7,11 @@ law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 k
 native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
 Run with ``python benchmarks/bench_visual_servoing.py [stop_time]``: the process pins itself
 to one core (the lowest it may use; target 1 is for one core). Prints the real-time factor
-and CPU cost of a run without instrumentation (the figures of the targets), then where the
-time goes, from a second run in which every slave's ``do_step`` and feedthrough
+and CPU cost of 5 runs without timing wrappers on the slaves, each with the floor timed
+inside it (:func:`clean_run`: the run and its floor share the same seconds of the machine,
+so the ratio does not move with the machine's speed, which the run's own figures do); the
+verdict is on their medians. Then where the
+time goes, from a further run in which every slave's ``do_step`` and feedthrough
 ``update_outputs`` are timed: the rest is the master (gather, histories, recording), less
 the timing wrappers' own cost (measured in the same process on a wrapped no-op). The
 ``us/step`` column is the slave's time per 1 ms master step (all its calls), the figure to
@@ -20,10 +23,12 @@ code: OpenCV's rendering and ArUco detection of the camera frames (timed inside 
 DART's forward dynamics (4 per step for rk4, 1 for DART's own Euler step), measured as the
 robot slave's C driver calls DART (no dartpy conversions; :func:`bench_physics_floor`).
 Their sum bounds the real-time factor any co-simulation of this scenario can reach on this
-machine. The last
-lines compare the run's CPU time per simulated second with that floor (the ratio, target
-<= 1.5) and give the real-time factor (wall, target >= 5; the wall time counts the other
-processes of a shared machine too, so the CPU real-time factor is printed beside it).
+machine. In the run DART costs more than in that tight loop (its data are colder in the
+caches); the ratio of target 1 is on the floor timed in the run (DART's RK4 stages timed by
+the C driver, OpenCV per frame), the loop's is printed beside it. The last lines compare
+the runs' CPU time per simulated second with that floor (the ratio, target <= 1.5) and give
+the real-time factor (wall, target >= 5; the wall time counts the other processes of a
+shared machine too, so the CPU real-time factor is printed beside it).
 
 ``python benchmarks/bench_visual_servoing.py --integrators [stop_time]`` (default 10 s) prints
 instead what the integrator choice costs in accuracy (:func:`integrator_accuracy`).
@@ -36,6 +41,7 @@ simulated cache misses per step, by library, which do not.
 from __future__ import annotations
 
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -50,10 +56,45 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "onorbit_cosim/scenarios/humanoid-visual-servoing.yaml"
 
 
-def clean_run(stop_time: float, law: int) -> tuple[float, dict]:
-    """CPU seconds of Master.run and the summary of the scenario run without any timing
-    wrapper (the figures of target 1)."""
+def time_opencv(cam, into: dict) -> None:
+    """Add the CPU seconds of the camera's OpenCV work (rendering, ArUco detection + pose)
+    to ``into["render"]`` and ``into["detect"]``: the camera and its detector exist once the
+    slave is initialised, so the wrappers go on then. Per frame (30 Hz), so their own cost
+    (two clock reads) is negligible against a frame's milliseconds."""
+    clock = time.process_time
+    cam_init = cam.initialize
+
+    def timed(fn, key):
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                into[key] += clock() - t0
+        return wrapper
+
+    def initialize(*a, **k):
+        out = cam_init(*a, **k)
+        cam._camera.render_relative = timed(cam._camera.render_relative, "render")
+        cam._detector.detect = timed(cam._detector.detect, "detect")
+        return out
+
+    cam.initialize = initialize
+
+
+def clean_run(stop_time: float, law: int, timing_over: float = 0.0) -> dict:
+    """One run of the scenario without any timing wrapper on the slaves (the figures of
+    target 1), with the floor measured inside the same run: DART's RK4 stages timed by the
+    C driver (two thread-clock reads per step, ``timing_over`` CPU seconds per step, taken
+    out) and OpenCV's calls timed per frame. Run and floor thus share the same seconds of a
+    shared machine, whose speed moves by tens of percent within a minute: a floor measured
+    in another run (the per-call table's) would put that drift into the ratio.
+
+    Returns CPU seconds per simulated second of the stepping loop (``Master.run``) and of
+    the floor's parts, the ratio, and the real-time factors (wall and CPU)."""
     built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
+    lib: dict[str, float] = defaultdict(float)
+    time_opencv(built.slaves["cam"], lib)
     run_cpu = [0.0]
     master_run = master.run
 
@@ -65,9 +106,23 @@ def clean_run(stop_time: float, law: int) -> tuple[float, dict]:
             run_cpu[0] += time.process_time() - c0
 
     master.run = run
-    with tempfile.TemporaryDirectory() as out:
-        res = execute(built, master, Path(out))
-    return run_cpu[0], res.summary
+    before = dart_direct.stage_timing(True)
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            res = execute(built, master, Path(out))
+    finally:
+        after = dart_direct.stage_timing(False)
+    sim = res.summary["simulated_time"]
+    steps = round(sim / 1e-3)
+    row = {"cpu_per_s": run_cpu[0] / sim, "rtf_wall": res.summary["real_time_factor"],
+           "rtf_cpu": sim / run_cpu[0], "camera_per_s": sum(lib.values()) / sim,
+           "wall_per_step": res.summary["run_wall_time"] / steps, "dart_per_s": None}
+    if after is not None and after[1] > before[1]:
+        n_timed = after[1] - before[1]
+        per_step = (after[0] - before[0]) / n_timed - timing_over
+        row["dart_per_s"] = per_step * steps / sim
+        row["dart_steps"] = (n_timed, steps)
+    return row
 
 
 def wrapper_cost(timed, n: int = 20000) -> float:
@@ -89,10 +144,36 @@ def wrapper_cost(timed, n: int = 20000) -> float:
     return max(best, 0.0) / n
 
 
-def main(stop_time: float = 2.0, law: int = 3) -> None:
-    os.chdir(ROOT)  # the scenario's model paths are relative to the repository root
+def target_runs(stop_time: float = 2.0, law: int = 3, repeats: int = 5) -> list[dict]:
+    """``repeats`` clean runs (:func:`clean_run`), one line each; the verdict is on their
+    medians. The first run in a process pays one-time costs (loading the compiled
+    functions, OpenCV's first detection); it is kept, it is what ``make demo`` pays too."""
     print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-    clean_cpu, clean = clean_run(stop_time, law)
+    over = timing_cost()
+    print(f"target 1: {repeats} runs of {stop_time:g} s without timing wrappers, the floor "
+          f"timed inside each (DART's RK4 stages in the C driver, its timing's own "
+          f"{1e6 * over:.2f} us per step taken out; OpenCV per frame), CPU ms per simulated s:")
+    print(f"{'run':>4s} {'run CPU':>8s} {'DART':>6s} {'OpenCV':>7s} {'floor':>6s} "
+          f"{'ratio':>6s} {'RTF wall':>9s} {'RTF CPU':>8s} {'wall/step':>10s}")
+    rows = []
+    for i in range(repeats):
+        r = clean_run(stop_time, law, over)
+        if r["dart_per_s"] is None:
+            print("(no C driver: DART is not timed in the run; the floor is the loop's)")
+            return rows
+        r["floor_per_s"] = r["dart_per_s"] + r["camera_per_s"]
+        r["ratio"] = r["cpu_per_s"] / r["floor_per_s"]
+        rows.append(r)
+        print(f"{i + 1:4d} {1e3 * r['cpu_per_s']:8.0f} {1e3 * r['dart_per_s']:6.0f} "
+              f"{1e3 * r['camera_per_s']:7.0f} {1e3 * r['floor_per_s']:6.0f} "
+              f"{r['ratio']:6.2f} {r['rtf_wall']:9.2f} {r['rtf_cpu']:8.2f} "
+              f"{1e3 * r['wall_per_step']:8.3f} ms")
+    return rows
+
+
+def per_call_table(stop_time: float = 2.0, law: int = 3) -> None:
+    """Where the time goes: a run in which every slave's ``do_step`` and feedthrough
+    ``update_outputs`` are timed (see the module docstring)."""
     built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
@@ -118,16 +199,7 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     cam = built.slaves["cam"]
     # OpenCV work of the camera, CPU s: inside cam's do_step, so kept out of `spent`
     lib: dict[str, float] = defaultdict(float)
-
-    cam_init = cam.initialize
-
-    def initialize(*a, **k):  # the camera and detector exist once the slave is initialised
-        out = cam_init(*a, **k)
-        cam._camera.render_relative = timed(cam._camera.render_relative, "render", lib)
-        cam._detector.detect = timed(cam._detector.detect, "detect", lib)
-        return out
-
-    cam.initialize = initialize
+    time_opencv(cam, lib)
     run_cpu = [0.0]
     master_run = master.run
 
@@ -139,26 +211,15 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
             run_cpu[0] += clock() - c0
 
     master.run = run
-    dart_direct.stage_timing(True)  # DART's share of this run (see dart_in_run)
-    try:
-        with tempfile.TemporaryDirectory() as out:
-            res = execute(built, master, Path(out))
-    finally:
-        timed_dart = dart_direct.stage_timing(False)
+    with tempfile.TemporaryDirectory() as out:
+        res = execute(built, master, Path(out))
     cpu = run_cpu[0]
     sm = res.summary
-    wall = clean["run_wall_time"]
-    print(f"humanoid-visual-servoing, law {law}: {clean['simulated_time']:.2f} s simulated in "
-          f"{wall:.2f} s wall: real-time factor {clean['real_time_factor']:.3f} "
-          f"(target >= 5, goal 10; the run without timing wrappers)")
-    print(f"CPU time of the run: {clean_cpu:.2f} s: CPU real-time factor "
-          f"{clean['simulated_time'] / clean_cpu:.3f} (what one free core would give)")
     steps = sm["simulated_time"] / 1e-3
-    print(f"per 1 ms step: {wall / clean['simulated_time']:.3f} ms wall")
     w = wrapper_cost(timed)
     n_wrapped = sum(n for k, n in calls.items() if isinstance(k, tuple))
-    print(f"per-call table: a second run with every slave call timed ({cpu:.2f} s CPU); the "
-          f"timing wrappers' own cost ({1e6 * w:.2f} us per call, "
+    print(f"per-call table: a run of {sm['simulated_time']:g} s with every slave call timed "
+          f"({cpu:.2f} s CPU); the timing wrappers' own cost ({1e6 * w:.2f} us per call, "
           f"{1e6 * w * n_wrapped / steps:.1f} us per step) is taken out of the master's line")
     base = cpu - w * n_wrapped  # shares and "master (rest)": of the run's CPU time
     total = sum(spent.values())
@@ -174,17 +235,6 @@ def main(stop_time: float = 2.0, law: int = 3) -> None:
     print(f"camera: {cam.frames_taken} frames; per simulated s, rendering "
           f"{1e3 * per_s.get('render', 0.0):.1f} ms and ArUco detection + pose "
           f"{1e3 * per_s.get('detect', 0.0):.1f} ms of CPU")
-    dart_per_s = None
-    if timed_dart is not None and timed_dart[1]:
-        dart_s, n_timed = timed_dart
-        dart_per_s = dart_s / n_timed * steps / sm["simulated_time"]
-        print(f"DART in this run: {1e3 * dart_per_s:.1f} ms per simulated s (its RK4 stages "
-              f"timed inside the C driver, {n_timed} of {steps:.0f} steps)")
-    return {"camera_per_s": sum(per_s.values()), "dart_per_s": dart_per_s,
-            "cpu_per_s": clean_cpu / clean["simulated_time"],
-            "rtf_wall": clean["real_time_factor"],
-            "rtf_cpu": clean["simulated_time"] / clean_cpu}
-
 
 
 def bench_planner(steps: int = 3000) -> None:
@@ -279,36 +329,30 @@ def timing_cost(n: int = 3000) -> float:
     return max(best, 0.0)
 
 
-def dart_in_run(run: dict, tight: float) -> float:
-    """The floor of target 1 "measured in the same run" (the issue's words): OpenCV as timed
-    inside the run and DART's RK4 stages as timed inside the run by the C driver, less the
-    timing's own cost per step (all of it, though only part of it falls inside the timed
-    interval: the floor is not overstated). In the run DART finds its data colder in the
-    caches than in :func:`bench_physics_floor`'s loop, so it costs more there; both floors
-    are printed, the verdict is on this one. Falls back to the loop's floor ``tight``."""
-    if run.get("dart_per_s") is None:
-        print("(DART was not timed in the run: the floor is the loop's)")
-        return tight
-    over = timing_cost()
-    dart = run["dart_per_s"] - 1000 * over
-    lib = run["camera_per_s"] + dart
-    print(f"floor in this run (rk4): OpenCV {1e3 * run['camera_per_s']:.0f} ms + DART "
-          f"{1e3 * dart:.0f} ms per simulated s (the timing's own {1e6 * over:.2f} us per step "
-          f"taken out) = {1e3 * lib:.0f} ms, against {1e3 * tight:.0f} ms from DART's loop")
-    return lib
-
-
-def verdict(run: dict, lib: float) -> None:
-    """Issue 16, target 1: the figures, the targets and whether they hold."""
-    ratio = run["cpu_per_s"] / lib
-    print(f"target 1: the run costs {1e3 * run['cpu_per_s']:.0f} ms CPU per simulated s, the "
-          f"floor (rk4, measured in the run) {1e3 * lib:.0f} ms: ratio {ratio:.2f} "
-          f"(target <= 1.5): {'holds' if ratio <= 1.5 else 'does not hold'}")
-    print(f"target 1: real-time factor {run['rtf_wall']:.2f} wall, {run['rtf_cpu']:.2f} CPU "
-          f"(target >= 5 on one free core, goal 10): "
-          f"{'holds' if run['rtf_wall'] >= 5 else 'does not hold'} on wall time"
-          + ("" if run["rtf_wall"] >= 5 else
-             f", {'would hold' if run['rtf_cpu'] >= 5 else 'would not hold'} on CPU time"))
+def verdict(rows: list[dict], tight: float) -> None:
+    """Issue 16, target 1: the figures (medians of the runs), the targets and whether they
+    hold; ``tight`` is the floor from DART's tight loop, printed for comparison (in the run
+    DART finds its data colder in the caches, so it costs more there: the verdict is on the
+    floor of the run)."""
+    if not rows:
+        print(f"target 1: no run timed its floor; the loop's floor is {1e3 * tight:.0f} ms "
+              f"per simulated s")
+        return
+    med = {k: statistics.median(r[k] for r in rows)
+           for k in ("cpu_per_s", "floor_per_s", "ratio", "rtf_wall", "rtf_cpu")}
+    lo, hi = min(r["ratio"] for r in rows), max(r["ratio"] for r in rows)
+    print(f"floor (medians of the runs): {1e3 * med['floor_per_s']:.0f} ms per simulated s "
+          f"in the run, against {1e3 * tight:.0f} ms from DART's tight loop and OpenCV")
+    print(f"target 1: the run costs {1e3 * med['cpu_per_s']:.0f} ms CPU per simulated s, the "
+          f"floor (rk4, measured in the same run) {1e3 * med['floor_per_s']:.0f} ms: ratio "
+          f"{med['ratio']:.2f} (median of {len(rows)}, range {lo:.2f}-{hi:.2f}; target <= 1.5): "
+          f"{'holds' if med['ratio'] <= 1.5 else 'does not hold'}")
+    print(f"target 1: real-time factor {med['rtf_wall']:.2f} wall, {med['rtf_cpu']:.2f} CPU "
+          f"(medians; target >= 5 on one free core, goal 10): "
+          f"{'holds' if med['rtf_wall'] >= 5 else 'does not hold'} on wall time"
+          + ("" if med["rtf_wall"] >= 5 else
+             f", {'would hold' if med['rtf_cpu'] >= 5 else 'would not hold'} on CPU time")
+          + f"; the floor alone allows {1.0 / med['floor_per_s']:.1f}x")
 
 
 def integrator_accuracy(stop_time: float = 10.0, law: int = 3) -> None:
@@ -354,7 +398,9 @@ if __name__ == "__main__":
     if "--integrators" in sys.argv:
         integrator_accuracy(*(float(a) for a in sys.argv[2:3]))
         sys.exit(0)
-    run = main(*(float(a) for a in sys.argv[1:2]))
+    stop = float(sys.argv[1]) if len(sys.argv) > 1 else 2.0
+    rows = target_runs(stop)
+    per_call_table(stop)
     bench_planner()
-    tight = floor(run["camera_per_s"], bench_physics_floor())
-    verdict(run, dart_in_run(run, tight))
+    camera = statistics.median(r["camera_per_s"] for r in rows) if rows else 0.0
+    verdict(rows, floor(camera, bench_physics_floor()))
