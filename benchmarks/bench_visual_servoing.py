@@ -5,7 +5,8 @@ goal 10x).
 Scenario ``humanoid-visual-servoing`` as bundled: DART humanoid + ISS at 1 kHz (RK4), the
 law-3 controller and the planner at 1 kHz, camera at 30 Hz (slave stepped at 1 kHz),
 native (C) Perturbation FMUs (humanoid, ISS) and Simple Orbit FMU at 1 kHz.
-Run with ``python benchmarks/bench_visual_servoing.py [stop_time]``: the process pins itself
+Run with ``python benchmarks/bench_visual_servoing.py [stop_time] [--set key=value ...]``
+(``--set`` as the CLI's, e.g. ``--set robot.integrator=rk4``): the process pins itself
 to one core (the lowest it may use; target 1 is for one core). Prints the real-time factor
 and CPU cost of 5 runs without timing wrappers on the slaves, each with the floor timed
 inside it (:func:`clean_run`: the run and its floor share the same seconds of the machine,
@@ -82,17 +83,19 @@ def time_opencv(cam, into: dict) -> None:
     cam.initialize = initialize
 
 
-def clean_run(stop_time: float, law: int, timing_over: float = 0.0) -> dict:
+def clean_run(stop_time: float, law: int, timing_over: float = 0.0, sets=()) -> dict:
     """One run of the scenario without any timing wrapper on the slaves (the figures of
     target 1), with the floor measured inside the same run: DART's RK4 stages timed by the
     C driver (two thread-clock reads per step, ``timing_over`` CPU seconds per step, taken
     out) and OpenCV's calls timed per frame. Run and floor thus share the same seconds of a
     shared machine, whose speed moves by tens of percent within a minute: a floor measured
-    in another run (the per-call table's) would put that drift into the ratio.
+    in another run (the per-call table's) would put that drift into the ratio. ``sets``:
+    further ``--set`` overrides of the scenario (e.g. ``robot.integrator=rk2``).
 
     Returns CPU seconds per simulated second of the stepping loop (``Master.run``) and of
     the floor's parts, the ratio, and the real-time factors (wall and CPU)."""
-    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
+    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}",
+                                       *sets])
     lib: dict[str, float] = defaultdict(float)
     time_opencv(built.slaves["cam"], lib)
     run_cpu = [0.0]
@@ -116,7 +119,8 @@ def clean_run(stop_time: float, law: int, timing_over: float = 0.0) -> dict:
     steps = round(sim / 1e-3)
     row = {"cpu_per_s": run_cpu[0] / sim, "rtf_wall": res.summary["real_time_factor"],
            "rtf_cpu": sim / run_cpu[0], "camera_per_s": sum(lib.values()) / sim,
-           "wall_per_step": res.summary["run_wall_time"] / steps, "dart_per_s": None}
+           "wall_per_step": res.summary["run_wall_time"] / steps, "dart_per_s": None,
+           "integrator": built.slaves["robot"].p["integrator"]}
     if after is not None and after[1] > before[1]:
         n_timed = after[1] - before[1]
         per_step = (after[0] - before[0]) / n_timed - timing_over
@@ -144,20 +148,21 @@ def wrapper_cost(timed, n: int = 20000) -> float:
     return max(best, 0.0) / n
 
 
-def target_runs(stop_time: float = 2.0, law: int = 3, repeats: int = 5) -> list[dict]:
+def target_runs(stop_time: float = 2.0, law: int = 3, repeats: int = 5, sets=()) -> list[dict]:
     """``repeats`` clean runs (:func:`clean_run`), one line each; the verdict is on their
     medians. The first run in a process pays one-time costs (loading the compiled
     functions, OpenCV's first detection); it is kept, it is what ``make demo`` pays too."""
     print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     over = timing_cost()
-    print(f"target 1: {repeats} runs of {stop_time:g} s without timing wrappers, the floor "
-          f"timed inside each (DART's RK4 stages in the C driver, its timing's own "
+    print(f"target 1: {repeats} runs of {stop_time:g} s without timing wrappers"
+          + (f" ({', '.join(sets)})" if sets else "") + ", the floor "
+          f"timed inside each (DART's RK stages in the C driver, its timing's own "
           f"{1e6 * over:.2f} us per step taken out; OpenCV per frame), CPU ms per simulated s:")
     print(f"{'run':>4s} {'run CPU':>8s} {'DART':>6s} {'OpenCV':>7s} {'floor':>6s} "
           f"{'ratio':>6s} {'RTF wall':>9s} {'RTF CPU':>8s} {'wall/step':>10s}")
     rows = []
     for i in range(repeats):
-        r = clean_run(stop_time, law, over)
+        r = clean_run(stop_time, law, over, sets)
         if r["dart_per_s"] is None:
             print("(no C driver: DART is not timed in the run; the floor is the loop's)")
             return rows
@@ -171,10 +176,11 @@ def target_runs(stop_time: float = 2.0, law: int = 3, repeats: int = 5) -> list[
     return rows
 
 
-def per_call_table(stop_time: float = 2.0, law: int = 3) -> None:
+def per_call_table(stop_time: float = 2.0, law: int = 3, sets=()) -> None:
     """Where the time goes: a run in which every slave's ``do_step`` and feedthrough
     ``update_outputs`` are timed (see the module docstring)."""
-    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}"])
+    built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}", f"ctrl.law={law}",
+                                       *sets])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
 
@@ -295,16 +301,18 @@ def bench_physics_floor(n: int = 3000) -> float:
     return total / 4  # one forward dynamics of every skeleton
 
 
-def floor(camera_per_s: float, fd_per_step: float, steps_per_s: int = 1000) -> float:
-    """The real-time factor the library work alone allows (see the module docstring);
-    returns the floor of the scenario's integrator (rk4), CPU s per simulated s."""
+def floor(camera_per_s: float, fd_per_step: float, integrator: str = "rk4",
+          steps_per_s: int = 1000) -> float:
+    """The real-time factor the library work alone allows (see the module docstring) for
+    each integrator (forward dynamics per step: rk4 4, rk2 2, dart 1); returns the floor of
+    ``integrator`` (the scenario's), CPU s per simulated s."""
     out = {}
-    for name, n_fd in (("rk4", 4), ("dart", 1)):
+    for name, n_fd in (("rk4", 4), ("rk2", 2), ("dart", 1)):
         lib = out[name] = camera_per_s + steps_per_s * n_fd * fd_per_step
         print(f"floor with integrator {name}: OpenCV {1e3 * camera_per_s:.0f} ms + DART "
               f"{1e3 * steps_per_s * n_fd * fd_per_step:.0f} ms per simulated s: at most "
               f"{1.0 / lib:.1f}x real time, with a master and every other slave of zero cost")
-    return out["rk4"]
+    return out[integrator]
 
 
 def timing_cost(n: int = 3000) -> float:
@@ -344,7 +352,8 @@ def verdict(rows: list[dict], tight: float) -> None:
     print(f"floor (medians of the runs): {1e3 * med['floor_per_s']:.0f} ms per simulated s "
           f"in the run, against {1e3 * tight:.0f} ms from DART's tight loop and OpenCV")
     print(f"target 1: the run costs {1e3 * med['cpu_per_s']:.0f} ms CPU per simulated s, the "
-          f"floor (rk4, measured in the same run) {1e3 * med['floor_per_s']:.0f} ms: ratio "
+          f"floor ({rows[0]['integrator']}, measured in the same run) "
+          f"{1e3 * med['floor_per_s']:.0f} ms: ratio "
           f"{med['ratio']:.2f} (median of {len(rows)}, range {lo:.2f}-{hi:.2f}; target <= 1.5): "
           f"{'holds' if med['ratio'] <= 1.5 else 'does not hold'}")
     print(f"target 1: real-time factor {med['rtf_wall']:.2f} wall, {med['rtf_cpu']:.2f} CPU "
@@ -357,7 +366,7 @@ def verdict(rows: list[dict], tight: float) -> None:
 
 def integrator_accuracy(stop_time: float = 10.0, law: int = 3) -> None:
     """What the integrator choice does to the scenario's numbers (``--integrators``): the
-    rk4 and dart integrators at the scenario's 1 ms against rk4 at 0.25 ms (the reference:
+    rk4, rk2 and dart integrators at the scenario's 1 ms against rk4 at 0.25 ms (the reference:
     RKMK4 is converged there, see the printed rk4 1 ms row), each run's CPU per simulated
     second, the largest difference of the recorded hand pose, base attitude and joint
     angles, and the metrics. The floor of the dart integrator allows a higher real-time
@@ -365,7 +374,7 @@ def integrator_accuracy(stop_time: float = 10.0, law: int = 3) -> None:
     import numpy as np
 
     rows = {}
-    cases = (("rk4", 0.00025), ("rk4", 0.001), ("dart", 0.001))
+    cases = (("rk4", 0.00025), ("rk4", 0.001), ("rk2", 0.001), ("dart", 0.001))
     with tempfile.TemporaryDirectory() as out:
         for integ, dt in cases:
             built, master = prepare(SCENARIO, [f"master.stop_time={stop_time}",
@@ -398,9 +407,13 @@ if __name__ == "__main__":
     if "--integrators" in sys.argv:
         integrator_accuracy(*(float(a) for a in sys.argv[2:3]))
         sys.exit(0)
-    stop = float(sys.argv[1]) if len(sys.argv) > 1 else 2.0
-    rows = target_runs(stop)
-    per_call_table(stop)
+    args = sys.argv[1:]
+    sets = tuple(args[i + 1] for i, a in enumerate(args) if a == "--set")
+    plain = [a for i, a in enumerate(args) if a != "--set" and (i == 0 or args[i - 1] != "--set")]
+    stop = float(plain[0]) if plain else 2.0
+    rows = target_runs(stop, sets=sets)
+    per_call_table(stop, sets=sets)
     bench_planner()
     camera = statistics.median(r["camera_per_s"] for r in rows) if rows else 0.0
-    verdict(rows, floor(camera, bench_physics_floor()))
+    integ = rows[0]["integrator"] if rows else "rk4"
+    verdict(rows, floor(camera, bench_physics_floor(), integ))

@@ -174,6 +174,7 @@ typedef struct {
     const double *du; ptrdiff_t ndu;               /* the input derivatives, all zero */
     const unsigned char *valid; ptrdiff_t nvalid;  /* flags, all set (Jacobians valid) */
     double *coef; double max_step; const double *total;
+    ptrdiff_t nstage;  /* intermediate stages: 3 (rk4) or 1 (rk2), integrators._Plan */
 } step_args;
 
 int onorbit_rk4_step(const step_args *args) {
@@ -196,7 +197,7 @@ int onorbit_rk4_step(const step_args *args) {
         if (it->tau) set_vec(api->set_forces, it->meta, it->tau, it->n);
         stage(api, it, NULL, NULL, it->a[0]);
     }
-    for (int k = 0; k < 3; ++k) {
+    for (ptrdiff_t k = 0; k < args->nstage; ++k) {
         if (gen(&stages[k]) != 0) return 1;
         for (ptrdiff_t s = 0; s < nskel; ++s)
             stage(api, &items[s], items[s].xs, items[s].vs, items[s].a[k + 1]);
@@ -240,8 +241,13 @@ int onorbit_do_step(const step_args *args, double h) {
         if (args->du[i] != 0.0) return 5;
     double *c = args->coef;
     if (c[2] != h) {
-        double hh = 0.5 * h;
-        c[0] = hh; c[1] = hh; c[2] = h; c[3] = h / 6.0;
+        if (args->nstage == 3) {
+            double hh = 0.5 * h;
+            c[0] = hh; c[1] = hh; c[2] = h; c[3] = h / 6.0;
+        } else {
+            double c2 = 0.75 * h;
+            c[0] = c2; c[1] = c2; c[2] = h; c[3] = h / 3.0;
+        }
     }
     int err = onorbit_rk4_step(args);
     if (err) return err;
@@ -353,7 +359,7 @@ class _StepArgs(ctypes.Structure):
                 ("npost", c_ssize_t), ("dgemv", c_void_p), ("forces", c_void_p),
                 ("nforce", c_ssize_t), ("du", c_void_p), ("ndu", c_ssize_t),
                 ("valid", c_void_p), ("nvalid", c_ssize_t), ("coef", c_void_p),
-                ("max_step", ctypes.c_double), ("total", c_void_p)]
+                ("max_step", ctypes.c_double), ("total", c_void_p), ("nstage", c_ssize_t)]
 
 
 class _Force(ctypes.Structure):
@@ -539,7 +545,7 @@ class DirectStep:
                 setattr(item, name, buf.ctypes.data)
             for k in range(4):
                 item.a[k] = A[k].ctypes.data
-        self._stages = (_GenCall * 3)(*(self._gen(f) for f in plan.stages))
+        self._stages = (_GenCall * len(plan.stages))(*(self._gen(f) for f in plan.stages))
         self._final = self._gen(plan.final)
         self._taus, self._tau_list = None, ()
         self.commands = [None] * n  # the buffers of set_commands (None: none)
@@ -547,6 +553,7 @@ class DirectStep:
         ad = ctypes.addressof
         self._sargs = _StepArgs(ad(self._api), ad(self._items), n, ad(self._stages),
                                 ad(self._final), None, 0, None, None, 0)
+        self._sargs.nstage = len(plan.stages)  # (copied into every other argument block)
         self._sargs_post = _StepArgs.from_buffer_copy(self._sargs)
         # (one ready pointer argument: the cheapest ctypes call)
         self._arg, self._arg_post = (c_void_p(ad(a)) for a in (self._sargs, self._sargs_post))

@@ -10,7 +10,7 @@ axes. The equations of motion are
 with ``tau`` the generalised force (joint torques plus ``sum_k J_k^T w_k`` of the link
 wrenches, held over a step).
 
-Two integrators:
+Three integrators:
 
 - :class:`RK4Lie` (default): classical 4th-order Runge-Kutta in the Munthe-Kaas form
   (RKMK4). Over one step the base rotation is written ``R_b = exp([theta]x) R_b(t)``
@@ -30,6 +30,8 @@ Two integrators:
   (:func:`_build`), the statements of the scalar helpers in their order. The whole step
   (DART's calls and the stage functions) is one call of a C driver (dart_direct.py) where
   one can be built, else the same calls from Python through dartpy.
+- :class:`RK2Lie`: the second-order member of the same family (two evaluations per step
+  instead of four, the same generated functions and C driver).
 - :class:`DartEuler`: DART's built-in ``World.step`` (semi-implicit Euler:
   ``v+ = v + h vdot(x, v)``, then ``x+ = x (+) h v+``), first order; it is what DART offers
   and what contacts need.
@@ -206,14 +208,20 @@ class _Plan:
     skeletons (built once; a step then does no allocation and no look-ups); ``direct``: the
     C driver of the whole step (dart_direct.py), None where dartpy's calls are used."""
 
-    def __init__(self, skels, direct: bool = True):
+    def __init__(self, skels, direct: bool = True, nstage: int = 3):
         self.skels = tuple(skels)
+        if nstage not in (1, 3):
+            raise ValueError(f"nstage must be 3 (RKMK4) or 1 (RKMK2), got {nstage!r}")
+        self.nstage = nstage  # the intermediate stages (after the first evaluation)
         dofs = tuple(int(sk.getNumDofs()) for sk in skels)
         n = sum(dofs)
         z = np.zeros
         self.x0, self.v0, self.xs, self.vs = z(n), z(n), z(n), z(n)
-        self.A = [z(n) for _ in range(4)]  # accelerations of the 4 stages
-        self.D = [self.v0, z(n), z(n), z(n)]  # rates of the 4 stages (d1 = v0)
+        # accelerations and rates of the 4 stages (d1 = v0); with one intermediate stage
+        # (RKMK2) the last two of each stay zero, so the final combination's
+        # h6 (v0 + 2 d2 + 2 d3 + d4) is h/3 (v0 + 2 d2) (see set_step)
+        self.A = [z(n) for _ in range(4)]
+        self.D = [self.v0, z(n), z(n), z(n)]
         # the result, one buffer [x; v; qb] (outputs are gathered from it in one call)
         self.res = z(2 * n + 4 * len(dofs))
         self.x, self.v, self.qb = self.res[:n], self.res[n:2 * n], self.res[2 * n:]
@@ -222,7 +230,7 @@ class _Plan:
         # yet), which the C driver's onorbit_do_step also sets (the property h reads it)
         self.coef = np.full(4, np.nan)
         self.stages = []
-        for k in range(3):
+        for k in range(nstage):
             f = _compiled("stage", dofs)
             f.bind(inputs={"x0": self.x0, "v0": self.v0, "a": self.A[k], "d": self.D[k],
                            "c": self.coef[k:k + 1]},
@@ -258,8 +266,17 @@ class _Plan:
         return None if h != h else h
 
     def set_step(self, h: float) -> None:
-        hh = 0.5 * h
-        self.coef[:] = (hh, hh, h, h / 6.0)
+        """The stage coefficients for the step ``h`` (the C driver's onorbit_do_step sets
+        the same): RKMK4 ``(h/2, h/2, h, h/6)``; RKMK2 ``(3h/4, 3h/4, h, h/3)``, the
+        two-stage explicit Runge-Kutta method with ``c2 = a21 = 3/4`` and weights
+        ``b = (1/3, 2/3)`` (second order: ``b1 + b2 = 1``, ``b2 c2 = 1/2``), the one whose
+        weights the RKMK4 final combination gives when its last two stages are zero."""
+        if self.nstage == 3:
+            hh = 0.5 * h
+            self.coef[:] = (hh, hh, h, h / 6.0)
+        else:
+            c2 = 0.75 * h
+            self.coef[:] = (c2, c2, h, h / 3.0)
 
 
 class RK4Lie:
@@ -279,6 +296,7 @@ class RK4Lie:
 
     name = "rk4"
     order = 4
+    nstage = 3  # intermediate stages (the first evaluation is at the step's start)
 
     def __init__(self, direct: bool = True):
         self._plan: _Plan | None = None
@@ -288,7 +306,7 @@ class RK4Lie:
         p = self._plan
         if p is None or (p.skels is not skels and (len(p.skels) != len(skels) or any(
                 a is not b for a, b in zip(p.skels, skels, strict=True)))):
-            p = self._plan = _Plan(skels, self.direct)
+            p = self._plan = _Plan(skels, self.direct, self.nstage)
         return p
 
     def step(self, skel, h: float, tau: np.ndarray | None = None) -> None:
@@ -326,6 +344,23 @@ class RK4Lie:
             sk.setPositions(x)
             sk.setVelocities(v)
         return p
+
+
+class RK2Lie(RK4Lie):
+    """RKMK2: the second-order two-stage member of the same Munthe-Kaas family
+    (``c2 = a21 = 3/4``, ``b = (1/3, 2/3)``, :meth:`_Plan.set_step`): two forward dynamics
+    of DART per step instead of four, on the same generated stage and final functions and
+    the same C driver (the second intermediate and the last stage are not evaluated and stay
+    zero). The rotation stays on SO(3) to machine precision as with RKMK4; the error per
+    step is third order in ``h`` instead of fifth. On the visual-servoing scenario at 1 ms
+    it is within a few nanometres of RKMK4 (``benchmarks/bench_visual_servoing.py
+    --integrators`` prints the figures); checked by
+    ``tests/multibody/test_integrators.py::test_rk2_is_second_order`` and the torque-free
+    symmetric top's closed form."""
+
+    name = "rk2"
+    order = 2
+    nstage = 1
 
 
 class DartEuler:

@@ -26,7 +26,7 @@ from onorbit_cosim.model.inertia import check_inertia
 from onorbit_cosim.model.kinematics import QuaternionChain
 from onorbit_cosim.model.urdf import load_model_parameter
 from onorbit_cosim.multibody.dart_model import DartWorld
-from onorbit_cosim.multibody.integrators import DartEuler, RK4Lie
+from onorbit_cosim.multibody.integrators import DartEuler, RK2Lie, RK4Lie
 from onorbit_cosim.rotations import (
     quat_conj_mul,
     quat_from_rotvec,
@@ -181,8 +181,10 @@ class DartSlave(Slave):
     of ``J^T w``: the free-joint translation rows of ``J_k`` are the identity, so the
     linear momentum still gains exactly ``h sum_k f_k``).
     Integrator ``rk4`` (default): RKMK4 on SE(3) x R^n (integrators.py), 4th order;
-    ``dart``: DART's ``World.step`` (semi-implicit Euler, first order). A communication
-    step ``h`` is split into ``ceil(h / internal_step)`` equal sub-steps; the inputs are
+    ``rk2``: RKMK2, the 2nd-order member of the same family (two forward dynamics per step
+    instead of four); ``dart``: DART's ``World.step`` (semi-implicit Euler, first order).
+    A communication step ``h`` is split into ``ceil(h / internal_step)`` equal sub-steps;
+    the inputs are
     sampled at each sub-step's midpoint, ``u + tau du`` when the master supplies the input
     derivatives ``du`` (FMI canInterpolateInputs), else held at ``u``.
 
@@ -223,8 +225,9 @@ class DartSlave(Slave):
     compiled_outputs.py, checked against DART's own calls in the tests; it writes only the
     Jacobian entries that are not constants of the structure), or from DART's
     ``getWorldJacobian``/``getCOM``/``getMassMatrix`` (``dart``, also used when no C
-    compiler is found). The dynamics are DART's either way. With ``rk4`` a step is one C
-    call (multibody/dart_direct.py) that calls DART's functions of the four stages without
+    compiler is found). The dynamics are DART's either way. With ``rk4`` (``rk2``) a step is
+    one C call (multibody/dart_direct.py) that calls DART's functions of the four (two)
+    stages without
     dartpy's numpy <-> Eigen conversions, the generated stage arithmetic and, after the
     last sub-step, the compiled output function (the same numbers as through dartpy, bit
     for bit); in the common case (held inputs, one sub-step) the generalised forces and
@@ -242,8 +245,9 @@ class DartSlave(Slave):
     parameters = (
         Param("model", "", "", "URDF file; a relative path is also looked up in models/ "
               "('ets7' -> models/ets7/ets7.urdf)", kind="string"),
-        Param("integrator", "rk4", "", "rk4 (RKMK4 on SE(3), default) | dart (World.step)",
-              kind="string", choices=("rk4", "dart")),
+        Param("integrator", "rk4", "", "rk4 (RKMK4 on SE(3), default) | rk2 (RKMK2, half "
+              "the forward dynamics) | dart (World.step)",
+              kind="string", choices=("rk4", "rk2", "dart")),
         Param("internal_step", 1e-3, "s", "maximum internal step; communication steps are "
               "sub-stepped", kind="real"),
         Param("joint_actuation", "torque", "", "torque | acceleration (joints follow "
@@ -383,7 +387,7 @@ class DartSlave(Slave):
                              f"got {p['internal_step']}")
         if p["contacts"] and p["integrator"] != "dart":
             raise SlaveError(f"slave {self.name!r}: contacts=true needs integrator 'dart' "
-                             f"(the rk4 integrator has no contact solver)")
+                             f"(the {p['integrator']} integrator has no contact solver)")
         trees = self._trees()
         self._dw = DartWorld(trees, contacts=p["contacts"], time_step=p["internal_step"])
         # the bodies' J_valid flags (one byte each, read by the RK4 driver's do_step gate)
@@ -424,7 +428,8 @@ class DartSlave(Slave):
             for j in b.skel.getJoints()[1:]:
                 if j.getNumDofs() > 0:
                     j.setActuatorType(dart.dynamics.ActuatorType.ACCELERATION)
-        self._integrator = RK4Lie() if p["integrator"] == "rk4" else DartEuler()
+        self._integrator = {"rk4": RK4Lie, "rk2": RK2Lie,
+                            "dart": DartEuler}[p["integrator"]]()
         # the inputs still views of the flat buffer (then gathered with one np.take per body)
         u_all = self._u_all if all(a.base is self._u_all for a in self.u.values()
                                    if a.size) else None
@@ -639,9 +644,9 @@ class DartSlave(Slave):
                                                 for m, k in big) if big else ""
 
     def _substeps(self, nsub: int, dt: float):
-        """``nsub`` sub-steps of ``dt``; returns the RK4 integrator's plan holding the final
+        """``nsub`` sub-steps of ``dt``; returns the RK integrator's plan holding the final
         state (None for the dart integrator)."""
-        rk4 = isinstance(self._integrator, RK4Lie)
+        rk4 = isinstance(self._integrator, RK4Lie)  # (RK2Lie too: the same plan and driver)
         plan = None
         self._posted = False
         if rk4 and not self._interp and not self._accel_mode:

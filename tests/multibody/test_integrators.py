@@ -90,20 +90,37 @@ def test_rk4_is_fourth_order():
     assert 12.0 < e1 / e2 < 20.0, (e1, e2)
 
 
-def test_rk4_torque_free_symmetric_body_closed_form(tmp_path):
-    """Axisymmetric body (I1 = I2): R(t) = exp([L]x t / I1) R0 exp([e3]x (1/I3 - 1/I1) L3 t),
-    with L the (constant) world angular momentum and L3 its body-z component. An oblate top
-    (I3 > I1) that a real mass distribution can have: I3 <= 2 I1 (the triangle inequality the
-    multibody slave enforces)."""
+def test_rk2_is_second_order():
+    """RKMK2 (integrators.RK2Lie): halving the step divides the error by 4 (the 2-stage
+    tableau c2 = 3/4, b = (1/3, 2/3)); against RKMK4 at a far smaller step."""
+    path = DATA / "two_link_arm.urdf"
+
+    def final(dt, integrator):
+        s = _slave(path, integrator=integrator, internal_step=dt, qd0=[1.5, -2.0],
+                   base_omega0=[0.5, -0.8, 1.0])
+        s.do_step(0.0, 0.4)  # sub-stepped internally at dt
+        return np.concatenate([s.y["frame_pose_tip"][:3], s.y["link_quaternion"],
+                               s.y["qd"]])
+
+    ref = final(0.4 / 512, "rk4")
+    e1 = np.abs(final(0.4 / 32, "rk2") - ref).max()
+    e2 = np.abs(final(0.4 / 64, "rk2") - ref).max()
+    e3 = np.abs(final(0.4 / 128, "rk2") - ref).max()
+    assert 3.0 < e1 / e2 < 5.0 and 3.0 < e2 / e3 < 5.0, (e1, e2, e3)
+
+
+def _top_error(tmp_path, integrator, dt, T=5.0):
+    """Largest entry of R - R_exact after ``T`` of the torque-free axisymmetric top (below),
+    and the base position's error."""
     I1, I3, m = 2.0, 3.5, 3.0
     urdf = tmp_path / "top.urdf"
     urdf.write_text(f"""<robot name="top"><link name="body"><inertial><mass value="{m}"/>
         <inertia ixx="{I1}" ixy="0" ixz="0" iyy="{I1}" iyz="0" izz="{I3}"/></inertial></link>
         </robot>""")
     w0 = np.array([0.7, -0.4, 1.3])  # world = body axes at t = 0 (R0 = I)
-    s = _slave(urdf, base_omega0=list(w0), base_velocity0=[0.1, 0.2, 0.3])
-    T = 5.0
-    _run(s, T, 1e-3)
+    s = _slave(urdf, integrator=integrator, internal_step=dt, base_omega0=list(w0),
+               base_velocity0=[0.1, 0.2, 0.3])
+    _run(s, T, dt)
     Ivec = np.array([I1, I1, I3])
     L = Ivec * w0
     hat = lambda a: np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
@@ -111,11 +128,32 @@ def test_rk4_torque_free_symmetric_body_closed_form(tmp_path):
     from scipy.spatial.transform import Rotation
 
     R = Rotation.from_quat(s.y["base_quaternion"]).as_matrix()
-    assert np.abs(R - R_exact).max() < 1e-10
-    np.testing.assert_allclose(s.y["base_position"], np.array([0.1, 0.2, 0.3]) * T, atol=1e-12)
+    return (np.abs(R - R_exact).max(),
+            np.abs(s.y["base_position"] - np.array([0.1, 0.2, 0.3]) * T).max())
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "dart"])
+def test_rk4_torque_free_symmetric_body_closed_form(tmp_path):
+    """Axisymmetric body (I1 = I2): R(t) = exp([L]x t / I1) R0 exp([e3]x (1/I3 - 1/I1) L3 t),
+    with L the (constant) world angular momentum and L3 its body-z component. An oblate top
+    (I3 > I1) that a real mass distribution can have: I3 <= 2 I1 (the triangle inequality the
+    multibody slave enforces)."""
+    err_R, err_p = _top_error(tmp_path, "rk4", 1e-3)
+    assert err_R < 1e-10
+    assert err_p < 1e-12
+
+
+def test_rk2_torque_free_symmetric_body_closed_form(tmp_path):
+    """The same top with RKMK2: against the closed form, the error at 1 ms is of the size
+    of a second-order method's (C h^2 with C of the order of |w|^3 T = 1.6^3 * 5 ~ 20:
+    below 2e-5) and falls by 4 when the step halves; the base translation is exact."""
+    e1, p1 = _top_error(tmp_path, "rk2", 1e-3)
+    e2, p2 = _top_error(tmp_path, "rk2", 5e-4)
+    assert e1 < 2e-5
+    assert 3.5 < e1 / e2 < 4.5, (e1, e2)
+    assert p1 < 1e-12 and p2 < 1e-12
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "rk2", "dart"])
 def test_constant_base_force_closed_form(integrator):
     """A constant force at the base CoM of the (joint-less) ISS: c(t) = F t^2 / (2 m)."""
     s = _slave(MODELS["iss_handrail"], integrator=integrator)
@@ -125,7 +163,8 @@ def test_constant_base_force_closed_form(integrator):
     T = 2.0
     _run(s, T, 1e-2)
     # semi-implicit Euler gives c = F/m dt^2 (N (N + 1) / 2) for N steps: exact up to O(dt)
-    tol = 1e-12 if integrator == "rk4" else 0.02 * np.linalg.norm(F) / m * T**2
+    # (RKMK2, second order, integrates a constant acceleration exactly as RKMK4 does)
+    tol = 0.02 * np.linalg.norm(F) / m * T**2 if integrator == "dart" else 1e-12
     np.testing.assert_allclose(s.y["com_position"], F / m * T**2 / 2, atol=tol)
     np.testing.assert_allclose(s.y["linear_momentum"], F * T, rtol=1e-10)
 
@@ -184,13 +223,14 @@ def test_generated_stages_equal_the_scalar_helpers():
         assert np.array_equal(got["qb"].ravel(), qb)
 
 
-def test_direct_step_equals_dartpy_calls():
-    """The C driver of the RK4 step (dart_direct.py: DART's functions called without
+@pytest.mark.parametrize("integrator", ["rk4", "rk2"])
+def test_direct_step_equals_dartpy_calls(integrator):
+    """The C driver of the RK4 (and RK2) step (dart_direct.py: DART's functions called without
     dartpy) gives bit for bit the states and outputs of the same step through dartpy's
     calls (``setPositions``, ``computeForwardDynamics``, ``getAccelerations``...), for two
     skeletons under link wrenches and joint torques; and ``RK4Lie.step`` with a new force
     vector per call, and with none (the skeleton's own forces), agrees with dartpy's too."""
-    from onorbit_cosim.multibody.integrators import RK4Lie
+    from onorbit_cosim.multibody.integrators import RK2Lie, RK4Lie
     from onorbit_cosim.symbolic.codegen import find_compiler
 
     if find_compiler() is None:
@@ -204,7 +244,7 @@ def test_direct_step_equals_dartpy_calls():
         for direct in (True, False):
             s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
                        target_base_position0=[3.0, 0.2, -1.0],
-                       target_base_omega0=[0.0, 0.01, 0.02],
+                       target_base_omega0=[0.0, 0.01, 0.02], integrator=integrator,
                        q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6, **extra)
             s._integrator.direct = direct
             rng = np.random.default_rng(5)
@@ -229,7 +269,7 @@ def test_direct_step_equals_dartpy_calls():
                 assert np.array_equal(got[k], v + 3e-4 * a.du[k]), k
     sa, sb = a.skeletons[0], b.skeletons[0]
     for direct, sk in ((True, sa), (False, sb)):
-        rk4 = RK4Lie(direct=direct)
+        rk4 = {"rk4": RK4Lie, "rk2": RK2Lie}[integrator](direct=direct)
         for k in range(5):
             rk4.step(sk, 1e-3, np.full(sk.getNumDofs(), 1e-3 * k) if k < 3 else None)
         assert (rk4.plan((sk,)).direct is None) is not direct
@@ -261,7 +301,8 @@ def test_direct_step_refuses_what_it_cannot_check():
         rk4.step(sk, 1e-3, np.ones(6))
 
 
-def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls():
+@pytest.mark.parametrize("integrator", ["rk4", "rk2"])
+def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls(integrator):
     """The slave's common step in one C call (``DirectStep.set_gate``: it checks the
     Jacobians' validity, the input derivatives and the sub-step count itself, and sets the
     step coefficients when h changes in its last bits, as the master's t_(k+1) - t_k does)
@@ -278,7 +319,7 @@ def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls():
     for direct in (True, False):
         s = _slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
                    target_base_position0=[3.0, 0.2, -1.0], target_base_omega0=[0.0, 0.01, 0.02],
-                   q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6)
+                   q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1], qd0=[0.05] * 6, integrator=integrator)
         s._integrator.direct = direct
         calls = [0]
         step = s.step

@@ -105,7 +105,7 @@ def test_zero_momentum_start(rng):
     assert np.abs(s.y["base_omega"]).max() > 1e-6  # the base does counter-rotate
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "dart"])
+@pytest.mark.parametrize("integrator", ["rk4", "rk2", "dart"])
 def test_link_forces_change_linear_momentum_exactly(rng, integrator):
     """dP/dt = sum of the external forces, whatever the motion (the free-joint translation
     rows of every J_k are the identity), so P(T) = P0 + T sum_k f_k."""
@@ -119,9 +119,12 @@ def test_link_forces_change_linear_momentum_exactly(rng, integrator):
     for k in range(50):
         s.do_step(k * 0.01, 0.01)  # 10 sub-steps each
     expected = P0 + 0.5 * (f.reshape(7, 3).sum(axis=0) + [1.0, 2.0, 3.0])
-    # rk4: truncation error only. dart (semi-implicit Euler): P is measured with the new
-    # configuration's mass matrix, so it drifts at first order in dt (~1e-3 here)
-    rtol = 1e-11 if integrator == "rk4" else 3e-3
+    # P = (M(x) v)[3:6] is not linear in the state, so no integrator keeps it exactly: rk4
+    # its truncation error only (4th order, ~1e-11); rk2 (2nd order) ~ (h |qd|)^2 with
+    # h = 1 ms and |qd| ~ 0.4 rad/s, 1.6e-7 (measured 1.8e-7); dart (semi-implicit Euler)
+    # measures P with the new configuration's mass matrix, so it drifts at first order in
+    # dt (~1e-3 here)
+    rtol = {"rk4": 1e-11, "rk2": 1e-6, "dart": 3e-3}[integrator]
     np.testing.assert_allclose(s.y["linear_momentum"], expected, rtol=rtol, atol=1e-11)
 
 

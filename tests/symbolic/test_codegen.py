@@ -92,3 +92,41 @@ def test_generated_source_is_the_file_the_library_is_compiled_from(cache):
     assert path.read_text() == text
     assert codegen.generated_source("shared_c", build, key={"n": 700}) == path
     assert len(calls) == 2  # the last call found the cached file
+
+
+@pytest.mark.skipif(codegen.find_compiler() is None, reason="needs a C compiler")
+def test_split_parts_equal_the_unsplit_function_bit_for_bit(tmp_path):
+    """The parts keep CasADi's statements and their order, so the split library gives the
+    numbers of CasADi's own unsplit C to the last bit (the same compiler and flags): only
+    where the intermediate values live changes (an array ``a[]`` instead of locals)."""
+    import subprocess
+
+    fun = _long_function("whole", 700)
+    cg = ca.CodeGenerator("whole.c", {"with_header": False})
+    cg.add(fun)
+    src = cg.dump()
+    split = codegen.split_body(src)
+    assert split is not None and split.count("CASADI_NOINLINE void casadi_f0_part") >= 3
+    meta = {"inputs": [{"name": fun.name_in(i), "shape": list(fun.size_in(i))}
+                       for i in range(fun.n_in())],
+            "outputs": [{"name": fun.name_out(i), "shape": list(fun.size_out(i))}
+                        for i in range(fun.n_out())], "info": {}}
+    libs = {}
+    for tag, text in (("whole", src), ("split", split)):
+        c = tmp_path / f"{tag}.c"
+        c.write_text(text)
+        so = tmp_path / f"{tag}.so"
+        subprocess.run([codegen.find_compiler(), *codegen.DEFAULT_FLAGS, str(c), "-o", str(so),
+                        "-lm"], check=True, capture_output=True)
+        libs[tag] = codegen.CompiledFunction("whole", meta, library=so)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x, p = rng.normal(size=5), rng.normal(size=3)
+        out = {}
+        for tag, f in libs.items():
+            f.inputs["x"][:] = x
+            f.inputs["p"][:] = p
+            f()
+            out[tag] = (f.out("y").copy(), f.out("M").copy())
+        for a, b in zip(out["whole"], out["split"], strict=True):
+            assert a.tobytes() == b.tobytes()
