@@ -27,7 +27,10 @@ slaves:
     type: dart_multibody
     parameters:
       model: models/humanoid/humanoid.urdf
-      integrator: rk4
+      # RKMK2: half of RKMK4's forward dynamics; over 10 s within 4.2e-9 m (hand) and
+      # 1e-8 rad (joints) of RKMK4 at 0.25 ms, the metrics to 7e-6 relative
+      # (benchmarks/bench_visual_servoing.py --integrators; the book's Scenario 3 checks it)
+      integrator: rk2
       internal_step: 0.001
       # left arm: start of the reach; right arm: hanging forward
       q0: [1.0249, -1.1706, -0.1399, -1.924, 1.5828, 0.5312, -0.1176,
