@@ -29,7 +29,10 @@ caches); the ratio of target 1 is on the floor timed in the run (DART's RK4 stag
 the C driver, OpenCV per frame), the loop's is printed beside it. The last lines compare
 the runs' CPU time per simulated second with that floor (the ratio, target <= 1.5) and give
 the real-time factor (wall, target >= 5; the wall time counts the other processes of a
-shared machine too, so the CPU real-time factor is printed beside it).
+shared machine too, so the CPU real-time factor is printed beside it). Without ``--set``,
+and the scenario's integrator being another than rk4, the five runs and the verdict follow
+with ``robot.integrator=rk4`` for comparison (each integrator is a different trade between
+the two figures of target 1).
 
 ``python benchmarks/bench_visual_servoing.py --integrators [stop_time]`` (default 10 s) prints
 instead what the integrator choice costs in accuracy (:func:`integrator_accuracy`).
@@ -337,7 +340,7 @@ def timing_cost(n: int = 3000) -> float:
     return max(best, 0.0)
 
 
-def verdict(rows: list[dict], tight: float) -> None:
+def verdict(rows: list[dict], tight: float, label: str = "target 1") -> None:
     """Issue 16, target 1: the figures (medians of the runs), the targets and whether they
     hold; ``tight`` is the floor from DART's tight loop, printed for comparison (in the run
     DART finds its data colder in the caches, so it costs more there: the verdict is on the
@@ -351,12 +354,12 @@ def verdict(rows: list[dict], tight: float) -> None:
     lo, hi = min(r["ratio"] for r in rows), max(r["ratio"] for r in rows)
     print(f"floor (medians of the runs): {1e3 * med['floor_per_s']:.0f} ms per simulated s "
           f"in the run, against {1e3 * tight:.0f} ms from DART's tight loop and OpenCV")
-    print(f"target 1: the run costs {1e3 * med['cpu_per_s']:.0f} ms CPU per simulated s, the "
+    print(f"{label}: the run costs {1e3 * med['cpu_per_s']:.0f} ms CPU per simulated s, the "
           f"floor ({rows[0]['integrator']}, measured in the same run) "
           f"{1e3 * med['floor_per_s']:.0f} ms: ratio "
           f"{med['ratio']:.2f} (median of {len(rows)}, range {lo:.2f}-{hi:.2f}; target <= 1.5): "
           f"{'holds' if med['ratio'] <= 1.5 else 'does not hold'}")
-    print(f"target 1: real-time factor {med['rtf_wall']:.2f} wall, {med['rtf_cpu']:.2f} CPU "
+    print(f"{label}: real-time factor {med['rtf_wall']:.2f} wall, {med['rtf_cpu']:.2f} CPU "
           f"(medians; target >= 5 on one free core, goal 10): "
           f"{'holds' if med['rtf_wall'] >= 5 else 'does not hold'} on wall time"
           + ("" if med["rtf_wall"] >= 5 else
@@ -416,4 +419,13 @@ if __name__ == "__main__":
     bench_planner()
     camera = statistics.median(r["camera_per_s"] for r in rows) if rows else 0.0
     integ = rows[0]["integrator"] if rows else "rk4"
-    verdict(rows, floor(camera, bench_physics_floor(), integ))
+    fd = bench_physics_floor()
+    verdict(rows, floor(camera, fd, integ))
+    if not sets and integ != "rk4":
+        # the same figures with the fourth-order integrator, side by side (the choice is a
+        # trade: rk4 halves the ratio's excess over its floor, the scenario's integrator
+        # runs faster; --integrators says what each costs in accuracy)
+        print("\nfor comparison, the scenario with robot.integrator=rk4:")
+        alt = target_runs(stop, sets=("robot.integrator=rk4",))
+        verdict(alt, floor(statistics.median(r["camera_per_s"] for r in alt) if alt else 0.0,
+                           fd, "rk4"), label="with rk4 (not the scenario's integrator)")
