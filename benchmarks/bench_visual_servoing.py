@@ -60,27 +60,42 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "onorbit_cosim/scenarios/humanoid-visual-servoing.yaml"
 
 
+def cpu_timed(fn, key, into: dict, calls: dict | None = None):
+    """``fn`` adding the CPU time of this process (not wall time: on a shared machine the
+    wall time also counts the time other processes had the core) of each call to
+    ``into[key]``, and counting its calls in ``calls`` if given."""
+    clock = time.process_time
+
+    def wrapper(*a, **k):
+        t0 = clock()
+        try:
+            return fn(*a, **k)
+        finally:
+            into[key] += clock() - t0
+            if calls is not None:
+                calls[key] += 1
+    return wrapper
+
+
+def time_master_run(master) -> dict:
+    """Time the stepping loop (``Master.run``) alone: its CPU seconds accumulate in the
+    returned dict's ``"run"``."""
+    spent = defaultdict(float)
+    master.run = cpu_timed(master.run, "run", spent)
+    return spent
+
+
 def time_opencv(cam, into: dict) -> None:
     """Add the CPU seconds of the camera's OpenCV work (rendering, ArUco detection + pose)
     to ``into["render"]`` and ``into["detect"]``: the camera and its detector exist once the
     slave is initialised, so the wrappers go on then. Per frame (30 Hz), so their own cost
     (two clock reads) is negligible against a frame's milliseconds."""
-    clock = time.process_time
     cam_init = cam.initialize
-
-    def timed(fn, key):
-        def wrapper(*a, **k):
-            t0 = clock()
-            try:
-                return fn(*a, **k)
-            finally:
-                into[key] += clock() - t0
-        return wrapper
 
     def initialize(*a, **k):
         out = cam_init(*a, **k)
-        cam._camera.render_relative = timed(cam._camera.render_relative, "render")
-        cam._detector.detect = timed(cam._detector.detect, "detect")
+        cam._camera.render_relative = cpu_timed(cam._camera.render_relative, "render", into)
+        cam._detector.detect = cpu_timed(cam._detector.detect, "detect", into)
         return out
 
     cam.initialize = initialize
@@ -101,17 +116,7 @@ def clean_run(stop_time: float, law: int, timing_over: float = 0.0, sets=()) -> 
                                        *sets])
     lib: dict[str, float] = defaultdict(float)
     time_opencv(built.slaves["cam"], lib)
-    run_cpu = [0.0]
-    master_run = master.run
-
-    def run(*a, **k):
-        c0 = time.process_time()
-        try:
-            return master_run(*a, **k)
-        finally:
-            run_cpu[0] += time.process_time() - c0
-
-    master.run = run
+    run_cpu = time_master_run(master)
     before = dart_direct.stage_timing(True)
     try:
         with tempfile.TemporaryDirectory() as out:
@@ -120,8 +125,8 @@ def clean_run(stop_time: float, law: int, timing_over: float = 0.0, sets=()) -> 
         after = dart_direct.stage_timing(False)
     sim = res.summary["simulated_time"]
     steps = round(sim / 1e-3)
-    row = {"cpu_per_s": run_cpu[0] / sim, "rtf_wall": res.summary["real_time_factor"],
-           "rtf_cpu": sim / run_cpu[0], "camera_per_s": sum(lib.values()) / sim,
+    row = {"cpu_per_s": run_cpu["run"] / sim, "rtf_wall": res.summary["real_time_factor"],
+           "rtf_cpu": sim / run_cpu["run"], "camera_per_s": sum(lib.values()) / sim,
            "wall_per_step": res.summary["run_wall_time"] / steps, "dart_per_s": None,
            "integrator": built.slaves["robot"].p["integrator"]}
     if after is not None and after[1] > before[1]:
@@ -138,7 +143,7 @@ def wrapper_cost(timed, n: int = 20000) -> float:
     def noop(*a):
         return None
 
-    wrapped = timed(noop, "noop", defaultdict(float))
+    wrapped = timed(noop, "noop", defaultdict(float), defaultdict(int))
     best = float("inf")
     for _ in range(5):
         c0 = time.process_time()
@@ -186,46 +191,20 @@ def per_call_table(stop_time: float = 2.0, law: int = 3, sets=()) -> None:
                                        *sets])
     spent: dict[str, float] = defaultdict(float)
     calls: dict[str, int] = defaultdict(int)
-
-    # CPU time of this process (not wall time): on a shared machine the wall time also
-    # counts the time other processes had the core, the CPU time far less so
-    clock = time.process_time
-
-    def timed(fn, key, into=spent):
-        """``fn`` adding its CPU time to ``into[key]`` (and counting its calls)."""
-        def wrapper(*a, **k):
-            t0 = clock()
-            try:
-                return fn(*a, **k)
-            finally:
-                into[key] += clock() - t0
-                calls[key] += 1
-        return wrapper
-
     for name, s in built.slaves.items():
-        s.do_step = timed(s.do_step, (name, "do_step"))
-        s.update_outputs = timed(s.update_outputs, (name, "update_outputs"))
+        s.do_step = cpu_timed(s.do_step, (name, "do_step"), spent, calls)
+        s.update_outputs = cpu_timed(s.update_outputs, (name, "update_outputs"), spent, calls)
     cam = built.slaves["cam"]
     # OpenCV work of the camera, CPU s: inside cam's do_step, so kept out of `spent`
     lib: dict[str, float] = defaultdict(float)
     time_opencv(cam, lib)
-    run_cpu = [0.0]
-    master_run = master.run
-
-    def run(*a, **k):  # CPU time of the stepping loop (Master.run) alone
-        c0 = clock()
-        try:
-            return master_run(*a, **k)
-        finally:
-            run_cpu[0] += clock() - c0
-
-    master.run = run
+    run_cpu = time_master_run(master)
     with tempfile.TemporaryDirectory() as out:
         res = execute(built, master, Path(out))
-    cpu = run_cpu[0]
+    cpu = run_cpu["run"]
     sm = res.summary
     steps = sm["simulated_time"] / 1e-3
-    w = wrapper_cost(timed)
+    w = wrapper_cost(cpu_timed)
     n_wrapped = sum(n for k, n in calls.items() if isinstance(k, tuple))
     print(f"per-call table: a run of {sm['simulated_time']:g} s with every slave call timed "
           f"({cpu:.2f} s CPU); the timing wrappers' own cost ({1e6 * w:.2f} us per call, "

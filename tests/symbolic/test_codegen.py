@@ -57,13 +57,19 @@ def test_compiled_equals_casadi_virtual_machine(cache, n_terms):
         np.testing.assert_allclose(f.out("M"), np.asarray(M), rtol=1e-15, atol=1e-15)
 
 
-def test_split_body_leaves_unexpected_code_alone():
-    fun = _long_function("plain", 700)
-    cg = ca.CodeGenerator("plain.c", {"with_header": False})
+def _source_and_split(name: str) -> tuple[ca.Function, str, str]:
+    """A long function, CasADi's C for it and that C split into (at least 3) parts."""
+    fun = _long_function(name, 700)
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     cg.add(fun)
     src = cg.dump()
     split = codegen.split_body(src)
     assert split is not None and split.count("CASADI_NOINLINE void casadi_f0_part") >= 3
+    return fun, src, split
+
+
+def test_split_body_leaves_unexpected_code_alone():
+    _, src, _ = _source_and_split("plain")
     # a statement that is not of the plain "aN=...;" / "if (res..." form: no split
     i = src.index("  return 0;\n}")
     odd = src[:i] + "  for (int k=0; k<1; ++k) w[0]=0;\n" + src[i:]
@@ -101,12 +107,7 @@ def test_split_parts_equal_the_unsplit_function_bit_for_bit(tmp_path):
     where the intermediate values live changes (an array ``a[]`` instead of locals)."""
     import subprocess
 
-    fun = _long_function("whole", 700)
-    cg = ca.CodeGenerator("whole.c", {"with_header": False})
-    cg.add(fun)
-    src = cg.dump()
-    split = codegen.split_body(src)
-    assert split is not None and split.count("CASADI_NOINLINE void casadi_f0_part") >= 3
+    fun, src, split = _source_and_split("whole")
     meta = {"inputs": [{"name": fun.name_in(i), "shape": list(fun.size_in(i))}
                        for i in range(fun.n_in())],
             "outputs": [{"name": fun.name_out(i), "shape": list(fun.size_out(i))}
