@@ -5,9 +5,11 @@ Runs ``ets7-gravity-gradient`` to its stop time (``--stop`` for a longer run, e.
 simulated hour) with recording on (into a temporary folder), samples the process's resident
 set size (``VmRSS`` of ``/proc/self/status``) every ``--every`` simulated seconds, and
 prints RSS before the run, at its start, after the warm-up (``--warmup`` simulated seconds,
-default the first quarter of the run: caches, compiled code, the first part files; in the
-850 s run RSS steps up once by about 8 MB somewhere between 50 and 200 s, with DART's calls
-through the C driver or through dartpy alike, and is flat to within 1 MB before and after),
+default the first quarter of the run: caches, compiled code, the first part files; the
+Recorder writes one part of each slave into memory before the run, since the first part
+file of a run otherwise took about 6 MB for good at a simulated time that depended on the
+machine's speed, often after the warm-up: results.py, ``_Group.warm_up``; since then the
+850 s run is flat to within about 1 MB after its warm-up, a simulated hour to 0.2 MB/h),
 at the end of the stepping loop, the growth per simulated hour from a least-squares line
 through the samples of the stepping loop after the warm-up, and whether it is flat (target:
 within +-5 MB per simulated hour). Also printed: RSS after ``execute`` returned, which holds

@@ -221,16 +221,34 @@ class _Group:
         self.n += 1
         return self.n == self.rows_per_part
 
+    def _table(self, n: int, typed: list) -> pa.Table:
+        """The first ``n`` buffered rows as an Arrow table, with the ``typed`` columns."""
+        # one Arrow array of all columns end to end, cut into zero-copy slices: a
+        # pa.array per column costs a few microseconds each, for every column of a wide slave
+        flat = pa.array(np.ascontiguousarray(self.buf[:n].T).reshape(-1))
+        columns = [flat.slice(i * n, n) for i in range(self.width + 1)]
+        return pa.Table.from_arrays(columns + typed, schema=self.schema)
+
+    def warm_up(self) -> None:
+        """Write one whole part of this group (the zeros of the buffer) into memory and drop
+        it: the Parquet writer's one-time allocations are then made before the run. Without
+        this the first part file of a run took about 6 MB of resident memory for good
+        (the 850 s ETS-VII run: 6-7 MB, 1-3 MB with a 64-row warm-up part, 0.3 MB with a
+        whole one), at the first flush, whose simulated time depends on the machine's speed
+        (flushes are due every FLUSH_SECONDS of wall time), so that a long run's memory
+        looked like it grew after its warm-up (issue 16, target 5)."""
+        n = self.rows_per_part
+        typed = [pa.nulls(n, f.type) for f in self.schema][self.width + 1:]
+        # (the writer itself, as pq.write_table uses it: this is not a part file)
+        with pq.ParquetWriter(pa.BufferOutputStream(), self.schema) as writer:
+            writer.write_table(self._table(n, typed))
+
     def flush(self) -> None:
         """Write the buffered rows as one part file (complete or absent, never partial)."""
         n = self.n
         if n == 0:
             return
-        # one Arrow array of all columns end to end, cut into zero-copy slices: a
-        # pa.array per column costs a few microseconds each, for every column of a wide slave
-        flat = pa.array(np.ascontiguousarray(self.buf[:n].T).reshape(-1))
-        columns = [flat.slice(i * n, n) for i in range(self.width + 1)]
-        table = pa.Table.from_arrays(columns + self.typed.take(), schema=self.schema)
+        table = self._table(n, self.typed.take())
         name = f"part-{self.rows:010d}.parquet"
         tmp = self.folder / f".{name}.tmp"
         try:
@@ -333,6 +351,8 @@ class Recorder:
         for s, ports in self._pending.items():
             self.groups[s] = _Group(self.dir / "signals" / s, self.slaves[s], ports,
                                     self.metadata)
+            self.groups[s].warm_up()
+        pa.default_memory_pool().release_unused()
         self._deadline = _time.monotonic() + self.flush_seconds
 
     def records(self, slave: str) -> bool:
