@@ -55,6 +55,8 @@ FLUSH_SECONDS = float(os.environ.get("ONORBIT_FLUSH_SECONDS", "2.0"))
 PART_VALUES = 1 << 20
 #: rows per part file at most
 PART_MAX_ROWS = 1 << 16
+#: the table shapes (rows, column types) whose write _Group.warm_up made in this process
+_WARMED: set = set()
 #: what a run writes into its folder (and what ``overwrite`` removes first)
 RESULT_ENTRIES = ("summary.json", "scenario.yaml", "signals", "figures", "replay.html")
 #: format of the part files, in the file metadata
@@ -236,8 +238,13 @@ class _Group:
         (the 850 s ETS-VII run: 6-7 MB, 1-3 MB with a 64-row warm-up part, 0.3 MB with a
         whole one), at the first flush, whose simulated time depends on the machine's speed
         (flushes are due every FLUSH_SECONDS of wall time), so that a long run's memory
-        looked like it grew after its warm-up (issue 16, target 5)."""
+        looked like it grew after its warm-up (issue 16, target 5). Once per process and
+        table shape: 12-180 ms of CPU for the bundled scenarios."""
         n = self.rows_per_part
+        shape = (n, tuple(f.type for f in self.schema))
+        if shape in _WARMED:  # (once per process and table shape: a campaign's worker pays
+            return            # it in its first run only)
+        _WARMED.add(shape)
         typed = [pa.nulls(n, f.type) for f in self.schema][self.width + 1:]
         # (the writer itself, as pq.write_table uses it: this is not a part file)
         with pq.ParquetWriter(pa.BufferOutputStream(), self.schema) as writer:
