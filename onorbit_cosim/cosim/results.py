@@ -239,7 +239,7 @@ class _Group:
         whole one), at the first flush, whose simulated time depends on the machine's speed
         (flushes are due every FLUSH_SECONDS of wall time), so that a long run's memory
         looked like it grew after its warm-up (issue 16, target 5). Once per process and
-        table shape: 12-180 ms of CPU for the bundled scenarios."""
+        table shape: 12-310 ms of CPU in a process's first run of a bundled scenario."""
         n = self.rows_per_part
         shape = (n, tuple(f.type for f in self.schema))
         if shape in _WARMED:  # (once per process and table shape: a campaign's worker pays
