@@ -1206,16 +1206,21 @@ class _Ops:
         return self._chk[n]
 
 
-def _tick_function(m: Master):
-    """``master_loop.c``'s ``tick``, or None (not available, or ``m.native_ticks`` is
-    False)."""
+def _tick_function(m: Master, name: str = "tick_function"):
+    """``master_loop.c``'s ``tick`` (``name="ticks_function"``: its ``ticks``), or None
+    (not available, or ``m.native_ticks`` is False)."""
     if not m.native_ticks:
         return None
     try:
-        from .master_loop import tick_function
+        from . import master_loop
     except ImportError:  # a partial copy of the package (inside a Python FMU)
         return None
-    return tick_function()
+    return getattr(master_loop, name)()
+
+
+#: numerators (ta + tick tb) and denominators tc below this are exact doubles, so that
+#: master_loop.c's ticks() computes t as Python's int / int does (correctly rounded)
+_EXACT_INT = 2 ** 53
 
 
 class Master:
@@ -2589,8 +2594,45 @@ class Master:
         t0 = float(self.t0)
         last_report = wall0
         tick = self._tick = 0
+        run_ticks = _tick_function(self, "ticks_function")
         for first, stride, count, ticks in segments:
-            for shift in range(first, first + count * stride, stride):
+            end = first + count * stride
+            if (run_ticks is not None and count > 0
+                    and all(e.final is None for e, _, _ in ticks)
+                    and self._exact_times(ticks, end)):
+                # the loop below in C (master_loop.c's ticks): the same ticks, times,
+                # stop_reason checks and progress reports
+                entries = tuple((e.at, e.nxt, ops, tuple(offs)) for e, ops, offs in ticks)
+                shift, j = first, 0
+                while True:
+                    deadline = (last_report + progress_interval if progress is not None
+                                else math.inf)
+                    out = run_ticks(entries, shift, end, stride, j, (ta, tb, tc), ctx, self,
+                                    deadline)
+                    tick = self._tick = out[1]
+                    if out[0] == 0:
+                        break
+                    if out[0] == 2:  # a progress report is due after this tick
+                        shift, j = out[2], out[3]
+                        now = _time.perf_counter()
+                        last_report = now
+                        t1 = (ta + tick * tb) / tc
+                        stats.simulated_time = t1 - t0
+                        stats.wall_time = now - wall0
+                        progress(t1, stats)
+                        if shift >= end:  # that was the segment's last tick
+                            break
+                        continue
+                    if out[0] == 3:
+                        raise RunInterrupted(f"{self.stop_reason} at t = {out[2]:g} s",
+                                             time=out[2])
+                    _, _, j, times, res = out
+                    if res[0] == 4:  # a slave asked to end the simulation
+                        return self._end_planned(plan, ticks[j][0], tick, res[1],
+                                                 times[res[2]], recorder, run_tick, ctx)
+                    self._raise_planned(res, times[0])
+                continue
+            for shift in range(first, end, stride):
                 for e, ops, offs in ticks:
                     tick = self._tick = shift + e.at
                     t = (ta + tick * tb) / tc
@@ -2622,6 +2664,14 @@ class Master:
                             stats.wall_time = now - wall0
                             progress(t1, stats)
         return tick
+
+    def _exact_times(self, ticks, end: int) -> bool:
+        """Whether every time of a segment's ticks, up to ``end`` (the first shift past
+        it), has a numerator and denominator below 2^53 (master_loop.c's ticks)."""
+        span = max((e.at + max((*e.offs, e.nxt, 0)) for e, _, _ in ticks), default=0)
+        ta, tb, tc = self._ta, self._tb, self._tc
+        return (abs(ta) + (abs(end) + abs(span)) * abs(tb) < _EXACT_INT
+                and 0 < tc < _EXACT_INT)
 
     def _raise_planned(self, out: tuple, t: float) -> None:
         """The error of a tick run in C (``master_loop.c``'s results 1 to 3), as

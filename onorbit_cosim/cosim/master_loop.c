@@ -288,7 +288,29 @@ static void push(PyObject *op, PyObject *times)
 }
 
 static PyObject *s_terminate_requested, *s_terminated_at, *s_last_bucket, *s_pending_t;
-static PyObject *s_sample, *s_n, *s_flush, *s_deadline, *one;
+static PyObject *s_sample, *s_n, *s_flush, *s_deadline, *s_stop_reason, *s_tick, *one;
+
+/* 1 when the n doubles at p are all finite: a double is NaN or +-inf exactly when its 11
+ * exponent bits are all set. The bits are read as integers (memcpy) and the test is OR-ed
+ * over the array without a branch, which the compiler turns into vector code: a step checks
+ * about a thousand outputs, and the early-exit loop with isfinite() cost some 5 instructions
+ * per number (every number is finite in a healthy run, so no exit came early anyway). The
+ * whole array is read even after a bad number: the same result, a failing run ends there. */
+#if defined(__GNUC__) && !defined(__clang__)
+__attribute__((optimize("tree-vectorize")))  /* gcc vectorises at -O3 only, without it */
+#endif
+static int finite_block(const double *p, Py_ssize_t n)
+{
+    /* exponent bits all set  <=>  (b & mask) + 2^52 carries into bit 63 */
+    const uint64_t exp_mask = UINT64_C(0x7ff0000000000000), exp_one = UINT64_C(1) << 52;
+    uint64_t bad = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint64_t b;
+        memcpy(&b, p + i, sizeof b);
+        bad |= (b & exp_mask) + exp_one;
+    }
+    return (bad >> 63) == 0;
+}
 
 /* 1: finite, 0: not, -1: error */
 static int all_finite(PyObject *chk)
@@ -296,12 +318,9 @@ static int all_finite(PyObject *chk)
     if (PyBytes_Check(chk)) {
         const check_spec *c = (const check_spec *)PyBytes_AS_STRING(chk);
         Py_ssize_t k = PyBytes_GET_SIZE(chk) / (Py_ssize_t)sizeof(check_spec);
-        for (Py_ssize_t j = 0; j < k; j++) {
-            const double *p = c[j].p;
-            for (Py_ssize_t i = 0; i < c[j].n; i++)
-                if (!isfinite(p[i]))
-                    return 0;
-        }
+        for (Py_ssize_t j = 0; j < k; j++)
+            if (!finite_block(c[j].p, c[j].n))
+                return 0;
         return 1;
     }
     PyObject *r = PyObject_CallNoArgs(chk);
@@ -651,9 +670,124 @@ error:
     return NULL;
 }
 
+/* ticks(entries, shift, end, stride, j, tabc, ctx, master, deadline): Master._run_planned's
+ * loop over the ticks of one repeated segment of the plan, in C: for shift = shift, shift +
+ * stride, ... < end and each entry (at, nxt, ops, offs) of the hyperperiod (from entry j in
+ * the first one), the tick tk = shift + at at t = (ta + tk tb) / tc (tabc = (ta, tb, tc)),
+ * with times (t, (ta + (tk + o) tb) / tc for o in offs), runs tick(ops, times, tk, ctx),
+ * as the Python loop does; the caller makes sure that every numerator and tc are below
+ * 2^53, where the division of the two doubles is the correctly rounded quotient, the float
+ * that Python's int / int gives. Before each tick, master.stop_reason (set by a signal
+ * handler, which runs in the slaves' Python code) is read as the Python loop reads it.
+ * Returns
+ *   (0, tick)                   the segment done; tick: the last tick + its nxt
+ *   (1, tick, j, times, out)    tick() returned out (not None) at entry j
+ *   (2, tick, shift, j)         the monotonic clock passed deadline (a progress report):
+ *                               tick done (+ nxt); go on from (shift, j) (shift >= end:
+ *                               that was the last tick)
+ *   (3, tick, t)                master.stop_reason is set at tick (at time t)
+ * An exception of tick() propagates, with master._tick set to the tick that raised. */
+static PyObject *ticks(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 9 || !PyTuple_Check(args[0]) || !PyTuple_Check(args[5])
+            || PyTuple_GET_SIZE(args[5]) != 3) {
+        PyErr_SetString(PyExc_TypeError,
+                        "ticks(entries, shift, end, stride, j, tabc, ctx, master, deadline)");
+        return NULL;
+    }
+    PyObject *entries = args[0], *ctx = args[6], *master = args[7];
+    long long shift = PyLong_AsLongLong(args[1]), end = PyLong_AsLongLong(args[2]);
+    long long stride = PyLong_AsLongLong(args[3]);
+    Py_ssize_t j = PyLong_AsSsize_t(args[4]);
+    long long ta = PyLong_AsLongLong(PyTuple_GET_ITEM(args[5], 0));
+    long long tb = PyLong_AsLongLong(PyTuple_GET_ITEM(args[5], 1));
+    long long tc = PyLong_AsLongLong(PyTuple_GET_ITEM(args[5], 2));
+    double deadline = PyFloat_AsDouble(args[8]);
+    if (PyErr_Occurred())
+        return NULL;
+    const double dc = (double)tc;
+    const Py_ssize_t n = PyTuple_GET_SIZE(entries);
+    long long tk = shift;
+    for (; shift < end; shift += stride, j = 0) {
+        for (; j < n; j++) {
+            PyObject *e = PyTuple_GET_ITEM(entries, j);
+            PyObject *ops = PyTuple_GET_ITEM(e, 2), *offs = PyTuple_GET_ITEM(e, 3);
+            tk = shift + PyLong_AsLongLong(PyTuple_GET_ITEM(e, 0));
+            const double t = (double)(ta + tk * tb) / dc;
+            PyObject *stop = PyObject_GetAttr(master, s_stop_reason);
+            if (stop == NULL)
+                goto fail;
+            int stopping = stop != Py_None;
+            Py_DECREF(stop);
+            if (stopping)
+                return Py_BuildValue("(iLd)", 3, tk, t);
+            const Py_ssize_t no = PyTuple_GET_SIZE(offs);
+            PyObject *times = PyTuple_New(1 + no);
+            if (times == NULL)
+                goto fail;
+            for (Py_ssize_t i = 0; i <= no; i++) {
+                double v = t;
+                if (i > 0)
+                    v = (double)(ta + (tk + PyLong_AsLongLong(PyTuple_GET_ITEM(offs, i - 1)))
+                                 * tb) / dc;
+                PyObject *f = PyFloat_FromDouble(v);
+                if (f == NULL) {
+                    Py_DECREF(times);
+                    goto fail;
+                }
+                PyTuple_SET_ITEM(times, i, f);
+            }
+            PyObject *tko = PyLong_FromLongLong(tk);
+            if (tko == NULL) {
+                Py_DECREF(times);
+                goto fail;
+            }
+            PyObject *a[4] = {ops, times, tko, ctx};
+            PyObject *out = tick(self, a, 4);
+            Py_DECREF(tko);
+            if (out == NULL) {
+                Py_DECREF(times);
+                goto fail;
+            }
+            if (out != Py_None)
+                return Py_BuildValue("(iLnNN)", 1, tk, j, times, out);
+            Py_DECREF(out);
+            Py_DECREF(times);
+            tk += PyLong_AsLongLong(PyTuple_GET_ITEM(e, 1));
+            if (deadline < INFINITY) {
+                struct timespec ts;
+                clock_gettime(CLOCK_MONOTONIC, &ts);  /* time.perf_counter's clock */
+                if ((double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec >= deadline) {
+                    long long s2 = shift;
+                    Py_ssize_t j2 = j + 1;
+                    if (j2 == n) {
+                        s2 += stride;
+                        j2 = 0;
+                    }
+                    return Py_BuildValue("(iLLn)", 2, tk, s2, j2);
+                }
+            }
+        }
+    }
+    return Py_BuildValue("(iL)", 0, tk);
+fail: {
+        PyObject *type, *value, *tb_;
+        PyErr_Fetch(&type, &value, &tb_);
+        PyObject *tko = PyLong_FromLongLong(tk);
+        if (tko == NULL || PyObject_SetAttr(master, s_tick, tko) < 0)
+            PyErr_Clear();
+        Py_XDECREF(tko);
+        PyErr_Restore(type, value, tb_);
+        return NULL;
+    }
+}
+
 static PyMethodDef methods[] = {
     {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
      "tick(ops, times, tick, ctx): one compiled tick (see master_loop.c)"},
+    {"ticks", (PyCFunction)(void (*)(void))ticks, METH_FASTCALL,
+     "ticks(entries, shift, end, stride, j, tabc, ctx, master, deadline): the ticks of a "
+     "repeated segment (see master_loop.c)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_master_loop", NULL, -1, methods};
@@ -668,9 +802,12 @@ PyMODINIT_FUNC PyInit__master_loop(void)
     s_n = PyUnicode_InternFromString("n");
     s_flush = PyUnicode_InternFromString("flush");
     s_deadline = PyUnicode_InternFromString("_deadline");
+    s_stop_reason = PyUnicode_InternFromString("stop_reason");
+    s_tick = PyUnicode_InternFromString("_tick");
     one = PyLong_FromLong(1);
     if (!s_terminate_requested || !s_terminated_at || !s_last_bucket || !s_pending_t
-            || !s_sample || !s_n || !s_flush || !s_deadline || !one)
+            || !s_sample || !s_n || !s_flush || !s_deadline || !s_stop_reason || !s_tick
+            || !one)
         return NULL;
     return PyModule_Create(&module);
 }

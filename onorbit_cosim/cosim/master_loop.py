@@ -31,6 +31,7 @@ FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 
 _UNSET = object()
 _TICK = _UNSET  # the loaded function (None: not available), once per process
+_MODULE = None
 
 
 def tick_function():
@@ -38,9 +39,17 @@ def tick_function():
     (:func:`onorbit_cosim.cosim.cbuild.extension`); None where it is not available (see the
     module docstring; a message on stderr if compiling or loading failed,
     ``cbuild.reason("master_loop")`` says why)."""
-    global _TICK
+    global _TICK, _MODULE
     if _TICK is _UNSET:
-        mod = cbuild.extension("master_loop", SOURCE, flags=FLAGS, module="_master_loop",
-                               fallback="the multi-rate plan takes its Python loop")
-        _TICK = getattr(mod, "tick", None)
+        _MODULE = cbuild.extension("master_loop", SOURCE, flags=FLAGS, module="_master_loop",
+                                   fallback="the multi-rate plan takes its Python loop")
+        _TICK = getattr(_MODULE, "tick", None)
     return _TICK
+
+
+def ticks_function():
+    """``ticks(entries, shift, end, stride, j, tabc, ctx, master, deadline)`` of
+    master_loop.c (a repeated segment of the plan's ticks in one call: the loop of
+    :meth:`~onorbit_cosim.cosim.master.Master._run_planned`), or None with
+    :func:`tick_function`."""
+    return None if tick_function() is None else getattr(_MODULE, "ticks", None)

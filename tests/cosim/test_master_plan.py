@@ -384,6 +384,45 @@ def test_plan_ends_inside_the_repeated_body(algorithm):
         assert loop.startswith("multi-rate") and got == ref, loop
 
 
+def test_compiled_finite_check_flags_what_isfinite_flags():
+    """``master_loop.c``'s finite test (op 6: the exponent bits of each double, OR-ed over a
+    buffer without a branch) against ``np.isfinite`` on the doubles at the edges: both
+    zeros, subnormals, the largest finite, +-inf, quiet and signalling NaNs with payloads
+    and either sign, at every position of buffers of 1 to 9 numbers (the vector loop's
+    tail), and one bad number in one of several buffers."""
+    tick = master_loop.tick_function()
+    assert tick is not None, master_loop.cbuild.reason("master_loop")  # gcc: make setup
+    bits = np.array([0x7FF0000000000001, 0xFFF8000000000000, 0x7FF4000000000000,
+                     0xFFFFFFFFFFFFFFFF, 0x7FEFFFFFFFFFFFFF, 0x0000000000000001,
+                     0x800FFFFFFFFFFFFF, 0x8000000000000000, 0x3FF0000000000000,
+                     0x7FF0000000000000, 0xFFF0000000000000], dtype=np.uint64)
+    specials = bits.view(np.float64)
+    assert (~np.isfinite(specials)).sum() == 6  # 4 NaNs, +-inf
+    flagged = []
+
+    def check_finite(names, tk):
+        flagged.append(names)
+
+    ctx = (None, {}, check_finite, False)
+
+    def flags(*arrays) -> bool:
+        spec = np.array([x for a in arrays for x in (a.__array_interface__["data"][0],
+                                                     a.size)], dtype=np.uintp).tobytes()
+        flagged.clear()
+        assert tick(((6, "names", (spec,)),), (0.0,), 0, ctx) is None
+        return bool(flagged)
+
+    for n in range(1, 10):
+        for pos in range(n):
+            for x in specials:
+                buf = np.full(n, 0.5)
+                buf[pos] = x
+                assert flags(buf) == (not np.isfinite(x)), (n, pos, x)
+    good, bad = np.linspace(-1.0, 1.0, 13) * np.finfo(float).max, np.ones(5)  # all finite
+    bad[3] = -np.inf
+    assert not flags(good, good[:4]) and flags(good, bad) and flags(bad, good)
+
+
 @pytest.mark.parametrize("sizes", [(3,), (40,), (3, 1), (2, 40)])
 def test_inlined_finite_checks_agree_with_the_check(sizes):
     """The compiled loops' inlined NaN/inf test (``_finite_parts``) flags exactly the
@@ -482,3 +521,39 @@ def test_tick_helper_compiled_into_the_cache_or_absent(tmp_path, monkeypatch):
     m.run()
     assert m.loop == "multi-rate" and not m.native
     monkeypatch.setattr(master_loop, "_TICK", master_loop._UNSET)  # (found again later)
+
+
+def test_plan_in_c_reports_progress_and_stops_as_the_python_loop():
+    """The ticks of a repeated segment in one call into C (``master_loop.c``'s ``ticks``)
+    return to Python for every progress report and stop at a requested stop
+    (:meth:`Master.request_stop`, as a signal handler makes it) exactly where the plan's
+    Python loop does: a report after every tick (``progress_interval=0``), the stop asked
+    for in the report at a chosen tick, :class:`RunInterrupted` at the next tick, the same
+    reported times and tick counts, the same message and simulated time."""
+    def one(native: bool, stop_at: int):
+        slaves, conns, kw = _wiring(3, [])
+        kw["stop_time"] = round(kw["start_time"] + 0.05, 9)
+        m = M.Master(slaves, conns, M.MasterOptions(step=1e-3, **kw))
+        m.native_ticks = native
+        seen = []
+
+        def progress(t, stats):
+            seen.append((t, stats.simulated_time, dict(stats.steps)))
+            if len(seen) == stop_at:
+                m.request_stop("asked by the test")
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                m.run(progress=progress, progress_interval=0.0)
+                error = None
+            except M.RunInterrupted as e:
+                error = (str(e), e.time)
+        return seen, error, m._tick, m.stats.simulated_time, m.loop, getattr(m, "native", 0)
+
+    for stop_at in (7, 10**6):  # inside a segment; not at all (the run's end)
+        py, c = one(False, stop_at), one(True, stop_at)
+        assert c[4] == "multi-rate" and c[5] is True and py[5] is False
+        assert c[:4] == py[:4]
+        assert len(py[0]) >= (7 if stop_at == 7 else 40)
+        assert (py[1] is not None and "asked by the test at t = " in py[1][0]) == (stop_at == 7)
