@@ -400,6 +400,16 @@ def vars_h(spec: ModelSpec, fmi_version: str) -> str:
     lines.append(arr("char", "VR_TYPE", "N_VARS", [t[1] for t in table], lambda c: f"'{c}'"))
     lines.append(arr("char", "VR_CAUS", "N_VARS", [t[4] for t in table], lambda c: f"'{c}'"))
     lines.append(arr("int", "VR_SIZE_REF", "N_VARS", [t[5] for t in table], str))
+    # VR_RUN[vr]: how many value references from vr on (vr, vr + 1, ...) are of one type and
+    # causality, of one value each, stored one after the other: a set or get of such a
+    # run checks its first reference only and copies the values as one block (fmi2_cs.c)
+    run = [1] * len(table)
+    for i in range(len(table) - 2, -1, -1):
+        a, b = table[i], table[i + 1]
+        if (a[1] == b[1] and a[4] == b[4] and a[3] == b[3] == 1 and b[2] == a[2] + 1
+                and b[0] == a[0] + 1 and a[1] != "t"):
+            run[i] = run[i + 1] + 1
+    lines.append(arr("int", "VR_RUN", "N_VARS", run, str))
     lines.append(arr("double", "START_VALUES", "N_VALUES", starts["v"], repr))
     lines.append(arr("int64_t", "START_I64", "N_I64", starts["i64"], lambda x: f"INT64_C({x})"
                      if x != -(1 << 63) else "INT64_MIN"))

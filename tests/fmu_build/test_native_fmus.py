@@ -393,3 +393,61 @@ def test_perturbation_evaluates_once_per_step(fmus, v):
     fmu.terminate()
     fmu.freeInstance()
     shutil.rmtree(unzip, ignore_errors=True)
+
+
+def test_fmi2_real_runs_set_and_get_as_one_value_at_a_time(fmus, tmp_path):
+    """fmi2_cs.c copies a run of consecutive value references of one type and causality
+    (vars.h's VR_RUN) as one block: against a get of one reference at a time, with the
+    Perturbation FMU's 329 consecutive Real inputs (position ... link_com_velocity), in
+    order, in pieces and shuffled; a run that reaches into an output, or with a reference
+    past the last, fails naming that reference, the values before it stored as a loop over
+    the references stores them."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmus("Perturbation", "2.0")
+    md = read_model_description(str(path))
+    by_name = {v.name: v for v in md.modelVariables}
+    first, last = by_name["position[1]"].valueReference, by_name[f"link_com_velocity[{3 * CAP}]"]
+    inputs = list(range(first, last.valueReference + 1))
+    assert len(inputs) == 9 + 10 * CAP
+    assert all(md.modelVariables[vr].causality == "input" for vr in inputs)
+    out0 = by_name["link_force[1]"].valueReference
+    assert out0 == inputs[-1] + 1 and md.modelVariables[out0].causality == "output"
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "x")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    n_links = by_name["n_links"]
+    (fmu.setInteger if n_links.type == "Integer" else fmu.setReal)([n_links.valueReference], [1])
+    fmu.setReal([by_name["masses[1]"].valueReference], [2.0])
+    fmu.setReal([by_name[f"inertias[{i}]"].valueReference for i in (1, 5, 9)], [1.0] * 3)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    rng = np.random.default_rng(7)
+
+    def one_at_a_time(vrs):
+        return [fmu.getReal([vr])[0] for vr in vrs]
+
+    vals = rng.normal(size=len(inputs))
+    vals[::7] = -0.0  # the bitwise test: -0.0 is a change from 0.0
+    fmu.setReal(inputs, list(vals))
+    assert one_at_a_time(inputs) == list(vals)
+    assert fmu.getReal(inputs) == list(vals)
+    perm = rng.permutation(len(inputs))
+    new = rng.normal(size=len(inputs))
+    fmu.setReal([inputs[i] for i in perm], list(new[perm]))  # shuffled: runs of length 1
+    assert fmu.getReal(inputs) == list(new)
+    cut = sorted(rng.choice(np.arange(1, len(inputs)), 5, replace=False))
+    for a, b in zip([0, *cut], [*cut, len(inputs)], strict=True):  # consecutive pieces
+        fmu.setReal(inputs[a:b], list(vals[a:b]))
+    assert fmu.getReal(inputs[::-1]) == list(vals[::-1])
+    # into an output: the inputs before it are stored, then the set fails
+    with pytest.raises(FMICallException):
+        fmu.setReal(inputs[-3:] + [out0], [1.0, 2.0, 3.0, 4.0])
+    assert one_at_a_time(inputs[-3:]) == [1.0, 2.0, 3.0]
+    with pytest.raises(FMICallException):  # past the last reference
+        fmu.getReal(inputs[:2] + [len(md.modelVariables) + 5])
+    fmu.terminate()
+    fmu.freeInstance()

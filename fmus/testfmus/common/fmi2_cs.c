@@ -191,11 +191,59 @@ fmi2Status fmi2Reset(fmi2Component c) {
         }                                                                                    \
     }
 
-GETTER(fmi2GetReal, fmi2Real, 'r', k->m.s.v[o])
+/* Real gets and sets copy each run of value references that VR_RUN (vars.h) says are of one
+ * type and causality with consecutive storage as one block: the first reference of the run
+ * is checked as check_vr checks every one (then, for a set, its causality against the
+ * state), the others are that of the first plus their distance in vr[] (compared, one by
+ * one). The same values stored and returned as the element-wise loop of the other types,
+ * the same errors (a reference outside a run takes that loop's check); an FMU with arrays
+ * of inputs (the Perturbation FMU: 326 Real inputs per step) spent some 15 instructions
+ * per value in the loop. */
+static size_t run_length(const fmi2ValueReference vr[], size_t i, size_t n) {
+    const fmi2ValueReference v = vr[i];
+    size_t m = (size_t)VR_RUN[v];
+    if (m > n - i) m = n - i;
+    size_t j = 1;
+    while (j < m && vr[i + j] == v + (fmi2ValueReference)j) ++j;
+    return j;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       fmi2Real value[]) {
+    REQUIRE(GET_MODES);
+    refresh(k);
+    for (size_t i = 0; i < n;) {
+        if (!check_vr(k, vr[i], 'r', 0, __func__)) return fmi2Error;
+        const size_t m = run_length(vr, i, n);
+        memcpy(&value[i], &k->m.s.v[VR_OFFSET[vr[i]]], m * sizeof(double));
+        i += m;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real value[]) {
+    REQUIRE(SET_MODES);
+    int changed_ = 0;
+    for (size_t i = 0; i < n;) {
+        if (!check_vr(k, vr[i], 'r', 1, __func__)) return fmi2Error;
+        const size_t m = run_length(vr, i, n);
+        double *dst = &k->m.s.v[VR_OFFSET[vr[i]]];
+        /* NUM_BODY's bitwise test, on the block: a value is stored when its bits differ
+         * (storing equal bits changes nothing) */
+        if (memcmp(dst, &value[i], m * sizeof(double)) != 0) {
+            memcpy(dst, &value[i], m * sizeof(double));
+            changed_ = 1;
+        }
+        i += m;
+    }
+    if (changed_) k->m.outputs_valid = 0;
+    return fmi2OK;
+}
+
 GETTER(fmi2GetInteger, fmi2Integer, 'i', (fmi2Integer)k->m.s.v[o])
 GETTER(fmi2GetBoolean, fmi2Boolean, 'b', k->m.s.v[o] != 0.0 ? fmi2True : fmi2False)
 GETTER(fmi2GetString, fmi2String, 's', k->m.s.str[o])
-SETTER(fmi2SetReal, fmi2Real, 'r', NUM_BODY(value[i]))
 SETTER(fmi2SetInteger, fmi2Integer, 'i', NUM_BODY((double)value[i]))
 SETTER(fmi2SetBoolean, fmi2Boolean, 'b', NUM_BODY(value[i] ? 1.0 : 0.0))
 SETTER(fmi2SetString, fmi2String, 's', {
