@@ -220,6 +220,11 @@ class FmuSlave(Slave):
         self.can_interpolate_inputs = bool(
             not self.fmi3 and getattr(cs, "canInterpolateInputs", False)
         )
+        # the slave's clock and its count of the FMU's log messages in C memory (the
+        # properties _time and _n_logged): the master's compiled tick steps the slave
+        # without Python (native_calls), through fmu_step.c's oc_native
+        self._clock, self._logged = ctypes.c_double(0.0), ctypes.c_longlong(0)
+        self._native = None
         self._sizes: dict[int, int] = {}  # structural parameter values by value reference
         self._describe(name)
         self._user_params: set[str] = set()
@@ -386,6 +391,64 @@ class FmuSlave(Slave):
         cat = (category or b"").decode("utf-8", "replace")
         self._log.append(f"[{label}] {cat + ': ' if cat else ''}{text}")
         self._n_logged += 1
+
+    @property
+    def _time(self) -> float:
+        """The slave's time (s): where its last step ended."""
+        return self._clock.value
+
+    @_time.setter
+    def _time(self, value: float) -> None:
+        self._clock.value = value
+
+    @property
+    def _n_logged(self) -> int:
+        """The number of messages the FMU has logged so far."""
+        return self._logged.value
+
+    @_n_logged.setter
+    def _n_logged(self, value: int) -> None:
+        self._logged.value = value
+
+    def native_calls(self) -> tuple[int, int, int] | None:
+        """``(step, update, ctx)``: the addresses of fmu_step.c's ``oc_native_step(ctx, t,
+        h)`` and ``oc_native_update(ctx, t)`` and of their ``ctx`` for this instance, with
+        which the master's compiled tick (``master_loop.c``, operations 12 and 13) makes
+        :meth:`do_step` and :meth:`update_outputs` without a Python frame: the same one
+        call into C, and what the one-call path does around it (the times, ``_time``,
+        ``_n_logged`` for messages); 1 from a complete call, -2 from one that stopped,
+        which :meth:`_native_stopped` / :meth:`_native_update_stopped` then finish as
+        those methods do. None where the step is not always that one call: no one-call
+        plan (Python path, converters between buffer and port types), FMI 3 with Event
+        Mode (time events split steps), a slave that asked to end the run, or
+        ``do_step`` / ``update_outputs`` replaced on the instance (a wrapper sees every
+        call). Valid until the next :meth:`enter_initialization_mode`."""
+        if (self._one_call is None or self._one_update is None
+                or (self.fmi3 and self.event_mode_used) or self.terminate_requested
+                or "do_step" in vars(self) or "update_outputs" in vars(self)
+                or not isinstance(self._one_call[2][0], int)):
+            return None
+        from . import fmu_step
+
+        fns, ext = fmu_step.native_functions(), fmu_step.builtin_functions()
+        # (the extension's own step and update: no converters around them)
+        if fns is None or ext is None or (self._one_call[0], self._one_update[0]) != ext:
+            return None
+        step_plan = self._one_call[2][not self.may_restore_state]
+        c = fmu_step.OcNative(step=step_plan, update=self._one_update[1],
+                              times=ctypes.addressof(self._one_times),
+                              clock=ctypes.addressof(self._clock),
+                              n_logged=ctypes.addressof(self._logged), since=0)
+        self._native = c
+        return fns[0], fns[1], ctypes.addressof(c)
+
+    def _native_stopped(self, t: float, h: float) -> bool:
+        """A step of ``oc_native_step`` stopped: :meth:`do_step` from there."""
+        return self._one_call_stopped(t, h, self._native.since)
+
+    def _native_update_stopped(self, t: float) -> None:
+        """An update of ``oc_native_update`` stopped: :meth:`update_outputs`' error."""
+        self._update_failed(self._native.since, t)
 
     @property
     def log_messages(self) -> list[str]:
@@ -668,6 +731,7 @@ class FmuSlave(Slave):
             step, update = (_converting(step, set_convs, get_convs),
                             _converting(update, set_convs, get_convs))
         # (t, h) written through a memoryview: 50 ns less per step than ctypes' item setter
+        self._one_times = times
         self._one_call = (step, memoryview(times).cast("B").cast("d"), addr[:2])
         self._one_update = (update, addr[2])
 
@@ -967,14 +1031,18 @@ class FmuSlave(Slave):
         if upd is not None:
             fn, plan = upd
             if fn(plan) == 1:  # 2: held outputs, no call needed
-                p = self._one_plans[2]
-                i, st = p.stop_index, p.stop_status
-                if i < p.n_set:
-                    self._fail(self._one_names[0][i], st, since, t)
-                self._failed_get(i - p.n_set - 1, st, since, t)
+                self._update_failed(since, t)
             return
         self._set_inputs(since, t)
         self._get_outputs(since, t)
+
+    def _update_failed(self, since: int, t: float):
+        """``oc_fmu_update`` stopped: the error of the set or get that failed."""
+        p = self._one_plans[2]
+        i, st = p.stop_index, p.stop_status
+        if i < p.n_set:
+            self._fail(self._one_names[0][i], st, since, t)
+        self._failed_get(i - p.n_set - 1, st, since, t)
 
     def terminate(self) -> None:
         """``fmi?Terminate``, from the states that allow it only (FMI 2: stepComplete,

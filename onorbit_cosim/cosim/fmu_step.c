@@ -161,3 +161,39 @@ int oc_fmu_update(oc_plan *p) {
         *p->fresh = 1;
     return 0;
 }
+
+/* FmuSlave.do_step / update_outputs without a Python frame, for the master's compiled tick
+ * (master_loop.c, operations 12 and 13; FmuSlave.native_calls hands them out). The same
+ * plans as the one-call Python path, and what that path does around them: (t, h) into
+ * the plans' times, FmuSlave._time = t + h after a complete step (the slave keeps it in
+ * *clock), and FmuSlave._n_logged (the FMU's log messages so far, *n_logged) noted
+ * before the calls, for the error messages of a step that stopped: then -2, and Python
+ * finishes the step as FmuSlave's one-call path does (FmuSlave._native_stopped). */
+typedef struct {
+    oc_plan *step;          /* the step plan of the instance's noSetFMUStatePriorToCurrentPoint */
+    oc_plan *update;        /* the plan of update_outputs */
+    double *times;          /* the plans' (t, h) */
+    double *clock;          /* FmuSlave._time */
+    const long long *n_logged;  /* FmuSlave._n_logged */
+    long long since;        /* out: *n_logged before the last call */
+} oc_native;
+
+/* 1: stepped; -2: stopped (stop_index / stop_status of the step plan) */
+int oc_native_step(void *ctx, double t, double h) {
+    oc_native *c = (oc_native *)ctx;
+    c->since = *c->n_logged;
+    c->times[0] = t;
+    c->times[1] = h;
+    if (oc_fmu_step(c->step))
+        return -2;
+    *c->clock = t + h;
+    return 1;
+}
+
+/* 1: done (calls made, or none needed); -2: stopped (the update plan's stop_index) */
+int oc_native_update(void *ctx, double t) {
+    oc_native *c = (oc_native *)ctx;
+    (void)t;
+    c->since = *c->n_logged;
+    return oc_fmu_update(c->update) == 1 ? -2 : 1;
+}

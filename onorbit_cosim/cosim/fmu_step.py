@@ -69,6 +69,15 @@ class OcCall(ctypes.Structure):
                 ("n_bytes", ctypes.c_size_t)]
 
 
+class OcNative(ctypes.Structure):
+    """``oc_native`` of fmu_step.c: what ``oc_native_step`` / ``oc_native_update`` (the
+    master's compiled tick) need of an FmuSlave."""
+
+    _fields_ = [("step", ctypes.c_void_p), ("update", ctypes.c_void_p),
+                ("times", ctypes.c_void_p), ("clock", ctypes.c_void_p),
+                ("n_logged", ctypes.c_void_p), ("since", ctypes.c_longlong)]
+
+
 class OcPlan(ctypes.Structure):
     """``oc_plan`` of fmu_step.c: one step's calls; ``stop_index`` / ``stop_status`` say
     where a step stopped (set ``i``; ``n_set``: the doStep; ``n_set + 1 + j``: get ``j``)."""
@@ -112,9 +121,16 @@ static PyObject *ext_update(PyObject *self, PyObject *arg) {
     return ext_call(arg, oc_fmu_update);
 }
 
+static PyObject *ext_native(PyObject *self, PyObject *unused) {
+    (void)self; (void)unused;
+    return Py_BuildValue("(NN)", PyLong_FromVoidPtr((void *)oc_native_step),
+                         PyLong_FromVoidPtr((void *)oc_native_update));
+}
+
 static PyMethodDef ext_methods[] = {
     {"step", ext_step, METH_O, "oc_fmu_step(plan at this address)"},
     {"update", ext_update, METH_O, "oc_fmu_update(plan at this address)"},
+    {"native", ext_native, METH_NOARGS, "the addresses of oc_native_step, oc_native_update"},
     {NULL, NULL, 0, NULL}
 };
 
@@ -140,16 +156,29 @@ def builtin_functions():
     compiler or ``Python.h``, ``ONORBIT_COSIM_NO_COMPILE``; a failure is printed on stderr)
     or :data:`builtin` is false: FmuSlave then takes the ctypes functions (:func:`library`).
     """
+    mod = _extension()
+    return None if mod is None else (mod.step, mod.update)
+
+
+def native_functions() -> tuple[int, int] | None:
+    """The addresses of ``oc_native_step(ctx, t, h)`` and ``oc_native_update(ctx, t)``
+    (fmu_step.c; C functions of the extension module of :func:`builtin_functions`, for the
+    master's compiled tick), or None where that module cannot be had."""
+    mod = _extension()
+    return None if mod is None else mod.native()
+
+
+def _extension():
+    """The extension module ``_oc_fmu_step`` (loaded once per process by cbuild), or None."""
     if not builtin:
         return None
     try:
         text = SOURCE.read_text()
     except OSError:
         return None
-    mod = cbuild.extension("_oc_fmu_step",
-                           "#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n" + text + _EXT_GLUE,
-                           fallback="FMU steps call fmu_step.c through ctypes")
-    return None if mod is None else (mod.step, mod.update)
+    return cbuild.extension("_oc_fmu_step",
+                            "#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n" + text
+                            + _EXT_GLUE, fallback="FMU steps call fmu_step.c through ctypes")
 
 
 _UNSET = object()

@@ -2587,6 +2587,7 @@ class Master:
         self.native = segments is not None  # (tests and benchmarks: which loop ran)
         if segments is None:
             return self._run_planned_py(plan, recorder, progress, progress_interval, wall0)
+        segments = self._native_slave_ops(segments)
         stats = self.stats
         ctx = (recorder, stats.steps, self._check_finite,
                self.options.algorithm == "jacobi")
@@ -2664,6 +2665,42 @@ class Master:
                             stats.wall_time = now - wall0
                             progress(t1, stats)
         return tick
+
+    #: whether the compiled ticks call the slaves that offer it (``native_calls``: the
+    #: FMU slaves' one-call steps) without a Python frame (False: every slave call goes
+    #: through its Python method; tests and benchmarks compare the two)
+    native_slave_calls = True
+
+    def _native_slave_ops(self, segments: list) -> list:
+        """The segments with each slave call (operations 1 and 2 of ``master_loop.c``) of
+        a slave whose ``native_calls()`` gives C functions for its ``do_step`` and
+        ``update_outputs`` as operations 12 and 13: the same calls into the FMU, and
+        what the Python method does around them (:meth:`FmuSlave.native_calls`); a call
+        that stops finishes in the slave's Python. Only where the operation calls the
+        slave's own method (not a wrapper put on the instance)."""
+        if not self.native_slave_calls:
+            return segments
+        nat = {}
+        for n, s_ in self.slaves.items():
+            get = getattr(s_, "native_calls", None)
+            got = get() if get is not None else None
+            if got is not None:
+                nat[n] = (got, s_)
+        if not nat:
+            return segments
+
+        def swap(op):
+            if op[0] in (1, 2) and op[1] in nat:
+                (step, update, ctx), s_ = nat[op[1]]
+                if op[0] == 1 and op[2] == s_.do_step:
+                    return (12, op[1], step, ctx, s_._native_stopped, op[3], op[4])
+                if op[0] == 2 and op[2] == s_.update_outputs:
+                    return (13, op[1], update, ctx, s_._native_update_stopped, op[3])
+            return op
+
+        return [(first, stride, count, [(e, tuple(swap(op) for op in ops), offs)
+                                        for e, ops, offs in ticks])
+                for first, stride, count, ticks in segments]
 
     def _exact_times(self, ticks, end: int) -> bool:
         """Whether every time of a segment's ticks, up to ``end`` (the first shift past

@@ -48,6 +48,15 @@
  *                                      them with numpy, in the same operations on doubles;
  *                                      where a value or slope is not finite, fallbacks[j]
  *                                      (as for op 8) computes link j with numpy instead
+ *   (12, name, step, ctx, stopped, i, n_post)
+ *                                      operation 1 of a slave whose do_step is C
+ *                                      (FmuSlave.native_calls): r = step(ctx, t, h) (int
+ *                                      step(void *, double, double), the GIL released);
+ *                                      1: done; else stopped(t, h) finishes the step in
+ *                                      Python and its result is do_step's
+ *   (13, name, update, ctx, stopped, i)
+ *                                      operation 2 the same way: update(ctx, times[i]);
+ *                                      not 1: stopped(times[i])
  *
  * rec: True (recorder.sample(name, tick, t)) or (group, interval, row) for onorbit-cosim's
  * Recorder (Recorder.skip_slot): where group.last_bucket is the int tick // interval,
@@ -312,6 +321,35 @@ static int finite_block(const double *p, Py_ssize_t n)
     return (bad >> 63) == 0;
 }
 
+/* the native slave calls of operations 12 and 13 (FmuSlave.native_calls): 1 done, -2
+ * stopped (the Python callable of the operation finishes the call) */
+typedef int (*native_step_fn)(void *ctx, double t, double h);
+typedef int (*native_update_fn)(void *ctx, double t);
+
+/* A rejected step: (name, h) appended to *rejected; then Jacobi: the n_post operations
+ * after the step are skipped (the others step too, as in Master._interval), Gauss-Seidel:
+ * every operation up to the barrier. 0, or -1 on an error. */
+static int reject(PyObject **rejected, PyObject *name, PyObject *h, PyObject *ops,
+                  Py_ssize_t *k, Py_ssize_t n_ops, int jacobi, Py_ssize_t n_post)
+{
+    if (*rejected == NULL && (*rejected = PyList_New(0)) == NULL)
+        return -1;
+    PyObject *pair = PyTuple_Pack(2, name, h);
+    if (pair == NULL || PyList_Append(*rejected, pair) < 0) {
+        Py_XDECREF(pair);
+        return -1;
+    }
+    Py_DECREF(pair);
+    if (jacobi) {
+        *k += n_post;
+    } else {
+        while (*k + 1 < n_ops
+               && PyLong_AsLong(PyTuple_GET_ITEM(PyTuple_GET_ITEM(ops, *k + 1), 0)) != 3)
+            (*k)++;
+    }
+    return 0;
+}
+
 /* 1: finite, 0: not, -1: error */
 static int all_finite(PyObject *chk)
 {
@@ -515,28 +553,64 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                 Py_DECREF(h);
                 goto error;
             }
-            if (!ok) {
-                if (rejected == NULL && (rejected = PyList_New(0)) == NULL) {
-                    Py_DECREF(h);
-                    goto error;
-                }
-                PyObject *pair = PyTuple_Pack(2, name, h);
-                if (pair == NULL || PyList_Append(rejected, pair) < 0) {
-                    Py_XDECREF(pair);
-                    Py_DECREF(h);
-                    goto error;
-                }
-                Py_DECREF(pair);
-                if (jacobi) {  /* the others step too (as in Master._interval) */
-                    k += PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4));
-                } else {
-                    while (k + 1 < n_ops
-                           && PyLong_AsLong(PyTuple_GET_ITEM(PyTuple_GET_ITEM(ops, k + 1), 0))
-                              != 3)
-                        k++;
-                }
+            if (!ok && reject(&rejected, name, h, ops, &k, n_ops, jacobi,
+                              PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 4))) < 0) {
+                Py_DECREF(h);
+                goto error;
             }
             Py_DECREF(h);
+            break;
+        }
+        case 12: {  /* (12, name, step, ctx, stopped, i, n_post): a native do_step */
+            PyObject *name = PyTuple_GET_ITEM(op, 1);
+            PyObject *t1 = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 5)));
+            native_step_fn fn = (native_step_fn)PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 2));
+            void *cx = PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 3));
+            const double hv = PyFloat_AS_DOUBLE(t1) - tv;
+            int r;
+            Py_BEGIN_ALLOW_THREADS
+            r = fn(cx, tv, hv);
+            Py_END_ALLOW_THREADS
+            if (r == 1)
+                break;
+            PyObject *h = PyFloat_FromDouble(hv);  /* stopped: Python finishes the step */
+            if (h == NULL)
+                goto error;
+            PyObject *a[2] = {t, h};
+            PyObject *res = PyObject_Vectorcall(PyTuple_GET_ITEM(op, 4), a, 2, NULL);
+            if (res == NULL) {
+                Py_DECREF(h);
+                Py_XDECREF(rejected);
+                return raised(1, name, t);
+            }
+            int ok = PyObject_IsTrue(res);
+            Py_DECREF(res);
+            if (ok < 0 || (!ok && reject(&rejected, name, h, ops, &k, n_ops, jacobi,
+                                         PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 6))) < 0)) {
+                Py_DECREF(h);
+                goto error;
+            }
+            Py_DECREF(h);
+            break;
+        }
+        case 13: {  /* (13, name, update, ctx, stopped, i): a native update_outputs */
+            PyObject *name = PyTuple_GET_ITEM(op, 1);
+            PyObject *t1 = PyTuple_GET_ITEM(times, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 5)));
+            native_update_fn fn = (native_update_fn)PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 2));
+            void *cx = PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 3));
+            const double t1v = PyFloat_AS_DOUBLE(t1);
+            int r;
+            Py_BEGIN_ALLOW_THREADS
+            r = fn(cx, t1v);
+            Py_END_ALLOW_THREADS
+            if (r == 1)
+                break;
+            PyObject *res = PyObject_Vectorcall(PyTuple_GET_ITEM(op, 4), &t1, 1, NULL);
+            if (res == NULL) {
+                Py_XDECREF(rejected);
+                return raised(2, name, t1);
+            }
+            Py_DECREF(res);
             break;
         }
         case 2: {

@@ -551,3 +551,119 @@ def test_without_python_headers_the_plans_go_through_ctypes(tmp_path, monkeypatc
         ys.append(s.y["x"].tobytes())
         s.free()
     assert ys[0] == ys[1]
+
+
+NATIVE_STEP = ctypes.CFUNCTYPE(c_int, vp, c_double, c_double)
+NATIVE_UPDATE = ctypes.CFUNCTYPE(c_int, vp, c_double)
+
+
+def _natively(s: FmuSlave):
+    """``do_step`` / ``update_outputs`` as the master's compiled tick makes them from
+    :meth:`FmuSlave.native_calls` (``master_loop.c`` operations 12 and 13): the C function,
+    then, if it stopped (-2), the slave's Python continuation."""
+    step_addr, update_addr, ctx = s.native_calls()
+    step, update = NATIVE_STEP(step_addr), NATIVE_UPDATE(update_addr)
+
+    def do_step(t, h):
+        return True if step(ctx, t, h) == 1 else s._native_stopped(t, h)
+
+    def update_outputs(t):
+        if update(ctx, t) != 1:
+            s._native_update_stopped(t)
+
+    return do_step, update_outputs
+
+
+def _same_native(path, body, params=None, may_restore=False):
+    """``body(do_step, update_outputs, s, out)`` on two slaves of the one-call path, with
+    the slave's Python methods and with its native calls: the traces and outcomes (as
+    :func:`_both` collects them) must be identical; returns the outcome."""
+    runs = []
+    for native in (False, True):
+        s = FmuSlave("s", path, **(params or {}))
+        s.may_restore_state = may_restore
+        s.setup_experiment(0.0, 10.0)
+        s.enter_initialization_mode()
+        s.exit_initialization_mode()
+        trace: list = []
+        keep = _spy(s, trace)
+        calls = _natively(s) if native else (s.do_step, s.update_outputs)
+        outcome = []
+        try:
+            body(*calls, s, outcome)
+        except SlaveError as e:
+            outcome.append(("error", str(e)))
+        outcome += [("y", {k: v.tobytes() for k, v in s.y.items()}),
+                    ("end", s.terminate_requested, s.terminated_at, s._time, s._fmi_state),
+                    ("log", s.log_messages)]
+        runs.append((trace, outcome))
+        del keep
+        s.free()
+    assert runs[1] == runs[0]
+    return runs[0][1]
+
+
+@pytest.mark.parametrize("v", ("2.0", "3.0"))
+@pytest.mark.parametrize("may_restore", (False, True))
+def test_native_calls_make_the_calls_of_the_python_methods(fmus, v, may_restore):
+    """The master's native calls of an FMU slave (``oc_native_step`` / ``oc_native_update``
+    of fmu_step.c) against the Python methods: the same FMI calls with the same values,
+    the same outputs, clock (``_time``), errors with the FMU's messages (FailAt: doStep
+    fails; Dahlquist after terminate: a set fails), a discard (Rejecting), update_outputs
+    with new and with held inputs (MassSpring's feedthrough)."""
+    def dahlquist(do_step, update, s, out):
+        for i in range(6):
+            s.u["u"][...] = 0.1 * i
+            out.append(do_step(0.1 * i, 0.1))
+            update(0.1 * (i + 1))
+            out.append(s._time)
+
+    _same_native(fmus("Dahlquist", v), dahlquist, may_restore=may_restore)
+
+    def feed(do_step, update, s, out):
+        for i in range(4):
+            for k, a in s.u.items():
+                if a.dtype.kind == "f":
+                    a[...] = 0.25 * i + len(k)
+            update(0.1 * i)
+            update(0.1 * i)  # held inputs: no call
+            out.append((do_step(0.1 * i, 0.1), {k: b.tobytes() for k, b in s.y.items()}))
+
+    _same_native(fmus("MassSpring", v), feed, may_restore=may_restore)
+    res = _same_native(fmus("FailAt", v), lambda do_step, update, s, out: [
+        out.append(do_step(0.05 * i, 0.05)) for i in range(10)], params={"t_fail": 0.25})
+    assert res[5][0] == "error" and "at t = 0.25" in res[5][1]
+    res = _same_native(fmus("Rejecting", v), lambda do_step, update, s, out: [
+        out.append(do_step(0.1 * i, 0.2)) for i in range(2)], params={"h_max": 0.1})
+    assert res[0] is False
+
+    def after_terminate(do_step, update, s, out):
+        out.append(do_step(0.0, 0.1))
+        s.terminate()
+        s._fmi_state = "step"  # (pretend: the next set fails inside the FMU)
+        out.append(do_step(0.1, 0.1))
+
+    res = _same_native(fmus("Dahlquist", v), after_terminate)
+    assert res[1][0] == "error", res
+
+
+def test_native_calls_only_for_the_plain_one_call_path(fmus):
+    """No native calls where the step is not exactly the one-call plan: the Python path,
+    converters (Gain's Integer / Int32 output), String buffers (Feedthrough), a do_step
+    replaced on the instance."""
+    def made(name, v, **kw):
+        s = FmuSlave("s", fmus(name, v))
+        for k, val in kw.items():
+            setattr(s, k, val)
+        s.setup_experiment(0.0, 1.0)
+        s.enter_initialization_mode()
+        s.exit_initialization_mode()
+        got = s.native_calls()
+        s.free()
+        return got
+
+    assert made("Dahlquist", "2.0") is not None and made("Dahlquist", "3.0") is not None
+    assert made("Dahlquist", "2.0", one_call_step=False) is None
+    assert made("Gain", "2.0") is None and made("Gain", "3.0") is None  # converters
+    assert made("Feedthrough", "2.0") is None  # String ports: the Python path
+    assert made("Dahlquist", "2.0", do_step=lambda t, h: True) is None

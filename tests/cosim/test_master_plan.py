@@ -557,3 +557,67 @@ def test_plan_in_c_reports_progress_and_stops_as_the_python_loop():
         assert c[:4] == py[:4]
         assert len(py[0]) >= (7 if stop_at == 7 else 40)
         assert (py[1] is not None and "asked by the test at t = " in py[1][0]) == (stop_at == 7)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_fmu_slaves_called_natively_as_through_their_methods(algorithm):
+    """The compiled ticks call the FMU slaves' one-call steps and updates in C
+    (``Master.native_slave_calls``: operations 12 and 13, ``FmuSlave.native_calls``)
+    instead of through their Python methods: the same records of every slave at every
+    tick, the same steps and simulated time; an FMU error mid-run (FailAt) the same
+    RunError; a discarded step (Rejecting) the same rejection."""
+    from onorbit_cosim.cosim.fmu import FmuSlave
+
+    from .test_fmu import ROOT, _fmu_build_module
+
+    build = _fmu_build_module()
+    out = ROOT / "build" / "fmus"
+    for name in ("Dahlquist", "MassSpring", "FailAt", "Rejecting"):
+        build.build_all(out, only=name, verbose=False)
+
+    def fmu(name, v, key, **p):
+        return FmuSlave(key, build.fmu_path(name, v, out), **p)
+
+    def one(native: bool, v: str, last: str, **p):
+        # two coupled mass-springs (the second's F_c a feedthrough of its x_c, v_c), a
+        # Dahlquist and a last FMU on their own, at three rates
+        slaves = {"ms1": fmu("MassSpring", v, "ms1"), "ms2": fmu("MassSpring", v, "ms2", x0=0.2),
+                  "dahlquist": fmu("Dahlquist", v, "dahlquist"),
+                  "last": fmu(last, v, "last", **p)}
+        conns = [Connection("ms1", "x", "ms2", "x_c"), Connection("ms1", "v", "ms2", "v_c"),
+                 Connection("ms2", "F_c", "ms1", "F")]
+        m = M.Master(slaves, conns, M.MasterOptions(
+            step=1e-3, stop_time=0.06, algorithm=algorithm,
+            slave_steps={"ms2": 2e-3, "last": 3e-3}))
+        m.native_slave_calls = native
+        swapped = []
+        orig = m._native_slave_ops
+        m._native_slave_ops = lambda segs: swapped.append(orig(segs)) or swapped[-1]
+        log = []
+
+        class Recorder:
+            def sample(self, n, tick, t):
+                log.append((n, tick, t, b"".join(a.tobytes() for a in slaves[n].y.values())))
+
+        error = None
+        try:
+            m.run(recorder=Recorder())
+        except M.RunError as e:
+            error = str(e)
+        ops = {op[0] for segs in swapped for _, _, _, ticks in segs for _, o, _ in ticks
+               for op in o}
+        for s in slaves.values():
+            s.free()
+        return (log, dict(m.stats.steps), m.stats.simulated_time, error), ops, m.loop
+
+    for v in ("2.0", "3.0"):
+        for last, p in (("Dahlquist", {}), ("FailAt", {"t_fail": 0.03}),
+                        ("Rejecting", {"h_max": 1e-3})):
+            py, ops_py, loop = one(False, v, last, **p)
+            c, ops_c, _ = one(True, v, last, **p)
+            assert loop == "multi-rate" and {12, 13} <= ops_c, (loop, ops_c)
+            assert not {12, 13} & ops_py
+            assert c == py, (v, last)
+            if last != "Dahlquist":
+                assert py[3] is not None and (("at t = 0.03" in py[3]) if last == "FailAt"
+                                              else "rejected" in py[3]), py[3]
