@@ -224,7 +224,7 @@ class FmuSlave(Slave):
         # properties _time and _n_logged): the master's compiled tick steps the slave
         # without Python (native_calls), through fmu_step.c's oc_native
         self._clock, self._logged = ctypes.c_double(0.0), ctypes.c_longlong(0)
-        self._native = None
+        self._native = self._native_fns = None
         self._sizes: dict[int, int] = {}  # structural parameter values by value reference
         self._describe(name)
         self._user_params: set[str] = set()
@@ -423,17 +423,13 @@ class FmuSlave(Slave):
         Mode (time events split steps), a slave that asked to end the run, or
         ``do_step`` / ``update_outputs`` replaced on the instance (a wrapper sees every
         call). Valid until the next :meth:`enter_initialization_mode`."""
-        if (self._one_call is None or self._one_update is None
+        fns = self._native_fns  # (the extension module's; None: ctypes functions)
+        if (fns is None or self._one_call is None or self._one_update is None
                 or (self.fmi3 and self.event_mode_used) or self.terminate_requested
-                or "do_step" in vars(self) or "update_outputs" in vars(self)
-                or not isinstance(self._one_call[2][0], int)):
+                or "do_step" in vars(self) or "update_outputs" in vars(self)):
             return None
         from . import fmu_step
 
-        fns, ext = fmu_step.native_functions(), fmu_step.builtin_functions()
-        # (the extension's own step and update: no converters around them)
-        if fns is None or ext is None or (self._one_call[0], self._one_update[0]) != ext:
-            return None
         step_plan = self._one_call[2][not self.may_restore_state]
         c = fmu_step.OcNative(step=step_plan, update=self._one_update[1],
                               times=ctypes.addressof(self._one_times),
@@ -694,15 +690,17 @@ class FmuSlave(Slave):
         failed), as the Python path converts it next to its call: the two C functions are
         then wrapped in :func:`_converting`, else called as they are (nothing added to a
         step of an FMU without converters)."""
-        self._one_call = self._one_update = self._fresh = None
+        self._one_call = self._one_update = self._fresh = self._native_fns = None
         if not self.one_call_step or any(b.kind in ("string", "binary")
                                          for b in self._in + self._out):
             return
         from . import fmu_step
 
-        fns = fmu_step.builtin_functions()  # built-in functions taking an int address
+        fns = fmu_step.builtin_and_native()  # built-in functions taking an int address
         address = int
-        if fns is None:  # the ctypes functions
+        if fns is not None:
+            fns, self._native_fns = fns[:2], fns[2]
+        else:  # the ctypes functions
             fns, address = (fmu_step.library(), fmu_step.update_function()), ctypes.c_void_p
             if fns[0] is None or fns[1] is None:
                 return
@@ -730,6 +728,7 @@ class FmuSlave(Slave):
         if set_convs or get_convs:
             step, update = (_converting(step, set_convs, get_convs),
                             _converting(update, set_convs, get_convs))
+            self._native_fns = None  # (the converters are Python)
         # (t, h) written through a memoryview: 50 ns less per step than ctypes' item setter
         self._one_times = times
         self._one_call = (step, memoryview(times).cast("B").cast("d"), addr[:2])

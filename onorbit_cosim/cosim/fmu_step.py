@@ -156,20 +156,24 @@ def builtin_functions():
     compiler or ``Python.h``, ``ONORBIT_COSIM_NO_COMPILE``; a failure is printed on stderr)
     or :data:`builtin` is false: FmuSlave then takes the ctypes functions (:func:`library`).
     """
-    mod = _extension()
-    return None if mod is None else (mod.step, mod.update)
+    fns = builtin_and_native()
+    return None if fns is None else fns[:2]
 
 
-def native_functions() -> tuple[int, int] | None:
-    """The addresses of ``oc_native_step(ctx, t, h)`` and ``oc_native_update(ctx, t)``
-    (fmu_step.c; C functions of the extension module of :func:`builtin_functions`, for the
-    master's compiled tick), or None where that module cannot be had."""
+def builtin_and_native():
+    """(``step``, ``update``, (the address of ``oc_native_step(ctx, t, h)``, that of
+    ``oc_native_update(ctx, t)``)): :func:`builtin_functions` and the two C functions of
+    the same extension module that the master's compiled tick calls
+    (:meth:`FmuSlave.native_calls <onorbit_cosim.cosim.fmu.FmuSlave.native_calls>`), from
+    one look-up of the module (cbuild hashes the source to find it: about a millisecond);
+    None as :func:`builtin_functions`."""
     mod = _extension()
-    return None if mod is None else mod.native()
+    return None if mod is None else (mod.step, mod.update, mod.native())
 
 
 def _extension():
-    """The extension module ``_oc_fmu_step`` (loaded once per process by cbuild), or None."""
+    """The extension module ``_oc_fmu_step`` (built once per machine, loaded once per
+    process by cbuild), or None."""
     if not builtin:
         return None
     try:
