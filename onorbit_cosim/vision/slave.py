@@ -83,6 +83,7 @@ import numpy as np
 from onorbit_cosim.cosim.slave import IDENTITY_POSE, POSE_UNIT, Param, Port, Slave, SlaveError
 from onorbit_cosim.model.urdf import ModelError
 from onorbit_cosim.rotations import (
+    _QUAT_NORM_MIN,
     quat_from_matrix,
 )
 
@@ -95,7 +96,6 @@ from .aruco import (
 )
 from .camera import ARUCO_DICTIONARIES, MarkerSpec, PinholeIntrinsics, SyntheticCamera
 from .transforms import (
-    invert_transform,
     matrix_to_pose,
     pose_to_matrix,
     quat_rows,
@@ -125,6 +125,87 @@ def tracking_window(corners, intrinsics: PinholeIntrinsics
     if u1 - u0 >= 16 and v1 - v0 >= 16:
         return (u0, v0, u1, v1)
     return None
+
+
+# ------------------------------------------------------------ the frame's geometry
+def _rigid_from_pose(x, y, z, qx, qy, qz, qw, sqrt):
+    """``(R (9, row-major), t (3), |q|)`` of a pose 7-vector: the rows of
+    :func:`~onorbit_cosim.vision.transforms.quat_rows` (the quaternion divided by its
+    norm ``sqrt(((qx qx + qy qy) + qz qz) + qw qw)``)."""
+    n = sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    a, b, c, d = qx / n, qy / n, qz / n, qw / n
+    return ((1 - 2 * (b * b + c * c), 2 * (a * b - c * d), 2 * (a * c + b * d),
+             2 * (a * b + c * d), 1 - 2 * (a * a + c * c), 2 * (b * c - a * d),
+             2 * (a * c - b * d), 2 * (b * c + a * d), 1 - 2 * (a * a + b * b)),
+            (x, y, z), n)
+
+
+def _rigid_inverse(R, t):
+    """``(R^T, -R^T t)``: :func:`~onorbit_cosim.vision.transforms.invert_transform`'s
+    operations, ``(-r_0i t_0 + -r_1i t_1) + -r_2i t_2``."""
+    return ((R[0], R[3], R[6], R[1], R[4], R[7], R[2], R[5], R[8]),
+            tuple(-R[i] * t[0] + -R[3 + i] * t[1] + -R[6 + i] * t[2] for i in range(3)))
+
+
+def _rigid_compose(A, a, B, b):
+    """``A_T_B`` of ``(A, a)`` and ``(B, b)``: ``(A B, A b + a)``, each sum left to right."""
+    R = tuple(A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j]
+              for i in range(3) for j in range(3))
+    return R, tuple(A[3 * i] * b[0] + A[3 * i + 1] * b[1] + A[3 * i + 2] * b[2] + a[i]
+                    for i in range(3))
+
+
+def _frame_arithmetic(v, belief, sqrt):
+    """The camera slave's geometry of a frame, written once for its two paths: on Python
+    floats (``math.sqrt``) and on CasADi symbols (:func:`_frame_sx`, compiled). ``v``: the
+    21 numbers of ``camera_pose``, ``marker_pose`` and ``robot_pose`` (g_T_c, g_T_m, g_T_r:
+    xyz and quaternion xyzw each, F_g); ``belief``: ``c_T_c'`` (the camera mounting the
+    controller believes in) as R (9, row-major) and t (3). Returns ``c_T_m`` (16,
+    row-major 4x4: the marker in the camera frame, what is rendered) and ``r_T_c'`` (16:
+    the believed camera in the robot frame, with which a detection is expressed in the
+    robot frame), and the check values ``(sum of v, |q_c|, |q_m|, |q_r|)``."""
+    Rc, tc, nc = _rigid_from_pose(*v[0:7], sqrt)
+    Rm, tm, nm = _rigid_from_pose(*v[7:14], sqrt)
+    Rr, tr, nr = _rigid_from_pose(*v[14:21], sqrt)
+    c_T_m = _rigid_compose(*_rigid_inverse(Rc, tc), Rm, tm)
+    r_T_c = _rigid_compose(*_rigid_compose(*_rigid_inverse(Rr, tr), Rc, tc), belief[:9],
+                           belief[9:12])
+    total = v[0]
+    for i in range(1, 21):  # Python's sum(), left to right
+        total = total + v[i]
+
+    def rows(Rt):
+        R, t = Rt
+        return (*R[0:3], t[0], *R[3:6], t[1], *R[6:9], t[2], 0.0, 0.0, 0.0, 1.0)
+
+    return rows(c_T_m), rows(r_T_c), (total, nc, nm, nr)
+
+
+def _frame_sx():
+    """:func:`_frame_arithmetic` as a CasADi function ``(poses (21), belief (12)) ->
+    (c_T_m (16), r_T_c (16), check (4))``: the same operations in the same order."""
+    import casadi as ca
+
+    v = ca.SX.sym("poses", 21)
+    b = ca.SX.sym("belief", 12)
+    c_T_m, r_T_c, check = _frame_arithmetic([v[i] for i in range(21)],
+                                            [b[i] for i in range(12)], ca.sqrt)
+    return ca.Function("camera_frame", [v, b],
+                       [ca.vertcat(*c_T_m), ca.vertcat(*r_T_c), ca.vertcat(*check)],
+                       ["poses", "belief"], ["c_T_m", "r_T_c", "check"])
+
+
+def _frame_function():
+    """:func:`_frame_sx` compiled (cached; no fused multiply-adds), or None without a C
+    compiler (then the Python arithmetic, the same numbers)."""
+    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+
+    if find_compiler() is None:
+        return None
+    flags = (*default_flags(), "-ffp-contract=off")
+    f = compiled_function("camera_frame", _frame_sx, {"what": "camera_frame"},
+                          flags=flags, verbose=False, sources=(__file__,))
+    return f if f.info.get("compiled") else None
 
 
 # cv2.setNumThreads is process-wide: the live camera slaves that set it (weakly held: a
@@ -277,6 +358,23 @@ class CameraSlave(Slave):
         except ModelError as exc:  # the file or a frame is missing
             raise self._fail("parameter 'target_model'", str(exc)) from None
         self._c_T_cbelief = xyz_rpy_to_matrix(p["camera_offset_xyz"], p["camera_offset_rpy"])
+        cb = self._c_T_cbelief
+        self._belief = (*cb[:3, :3].ravel().tolist(), *cb[:3, 3].tolist())
+        # the frame's geometry (_frame_arithmetic) compiled, one C call reading the three
+        # input poses (the first 21 numbers of the contiguous input buffer) if a C
+        # compiler is there
+        self._u_poses = self._u_all[:21]
+        self._frame_fn = _frame_function()
+        if self._frame_fn is not None:
+            from onorbit_cosim.control.fastcall import caller
+
+            f = self._frame_fn
+            f.bind({"poses": self._u_poses})
+            f.inputs["belief"][:] = self._belief
+            self._frame_out = (f.outputs["c_T_m"].reshape(4, 4), f.outputs["r_T_c"].reshape(4, 4))
+            self._frame_check = f.outputs["check"]
+            fast = caller(f)
+            self._frame_call = fast if fast is not None else f
         self._save_dir = None
         if p["save_dir"] and p["save_every"] > 0:
             self._save_dir = Path(p["save_dir"])
@@ -312,9 +410,31 @@ class CameraSlave(Slave):
             raise self._fail(f"input {name!r}", f"{exc} (expected [x, y, z, qx, qy, qz, qw] "
                              "with a non-zero quaternion)") from None
 
+    def _frame_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """``c_T_m`` and ``r_T_c'`` (new 4x4 arrays) from the three input poses
+        (:func:`_frame_arithmetic`: one C call where it is compiled, else on Python
+        floats; the same numbers). A non-finite number or a quaternion of norm < 1e-9
+        raises the error of :meth:`_input_pose` for the first bad input."""
+        fn = self._frame_fn
+        if fn is not None:
+            self._frame_call()
+            total, *norms = self._frame_check.tolist()
+            c_T_m, r_T_c = self._frame_out
+        else:
+            try:
+                c, r, (total, *norms) = _frame_arithmetic(self._u_poses.tolist(),
+                                                          self._belief, math.sqrt)
+            except ZeroDivisionError:  # a zero quaternion (C: inf and NaN, the check)
+                c = r = [math.nan] * 16
+                total, norms = math.nan, [0.0]
+            c_T_m, r_T_c = np.array(c).reshape(4, 4), np.array(r).reshape(4, 4)
+        if not (math.isfinite(total) and min(norms) >= _QUAT_NORM_MIN):
+            for name in _POSE_INPUTS:
+                self._input_pose(name)  # raises for the first bad input
+        return c_T_m.copy(), r_T_c.copy()
+
     def _take_frame(self, t: float) -> None:
-        g_T_c, g_T_m, g_T_r = (self._input_pose(n) for n in _POSE_INPUTS)
-        c_T_m = invert_transform(g_T_c) @ g_T_m
+        c_T_m, r_T_c = self._frame_geometry()
         window = None
         last = self.last_detection
         if self.p["track_roi"] and last is not None and last.detected:
@@ -333,7 +453,6 @@ class CameraSlave(Slave):
             image, info = self._camera.render_relative(c_T_m)
             detection = self._detector.detect(image)
             noise = info.noise
-        r_T_c = invert_transform(g_T_r) @ g_T_c @ self._c_T_cbelief
         self._pending.append((t + self._camera.latency, t, detection,
                               r_T_c if detection.detected else None))
         self._last_frame = (c_T_m, noise, image)

@@ -335,3 +335,51 @@ def test_servo_monitor_compiled_arithmetic_is_the_python_one():
     m.u["grasp_true"][1] = np.nan
     with pytest.raises(SlaveError, match="'m'.*grasp_true"):
         m.do_step(0.0, 0.01)
+
+
+def test_camera_frame_geometry_compiled_is_the_python_one_and_scipys():
+    """The camera slave's frame geometry (``c_T_m`` rendered, ``r_T_c'`` for the robot
+    frame): its compiled path (one C call) gives its Python arithmetic's numbers bit for
+    bit, and both are scipy's rotations and compositions of the three input poses (to
+    1e-15 relative: the same products in other roundings), with a camera mounting error
+    (``camera_offset_*``); a non-finite number or a zero quaternion is refused naming the
+    input on both paths."""
+    from onorbit_cosim.vision import slave as vs
+
+    rng = np.random.default_rng(3)
+    s = make(camera_offset_xyz=(0.01, -0.02, 0.005), camera_offset_rpy=(0.02, -0.01, 0.03))
+    assert s._frame_fn is not None  # (a C compiler: make setup; CI has one)
+    off = (Rotation.from_euler("xyz", (0.02, -0.01, 0.03)), np.array([0.01, -0.02, 0.005]))
+    for _ in range(300):
+        poses = {}
+        for name in vs._POSE_INPUTS:
+            q = rng.uniform(1e-3, 1e3) * rng.normal(size=4)
+            poses[name] = (Rotation.from_quat(q), rng.normal(size=3) * 10.0)
+            s.u[name][:] = np.r_[poses[name][1], q]
+        c_T_m, r_T_c = s._frame_geometry()
+        fn, s._frame_fn = s._frame_fn, None  # the Python path
+        py = s._frame_geometry()
+        s._frame_fn = fn
+        assert c_T_m.tobytes() == py[0].tobytes() and r_T_c.tobytes() == py[1].tobytes()
+
+        def inv(a):
+            return a[0].inv(), -a[0].inv().apply(a[1])
+
+        for got, (rot, t) in ((c_T_m, compose(inv(poses["camera_pose"]), poses["marker_pose"])),
+                              (r_T_c, compose(compose(inv(poses["robot_pose"]),
+                                                      poses["camera_pose"]), off))):
+            want = np.eye(4)
+            want[:3, :3], want[:3, 3] = rot.as_matrix(), t
+            scale = 1.0 + np.abs(want).max()
+            assert np.abs(got - want).max() <= 1e-14 * scale, np.abs(got - want).max()
+    for bad, value in (("marker_pose", np.nan), ("robot_pose", 0.0)):
+        for path in ("compiled", "python"):
+            t = make()
+            if path == "python":
+                t._frame_fn = None
+            if value == 0.0:
+                t.u[bad][3:7] = 0.0
+            else:
+                t.u[bad][1] = value
+            with pytest.raises(SlaveError, match=f"'cam'.*{bad}"):
+                t.do_step(0.0, 0.001)
