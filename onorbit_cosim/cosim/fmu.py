@@ -410,15 +410,17 @@ class FmuSlave(Slave):
     def _n_logged(self, value: int) -> None:
         self._logged.value = value
 
-    def native_calls(self) -> tuple[int, int, int] | None:
-        """``(step, update, ctx)``: the addresses of fmu_step.c's ``oc_native_step(ctx, t,
-        h)`` and ``oc_native_update(ctx, t)`` and of their ``ctx`` for this instance, with
-        which the master's compiled tick (``master_loop.c``, operations 12 and 13) makes
-        :meth:`do_step` and :meth:`update_outputs` without a Python frame: the same one
-        call into C, and what the one-call path does around it (the times, ``_time``,
-        ``_n_logged`` for messages); 1 from a complete call, -2 from one that stopped,
-        which :meth:`_native_stopped` / :meth:`_native_update_stopped` then finish as
-        those methods do. None where the step is not always that one call: no one-call
+    def native_calls(self):
+        """``(step, update)``, each ``(function, ctx, continuation)``: fmu_step.c's
+        ``oc_native_step(ctx, t, h)`` and ``oc_native_update(ctx, t)`` (addresses) and the
+        address of their ``ctx`` for this instance, with which the master's compiled tick
+        (``master_loop.c``, operations 12 and 13; :meth:`Slave.native_calls
+        <onorbit_cosim.cosim.slave.Slave.native_calls>`) makes :meth:`do_step` and
+        :meth:`update_outputs` without a Python frame: the same one call into C, and what
+        the one-call path does around it (the times, ``_time``, ``_n_logged`` for
+        messages); 1 from a complete call, -2 from one that stopped, which the
+        continuations :meth:`_native_stopped` / :meth:`_native_update_stopped` then finish
+        as those methods do. None where the step is not always that one call: no one-call
         plan (Python path, converters between buffer and port types), FMI 3 with Event
         Mode (time events split steps), a slave that asked to end the run, or
         ``do_step`` / ``update_outputs`` replaced on the instance (a wrapper sees every
@@ -436,7 +438,9 @@ class FmuSlave(Slave):
                               clock=ctypes.addressof(self._clock),
                               n_logged=ctypes.addressof(self._logged), since=0)
         self._native = c
-        return fns[0], fns[1], ctypes.addressof(c)
+        ctx = ctypes.addressof(c)
+        return ((fns[0], ctx, self._native_stopped),
+                (fns[1], ctx, self._native_update_stopped))
 
     def _native_stopped(self, t: float, h: float) -> bool:
         """A step of ``oc_native_step`` stopped: :meth:`do_step` from there."""

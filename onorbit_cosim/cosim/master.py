@@ -1218,6 +1218,9 @@ def _tick_function(m: Master, name: str = "tick_function"):
     return getattr(master_loop, name)()
 
 
+#: an operation of master_loop.c that does nothing (a copy of no bytes)
+_NO_OP = (0, b"", None)
+
 #: numerators (ta + tick tb) and denominators tc below this are exact doubles, so that
 #: master_loop.c's ticks() computes t as Python's int / int does (correctly rounded)
 _EXACT_INT = 2 ** 53
@@ -2672,33 +2675,37 @@ class Master:
     native_slave_calls = True
 
     def _native_slave_ops(self, segments: list) -> list:
-        """The segments with each slave call (operations 1 and 2 of ``master_loop.c``) of
-        a slave whose ``native_calls()`` gives C functions for its ``do_step`` and
-        ``update_outputs`` as operations 12 and 13: the same calls into the FMU, and
-        what the Python method does around them (:meth:`FmuSlave.native_calls`); a call
-        that stops finishes in the slave's Python. Only where the operation calls the
-        slave's own method (not a wrapper put on the instance)."""
+        """The segments with the slave calls (operations 1 and 2 of ``master_loop.c``) of
+        the slaves that offer C functions for them (:meth:`Slave.native_calls
+        <onorbit_cosim.cosim.slave.Slave.native_calls>`: the FMU slaves' one-call steps
+        and updates, the camera's test for a frame due) as operations 12 and 13, and
+        without the update of a slave whose ``update_outputs`` has nothing to compute
+        (:func:`~onorbit_cosim.cosim.slave.no_output_refresh`): the same calls into the
+        FMUs and the same outputs, without a Python frame; a C call that returns -2
+        finishes in the slave's Python. Only where the operation calls the slave's own
+        method (not a wrapper put on the instance)."""
         if not self.native_slave_calls:
             return segments
         nat = {}
         for n, s_ in self.slaves.items():
             get = getattr(s_, "native_calls", None)
-            got = get() if get is not None else None
-            if got is not None:
-                nat[n] = (got, s_)
-        if not nat:
-            return segments
+            nat[n] = (get() if get is not None else None) or (None, None)
 
         def swap(op):
-            if op[0] in (1, 2) and op[1] in nat:
-                (step, update, ctx), s_ = nat[op[1]]
-                if op[0] == 1 and op[2] == s_.do_step:
-                    return (12, op[1], step, ctx, s_._native_stopped, op[3], op[4])
-                if op[0] == 2 and op[2] == s_.update_outputs:
-                    return (13, op[1], update, ctx, s_._native_update_stopped, op[3])
+            if op[0] not in (1, 2):
+                return op
+            s_ = self.slaves[op[1]]
+            step, update = nat[op[1]]
+            if op[0] == 1 and step is not None and op[2] == s_.do_step:
+                return (12, op[1], *step, op[3], op[4])
+            if op[0] == 2 and op[2] == s_.update_outputs:
+                if getattr(op[2], "no_output_refresh", False):
+                    return _NO_OP  # (in place: a rejected step's n_post counts it)
+                if update is not None:
+                    return (13, op[1], *update, op[3])
             return op
 
-        return [(first, stride, count, [(e, tuple(swap(op) for op in ops), offs)
+        return [(first, stride, count, [(e, tuple(map(swap, ops)), offs)
                                         for e, ops, offs in ticks])
                 for first, stride, count, ticks in segments]
 

@@ -856,7 +856,23 @@ fail: {
     }
 }
 
+/* A native step (operation 12) of a slave that has nothing to do before a time: 1 while
+ * t < *(const double *)ctx, else -2 (its continuation takes the step). The camera slave
+ * between frames (CameraSlave.native_calls). */
+static int skip_before(void *ctx, double t, double h)
+{
+    (void)h;
+    return t < *(const double *)ctx ? 1 : -2;
+}
+
+static PyObject *helpers(PyObject *self, PyObject *unused)
+{
+    return Py_BuildValue("{sN}", "skip_before", PyLong_FromVoidPtr((void *)skip_before));
+}
+
 static PyMethodDef methods[] = {
+    {"helpers", helpers, METH_NOARGS,
+     "addresses of the native steps this module offers (see master_loop.c)"},
     {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
      "tick(ops, times, tick, ctx): one compiled tick (see master_loop.c)"},
     {"ticks", (PyCFunction)(void (*)(void))ticks, METH_FASTCALL,

@@ -53,3 +53,9 @@ def ticks_function():
     :meth:`~onorbit_cosim.cosim.master.Master._run_planned`), or None with
     :func:`tick_function`."""
     return None if tick_function() is None else getattr(_MODULE, "ticks", None)
+
+
+def helper(name: str) -> int | None:
+    """The address of a native step of master_loop.c (``"skip_before"``: 1 while ``t`` is
+    below the double at ``ctx``, else -2), or None with :func:`tick_function`."""
+    return None if tick_function() is None else _MODULE.helpers()[name]

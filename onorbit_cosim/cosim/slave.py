@@ -49,6 +49,14 @@ POSE_UNIT = "m, 1"
 IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
+def no_output_refresh(method):
+    """Mark a slave's ``update_outputs`` (or the ``output`` it is) as having nothing to
+    compute (its outputs are views of its inputs, or are set by its steps only): the
+    master's compiled ticks then make no call for it (the same outputs)."""
+    method.no_output_refresh = True
+    return method
+
+
 class SlaveError(Exception):
     """A user-caused problem with a slave: bad parameter, failed step, missing file.
 
@@ -450,6 +458,18 @@ class Slave(metaclass=_SlaveType):
     def update_outputs(self, t: float) -> None:
         """Recompute direct-feedthrough outputs from the current inputs at time ``t``."""
         self.output(t)
+
+    def native_calls(self):
+        """C functions that the master's compiled ticks may call instead of :meth:`do_step`
+        and :meth:`update_outputs` (``master_loop.c``, operations 12 and 13), or None:
+        ``(step, update)``, each None or ``(function, ctx, continuation)``, where
+        ``function`` is the address of ``int step(void *ctx, double t, double h)`` /
+        ``int update(void *ctx, double t)`` and ``ctx`` that of its data. A call returning
+        1 did what the method does; any other value hands over to ``continuation(t, h)``
+        / ``continuation(t)``, whose result is the method's (the Python remainder, e.g.
+        errors). The slave guarantees that this pair behaves exactly as the method, for
+        the run that asks (after initialisation). None here: the methods are called."""
+        return None
 
     def terminate(self) -> None:
         pass

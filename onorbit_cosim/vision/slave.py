@@ -80,7 +80,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from onorbit_cosim.cosim.slave import IDENTITY_POSE, POSE_UNIT, Param, Port, Slave, SlaveError
+from onorbit_cosim.cosim.slave import (
+    IDENTITY_POSE,
+    POSE_UNIT,
+    Param,
+    Port,
+    Slave,
+    SlaveError,
+    no_output_refresh,
+)
 from onorbit_cosim.model.urdf import ModelError
 from onorbit_cosim.rotations import (
     _QUAT_NORM_MIN,
@@ -388,7 +396,7 @@ class CameraSlave(Slave):
         self._next_due = self._frame_due()
         self._frames_taken = 0
         self._pending: list[tuple[float, float, MarkerDetection, np.ndarray | None]] = []
-        self._idle_until = self._next_due  # see do_step
+        self._idle = np.array([self._next_due])  # _idle_until: see do_step
         self._last_frame: tuple[np.ndarray, Any, np.ndarray | None] | None = None
         self.last_detection: MarkerDetection | None = None
         if p["opencv_threads"] > 0:
@@ -523,6 +531,26 @@ class CameraSlave(Slave):
         if t < self._idle_until:
             return True
         return self.step(t, h)
+
+    # _idle_until in a double that the master's compiled ticks read (native_calls)
+    @property
+    def _idle_until(self) -> float:
+        return self._idle[0]
+
+    @_idle_until.setter
+    def _idle_until(self, value: float) -> None:
+        self._idle[0] = value
+
+    def native_calls(self):
+        """:meth:`do_step` as master_loop.c's ``skip_before`` on the due time of the next
+        frame (``_idle_until``), :meth:`step` its continuation: the same test in C (see
+        :meth:`Slave.native_calls <onorbit_cosim.cosim.slave.Slave.native_calls>`)."""
+        if "do_step" in vars(self) or "step" in vars(self):
+            return None
+        from onorbit_cosim.cosim import master_loop
+
+        fn = master_loop.helper("skip_before")
+        return None if fn is None else ((fn, self._idle.ctypes.data, self.step), None)
 
     # ------------------------------------------------------------------- state
     @property
@@ -702,11 +730,12 @@ class GraspGoal(Slave):
             view[:] = self.u[name]
             self.u[name] = view
 
+    @no_output_refresh  # (the master's compiled ticks do not call it)
     def output(self, t: float) -> None:
         """Nothing to compute: ``base_pose`` is a view of the base inputs (see
         :meth:`enter_initialization_mode`)."""
 
-    update_outputs = output  # called every step: the master's call of a no-op
+    update_outputs = output
 
     def goal_from_detection(self) -> np.ndarray:
         """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs."""

@@ -561,15 +561,15 @@ def _natively(s: FmuSlave):
     """``do_step`` / ``update_outputs`` as the master's compiled tick makes them from
     :meth:`FmuSlave.native_calls` (``master_loop.c`` operations 12 and 13): the C function,
     then, if it stopped (-2), the slave's Python continuation."""
-    step_addr, update_addr, ctx = s.native_calls()
+    (step_addr, ctx, step_rest), (update_addr, ctx2, update_rest) = s.native_calls()
     step, update = NATIVE_STEP(step_addr), NATIVE_UPDATE(update_addr)
 
     def do_step(t, h):
-        return True if step(ctx, t, h) == 1 else s._native_stopped(t, h)
+        return True if step(ctx, t, h) == 1 else step_rest(t, h)
 
     def update_outputs(t):
-        if update(ctx, t) != 1:
-            s._native_update_stopped(t)
+        if update(ctx2, t) != 1:
+            update_rest(t)
 
     return do_step, update_outputs
 

@@ -383,3 +383,33 @@ def test_camera_frame_geometry_compiled_is_the_python_one_and_scipys():
                 t.u[bad][1] = value
             with pytest.raises(SlaveError, match=f"'cam'.*{bad}"):
                 t.do_step(0.0, 0.001)
+
+
+def test_camera_native_step_is_its_do_step():
+    """The camera's step as the master's compiled ticks make it (``native_calls``:
+    master_loop.c's ``skip_before`` on the next frame's due time, then ``step`` when it
+    returns -2) gives the outputs of ``do_step`` at every step, frames, latency and
+    publishing included."""
+    import ctypes
+
+    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+
+    def outputs(native: bool):
+        s = make(frame_rate=30.0, latency=0.01)
+        if native:
+            (fn, ctx, rest), update = s.native_calls()
+            assert update is None
+            c_step = proto(fn)
+
+            def step(t, h):
+                return True if c_step(ctx, t, h) == 1 else rest(t, h)
+        else:
+            step = s.do_step
+        out = []
+        for i in range(120):
+            assert step(i * 1e-3, 1e-3)
+            out.append(b"".join(v.tobytes() for v in s.y.values()))
+        return out, s.frames_taken
+
+    (py, n_py), (c, n_c) = outputs(False), outputs(True)
+    assert n_py == n_c == 4 and c == py
