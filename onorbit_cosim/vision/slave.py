@@ -107,7 +107,6 @@ from .transforms import (
     matrix_to_pose,
     pose_to_matrix,
     quat_rows,
-    rotation_angle,
     xyz_rpy_to_matrix,
 )
 
@@ -212,6 +211,61 @@ def _frame_function():
         return None
     flags = (*default_flags(), "-ffp-contract=off")
     f = compiled_function("camera_frame", _frame_sx, {"what": "camera_frame"},
+                          flags=flags, verbose=False, sources=(__file__,))
+    return f if f.info.get("compiled") else None
+
+
+def _goal_arithmetic(base, grasp, held, offset, sqrt, atan2):
+    """The pbvs goal's arithmetic at a new camera frame, written once for its two paths:
+    on Python floats and on CasADi symbols (:func:`_goal_sx`, compiled). ``base``: the
+    robot base pose g_T_r (xyz, quaternion xyzw; F_g), ``grasp``: the camera's r_T_p (the
+    grasp frame in the robot frame), ``held``: the goal held so far (a pose, F_g),
+    ``offset``: p_T_h (R 9 row-major, t 3). Returns the goal ``g_T_h* = g_T_r r_T_p p_T_h``
+    (16, row-major 4x4), its distance from the held goal (m) and the angle between the two
+    (rad, :func:`~onorbit_cosim.vision.transforms.rotation_angle`'s
+    ``atan2(|vee(M - M^T)| / 2, (tr M - 1) / 2)`` of ``M = R R_held^T``), and the check
+    values ``(sum of base and grasp, |q_base|, |q_grasp|)``."""
+    Rb, tb, nb = _rigid_from_pose(*base, sqrt)
+    Rp, tp, np_ = _rigid_from_pose(*grasp, sqrt)
+    Rh, th, _ = _rigid_from_pose(*held, sqrt)
+    R, t = _rigid_compose(*_rigid_compose(Rb, tb, Rp, tp), offset[:9], offset[9:12])
+    d0, d1, d2 = t[0] - held[0], t[1] - held[1], t[2] - held[2]
+    dist = sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    M = [R[3 * i] * Rh[3 * j] + R[3 * i + 1] * Rh[3 * j + 1] + R[3 * i + 2] * Rh[3 * j + 2]
+         for i in range(3) for j in range(3)]
+    a, b, c = M[7] - M[5], M[2] - M[6], M[3] - M[1]
+    angle = atan2(0.5 * sqrt(a * a + b * b + c * c), 0.5 * (M[0] + M[4] + M[8] - 1.0))
+    total = base[0]
+    for x in (*base[1:], *grasp):  # Python's sum(), left to right
+        total = total + x
+    goal = (*R[0:3], t[0], *R[3:6], t[1], *R[6:9], t[2], 0.0, 0.0, 0.0, 1.0)
+    return goal, (dist, angle), (total, nb, np_)
+
+
+def _goal_sx():
+    """:func:`_goal_arithmetic` as a CasADi function ``(base (7), grasp (7), held (7),
+    offset (12)) -> (goal (16), change (2), check (3))``: the same operations in the same
+    order."""
+    import casadi as ca
+
+    x = {k: ca.SX.sym(k, n) for k, n in (("base", 7), ("grasp", 7), ("held", 7),
+                                         ("offset", 12))}
+    goal, change, check = _goal_arithmetic(*([v[i] for i in range(v.numel())]
+                                             for v in x.values()), ca.sqrt, ca.atan2)
+    return ca.Function("pbvs_goal", list(x.values()),
+                       [ca.vertcat(*goal), ca.vertcat(*change), ca.vertcat(*check)],
+                       list(x), ["goal", "change", "check"])
+
+
+def _goal_function():
+    """:func:`_goal_sx` compiled (cached; no fused multiply-adds), or None without a C
+    compiler (then the Python arithmetic, the same numbers)."""
+    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+
+    if find_compiler() is None:
+        return None
+    flags = (*default_flags(), "-ffp-contract=off")
+    f = compiled_function("pbvs_goal", _goal_sx, {"what": "pbvs_goal"},
                           flags=flags, verbose=False, sources=(__file__,))
     return f if f.info.get("compiled") else None
 
@@ -714,6 +768,22 @@ class GraspGoal(Slave):
         self._y_flags = memoryview(self._y_all)[k:k + 3]
         self.y["pose_goal"][:] = matrix_to_pose(_pose_matrix(self, "hand_pose",
                                                              self.u["hand_pose"]))
+        # the arithmetic of a new goal (_goal_arithmetic) compiled, one C call reading the
+        # base pose, the detected grasp and the held goal, if a C compiler is there
+        p_T_h = self._p_T_h
+        self._offset = (*p_T_h[:3, :3].ravel().tolist(), *p_T_h[:3, 3].tolist())
+        self._y_base = y["base_pose"]
+        self._goal_fn = _goal_function()
+        if self._goal_fn is not None:
+            from onorbit_cosim.control.fastcall import caller
+
+            f = self._goal_fn
+            f.bind({"base": self._y_base, "grasp": self._u_grasp, "held": self._y_goal})
+            f.inputs["offset"][:] = self._offset
+            self._goal_out = f.outputs["goal"].reshape(4, 4)
+            self._goal_change, self._goal_check = f.outputs["change"], f.outputs["check"]
+            fast = caller(f)
+            self._goal_call = fast if fast is not None else f
         self.y["goal_valid"][0] = 0.0
         self.y["goal_frame_time"][0] = -1.0
         self.y["goal_updates"][0] = 0.0
@@ -737,8 +807,33 @@ class GraspGoal(Slave):
 
     update_outputs = output
 
+    def _new_goal(self) -> tuple[np.ndarray, float, float]:
+        """``g_T_h*`` (4x4, a new array), its distance (m) and angle (rad) from the held
+        goal, from the current inputs (:func:`_goal_arithmetic`: one C call where it is
+        compiled, else on Python floats; the same numbers). A non-finite number or a
+        quaternion of norm < 1e-9 in the base pose or the detected grasp pose raises the
+        error of :meth:`goal_from_detection`, naming the input."""
+        if self._goal_fn is not None:
+            self._goal_call()
+            total, n_base, n_grasp = self._goal_check.tolist()
+            goal = self._goal_out.copy()
+            dist, angle = self._goal_change.tolist()
+        else:
+            try:
+                g, (dist, angle), (total, n_base, n_grasp) = _goal_arithmetic(
+                    self._y_base.tolist(), self._u_grasp.tolist(), self._y_goal.tolist(),
+                    self._offset, math.sqrt, math.atan2)
+            except ZeroDivisionError:  # a zero quaternion (C: inf and NaN, the check)
+                g, total, n_base = [math.nan] * 16, math.nan, 0.0
+                n_grasp = dist = angle = math.nan
+            goal = np.array(g).reshape(4, 4)
+        if not (math.isfinite(total) and min(n_base, n_grasp) >= _QUAT_NORM_MIN):
+            self.goal_from_detection()  # raises, naming the input
+        return goal, dist, angle
+
     def goal_from_detection(self) -> np.ndarray:
-        """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs."""
+        """``g_T_r r_T_p p_T_h`` (4x4) from the current inputs, with numpy (the checks of
+        the inputs, by name; :meth:`_new_goal` is the step's arithmetic)."""
         position, quaternion = self._base_in
         q = quaternion.tolist()
         if not math.isfinite(q[0] + q[1] + q[2] + q[3]):
@@ -774,13 +869,9 @@ class GraspGoal(Slave):
         ft = self._u_frame_time[0]
         if self._u_detected[0] > 0.5 and ft >= 0.0 and ft != self._last_frame:
             self._last_frame = ft
-            goal = self.goal_from_detection()
+            goal, dist, angle = self._new_goal()
             pose_goal = self._y_goal  # the held goal: its own output, a valid pose
-            # |x - x_old| as np.linalg.norm takes it (sqrt of the dot product)
-            d = goal[:3, 3] - pose_goal[:3]
-            moved = (math.sqrt(d.dot(d)) > self.p["deadband_m"]
-                     or rotation_angle(goal[:3, :3] @ pose_to_matrix(pose_goal)[:3, :3].T)
-                     > self.p["deadband_rad"])
+            moved = dist > self.p["deadband_m"] or angle > self.p["deadband_rad"]
             flags = self._y_flags  # goal_valid, goal_frame_time, goal_updates
             if moved or not flags[0]:
                 # matrix_to_pose(goal), written into the port

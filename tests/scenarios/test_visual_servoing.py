@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 import onorbit_cosim
 from onorbit_cosim.control.slave import IndirectServo
+from onorbit_cosim.cosim.slave import SlaveError
 from onorbit_cosim.model.kinematics import frame_transforms, link_transforms
 from onorbit_cosim.model.urdf import load_urdf
 from onorbit_cosim.vision.slave import GraspGoal
@@ -82,6 +83,51 @@ def test_grasp_goal_transforms_holds_and_waits_for_a_detection():
     # feedthrough helper: the base pose as one 7-vector
     g.output(0.004)
     assert np.allclose(g.y["base_pose"], np.r_[g.u["base_position"], base_q])
+
+
+def test_grasp_goal_compiled_arithmetic_is_the_python_one_and_scipys():
+    """The goal's arithmetic at a new frame (``GraspGoal._new_goal``: the goal, its
+    distance and angle from the held goal, which the deadbands compare) compiled (one C
+    call) gives its Python arithmetic's numbers bit for bit; both are scipy's composition
+    ``g_T_r r_T_p p_T_h`` (1e-14) and its distance and relative angle (1e-12, angles away
+    from 0 and pi); a zero or non-finite quaternion is refused naming the input on both
+    paths."""
+    rng = np.random.default_rng(11)
+    g = _start(GraspGoal("goal", hand_offset_xyz=(0.01, -0.02, 0.03),
+                         hand_offset_rpy=(3.0, 0.1, -0.2)),
+               {"hand_pose": [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0]})
+    assert g._goal_fn is not None  # (a C compiler: make setup; CI has one)
+    p_T_h = np.eye(4)
+    p_T_h[:3, :3] = Rotation.from_euler("xyz", (3.0, 0.1, -0.2)).as_matrix()
+    p_T_h[:3, 3] = (0.01, -0.02, 0.03)
+    for _ in range(300):
+        base = np.r_[rng.normal(size=3), rng.uniform(1e-3, 1e3) * rng.normal(size=4)]
+        grasp = np.r_[rng.normal(size=3), rng.uniform(1e-3, 1e3) * rng.normal(size=4)]
+        held = np.r_[rng.normal(size=3), Rotation.random(random_state=rng).as_quat()]
+        g.u["base_position"][:], g.u["base_quaternion"][:] = base[:3], base[3:]
+        g.u["grasp_pose_detected"][:] = grasp
+        g.y["pose_goal"][:] = held
+        got = g._new_goal()
+        fn, g._goal_fn = g._goal_fn, None  # the Python path
+        py = g._new_goal()
+        g._goal_fn = fn
+        assert got[0].tobytes() == py[0].tobytes() and got[1:] == py[1:]
+        want = _matrix(base) @ _matrix(grasp) @ p_T_h
+        assert np.abs(got[0] - want).max() <= 1e-14 * (1 + np.abs(want).max())
+        rel = Rotation.from_matrix(want[:3, :3] @ _matrix(held)[:3, :3].T).magnitude()
+        assert abs(got[1] - np.linalg.norm(want[:3, 3] - held[:3])) <= 1e-12
+        if 1e-3 < rel < np.pi - 1e-3:
+            assert abs(got[2] - rel) <= 1e-12
+    for path in ("compiled", "python"):
+        for name, bad in (("base_quaternion", [0.0] * 4),
+                          ("grasp_pose_detected", [0.1, np.nan, 0, 0, 0, 0, 1])):
+            if path == "python":
+                g._goal_fn = None
+            keep = g.u[name].copy()
+            g.u[name][:] = bad
+            with pytest.raises(SlaveError, match=name):
+                g._new_goal()
+            g.u[name][:] = keep
 
 
 def _fk_hand(tree, q, base):
