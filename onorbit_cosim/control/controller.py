@@ -26,6 +26,7 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, field, replace
 
@@ -210,14 +211,26 @@ class TaskSpaceController:
         f = self.function
         self.inputs = f.inputs
         self.outputs = f.outputs
-        #: incremented by set_model, set_gains and set_q_s (a caller caching the outputs
-        #: for unchanged inputs, as the controller slave does, compares it)
-        self.version = 0
+        # incremented by set_model, set_gains and set_q_s (a caller caching the outputs
+        # for unchanged inputs, as the controller slave does, compares it): in C memory,
+        # which the master's compiled ticks read (ControllerSlave.native_calls)
+        self._version = ctypes.c_longlong(0)
         self.set_model(self.tree)
         self.inputs["base_quaternion"][3] = 1.0
         self.inputs["pose_desired"][6] = 1.0
         self.set_gains(gains or Gains())
         self.set_q_s(np.zeros(len(self.actuated)) if q_s is None else q_s)
+
+    @property
+    def version(self) -> int:
+        """Incremented by :meth:`set_model`, :meth:`set_gains` and :meth:`set_q_s`: a
+        caller caching the outputs for unchanged inputs (the controller slave) compares
+        it."""
+        return self._version.value
+
+    @version.setter
+    def version(self, value: int) -> None:
+        self._version.value = value
 
     @property
     def tau(self) -> np.ndarray:

@@ -65,6 +65,20 @@ typedef struct {
     PyObject *keep;
 } Caller;
 
+/* a memo's call (watch buffer, mode 0): 0 the outputs are those of the watched bytes, 1
+ * evaluated, -1 the function failed */
+static int caller_memo(Caller *c) {
+    if (c->valid && memcmp(c->watch, c->saved, (size_t)c->nbytes) == 0)
+        return 0;
+    if (c->fn(c->arg, c->res, c->iw, c->w, 0) != 0) {
+        c->valid = 0;
+        return -1;
+    }
+    memcpy(c->saved, c->watch, (size_t)c->nbytes);
+    c->valid = 1;
+    return 1;
+}
+
 static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargsf,
                              PyObject *kwnames) {
     Caller *c = (Caller *)self;
@@ -85,15 +99,47 @@ static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargs
     }
     if (c->nbytes == 0 || c->mode == 1)
         return PyLong_FromLong(c->fn(c->arg, c->res, c->iw, c->w, 0) != 0 ? -1 : 0);
-    if (c->valid && memcmp(c->watch, c->saved, (size_t)c->nbytes) == 0)
-        return PyLong_FromLong(0);
-    if (c->fn(c->arg, c->res, c->iw, c->w, 0) != 0) {
-        c->valid = 0;
-        return PyLong_FromLong(-1);
-    }
-    memcpy(c->saved, c->watch, (size_t)c->nbytes);
-    c->valid = 1;
-    return PyLong_FromLong(1);
+    return PyLong_FromLong(caller_memo(c));
+}
+
+/* A controller's law as the master's compiled ticks call it (native steps: operations 12
+ * and 13 of master_loop.c; ControllerSlave.native_calls): 1 when the memo found the
+ * outputs those of the inputs, or evaluated with a non-zero desired quaternion; -2 when
+ * Python must finish (the controller's version changed, the law failed or the desired
+ * quaternion is zero: ControllerSlave's continuation reads status). */
+typedef struct {
+    Caller *caller;           /* the memo (a watch buffer, mode 0) */
+    const long long *version; /* the controller's version (its buffer) */
+    long long seen;           /* the version the memo's outputs belong to */
+    const double *quat;       /* the desired quaternion (4) */
+    long long status;         /* out: the memo's last status */
+} oc_law;
+
+static int law_native(oc_law *x) {
+    if (*x->version != x->seen)
+        return -2;
+    const int st = caller_memo(x->caller);
+    x->status = st;
+    if (st == 0 || (st == 1 && (x->quat[0] != 0.0 || x->quat[1] != 0.0
+                                || x->quat[2] != 0.0 || x->quat[3] != 0.0)))
+        return 1;
+    return -2;
+}
+
+static int law_step(void *ctx, double t, double h) {
+    (void)t;
+    (void)h;
+    return law_native((oc_law *)ctx);
+}
+
+static int law_update(void *ctx, double t) {
+    (void)t;
+    return law_native((oc_law *)ctx);
+}
+
+static PyObject *native_law(PyObject *self, PyObject *unused) {
+    return Py_BuildValue("(NN)", PyLong_FromVoidPtr((void *)law_step),
+                         PyLong_FromVoidPtr((void *)law_update));
 }
 
 static PyObject *caller_invalidate(PyObject *self, PyObject *unused) {
@@ -176,7 +222,13 @@ static PyTypeObject CallerType = {
     .tp_call = PyVectorcall_Call,
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_oc_fastcall", NULL, -1, NULL};
+static PyMethodDef module_methods[] = {
+    {"native_law", native_law, METH_NOARGS, "the addresses of law_step, law_update"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_oc_fastcall", NULL, -1,
+                                    module_methods};
 
 PyMODINIT_FUNC PyInit__oc_fastcall(void) {
     if (PyType_Ready(&CallerType) < 0) return NULL;
@@ -232,6 +284,22 @@ def caller(f, watch: np.ndarray | None = None):
     return mod.Caller(ctypes.cast(f._fn, ctypes.c_void_p).value, ctypes.addressof(f._arg),
                       ctypes.addressof(f._res), f._iw.ctypes.data, f._w.ctypes.data,
                       (f, watch), *extra)
+
+
+class OcLaw(ctypes.Structure):
+    """``oc_law`` of :data:`SOURCE`: what ``law_step`` / ``law_update`` (the master's
+    compiled ticks) need of a controller slave."""
+
+    _fields_ = [("caller", ctypes.c_void_p), ("version", ctypes.c_void_p),
+                ("seen", ctypes.c_longlong), ("quat", ctypes.c_void_p),
+                ("status", ctypes.c_longlong)]
+
+
+def native_law() -> tuple[int, int] | None:
+    """The addresses of the extension's ``law_step(ctx, t, h)`` and ``law_update(ctx, t)``
+    (an :class:`OcLaw` as ``ctx``), or None without the extension."""
+    mod = module()
+    return None if mod is None else mod.native_law()
 
 
 def guarded_caller(f, watch: np.ndarray, tslot: np.ndarray):

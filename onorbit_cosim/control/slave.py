@@ -69,6 +69,7 @@ Tests against independent truths:
 from __future__ import annotations
 
 import bisect
+import ctypes
 import functools
 import math
 
@@ -293,7 +294,12 @@ class ControllerSlave(Slave):
         law = self.ctrl.function
         memo = fastcall.caller(law, self._u_all)
         self._law = memo if memo is not None else fastcall.Memo(_raw_call(law), self._u_all)
-        self._law_version = self.ctrl.version
+        # the version the memo's outputs belong to, in C memory with what the master's
+        # compiled ticks need to call the memo themselves (native_calls)
+        self._native = fastcall.OcLaw(
+            caller=id(memo) if memo is not None else None,
+            version=ctypes.addressof(self.ctrl._version), seen=self.ctrl.version,
+            quat=self._quat_d.ctypes.data, status=0)
         self.output(t0)
 
     def _refuse(self, status: int):
@@ -323,6 +329,41 @@ class ControllerSlave(Slave):
 
     # the master's calls go straight to output() (one Python call less per step)
     update_outputs = output
+
+    @property
+    def _law_version(self) -> int:
+        return self._native.seen
+
+    @_law_version.setter
+    def _law_version(self, value: int) -> None:
+        self._native.seen = value
+
+    def native_calls(self):
+        """:meth:`do_step` and :meth:`update_outputs` as the fast-call extension's
+        ``law_step`` / ``law_update`` (control/fastcall.py: the memo's call, the version
+        and desired-quaternion tests of :meth:`output`, in C), their continuations
+        :meth:`_native_rest` / :meth:`_native_update_rest` for the rest (see
+        :meth:`Slave.native_calls <onorbit_cosim.cosim.slave.Slave.native_calls>`);
+        None without the extension or where a method is replaced on the instance."""
+        fns = fastcall.native_law()
+        if (fns is None or not self._native.caller or "do_step" in vars(self)
+                or "update_outputs" in vars(self) or "output" in vars(self)):
+            return None
+        ctx = ctypes.addressof(self._native)
+        return (fns[0], ctx, self._native_rest), (fns[1], ctx, self._native_update_rest)
+
+    def _native_rest(self, t: float, h: float) -> bool:
+        """After ``law_step`` returned -2: the controller's version changed (the Python
+        step evaluates anew), or the law failed, or the desired quaternion is zero."""
+        if self.ctrl.version != self._law_version:
+            return self.do_step(t, h)
+        raise self._refuse(self._native.status)
+
+    def _native_update_rest(self, t: float) -> None:
+        """:meth:`_native_rest` of ``law_update``."""
+        if self.ctrl.version != self._law_version:
+            return self.output(t)
+        raise self._refuse(self._native.status)
 
     def do_step(self, t: float, h: float) -> bool:
         # output(t) written out (the 1 kHz path: one Python call less)

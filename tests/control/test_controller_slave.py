@@ -326,3 +326,56 @@ def test_guard_refuses_until_the_watched_bytes_are_accepted():
         assert guard(0.4) == 0
         guard.invalidate()
         assert guard(0.5) == 2
+
+
+def test_native_law_calls_are_the_slave_methods():
+    """The controller's step and update as the master's compiled ticks make them
+    (``native_calls``: the fast-call extension's ``law_step`` / ``law_update``, then the
+    continuation when they return -2) against ``do_step`` / ``update_outputs``: the same
+    torques, bit for bit, over steps with new inputs, held inputs, new gains (the
+    controller's version: a new evaluation) and a zero desired quaternion (the same
+    error)."""
+    import ctypes
+
+    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+    update_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double)
+    tree, frame, plant = load_model_with_plant(ETS7, "end_effector")
+    n = tree.n_dof
+
+    def run(native: bool):
+        s = make_slave(model=str(ETS7), frame=frame, law="force", kp=[2.0], kd=[3.0])
+        rng = np.random.default_rng(5)
+        q0 = rng.uniform(-0.5, 0.5, n)
+        cfg = np.r_[0.1, 0.2, 0.3, Rotation.random(random_state=rng).as_quat(), q0]
+        x, R = plant.frame_pose(cfg, frame)
+        s.set_start_values({"base_position": cfg[:3], "base_quaternion": cfg[3:7], "q": q0,
+                            "pose_desired": np.r_[x + 0.01, Rotation.from_matrix(R).as_quat()]})
+        s.exit_initialization_mode()
+        step, update = s.do_step, s.update_outputs
+        if native:
+            (fs, cs, rs), (fu, cu, ru) = s.native_calls()
+            c_step, c_update = step_t(fs), update_t(fu)
+
+            def step(t, h):
+                return True if c_step(cs, t, h) == 1 else rs(t, h)
+
+            def update(t):
+                if c_update(cu, t) != 1:
+                    ru(t)
+        out = []
+        for i in range(8):
+            s.u["qd"][:] = 0.01 * i
+            if i == 4:
+                s.ctrl.set_gains(Gains(kp=5.0, kd=1.0))
+            assert step(1e-3 * i, 1e-3)
+            update(1e-3 * (i + 1))  # held inputs
+            out.append(s.y["joint_torque"].tobytes())
+        s.u["pose_desired"][3:] = 0.0
+        try:
+            step(0.008, 1e-3)
+        except SlaveError as e:
+            out.append(str(e))
+        return out
+
+    py, c = run(False), run(True)
+    assert c == py and "zero quaternion" in py[-1] and len(set(py[:-1])) == 8
