@@ -50,8 +50,10 @@
  *                                      (as for op 8) computes link j with numpy instead
  *   (12, name, step, ctx, stopped, i, n_post)
  *                                      operation 1 of a slave whose do_step is C
- *                                      (FmuSlave.native_calls): r = step(ctx, t, h) (int
- *                                      step(void *, double, double), the GIL released);
+ *                                      (Slave.native_calls): r = step(ctx, t, h) (int
+ *                                      step(void *, double, double), with the GIL held:
+ *                                      calls of microseconds, whose releasing and taking
+ *                                      back would cost a tenth of a microsecond each);
  *                                      1: done; else stopped(t, h) finishes the step in
  *                                      Python and its result is do_step's
  *   (13, name, update, ctx, stopped, i)
@@ -567,10 +569,7 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             native_step_fn fn = (native_step_fn)PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 2));
             void *cx = PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 3));
             const double hv = PyFloat_AS_DOUBLE(t1) - tv;
-            int r;
-            Py_BEGIN_ALLOW_THREADS
-            r = fn(cx, tv, hv);
-            Py_END_ALLOW_THREADS
+            const int r = fn(cx, tv, hv);  /* (with the GIL: a step of microseconds) */
             if (r == 1)
                 break;
             PyObject *h = PyFloat_FromDouble(hv);  /* stopped: Python finishes the step */
@@ -599,10 +598,7 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             native_update_fn fn = (native_update_fn)PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 2));
             void *cx = PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 3));
             const double t1v = PyFloat_AS_DOUBLE(t1);
-            int r;
-            Py_BEGIN_ALLOW_THREADS
-            r = fn(cx, t1v);
-            Py_END_ALLOW_THREADS
+            const int r = fn(cx, t1v);
             if (r == 1)
                 break;
             PyObject *res = PyObject_Vectorcall(PyTuple_GET_ITEM(op, 4), &t1, 1, NULL);
@@ -865,9 +861,32 @@ static int skip_before(void *ctx, double t, double h)
     return t < *(const double *)ctx ? 1 : -2;
 }
 
+/* A native step (operation 12) around a C step of the form int fn(void *arg, double h)
+ * that returns 0 when it made the step (the DART slave's onorbit_do_step): ctx is an
+ * oc_gate; 1 after a 0, else -2 with the code in err (the continuation reads it); -2 with
+ * err 5 ("not taken") where fn or arg is NULL. */
+typedef struct {
+    int (*fn)(void *arg, double h);
+    void *arg;
+    long long err;
+} oc_gate;
+
+static int gate_step(void *ctx, double t, double h)
+{
+    oc_gate *g = (oc_gate *)ctx;
+    (void)t;
+    if (g->fn == NULL || g->arg == NULL) {
+        g->err = 5;
+        return -2;
+    }
+    g->err = g->fn(g->arg, h);
+    return g->err == 0 ? 1 : -2;
+}
+
 static PyObject *helpers(PyObject *self, PyObject *unused)
 {
-    return Py_BuildValue("{sN}", "skip_before", PyLong_FromVoidPtr((void *)skip_before));
+    return Py_BuildValue("{sNsN}", "skip_before", PyLong_FromVoidPtr((void *)skip_before),
+                         "gate_step", PyLong_FromVoidPtr((void *)gate_step));
 }
 
 static PyMethodDef methods[] = {

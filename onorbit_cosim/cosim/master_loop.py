@@ -20,6 +20,7 @@ the master keeps its Python loop (the same results).
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 from . import cbuild
@@ -31,7 +32,6 @@ FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 
 _UNSET = object()
 _TICK = _UNSET  # the loaded function (None: not available), once per process
-_MODULE = None
 
 
 def tick_function():
@@ -39,12 +39,18 @@ def tick_function():
     (:func:`onorbit_cosim.cosim.cbuild.extension`); None where it is not available (see the
     module docstring; a message on stderr if compiling or loading failed,
     ``cbuild.reason("master_loop")`` says why)."""
-    global _TICK, _MODULE
+    global _TICK
     if _TICK is _UNSET:
-        _MODULE = cbuild.extension("master_loop", SOURCE, flags=FLAGS, module="_master_loop",
-                                   fallback="the multi-rate plan takes its Python loop")
-        _TICK = getattr(_MODULE, "tick", None)
+        mod = cbuild.extension("master_loop", SOURCE, flags=FLAGS, module="_master_loop",
+                               fallback="the multi-rate plan takes its Python loop")
+        _TICK = getattr(mod, "tick", None)
     return _TICK
+
+
+def _module():
+    """The extension module of :func:`tick_function` (a built-in function's
+    ``__self__``), or None."""
+    return getattr(tick_function(), "__self__", None)
 
 
 def ticks_function():
@@ -52,10 +58,19 @@ def ticks_function():
     master_loop.c (a repeated segment of the plan's ticks in one call: the loop of
     :meth:`~onorbit_cosim.cosim.master.Master._run_planned`), or None with
     :func:`tick_function`."""
-    return None if tick_function() is None else getattr(_MODULE, "ticks", None)
+    return getattr(_module(), "ticks", None)
+
+
+class OcGate(ctypes.Structure):
+    """``oc_gate`` of master_loop.c, the ``ctx`` of its ``gate_step``: a C step
+    ``int fn(void *arg, double h)`` (0: made) and the code of its last call."""
+
+    _fields_ = [("fn", ctypes.c_void_p), ("arg", ctypes.c_void_p), ("err", ctypes.c_longlong)]
 
 
 def helper(name: str) -> int | None:
     """The address of a native step of master_loop.c (``"skip_before"``: 1 while ``t`` is
-    below the double at ``ctx``, else -2), or None with :func:`tick_function`."""
-    return None if tick_function() is None else _MODULE.helpers()[name]
+    below the double at ``ctx``, else -2; ``"gate_step"``: an :class:`OcGate`'s step), or
+    None with :func:`tick_function`."""
+    helpers = getattr(_module(), "helpers", None)
+    return None if helpers is None else helpers()[name]

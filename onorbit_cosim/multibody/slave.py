@@ -16,6 +16,7 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import dartpy as dart
@@ -404,6 +405,11 @@ class DartSlave(Slave):
         self._fast_c = False  # ... with the generalised forces in the driver
         self._do_call = None  # ... and the whole do_step in C behind its gate (do_step)
         self._gate = None  # ... as a built-in function
+        # ... and for the master's compiled ticks (native_calls): the gate's C function and
+        # argument, kept current by _bind_plan (NULL: no gate, the Python step)
+        from onorbit_cosim.cosim.master_loop import OcGate
+
+        self._gate_ctx = OcGate(None, None, 0)
         self._split = (None, 1, 0.0)  # (h, number of sub-steps, sub-step) of the last step
         for i, b in enumerate(self._bodies):
             pre = "" if i == 0 else "target_"
@@ -553,6 +559,24 @@ class DartSlave(Slave):
                 return True  # (the Jacobians stay valid: the driver has recomputed them)
             return self._do_step_rest(t, h, err)
         return self.step(t, h) is not False
+
+    def native_calls(self):
+        """:meth:`do_step` as master_loop.c's ``gate_step`` around the driver's gate
+        (``onorbit_do_step``, the C function of ``_do_call``; while there is none, -2 and
+        the Python step), the rest in :meth:`_native_rest` (see :meth:`Slave.native_calls
+        <onorbit_cosim.cosim.slave.Slave.native_calls>`)."""
+        if "do_step" in vars(self) or "step" in vars(self):
+            return None
+        from onorbit_cosim.cosim import master_loop
+
+        fn = master_loop.helper("gate_step")
+        if fn is None:
+            return None
+        return (fn, ctypes.addressof(self._gate_ctx), self._native_rest), None
+
+    def _native_rest(self, t: float, h: float) -> bool:
+        """``gate_step`` returned -2: :meth:`do_step`'s remainder for the gate's code."""
+        return self._do_step_rest(t, h, self._gate_ctx.err)
 
     def _do_step_rest(self, t: float, h: float, err: int) -> bool:
         """do_step after the driver's gate returned ``err`` (not 0)."""
@@ -798,6 +822,7 @@ class DartSlave(Slave):
         # the same work done by the RK4 driver right after the step (dart_direct.py)
         self._post = bool(fast) and plan.direct is not None
         self._fast, self._fast_c, self._do_call, self._gate = None, False, None, None
+        self._gate_ctx.fn = self._gate_ctx.arg = None
         if self._post:
             plan.direct.set_outputs([(*e, (b.jt_nz, b.jt_index, b.J_flat, b.jt_constant,
                                            self._stale, b._index)) for *e, b in fast])
@@ -818,6 +843,9 @@ class DartSlave(Slave):
                         self._du_all, self._valid, float(self.p["internal_step"])),
                         plan.direct.error)
                     self._gate = plan.direct.gate_function(self._do_step_rest)
+                    fn, arg = self._do_call[:2]
+                    self._gate_ctx.fn = ctypes.cast(fn, ctypes.c_void_p).value
+                    self._gate_ctx.arg = arg.value
 
     @staticmethod
     def _write_compiled(b: _Body, x: np.ndarray, v: np.ndarray, bq=None) -> None:

@@ -359,3 +359,47 @@ def test_do_step_gate_and_its_fallbacks_equal_dartpy_calls(integrator):
         s.u["base_torque"][:] = 1e300
         with pytest.raises(SlaveError, match="overflow|non-finite"):
             s.do_step(times[-1], 1e-3)
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "rk2"])
+def test_native_step_is_do_step(integrator):
+    """The DART slave's step as the master's compiled ticks make it (``native_calls``:
+    master_loop.c's ``gate_step`` around the driver's gate, the continuation for its other
+    codes) gives bit for bit the outputs of ``do_step``, over steps that leave the gate
+    (the first one, which makes the plan; a restored state; input derivatives; two
+    sub-steps), and refuses an overflowing state the same way."""
+    import ctypes
+
+    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+    slaves = [_slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
+                     target_base_position0=[3.0, 0.2, -1.0], q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1],
+                     qd0=[0.05] * 6, integrator=integrator) for _ in range(2)]
+    (fn, ctx, rest), update = slaves[1].native_calls()
+    assert update is None
+    c_step = step_t(fn)
+
+    def native(t, h):
+        return True if c_step(ctx, t, h) == 1 else rest(t, h)
+
+    rng = np.random.default_rng(12)
+    times = [i / 1000.0 for i in (*range(41), *range(42, 52))]
+    for k, (t, t1) in enumerate(zip(times[:-1], times[1:], strict=True)):
+        inputs = {key: rng.normal(size=v.size) * (1e-2 if "joint" in key else 1e-3)
+                  for key, v in slaves[0].u.items()}
+        for s in slaves:
+            if k == 20:
+                s.set_state(s.get_state())
+            for key, v in inputs.items():
+                s.u[key][:] = v
+                s.du[key][:] = 1e-2 if 30 <= k < 33 else 0.0
+        assert slaves[0].do_step(t, t1 - t) is True and native(t, t1 - t) is True
+        for key in slaves[0].y:
+            assert np.array_equal(slaves[0].y[key], slaves[1].y[key]), (k, key)
+    assert slaves[1]._gate_ctx.fn is not None  # (the gate was taken)
+    errors = []
+    for s, call in ((slaves[0], slaves[0].do_step), (slaves[1], native)):
+        s.u["base_torque"][:] = 1e300
+        with pytest.raises(SlaveError, match="overflow|non-finite") as e:
+            call(times[-1], 1e-3)
+        errors.append(str(e.value))
+    assert errors[0] == errors[1]
