@@ -2683,7 +2683,10 @@ class Master:
         (:func:`~onorbit_cosim.cosim.slave.no_output_refresh`): the same calls into the
         FMUs and the same outputs, without a Python frame; a C call that returns -2
         finishes in the slave's Python. Only where the operation calls the slave's own
-        method (not a wrapper put on the instance)."""
+        method (not a wrapper put on the instance). The bookkeeping after each step
+        (operation 4) reads the byte behind ``terminate_requested``
+        (:attr:`Slave.terminate_flag <onorbit_cosim.cosim.slave.Slave.terminate_flag>`)
+        instead of the attribute."""
         if not self.native_slave_calls:
             return segments
         nat = {}
@@ -2691,7 +2694,12 @@ class Master:
             get = getattr(s_, "native_calls", None)
             nat[n] = (get() if get is not None else None) or (None, None)
 
+        flags = {n: (s_.terminate_flag, s_._terminate) for n, s_ in self.slaves.items()
+                 if type(s_).terminate_requested is Slave.terminate_requested}
+
         def swap(op):
+            if op[0] == 4 and len(op) == 8 and op[1] in flags:
+                return (*op, *flags[op[1]])  # the flag's byte read, not the attribute
             if op[0] not in (1, 2):
                 return op
             s_ = self.slaves[op[1]]

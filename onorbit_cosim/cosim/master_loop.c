@@ -13,12 +13,15 @@
  *                                      Seidel: skip to the barrier)
  *   (2, name, update, i)               update(times[i])
  *   (3,)                               barrier: return the rejections, if any
- *   (4, name, slave, rec, off, i, chk, names)
+ *   (4, name, slave, rec, off, i, chk, names[, flag, keep])
  *                                      the bookkeeping after a step: counts[name] += 1, the
  *                                      first slave asking to end is kept, its record at
  *                                      tick + off (time: slave.terminated_at if it asked to
  *                                      end and that is not None, else times[i]), its finite
- *                                      check (check_finite(names, tick + off) if it fails)
+ *                                      check (check_finite(names, tick + off) if it
+ *                                      fails); flag: the address of the byte behind
+ *                                      slave.terminate_requested (Slave.terminate_flag),
+ *                                      read instead of the attribute
  *   (5, name, rec, off, i)             record at tick + off, time times[i]
  *   (6, names, (chk, ...))             finite checks: at the first failing one,
  *                                      check_finite(names, tick), and no more
@@ -60,12 +63,13 @@
  *                                      operation 2 the same way: update(ctx, times[i]);
  *                                      not 1: stopped(times[i])
  *
- * rec: True (recorder.sample(name, tick, t)) or (group, interval, row) for onorbit-cosim's
- * Recorder (Recorder.skip_slot): where group.last_bucket is the int tick // interval,
- * Recorder.sample only sets group.pending_t = t, which is done here; else, with a row spec
- * (bytes), the row is written here as _Group.sample writes it (then group.flush() when the
- * part is full, recorder.flush() when recorder._deadline of time.monotonic has passed), or
- * recorder.sample is called.
+ * rec: True (recorder.sample(name, tick, t)) or (group, interval, row[, slot, keep]) for
+ * onorbit-cosim's Recorder (Recorder.skip_slot): where group.last_bucket is the int tick //
+ * interval, Recorder.sample only sets group.pending_t = t, which is done here (in the two
+ * doubles at slot, last_bucket and pending_t, NaN for None, where the group keeps them);
+ * else, with a row spec (bytes), the row is written here as _Group.sample writes it (then
+ * group.flush() when the part is full, recorder.flush() when recorder._deadline of
+ * time.monotonic has passed), or recorder.sample is called.
  * chk: bytes of (const double *, n) pairs, finite iff every number is (Python's checks test
  * a sum or a dot product against zeros: those fail where a number is NaN or inf, and on an
  * overflow of finite numbers, where Master._check_finite then finds nothing: the same
@@ -446,17 +450,30 @@ static int record(PyObject *recorder, PyObject *rec, PyObject *name, long long t
         if (interval == -1 && PyErr_Occurred())
             return -1;
         long long bucket = tick / interval;  /* (tick >= 0, interval > 0) */
-        PyObject *last = PyObject_GetAttr(group, s_last_bucket);
-        if (last == NULL)
-            return -1;
-        if (PyLong_CheckExact(last)) {
-            int overflow;
-            long long lb = PyLong_AsLongLongAndOverflow(last, &overflow);
-            Py_DECREF(last);
-            if (!overflow && lb == bucket)
-                return PyObject_SetAttr(group, s_pending_t, t);
+        if (PyTuple_GET_SIZE(rec) > 3) {  /* the group's two doubles (NaN: None) */
+            double *slot = (double *)PyLong_AsVoidPtr(PyTuple_GET_ITEM(rec, 3));
+            if (slot == NULL)
+                return -1;
+            if (slot[0] == (double)bucket) {  /* (ticks below 2^53: exact) */
+                const double tv = PyFloat_AsDouble(t);
+                if (tv == -1.0 && PyErr_Occurred())
+                    return -1;
+                slot[1] = tv;
+                return 0;
+            }
         } else {
-            Py_DECREF(last);
+            PyObject *last = PyObject_GetAttr(group, s_last_bucket);
+            if (last == NULL)
+                return -1;
+            if (PyLong_CheckExact(last)) {
+                int overflow;
+                long long lb = PyLong_AsLongLongAndOverflow(last, &overflow);
+                Py_DECREF(last);
+                if (!overflow && lb == bucket)
+                    return PyObject_SetAttr(group, s_pending_t, t);
+            } else {
+                Py_DECREF(last);
+            }
         }
         PyObject *spec = PyTuple_GET_ITEM(rec, 2);
         if (PyBytes_Check(spec))
@@ -643,13 +660,22 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             Py_DECREF(c);
             if (bad < 0)
                 goto error;
-            PyObject *req = PyObject_GetAttr(slave, s_terminate_requested);
-            if (req == NULL)
-                goto error;
-            int asked = PyObject_IsTrue(req);
-            Py_DECREF(req);
-            if (asked < 0)
-                goto error;
+            int asked;
+            if (PyTuple_GET_SIZE(op) > 8) {  /* the byte behind slave.terminate_requested */
+                const unsigned char *f =
+                    (const unsigned char *)PyLong_AsVoidPtr(PyTuple_GET_ITEM(op, 8));
+                if (f == NULL)
+                    goto error;
+                asked = *f != 0;
+            } else {
+                PyObject *req = PyObject_GetAttr(slave, s_terminate_requested);
+                if (req == NULL)
+                    goto error;
+                asked = PyObject_IsTrue(req);
+                Py_DECREF(req);
+                if (asked < 0)
+                    goto error;
+            }
             PyObject *t_rec = PyTuple_GET_ITEM(times, i);
             Py_INCREF(t_rec);
             if (asked) {

@@ -189,8 +189,9 @@ class _Group:
         self.buf.fill(0.0)
         self.n = 0
         self.rows = 0
-        self.last_bucket = None
-        self.pending_t: float | None = None
+        # last_bucket and pending_t (NaN: None) in two doubles that the master's compiled
+        # ticks read and write (Recorder.skip_slot)
+        self._slot = np.full(2, math.nan)
         fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
         names = {"time"}
         for p in self.ports:
@@ -209,6 +210,27 @@ class _Group:
         fields += self.typed.fields(names)
         self.schema = pa.schema(fields, metadata={**meta, b"format": FORMAT.encode()})
         self.single = self.arrays[0] if len(self.arrays) == 1 else None
+
+    @property
+    def last_bucket(self) -> int | None:
+        """The record interval's bucket of the last row (``tick // interval``), or None."""
+        v = self._slot[0]
+        return None if v != v else int(v)
+
+    @last_bucket.setter
+    def last_bucket(self, value: int | None) -> None:
+        self._slot[0] = math.nan if value is None else value
+
+    @property
+    def pending_t(self) -> float | None:
+        """The time of the last sample inside the last row's bucket (kept for the final
+        point), or None."""
+        v = self._slot[1]
+        return None if v != v else float(v)
+
+    @pending_t.setter
+    def pending_t(self, value: float | None) -> None:
+        self._slot[1] = math.nan if value is None else value
 
     def sample(self, t: float) -> bool:
         """Buffer one row; True when the buffer is full (flush now)."""
@@ -368,10 +390,11 @@ class Recorder:
         return slave in self.groups
 
     def skip_slot(self, slave: str):
-        """``(group, interval, row)`` for the master's compiled loops in C
-        (``master_loop.c``), which make :meth:`sample` themselves: where
+        """``(group, interval, row, slot, slot array)`` for the master's compiled loops in
+        C (``master_loop.c``), which make :meth:`sample` themselves: where
         ``group.last_bucket`` is ``tick // interval``, a sample only sets
-        ``group.pending_t = t``; otherwise, where ``row`` is not None (a group of float64
+        ``group.pending_t = t`` (both in the two doubles at ``slot``, NaN for None, read
+        and written there); otherwise, where ``row`` is not None (a group of float64
         ports only, in contiguous buffers), they write the row as :meth:`_Group.sample`
         does (``row``: bytes of the row buffer's address, the row's bytes, the rows per
         part, then ``(address, bytes, offset in the row)`` of each port), count it in
@@ -392,7 +415,7 @@ class Recorder:
                 spec += [a.__array_interface__["data"][0], a.nbytes, off]
                 off += a.nbytes
             row = np.array(spec, dtype=np.uint64).tobytes()
-        return g, int(self.interval), row
+        return g, int(self.interval), row, g._slot.ctypes.data, g._slot
 
     def sample(self, slave: str, tick: int, t: float) -> None:
         g = self.groups.get(slave)

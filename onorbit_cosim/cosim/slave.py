@@ -316,8 +316,9 @@ class Slave(metaclass=_SlaveType):
         self._ports: list[Port] | None = None
         self._initialized = False
         # set by the slave when it asks to end the simulation (FMI terminateSimulation /
-        # fmi2Terminated) in its last do_step, with the time it reached
-        self.terminate_requested = False
+        # fmi2Terminated) in its last do_step, with the time it reached; the flag in a
+        # byte that the master's compiled ticks read (terminate_flag)
+        self._terminate = np.zeros(1, dtype=np.uint8)
         self.terminated_at: float | None = None
         # set by the master before initialisation: it may restore a state saved before the
         # current communication point (rollback, adaptive stepping)
@@ -459,6 +460,22 @@ class Slave(metaclass=_SlaveType):
         """Recompute direct-feedthrough outputs from the current inputs at time ``t``."""
         self.output(t)
 
+    @property
+    def terminate_requested(self) -> bool:
+        """Set by the slave when it asks to end the simulation (FMI terminateSimulation /
+        fmi2Terminated) in its last step (then ``terminated_at``: the time it reached)."""
+        return bool(self._terminate[0])
+
+    @terminate_requested.setter
+    def terminate_requested(self, value: bool) -> None:
+        self._terminate[0] = 1 if value else 0
+
+    @property
+    def terminate_flag(self) -> int:
+        """The address of the byte behind :attr:`terminate_requested` (0 or 1), which the
+        master's compiled ticks read after each step instead of the attribute."""
+        return self._terminate.ctypes.data
+
     def native_calls(self):
         """C functions that the master's compiled ticks may call instead of :meth:`do_step`
         and :meth:`update_outputs` (``master_loop.c``, operations 12 and 13), or None:
@@ -497,12 +514,18 @@ class Slave(metaclass=_SlaveType):
         data = {k: copy.deepcopy(v) for k, v in self.__dict__.items() if k not in skip}
         return (data, {k: v.copy() for k, v in self.y.items()})
 
+    #: buffers whose address others hold (the compiled ticks): restored in place
+    _IN_PLACE = ("_terminate",)
+
     def set_state(self, state: Any) -> None:
         if not self.can_get_set_state:
             raise SlaveError(f"slave {self.name!r} cannot restore a state")
         data, y = state
         for k, v in data.items():
-            self.__dict__[k] = copy.deepcopy(v)
+            if k in self._IN_PLACE and k in self.__dict__:
+                self.__dict__[k][...] = v
+            else:
+                self.__dict__[k] = copy.deepcopy(v)
         for k, v in y.items():
             self.y[k][:] = v
 

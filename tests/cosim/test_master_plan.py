@@ -621,3 +621,23 @@ def test_fmu_slaves_called_natively_as_through_their_methods(algorithm):
             if last != "Dahlquist":
                 assert py[3] is not None and (("at t = 0.03" in py[3]) if last == "FailAt"
                                               else "rejected" in py[3]), py[3]
+
+
+def test_terminate_flag_is_the_attribute_and_stays_in_place():
+    """``Slave.terminate_requested`` lives in the byte at ``terminate_flag``, which the
+    compiled ticks read: set and cleared through the attribute, restored in place by the
+    default ``set_state`` (the address the ticks hold stays valid) with its value."""
+    s = Integrator("i")
+    s.setup_experiment(0.0, 1.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    import ctypes
+
+    flag = ctypes.c_ubyte.from_address(s.terminate_flag)
+    assert s.terminate_requested is False and flag.value == 0
+    saved = s.get_state()
+    s.terminate_requested = True
+    assert flag.value == 1 and s.terminate_requested is True
+    address = s.terminate_flag
+    s.set_state(saved)
+    assert s.terminate_flag == address and flag.value == 0 and not s.terminate_requested
