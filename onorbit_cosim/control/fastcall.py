@@ -79,6 +79,16 @@ static int caller_memo(Caller *c) {
     return 1;
 }
 
+/* a guarded call (mode 1, a time slot): 2 when the watched bytes differ from those last
+ * accepted (nothing evaluated), else t into the slot and 0, or -1 if the function failed */
+static int caller_guard(Caller *c, double t) {
+    if (!c->valid || memcmp(c->watch, c->saved, (size_t)c->nbytes) != 0)
+        return 2;
+    if (c->tslot != NULL)
+        *c->tslot = t;
+    return c->fn(c->arg, c->res, c->iw, c->w, 0) != 0 ? -1 : 0;
+}
+
 static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargsf,
                              PyObject *kwnames) {
     Caller *c = (Caller *)self;
@@ -89,8 +99,12 @@ static PyObject *caller_call(PyObject *self, PyObject *const *args, size_t nargs
         return NULL;
     }
     if (c->mode == 1) {
-        if (!c->valid || memcmp(c->watch, c->saved, (size_t)c->nbytes) != 0)
-            return PyLong_FromLong(2);
+        double t = 0.0;
+        if (c->tslot != NULL) {
+            t = PyFloat_AsDouble(args[0]);
+            if (t == -1.0 && PyErr_Occurred()) return NULL;
+        }
+        return PyLong_FromLong(caller_guard(c, t));
     }
     if (c->tslot != NULL) {
         double t = PyFloat_AsDouble(args[0]);
@@ -137,9 +151,28 @@ static int law_update(void *ctx, double t) {
     return law_native((oc_law *)ctx);
 }
 
+/* The Cartesian planner's step as the master's compiled ticks call it
+ * (PlannerSlave.native_calls): the guarded closed form at t + h, the outputs' time into
+ * t_out; 1, or -2 where Python must finish (a new goal to re-plan to, a failure: the
+ * slave's do_step from the start). */
+typedef struct {
+    Caller *caller;  /* the guarded closed form (mode 1, the time slot) */
+    double *t_out;   /* PlannerSlave._t_out */
+} oc_planner;
+
+static int planner_step(void *ctx, double t, double h) {
+    oc_planner *x = (oc_planner *)ctx;
+    const double t1 = t + h;
+    if (caller_guard(x->caller, t1) != 0)
+        return -2;
+    *x->t_out = t1;
+    return 1;
+}
+
 static PyObject *native_law(PyObject *self, PyObject *unused) {
-    return Py_BuildValue("(NN)", PyLong_FromVoidPtr((void *)law_step),
-                         PyLong_FromVoidPtr((void *)law_update));
+    return Py_BuildValue("(NNN)", PyLong_FromVoidPtr((void *)law_step),
+                         PyLong_FromVoidPtr((void *)law_update),
+                         PyLong_FromVoidPtr((void *)planner_step));
 }
 
 static PyObject *caller_invalidate(PyObject *self, PyObject *unused) {
@@ -223,7 +256,8 @@ static PyTypeObject CallerType = {
 };
 
 static PyMethodDef module_methods[] = {
-    {"native_law", native_law, METH_NOARGS, "the addresses of law_step, law_update"},
+    {"native_law", native_law, METH_NOARGS,
+     "the addresses of law_step, law_update, planner_step"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -295,9 +329,16 @@ class OcLaw(ctypes.Structure):
                 ("status", ctypes.c_longlong)]
 
 
-def native_law() -> tuple[int, int] | None:
+class OcPlanner(ctypes.Structure):
+    """``oc_planner`` of :data:`SOURCE`: the ``ctx`` of ``planner_step``."""
+
+    _fields_ = [("caller", ctypes.c_void_p), ("t_out", ctypes.c_void_p)]
+
+
+def native_law() -> tuple[int, int, int] | None:
     """The addresses of the extension's ``law_step(ctx, t, h)`` and ``law_update(ctx, t)``
-    (an :class:`OcLaw` as ``ctx``), or None without the extension."""
+    (an :class:`OcLaw` as ``ctx``) and ``planner_step(ctx, t, h)`` (an
+    :class:`OcPlanner`), or None without the extension."""
     mod = module()
     return None if mod is None else mod.native_law()
 

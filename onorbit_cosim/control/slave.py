@@ -411,6 +411,7 @@ class PlannerSlave(Slave):
         ]
 
     def initialize(self, t0: float) -> None:
+        self._tout = np.full(1, math.nan)  # _t_out
         if not self.p["duration"] > 0:
             raise SlaveError(f"slave {self.name!r}: parameter 'duration' must be > 0 s, got "
                              f"{self.p['duration']}")
@@ -549,6 +550,32 @@ class PlannerSlave(Slave):
 
     def step(self, t: float, h: float) -> bool:
         return self.do_step(t, h)
+
+    # the time of the outputs (None: not known) in a double that the master's compiled
+    # ticks write (native_calls; NaN for None)
+    @property
+    def _t_out(self) -> float | None:
+        v = self._tout[0]
+        return None if v != v else float(v)
+
+    @_t_out.setter
+    def _t_out(self, value: float | None) -> None:
+        self._tout[0] = math.nan if value is None else value
+
+    def native_calls(self):
+        """:meth:`do_step` as the fast-call extension's ``planner_step`` (the guarded
+        closed form at ``t + h`` and the outputs' time, in C), :meth:`do_step` itself
+        the continuation where it returns -2 (a new goal, a failure): see
+        :meth:`Slave.native_calls <onorbit_cosim.cosim.slave.Slave.native_calls>`. None
+        without the compiled closed form and the extension, or where a method is replaced
+        on the instance."""
+        fns = fastcall.native_law()
+        if (fns is None or not isinstance(self._step, fastcall.module().Caller)
+                or "do_step" in vars(self) or "step" in vars(self)):
+            return None
+        self._native = fastcall.OcPlanner(caller=id(self._step),
+                                          t_out=self._tout.ctypes.data)
+        return (fns[2], ctypes.addressof(self._native), self.do_step), None
 
     @property
     def traj(self) -> PoseTrajectory:
