@@ -909,10 +909,24 @@ static int gate_step(void *ctx, double t, double h)
     return g->err == 0 ? 1 : -2;
 }
 
+/* A native step (operation 12) of a slave that waits for a new camera frame (the pbvs
+ * goal): ctx is three double pointers (frame_time, detected, the last frame taken); 1 while
+ * frame_time equals the last frame, detected <= 0.5 or frame_time < 0, else -2 (the
+ * continuation takes the frame). */
+static int frame_wait(void *ctx, double t, double h)
+{
+    const double *const *p = (const double *const *)ctx;
+    const double ft = *p[0];
+    (void)t;
+    (void)h;
+    return (ft == *p[2] || *p[1] <= 0.5 || ft < 0.0) ? 1 : -2;
+}
+
 static PyObject *helpers(PyObject *self, PyObject *unused)
 {
-    return Py_BuildValue("{sNsN}", "skip_before", PyLong_FromVoidPtr((void *)skip_before),
-                         "gate_step", PyLong_FromVoidPtr((void *)gate_step));
+    return Py_BuildValue("{sNsNsN}", "skip_before", PyLong_FromVoidPtr((void *)skip_before),
+                         "gate_step", PyLong_FromVoidPtr((void *)gate_step),
+                         "frame_wait", PyLong_FromVoidPtr((void *)frame_wait));
 }
 
 static PyMethodDef methods[] = {

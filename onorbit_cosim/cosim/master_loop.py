@@ -70,7 +70,9 @@ class OcGate(ctypes.Structure):
 
 def helper(name: str) -> int | None:
     """The address of a native step of master_loop.c (``"skip_before"``: 1 while ``t`` is
-    below the double at ``ctx``, else -2; ``"gate_step"``: an :class:`OcGate`'s step), or
-    None with :func:`tick_function`."""
+    below the double at ``ctx``, else -2; ``"gate_step"``: an :class:`OcGate`'s step;
+    ``"frame_wait"``: 1 while the frame time at ``ctx[0]`` equals the last frame at
+    ``ctx[2]``, the detection flag at ``ctx[1]`` is <= 0.5 or the frame time < 0), or None
+    with :func:`tick_function`."""
     helpers = getattr(_module(), "helpers", None)
     return None if helpers is None else helpers()[name]

@@ -72,6 +72,7 @@ Tests against independent truths:
 
 from __future__ import annotations
 
+import ctypes
 import math
 import weakref
 from pathlib import Path
@@ -750,7 +751,7 @@ class GraspGoal(Slave):
                 raise SlaveError(f"slave {self.name!r}: parameter {key!r} must be >= 0, "
                                  f"got {p[key]!r}")
         self._p_T_h = xyz_rpy_to_matrix(p["hand_offset_xyz"], p["hand_offset_rpy"])
-        self._last_frame = -1.0
+        self._last = np.full(1, -1.0)  # _last_frame
         # the port buffers (stable for the run): no dict look-ups on the 1 kHz path; the
         # camera's two scalars read as Python floats through memoryviews (a numpy scalar
         # costs more to make and to compare)
@@ -864,6 +865,32 @@ class GraspGoal(Slave):
         if ft == self._last_frame or self._u_detected[0] <= 0.5 or ft < 0.0:
             return True
         return self.step(t, h)
+
+    # the frame time of the last goal taken, in a double that the master's compiled ticks
+    # read (native_calls)
+    @property
+    def _last_frame(self) -> float:
+        return self._last[0]
+
+    @_last_frame.setter
+    def _last_frame(self, value: float) -> None:
+        self._last[0] = value
+
+    def native_calls(self):
+        """:meth:`do_step` as master_loop.c's ``frame_wait`` on the frame time, the
+        detection flag and the last frame taken, :meth:`step` its continuation (see
+        :meth:`Slave.native_calls <onorbit_cosim.cosim.slave.Slave.native_calls>`)."""
+        if "do_step" in vars(self) or "step" in vars(self):
+            return None
+        from onorbit_cosim.cosim import master_loop
+
+        fn = master_loop.helper("frame_wait")
+        if fn is None:
+            return None
+        u = self.u
+        self._wait = (ctypes.c_void_p * 3)(u["frame_time"].ctypes.data,
+                                           u["detected"].ctypes.data, self._last.ctypes.data)
+        return (fn, ctypes.addressof(self._wait), self.step), None
 
     def step(self, t: float, h: float) -> bool:
         ft = self._u_frame_time[0]

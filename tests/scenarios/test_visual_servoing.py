@@ -240,3 +240,37 @@ def test_marker_leaving_the_view_drops_detection_and_holds_the_goal(tmp_path):
     # frames were still taken after the loss (the camera kept running)
     _, ft = res.signal("cam.frame_time")
     assert np.ravel(ft)[-1] > t_lost
+
+
+def test_grasp_goal_native_step_is_do_step():
+    """The goal's step as the master's compiled ticks make it (``native_calls``:
+    master_loop.c's ``frame_wait``, then ``step`` where a new detected frame arrives) gives
+    the outputs of ``do_step``, bit for bit: frames detected, lost, repeated, and before
+    any (frame_time -1)."""
+    import ctypes
+
+    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+    frames = [(-1.0, 0.0)] * 3 + [(0.0, 1.0)] * 4 + [(0.033, 0.0)] * 3 + [(0.066, 1.0)] * 5
+
+    def run(native: bool):
+        rs = np.random.default_rng(2)
+        g = _start(GraspGoal("goal"), {"hand_pose": [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0],
+                                       "base_quaternion": [0.0, 0.0, 0.0, 1.0]})
+        step = g.do_step
+        if native:
+            (fn, ctx, rest), update = g.native_calls()
+            c_step = step_t(fn)
+
+            def step(t, h):
+                return True if c_step(ctx, t, h) == 1 else rest(t, h)
+        out = []
+        for k, (ft, det) in enumerate(frames):
+            g.u["frame_time"][0], g.u["detected"][0] = ft, det
+            g.u["grasp_pose_detected"][:] = np.r_[rs.normal(size=3),
+                                                  Rotation.random(random_state=rs).as_quat()]
+            assert step(k * 1e-3, 1e-3)
+            out.append(g._y_all.tobytes())
+        return out
+
+    py, c = run(False), run(True)
+    assert c == py and len(set(py)) == 3  # the hand, then two goals
