@@ -395,14 +395,9 @@ def _plan_sx():
 def plan_function():
     """:meth:`PoseTrajectory.plan` compiled (:func:`_plan_sx`; cached, no fused
     multiply-adds), or None without a C compiler."""
-    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+    from onorbit_cosim.symbolic.codegen import compiled_exact
 
-    if find_compiler() is None:
-        return None
-    flags = (*default_flags(), "-ffp-contract=off")
-    f = compiled_function("pose_plan", _plan_sx, {"what": "pose_plan"}, flags=flags,
-                          verbose=False, sources=(__file__,))
-    return f if f.info.get("compiled") else None
+    return compiled_exact("pose_plan", _plan_sx, {"what": "pose_plan"}, sources=(__file__,))
 
 
 def evaluate_function():
@@ -410,13 +405,8 @@ def evaluate_function():
     :func:`onorbit_cosim.symbolic.codegen.compiled_function`; cached), or None without a C
     compiler (then the Python closed form is the faster one). Inputs ``t`` (1) and ``plan``
     (44, :meth:`PoseTrajectory.parameters`), output ``out`` (19: pose, twist, accel)."""
-    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+    from onorbit_cosim.symbolic.codegen import compiled_exact
 
-    if find_compiler() is None:
-        return None
-    # no fused multiply-adds (a target with FMA would contract a * b + c): the same
-    # roundings as the Python floats of evaluate_flat
-    flags = (*default_flags(), "-ffp-contract=off")
-    f = compiled_function("pose_quintic", _evaluate_sx, {"what": "pose_quintic"},
-                          flags=flags, verbose=False, sources=(__file__,))
-    return f if f.info.get("compiled") else None
+    # (no fused multiply-adds: the same roundings as the Python floats of evaluate_flat)
+    return compiled_exact("pose_quintic", _evaluate_sx, {"what": "pose_quintic"},
+                          sources=(__file__,))

@@ -378,3 +378,17 @@ def compiled_function(
     f = CompiledFunction(name, meta, library=lib)
     f.info["cache_hit"] = False
     return f
+
+
+def compiled_exact(name: str, build: Callable[[], object], key: object,
+                   sources: tuple[str, ...] = ()) -> CompiledFunction | None:
+    """:func:`compiled_function` (quiet, cached) with the default flags and no fused
+    multiply-adds (``-ffp-contract=off``: a target with FMA would contract ``a * b + c``),
+    so that the generated C makes the roundings of the same arithmetic on Python floats:
+    for the slaves whose compiled path must give their Python path's numbers bit for bit.
+    None without a C compiler (the caller keeps its Python arithmetic)."""
+    if find_compiler() is None:
+        return None
+    f = compiled_function(name, build, key, flags=(*default_flags(), "-ffp-contract=off"),
+                          verbose=False, sources=sources)
+    return f if f.info.get("compiled") else None

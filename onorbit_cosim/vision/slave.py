@@ -206,14 +206,9 @@ def _frame_sx():
 def _frame_function():
     """:func:`_frame_sx` compiled (cached; no fused multiply-adds), or None without a C
     compiler (then the Python arithmetic, the same numbers)."""
-    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+    from onorbit_cosim.symbolic.codegen import compiled_exact
 
-    if find_compiler() is None:
-        return None
-    flags = (*default_flags(), "-ffp-contract=off")
-    f = compiled_function("camera_frame", _frame_sx, {"what": "camera_frame"},
-                          flags=flags, verbose=False, sources=(__file__,))
-    return f if f.info.get("compiled") else None
+    return compiled_exact("camera_frame", _frame_sx, {"what": "camera_frame"}, sources=(__file__,))
 
 
 def _goal_arithmetic(base, grasp, held, offset, sqrt, atan2):
@@ -261,14 +256,9 @@ def _goal_sx():
 def _goal_function():
     """:func:`_goal_sx` compiled (cached; no fused multiply-adds), or None without a C
     compiler (then the Python arithmetic, the same numbers)."""
-    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+    from onorbit_cosim.symbolic.codegen import compiled_exact
 
-    if find_compiler() is None:
-        return None
-    flags = (*default_flags(), "-ffp-contract=off")
-    f = compiled_function("pbvs_goal", _goal_sx, {"what": "pbvs_goal"},
-                          flags=flags, verbose=False, sources=(__file__,))
-    return f if f.info.get("compiled") else None
+    return compiled_exact("pbvs_goal", _goal_sx, {"what": "pbvs_goal"}, sources=(__file__,))
 
 
 # cv2.setNumThreads is process-wide: the live camera slaves that set it (weakly held: a
@@ -996,14 +986,10 @@ def _monitor_sx():
 def _monitor_function():
     """:func:`_monitor_sx` compiled (cached; no fused multiply-adds, as the planner's
     closed form), or None without a C compiler (then the Python arithmetic)."""
-    from onorbit_cosim.symbolic.codegen import compiled_function, default_flags, find_compiler
+    from onorbit_cosim.symbolic.codegen import compiled_exact
 
-    if find_compiler() is None:
-        return None
-    flags = (*default_flags(), "-ffp-contract=off")
-    f = compiled_function("servo_monitor", _monitor_sx, {"what": "servo_monitor"},
-                          flags=flags, verbose=False, sources=(__file__,))
-    return f if f.info.get("compiled") else None
+    return compiled_exact("servo_monitor", _monitor_sx, {"what": "servo_monitor"},
+                          sources=(__file__,))
 
 
 class ServoMonitor(Slave):

@@ -335,14 +335,12 @@ def test_native_law_calls_are_the_slave_methods():
     torques, bit for bit, over steps with new inputs, held inputs, new gains (the
     controller's version: a new evaluation) and a zero desired quaternion (the same
     error)."""
-    import ctypes
+    from native_calls import native
 
-    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
-    update_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double)
     tree, frame, plant = load_model_with_plant(ETS7, "end_effector")
     n = tree.n_dof
 
-    def run(native: bool):
+    def run(natively: bool):
         s = make_slave(model=str(ETS7), frame=frame, law="force", kp=[2.0], kd=[3.0])
         rng = np.random.default_rng(5)
         q0 = rng.uniform(-0.5, 0.5, n)
@@ -351,17 +349,7 @@ def test_native_law_calls_are_the_slave_methods():
         s.set_start_values({"base_position": cfg[:3], "base_quaternion": cfg[3:7], "q": q0,
                             "pose_desired": np.r_[x + 0.01, Rotation.from_matrix(R).as_quat()]})
         s.exit_initialization_mode()
-        step, update = s.do_step, s.update_outputs
-        if native:
-            (fs, cs, rs), (fu, cu, ru) = s.native_calls()
-            c_step, c_update = step_t(fs), update_t(fu)
-
-            def step(t, h):
-                return True if c_step(cs, t, h) == 1 else rs(t, h)
-
-            def update(t):
-                if c_update(cu, t) != 1:
-                    ru(t)
+        step, update = native(s) if natively else (s.do_step, s.update_outputs)
         out = []
         for i in range(8):
             s.u["qd"][:] = 0.01 * i

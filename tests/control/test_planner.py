@@ -181,27 +181,20 @@ def test_planner_native_step_is_do_step():
     fast-call extension's ``planner_step``, then ``do_step`` where it returns -2) gives the
     outputs, re-plans and outputs' time of ``do_step``, bit for bit, over a run whose goal
     moves every 33 steps (a camera's frames) and once by less than the tolerances."""
-    import ctypes
+    from native_calls import native
 
-    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
     rng = np.random.default_rng(8)
     goals = [pose(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.3) for _ in range(6)]
     goals[3] = goals[2].copy()
     goals[3][0] += 1e-9  # below replan_tol_m: no re-plan
 
-    def run(native: bool):
+    def run(natively: bool):
         s = make_planner(duration=1.0)
         s.set_start_values({"pose_current": pose([0, 0, 0], [0, 0, 0]),
                             "pose_goal": goals[0]})
         s.exit_initialization_mode()
-        step = s.do_step
-        if native:
-            (fn, ctx, rest), update = s.native_calls()
-            assert update is None
-            c_step = step_t(fn)
-
-            def step(t, h):
-                return True if c_step(ctx, t, h) == 1 else rest(t, h)
+        step, update = native(s) if natively else (s.do_step, None)
+        assert update is None
         out = []
         for k in range(180):
             s.u["pose_goal"][:] = goals[k // 33]

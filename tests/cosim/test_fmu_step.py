@@ -18,6 +18,7 @@ import ctypes
 
 import numpy as np
 import pytest
+from native_calls import native as native_calls
 
 from onorbit_cosim.cosim import cbuild, fmu_step
 from onorbit_cosim.cosim.fmu import FmuSlave
@@ -553,27 +554,6 @@ def test_without_python_headers_the_plans_go_through_ctypes(tmp_path, monkeypatc
     assert ys[0] == ys[1]
 
 
-NATIVE_STEP = ctypes.CFUNCTYPE(c_int, vp, c_double, c_double)
-NATIVE_UPDATE = ctypes.CFUNCTYPE(c_int, vp, c_double)
-
-
-def _natively(s: FmuSlave):
-    """``do_step`` / ``update_outputs`` as the master's compiled tick makes them from
-    :meth:`FmuSlave.native_calls` (``master_loop.c`` operations 12 and 13): the C function,
-    then, if it stopped (-2), the slave's Python continuation."""
-    (step_addr, ctx, step_rest), (update_addr, ctx2, update_rest) = s.native_calls()
-    step, update = NATIVE_STEP(step_addr), NATIVE_UPDATE(update_addr)
-
-    def do_step(t, h):
-        return True if step(ctx, t, h) == 1 else step_rest(t, h)
-
-    def update_outputs(t):
-        if update(ctx2, t) != 1:
-            update_rest(t)
-
-    return do_step, update_outputs
-
-
 def _same_native(path, body, params=None, may_restore=False):
     """``body(do_step, update_outputs, s, out)`` on two slaves of the one-call path, with
     the slave's Python methods and with its native calls: the traces and outcomes (as
@@ -587,7 +567,7 @@ def _same_native(path, body, params=None, may_restore=False):
         s.exit_initialization_mode()
         trace: list = []
         keep = _spy(s, trace)
-        calls = _natively(s) if native else (s.do_step, s.update_outputs)
+        calls = native_calls(s) if native else (s.do_step, s.update_outputs)
         outcome = []
         try:
             body(*calls, s, outcome)

@@ -368,18 +368,13 @@ def test_native_step_is_do_step(integrator):
     codes) gives bit for bit the outputs of ``do_step``, over steps that leave the gate
     (the first one, which makes the plan; a restored state; input derivatives; two
     sub-steps), and refuses an overflowing state the same way."""
-    import ctypes
+    from native_calls import native as native_calls
 
-    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
     slaves = [_slave(MODELS["ets7"], target_model=str(MODELS["iss_handrail"]),
                      target_base_position0=[3.0, 0.2, -1.0], q0=[0.1, -0.2, 0.3, 0.1, 0.2, -0.1],
                      qd0=[0.05] * 6, integrator=integrator) for _ in range(2)]
-    (fn, ctx, rest), update = slaves[1].native_calls()
+    native, update = native_calls(slaves[1])
     assert update is None
-    c_step = step_t(fn)
-
-    def native(t, h):
-        return True if c_step(ctx, t, h) == 1 else rest(t, h)
 
     rng = np.random.default_rng(12)
     times = [i / 1000.0 for i in (*range(41), *range(42, 52))]

@@ -247,22 +247,16 @@ def test_grasp_goal_native_step_is_do_step():
     master_loop.c's ``frame_wait``, then ``step`` where a new detected frame arrives) gives
     the outputs of ``do_step``, bit for bit: frames detected, lost, repeated, and before
     any (frame_time -1)."""
-    import ctypes
+    from native_calls import native
 
-    step_t = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
     frames = [(-1.0, 0.0)] * 3 + [(0.0, 1.0)] * 4 + [(0.033, 0.0)] * 3 + [(0.066, 1.0)] * 5
 
-    def run(native: bool):
+    def run(natively: bool):
         rs = np.random.default_rng(2)
         g = _start(GraspGoal("goal"), {"hand_pose": [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0],
                                        "base_quaternion": [0.0, 0.0, 0.0, 1.0]})
-        step = g.do_step
-        if native:
-            (fn, ctx, rest), update = g.native_calls()
-            c_step = step_t(fn)
-
-            def step(t, h):
-                return True if c_step(ctx, t, h) == 1 else rest(t, h)
+        step, update = native(g) if natively else (g.do_step, None)
+        assert update is None
         out = []
         for k, (ft, det) in enumerate(frames):
             g.u["frame_time"][0], g.u["detected"][0] = ft, det

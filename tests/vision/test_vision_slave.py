@@ -390,21 +390,12 @@ def test_camera_native_step_is_its_do_step():
     master_loop.c's ``skip_before`` on the next frame's due time, then ``step`` when it
     returns -2) gives the outputs of ``do_step`` at every step, frames, latency and
     publishing included."""
-    import ctypes
+    from native_calls import native
 
-    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
-
-    def outputs(native: bool):
+    def outputs(natively: bool):
         s = make(frame_rate=30.0, latency=0.01)
-        if native:
-            (fn, ctx, rest), update = s.native_calls()
-            assert update is None
-            c_step = proto(fn)
-
-            def step(t, h):
-                return True if c_step(ctx, t, h) == 1 else rest(t, h)
-        else:
-            step = s.do_step
+        step, update = native(s) if natively else (s.do_step, None)
+        assert update is None
         out = []
         for i in range(120):
             assert step(i * 1e-3, 1e-3)
