@@ -208,7 +208,10 @@ def per_call_table(stop_time: float = 2.0, law: int = 3, sets=()) -> None:
     n_wrapped = sum(n for k, n in calls.items() if isinstance(k, tuple))
     print(f"per-call table: a run of {sm['simulated_time']:g} s with every slave call timed "
           f"({cpu:.2f} s CPU); the timing wrappers' own cost ({1e6 * w:.2f} us per call, "
-          f"{1e6 * w * n_wrapped / steps:.1f} us per step) is taken out of the master's line")
+          f"{1e6 * w * n_wrapped / steps:.1f} us per step) is taken out of the master's line. "
+          "A wrapped call is a Python call: the slaves' native calls (Slave.native_calls, "
+          "made in C by the clean runs above) are not taken here, so each line holds its "
+          "slave's Python path, which the clean runs skip")
     base = cpu - w * n_wrapped  # shares and "master (rest)": of the run's CPU time
     total = sum(spent.values())
     print(f"{'slave':10s} {'call':15s} {'calls':>7s} {'total s':>8s} {'us/call':>8s} "
