@@ -2669,16 +2669,18 @@ class Master:
                             progress(t1, stats)
         return tick
 
-    #: whether the compiled ticks call the slaves that offer it (``native_calls``: the
-    #: FMU slaves' one-call steps) without a Python frame (False: every slave call goes
-    #: through its Python method; tests and benchmarks compare the two)
+    #: whether the compiled ticks call the slaves that offer it (``native_calls``: the FMU,
+    #: DART, controller, planner, camera and pbvs goal slaves) without a Python frame
+    #: (False: every slave call goes through its Python method; tests and benchmarks
+    #: compare the two)
     native_slave_calls = True
 
     def _native_slave_ops(self, segments: list) -> list:
         """The segments with the slave calls (operations 1 and 2 of ``master_loop.c``) of
         the slaves that offer C functions for them (:meth:`Slave.native_calls
         <onorbit_cosim.cosim.slave.Slave.native_calls>`: the FMU slaves' one-call steps
-        and updates, the camera's test for a frame due) as operations 12 and 13, and
+        and updates, the DART slave's driver, the controller's and the planner's compiled
+        calls, the camera's and the goal's waits for a frame) as operations 12 and 13, and
         without the update of a slave whose ``update_outputs`` has nothing to compute
         (:func:`~onorbit_cosim.cosim.slave.no_output_refresh`): the same calls into the
         FMUs and the same outputs, without a Python frame; a C call that returns -2
